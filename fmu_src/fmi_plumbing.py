@@ -1,0 +1,277 @@
+"""FMI 2.0 plumbing shared by the TruckCab facade; no physics here.
+
+What pythonfmu 0.7.0 leaves out and this module adds:
+
+* Declarative variables with SI unit, min/max and description, and a
+  complete model description: UnitDefinitions (with base units), units on
+  every Real, output dependencies and InitialUnknowns.
+* Guarded calls: no Python exception ever leaves a call (pythonfmu would turn
+  it into fmi2Fatal and destroy the instance).  Problems are logged with
+  status Error and the call returns normally; the status shim
+  (status_shim.c) turns "an error was logged" into fmi2Error.
+* Whole-batch validation: a set call with one bad value changes nothing.
+* A complete, JSON-serialized FMU state (numpy arrays included), instead of
+  pythonfmu's registered-variables-only state.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Real, String
+
+# unit -> exponents of (kg, m, s, rad) for UnitDefinitions/BaseUnit
+UNIT_BASE = {
+    "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "m": {"m": 1}, "s": {"s": 1},
+    "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1},
+    "rad/s2": {"rad": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+    "N/m2": {"kg": 1, "m": -1, "s": -2}, "N/m3": {"kg": 1, "m": -2, "s": -2},
+    "N.s2/m2": {"kg": 1, "m": -1},
+}
+
+
+class InputError(ValueError):
+    """A value the host set is not acceptable; the message names it and the allowed range."""
+
+
+@dataclass
+class VarSpec:
+    """Metadata pythonfmu does not carry."""
+
+    unit: Optional[str] = None
+    min: Optional[float] = None
+    max: Optional[float] = None
+    depends_on: Optional[Sequence[str]] = None   # outputs: inputs with direct feedthrough
+
+
+class GuardedSlave(Fmi2Slave):
+    """Fmi2Slave whose calls never raise and whose model description is complete.
+
+    Subclasses register variables with ``add_real``/``add_string``/``add_boolean``,
+    implement ``validate_set(name, value)`` (raise InputError to reject a value),
+    ``step(t, h)``, ``initialize()`` and ``state_dict()``/``load_state_dict()``.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.meta: Dict[str, VarSpec] = {}
+        self.mode = "instantiated"                    # -> "initialization" -> "step"
+        self.start_time = 0.0
+
+    # -- registration ---------------------------------------------------
+    def _add(self, cls, name, getter, setter, causality, variability, description, spec, **kw):
+        var = cls(name, causality=causality, variability=variability, description=description,
+                  getter=getter, setter=setter, **kw)
+        self.register_variable(var, nested=False)
+        self.meta[name] = spec
+        return var
+
+    def add_real(self, name, getter, setter=None, *, causality, description, unit=None,
+                 min=None, max=None, variability=None, depends_on=None, start=None):
+        if variability is None:
+            variability = (Fmi2Variability.continuous if causality in (Fmi2Causality.input, Fmi2Causality.output)
+                           else Fmi2Variability.tunable)
+        return self._add(Real, name, getter, setter, causality, variability, description,
+                         VarSpec(unit, min, max, depends_on), start=start)
+
+    def add_string(self, name, getter, setter, *, description, variability=Fmi2Variability.fixed):
+        return self._add(String, name, getter, setter, Fmi2Causality.parameter, variability, description, VarSpec())
+
+    def add_boolean(self, name, getter, setter, *, description, variability=Fmi2Variability.fixed):
+        return self._add(Boolean, name, getter, setter, Fmi2Causality.parameter, variability, description, VarSpec())
+
+    # -- hooks for subclasses --------------------------------------------
+    def validate_set(self, name: str, value: Any) -> None:  # pragma: no cover - overridden
+        pass
+
+    def initialize(self) -> None:  # pragma: no cover - overridden
+        pass
+
+    def step(self, t: float, h: float) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def state_dict(self) -> Dict[str, Any]:  # pragma: no cover - overridden
+        return {}
+
+    def load_state_dict(self, state: Dict[str, Any]) -> None:  # pragma: no cover - overridden
+        pass
+
+    # -- error reporting -------------------------------------------------
+    def report(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        self.log(message, status)
+
+    def _guard(self, what: str, fn: Callable[[], Any], fallback: Any = None) -> Any:
+        try:
+            return fn()
+        except InputError as exc:
+            self.report(f"{what}: {exc}")
+        except Exception as exc:  # a bug must not take the host down
+            self.report(f"{what}: internal error {type(exc).__name__}: {exc}")
+        return fallback
+
+    # -- setting values: validate the whole batch, then apply -------------
+    def _set(self, kind, vrs, values, convert):
+        def run():
+            pairs = []
+            for vr, value in zip(vrs, values):
+                var = self.vars.get(vr)
+                if var is None or not isinstance(var, kind):
+                    raise InputError(f"value reference {vr} is not a {kind.__name__} variable")
+                if var.causality == Fmi2Causality.output:
+                    raise InputError(f"{var.name} is an output and cannot be set")
+                if var.setter is None:
+                    raise InputError(f"{var.name} cannot be set")
+                if var.variability == Fmi2Variability.fixed and self.mode == "step":
+                    raise InputError(f"{var.name} is a fixed parameter: set it before initialization "
+                                     "or after fmi2Reset")
+                value = convert(value)
+                self.validate_set(var.name, value)
+                pairs.append((var, value))
+            for var, value in pairs:
+                var.setter(value)
+        self._guard("fmi2Set" + kind.__name__, run)
+
+    def set_real(self, vrs, values):
+        self._set(Real, vrs, values, float)
+
+    def set_boolean(self, vrs, values):
+        self._set(Boolean, vrs, values, bool)
+
+    def set_string(self, vrs, values):
+        self._set(String, vrs, values, str)
+
+    def set_integer(self, vrs, values):
+        self.report("TruckCab has no Integer variables")
+
+    def get_real(self, vrs):
+        return self._guard("fmi2GetReal", lambda: super(GuardedSlave, self).get_real(vrs),
+                           [math.nan] * len(vrs))
+
+    # -- life cycle --------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = float(start_time)
+
+    def enter_initialization_mode(self):
+        self.mode = "initialization"
+
+    def exit_initialization_mode(self):
+        def run():
+            self.initialize()
+            self.mode = "step"
+        self._guard("fmi2ExitInitializationMode", run)
+
+    def do_step(self, current_time, step_size):
+        def run():
+            if self.mode != "step":
+                raise InputError("fmi2DoStep before fmi2ExitInitializationMode succeeded")
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                raise InputError(f"communication step size = {step_size!r} s: must be > 0 and finite")
+            self.step(current_time, step_size)
+        self._guard("fmi2DoStep", run)
+        return True
+
+    # -- FMU state -------------------------------------------------------
+    def _get_fmu_state(self):
+        return self._guard("fmi2GetFMUstate", lambda: copy.deepcopy(
+            {"mode": self.mode, "start_time": self.start_time, "model": self.state_dict()}), {})
+
+    def _set_fmu_state(self, state):
+        def run():
+            if "model" not in state:
+                raise InputError("not a TruckCab FMU state")
+            self.load_state_dict(copy.deepcopy(state["model"]))
+            self.mode, self.start_time = state["mode"], state["start_time"]
+        self._guard("fmi2SetFMUstate", run)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return json.dumps(_to_jsonable(state), allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        try:
+            return _from_jsonable(json.loads(data.decode("utf-8")))
+        except Exception:
+            return {}   # _set_fmu_state reports it
+
+    # -- model description -------------------------------------------------
+    def to_xml(self, model_options: Dict[str, str] = dict()):
+        root = super().to_xml(model_options)
+        complete_model_description(root, self.vars, self.meta)
+        return root
+
+
+def _to_jsonable(obj):
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": obj.tolist(), "dtype": str(obj.dtype), "shape": list(obj.shape)}
+    if isinstance(obj, dict):
+        return {k: _to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
+def _from_jsonable(obj):
+    if isinstance(obj, dict):
+        if "__ndarray__" in obj:
+            return np.array(obj["__ndarray__"], dtype=obj["dtype"]).reshape(obj["shape"])
+        return {k: _from_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_from_jsonable(v) for v in obj]
+    return obj
+
+
+def complete_model_description(root, variables, meta: Dict[str, VarSpec]) -> None:
+    """Add UnitDefinitions, units/min/max and a full ModelStructure to pythonfmu's XML."""
+    from xml.etree.ElementTree import Element, SubElement
+
+    used = sorted({m.unit for m in meta.values() if m.unit})
+    units = Element("UnitDefinitions")
+    for u in used:
+        unit = SubElement(units, "Unit", name=u)
+        SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNIT_BASE[u].items()})
+    # schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
+    children = list(root)
+    pos = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
+    root.insert(pos, units)
+
+    index = {}
+    mv = root.find("ModelVariables")
+    for i, (sv, var) in enumerate(zip(mv.findall("ScalarVariable"), variables.values())):
+        index[var.name] = i + 1
+        spec = meta.get(var.name)
+        real = sv.find("Real")
+        if spec is None or real is None:
+            continue
+        if spec.unit:
+            real.set("unit", spec.unit)
+        if spec.min is not None:
+            real.set("min", f"{spec.min:.16g}")
+        if spec.max is not None:
+            real.set("max", f"{spec.max:.16g}")
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = [v for v in variables.values() if v.causality == Fmi2Causality.output]
+    out_node = SubElement(structure, "Outputs")
+    init_node = SubElement(structure, "InitialUnknowns")
+    for v in outputs:
+        deps = meta[v.name].depends_on or ()
+        dep_idx = " ".join(str(index[d]) for d in deps)
+        attrs = {"index": str(index[v.name]), "dependencies": dep_idx}
+        if deps:
+            attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+        SubElement(out_node, "Unknown", attrs)
+        # at initialization an output depends on parameters and inputs alike:
+        # no dependencies attribute means "depends on all knowns"
+        SubElement(init_node, "Unknown", {"index": str(index[v.name])})

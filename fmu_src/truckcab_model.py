@@ -1,0 +1,661 @@
+"""Planar ride model of a tractor-semitrailer with a suspended cab.
+
+The one source of the equations: the FMU (`truckcab_fmu.py`) integrates them
+in time, the harness (`harness/frequency.py`) evaluates them in frequency
+(the paper's eq. (4)-(5)).  Pure numpy/scipy, no FMI imports.
+
+Reading of the paper (see docs/model.md and MODEL.md of the project):
+
+* x forward, z up, pitch positive nose-up.  A point (a, h) of a body (a ahead
+  of, h above its CG) moves by dz = z + a*theta, dx = x - h*theta.
+* 9 generalized coordinates q = [z_c, th_c, z_t, th_t, th_s, z_1, z_2, z_3, z_4]
+  (cab heave/pitch, tractor heave/pitch, semitrailer pitch, axle heaves).
+* The tractor CG runs at constant speed (x_t = 0).  The king pin moves with
+  the fifth wheel (vertically and fore-aft); the cab's mount plane moves
+  fore-aft with the frame.  These constraints give the semitrailer's heave
+  and fore-aft motion and the cab's fore-aft motion, which all carry kinetic
+  energy and so enter the mass matrix.
+* Motions are measured from static equilibrium; gravity drops out.
+
+The model is *assembled* from bodies, points and elements by small-motion
+kinematics: every matrix entry follows from the geometry table, none is typed.
+
+State vector x = [q (9), dq/dt (9), w (internal mount states, 0 or 2)]:
+the EIC and ECD mounts have one internal deflection each.
+Inputs: road elevation u (4, m), road rate du/dt (4, m/s), actuator force
+f (2, N) acting between cab and frame at the front and rear mounts
+(positive pushes them apart).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import scipy.linalg
+
+# ---------------------------------------------------------------------------
+# Parameters: name, default, unit, description, bounds
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Param:
+    """One model parameter (SI units).
+
+    ``lower``/``upper`` bound the physically meaningful range; ``lower_open``
+    says whether ``lower`` itself is excluded (e.g. a mass must be > 0).
+    """
+
+    name: str
+    default: float
+    unit: str
+    description: str
+    lower: Optional[float] = None
+    lower_open: bool = False
+    upper: Optional[float] = None
+
+    def range_text(self) -> str:
+        lo = "" if self.lower is None else (f"> {self.lower:g}" if self.lower_open else f">= {self.lower:g}")
+        hi = "" if self.upper is None else f"<= {self.upper:g}"
+        return " and ".join(t for t in (lo, hi) if t) or "any finite value"
+
+
+def _positive(name, default, unit, description):
+    return Param(name, default, unit, description, lower=0.0, lower_open=True)
+
+
+def _nonneg(name, default, unit, description):
+    return Param(name, default, unit, description, lower=0.0)
+
+
+def _length(name, default, description):
+    return Param(name, default, "m", description, lower=0.0, upper=50.0)
+
+
+PARAMS: Tuple[Param, ...] = (
+    # masses and inertias (Table 1)
+    _positive("m_c", 950.0, "kg", "Cab mass"),
+    _positive("I_c", 800.0, "kg.m2", "Cab pitch moment of inertia about its CG"),
+    _positive("m_t", 3450.0, "kg", "Tractor (sprung) mass"),
+    _positive("I_t", 9500.0, "kg.m2", "Tractor pitch moment of inertia about its CG"),
+    _positive("m_s", 24800.0, "kg", "Semitrailer (sprung, loaded) mass"),
+    _positive("I_s", 200000.0, "kg.m2", "Semitrailer pitch moment of inertia about its CG"),
+    _positive("m1", 803.0, "kg", "Tractor front axle (wheel-axle assembly) mass"),
+    _positive("m2", 1503.0, "kg", "Tractor rear axle mass"),
+    _positive("m3", 1503.0, "kg", "Semitrailer first axle mass"),
+    _positive("m4", 1503.0, "kg", "Semitrailer second axle mass"),
+    # axle suspensions
+    _positive("k1", 400e3, "N/m", "Tractor front axle suspension stiffness"),
+    _positive("k2", 700e3, "N/m", "Tractor rear axle suspension stiffness"),
+    _positive("k3", 1000e3, "N/m", "Semitrailer first axle suspension stiffness"),
+    _positive("k4", 1000e3, "N/m", "Semitrailer second axle suspension stiffness"),
+    _nonneg("c1", 33e3, "N.s/m", "Tractor front axle suspension damping"),
+    _nonneg("c2", 58.3e3, "N.s/m", "Tractor rear axle suspension damping"),
+    _nonneg("c3", 83.3e3, "N.s/m", "Semitrailer first axle suspension damping"),
+    _nonneg("c4", 83.3e3, "N.s/m", "Semitrailer second axle suspension damping"),
+    # tires
+    _positive("kt1", 2000e3, "N/m", "Front tire vertical stiffness"),
+    _positive("kt2", 4000e3, "N/m", "Tractor rear tires vertical stiffness"),
+    _positive("kt3", 4000e3, "N/m", "Semitrailer first axle tires vertical stiffness"),
+    _positive("kt4", 4000e3, "N/m", "Semitrailer second axle tires vertical stiffness"),
+    _nonneg("ct1", 0.7e3, "N.s/m", "Front tire damping"),
+    _nonneg("ct2", 1.2e3, "N.s/m", "Tractor rear tires damping"),
+    _nonneg("ct3", 1.2e3, "N.s/m", "Semitrailer first axle tires damping"),
+    _nonneg("ct4", 1.2e3, "N.s/m", "Semitrailer second axle tires damping"),
+    # geometry (Table 1 as read in docs/model.md)
+    _length("b1", 0.65, "Tractor CG to fifth wheel, behind"),
+    _length("b2", 2.80, "Tractor CG to front axle, ahead"),
+    _length("b3", 3.68, "Semitrailer CG to its first axle, behind"),
+    _length("b4", 5.62, "Semitrailer CG to king pin, ahead"),
+    _length("b5", 2.20, "Tractor CG to cab CG, ahead"),
+    _length("b6", 0.70, "Cab CG to front cab mount, ahead"),
+    _length("b7", 0.90, "Cab CG to rear cab mount, behind"),
+    _length("b8", 0.85, "Tractor CG to tractor rear axle, behind"),
+    _length("b9", 1.15, "Semitrailer axle spread (second axle behind the first)"),
+    Param("h1", 0.30, "m", "Fifth wheel above tractor CG", lower=-10.0, upper=10.0),
+    Param("h2", 1.00, "m", "Semitrailer CG above king pin", lower=-10.0, upper=10.0),
+    Param("h3", 1.00, "m", "Cab CG above the cab-mount plane", lower=-10.0, upper=10.0),
+    Param("h_mount", 1.00, "m", "Cab-mount plane above tractor CG (project choice)", lower=-10.0, upper=10.0),
+    Param("seat_x", 0.0, "m", "Seat attachment point ahead of cab CG (project choice: at the CG)",
+          lower=-10.0, upper=10.0),
+    Param("seat_z", 0.0, "m", "Seat attachment point above cab CG (project choice: at the CG)",
+          lower=-10.0, upper=10.0),
+    # cab suspension (default: paper's conventional optimum, rho = 1e6, Table 3)
+    _nonneg("k5", 116e3, "N/m", "Front cab mount spring stiffness (linear part k_l)"),
+    _nonneg("k6", 69.6e3, "N/m", "Rear cab mount spring stiffness (linear part k_l)"),
+    _nonneg("c5", 9.63e3, "N.s/m", "Front cab mount viscous damping"),
+    _nonneg("c6", 5.8e3, "N.s/m", "Rear cab mount viscous damping"),
+    _positive("k55", 1720e3, "N/m", "Front series spring of an EIC or ECD mount (unused when conventional)"),
+    _positive("k66", 1032e3, "N/m", "Rear series spring of an EIC or ECD mount (unused when conventional)"),
+    _nonneg("kq5", 0.0, "N/m2", "Front mount linear-square spring coefficient K_n, F = k5 y + kq5 y|y| (eq. 7)"),
+    _nonneg("kq6", 0.0, "N/m2", "Rear mount linear-square spring coefficient K_n (eq. 7)"),
+    _nonneg("kc5", 0.0, "N/m3", "Front mount linear-cube spring coefficient K_n, F = k5 y + kc5 y^3 (eq. 8)"),
+    _nonneg("kc6", 0.0, "N/m3", "Rear mount linear-cube spring coefficient K_n (eq. 8)"),
+    _nonneg("cn5", 0.0, "N.s2/m2", "Front mount square-law damper coefficient, F = cn5 v|v| (eq. 9)"),
+    _nonneg("cn6", 0.0, "N.s2/m2", "Rear mount square-law damper coefficient (eq. 9)"),
+    # operating point
+    Param("speed", 80.0 / 3.6, "m/s", "Vehicle forward speed (sets the axle input delays)",
+          lower=0.0, lower_open=True, upper=100.0),
+)
+
+PARAM_BY_NAME: Dict[str, Param] = {p.name: p for p in PARAMS}
+DEFAULTS: Dict[str, float] = {p.name: p.default for p in PARAMS}
+
+SUSPENSION_TYPES = ("conventional", "eic", "ecd")
+
+COORDINATES = ("z_c", "th_c", "z_t", "th_t", "th_s", "z_1", "z_2", "z_3", "z_4")
+COORDINATE_LABELS = {
+    "z_c": "cab bounce", "th_c": "cab pitch", "z_t": "tractor bounce",
+    "th_t": "tractor pitch", "th_s": "trailer pitch", "z_1": "front axle hop",
+    "z_2": "tractor rear axle hop", "z_3": "trailer axle 1 hop", "z_4": "trailer axle 2 hop",
+}
+N_Q = len(COORDINATES)
+N_ROAD = 4
+N_ACT = 2
+MOUNTS = ("front", "rear")
+
+
+class ParameterError(ValueError):
+    """A parameter is outside its allowed range; the message names it."""
+
+
+def check_parameters(params: Mapping[str, float], suspension: str) -> None:
+    """Raise ParameterError naming the first parameter outside its range."""
+    if suspension not in SUSPENSION_TYPES:
+        raise ParameterError(
+            f"suspension = {suspension!r} is not allowed: use one of {', '.join(SUSPENSION_TYPES)}")
+    for name, value in params.items():
+        spec = PARAM_BY_NAME.get(name)
+        if spec is None:
+            raise ParameterError(f"unknown parameter {name!r}")
+        v = float(value)
+        bad = not math.isfinite(v)
+        if spec.lower is not None:
+            bad |= v <= spec.lower if spec.lower_open else v < spec.lower
+        if spec.upper is not None:
+            bad |= v > spec.upper
+        if bad:
+            raise ParameterError(f"{name} = {v!r} {spec.unit} is out of range: must be {spec.range_text()}")
+    p = {**DEFAULTS, **params}
+    for j, (k, c, ks, kq, kc, cn) in enumerate((("k5", "c5", "k55", "kq5", "kc5", "cn5"),
+                                                 ("k6", "c6", "k66", "kq6", "kc6", "cn6"))):
+        if p[k] == 0.0 and p[kq] == 0.0 and p[kc] == 0.0:
+            raise ParameterError(f"{k} = 0 N/m leaves the {MOUNTS[j]} cab mount without a spring: "
+                                 f"{k} must be > 0 unless {kq} or {kc} is > 0")
+        if suspension != "conventional":
+            if p[c] <= 0.0:
+                raise ParameterError(f"{c} = {p[c]!r} N.s/m: an {suspension.upper()} mount needs a damper, "
+                                     f"{c} must be > 0")
+            if p[kq] or p[kc] or p[cn]:
+                raise ParameterError(f"{kq}/{kc}/{cn} must be 0 for suspension = {suspension!r}: "
+                                     "nonlinear laws apply to the conventional mount only")
+
+
+# ---------------------------------------------------------------------------
+# Kinematics: bodies and points as rows over q
+# ---------------------------------------------------------------------------
+
+
+def _e(name: str) -> np.ndarray:
+    row = np.zeros(N_Q)
+    row[COORDINATES.index(name)] = 1.0
+    return row
+
+
+@dataclass
+class Body:
+    """Small-motion kinematics of a rigid body: rows mapping q to the CG's
+    heave z, fore-aft x and pitch theta (each shape (9,))."""
+
+    name: str
+    mass: float
+    inertia: float
+    z: np.ndarray
+    x: np.ndarray
+    th: np.ndarray
+
+    def point_z(self, a: float) -> np.ndarray:
+        """Vertical displacement row of the point a ahead of the CG."""
+        return self.z + a * self.th
+
+    def point_x(self, h: float) -> np.ndarray:
+        """Fore-aft displacement row of the point h above the CG."""
+        return self.x - h * self.th
+
+
+@dataclass
+class Element:
+    """Spring-damper between two points: deflection y = d @ q - e @ u."""
+
+    name: str
+    k: float
+    c: float
+    d: np.ndarray                    # (9,)
+    e: np.ndarray = field(default_factory=lambda: np.zeros(N_ROAD))  # (4,)
+
+
+def build_bodies(p: Mapping[str, float]) -> Dict[str, Body]:
+    """The five bodies' kinematics, constraints included."""
+    zero = np.zeros(N_Q)
+    tractor = Body("tractor", p["m_t"], p["I_t"], _e("z_t"), zero.copy(), _e("th_t"))
+    # king pin (b4 ahead, h2 below the trailer CG) follows the fifth wheel
+    # (b1 behind, h1 above the tractor CG), vertically and fore-aft
+    th_s = _e("th_s")
+    fw_z = tractor.point_z(-p["b1"])
+    fw_x = tractor.point_x(p["h1"])
+    trailer = Body("semitrailer", p["m_s"], p["I_s"],
+                   z=fw_z - p["b4"] * th_s, x=fw_x + (-p["h2"]) * th_s, th=th_s)
+    # the cab's mount plane (h3 below the cab CG) follows the frame fore-aft
+    th_c = _e("th_c")
+    frame_x = tractor.point_x(p["h_mount"])
+    cab = Body("cab", p["m_c"], p["I_c"], z=_e("z_c"), x=frame_x + (-p["h3"]) * th_c, th=th_c)
+    bodies = {"cab": cab, "tractor": tractor, "semitrailer": trailer}
+    for i in range(1, 5):
+        bodies[f"axle{i}"] = Body(f"axle{i}", p[f"m{i}"], 0.0, _e(f"z_{i}"), zero.copy(), zero.copy())
+    return bodies
+
+
+def axle_positions(p: Mapping[str, float]) -> np.ndarray:
+    """Distance of each axle behind the front axle, m, shape (4,)."""
+    kp_behind_front = p["b2"] + p["b1"] + p["b4"]
+    return np.array([0.0, p["b2"] + p["b8"], kp_behind_front + p["b3"], kp_behind_front + p["b3"] + p["b9"]])
+
+
+def axle_delays(p: Mapping[str, float]) -> np.ndarray:
+    """Road input delay of each axle behind the front one (eq. (3)), s, shape (4,)."""
+    return axle_positions(p) / p["speed"]
+
+
+def build_elements(p: Mapping[str, float], bodies: Mapping[str, Body]) -> Tuple[List[Element], List[np.ndarray]]:
+    """Axle suspensions and tires as elements, and the two cab-mount deflection rows.
+
+    Cab-mount deflection y = cab point minus frame point directly below it.
+    """
+    t, s, cab = bodies["tractor"], bodies["semitrailer"], bodies["cab"]
+    # body points above the axles: tractor front/rear, trailer first/second
+    above = [t.point_z(p["b2"]), t.point_z(-p["b8"]),
+             s.point_z(-p["b3"]), s.point_z(-p["b3"] - p["b9"])]
+    elements = []
+    for i in range(4):
+        axle = bodies[f"axle{i + 1}"].z
+        elements.append(Element(f"suspension{i + 1}", p[f"k{i + 1}"], p[f"c{i + 1}"], axle - above[i]))
+        e = np.zeros(N_ROAD)
+        e[i] = 1.0
+        elements.append(Element(f"tire{i + 1}", p[f"kt{i + 1}"], p[f"ct{i + 1}"], axle.copy(), e))
+    mount_rows = [cab.point_z(p["b6"]) - t.point_z(p["b5"] + p["b6"]),
+                  cab.point_z(-p["b7"]) - t.point_z(p["b5"] - p["b7"])]
+    return elements, mount_rows
+
+
+def mass_matrix(bodies: Mapping[str, Body]) -> np.ndarray:
+    """M from the kinetic energy of every body, heave, fore-aft and pitch. (9, 9), SI."""
+    M = np.zeros((N_Q, N_Q))
+    for b in bodies.values():
+        M += b.mass * (np.outer(b.z, b.z) + np.outer(b.x, b.x)) + b.inertia * np.outer(b.th, b.th)
+    return M
+
+
+# ---------------------------------------------------------------------------
+# The assembled linear model
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class TruckModel:
+    """Assembled model: second-order matrices and first-order state space.
+
+    Second order (mounts excluded): M q'' + C q' + K q = Ku u + Cu u' - sum_j d_j F_j + sum_j d_j f_j
+    First order: x' = A x + Bz u + Bv u' + Bf f  (+ G F_nl for nonlinear mounts)
+    Outputs:     y  = Cy x + Dz u + Dv u' + Df f (+ Hy F_nl)
+    """
+
+    params: Dict[str, float]
+    suspension: str
+    M: np.ndarray                  # (9, 9) mass, kg / kg m2
+    K: np.ndarray                  # (9, 9) stiffness without the cab mounts
+    C: np.ndarray                  # (9, 9) damping without the cab mounts
+    Ku: np.ndarray                 # (9, 4) road elevation -> generalized force
+    Cu: np.ndarray                 # (9, 4) road rate -> generalized force
+    mount_rows: np.ndarray         # (2, 9) cab-mount deflection rows d_j
+    elements: List[Element]
+    bodies: Dict[str, Body]
+    A: np.ndarray                  # (n, n)
+    Bz: np.ndarray                 # (n, 4)
+    Bv: np.ndarray                 # (n, 4)
+    Bf: np.ndarray                 # (n, 2)
+    G: np.ndarray                  # (n, 2) nonlinear mount force -> x'
+    mount_F: np.ndarray            # (2, n) linear mount force in terms of x
+    output_names: Tuple[str, ...]
+    Cy: np.ndarray
+    Dz: np.ndarray
+    Dv: np.ndarray
+    Df: np.ndarray
+    Hy: np.ndarray                 # (n_out, 2) nonlinear mount force -> outputs
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def nonlinear(self) -> bool:
+        p = self.params
+        return any(p[k] != 0.0 for k in ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6"))
+
+    @property
+    def K_total(self) -> np.ndarray:
+        """Stiffness with conventional mount springs included (9, 9)."""
+        k = np.array([self.params["k5"], self.params["k6"]])
+        return self.K + self.mount_rows.T @ np.diag(k) @ self.mount_rows
+
+    def output_index(self, name: str) -> int:
+        return self.output_names.index(name)
+
+    # -- nonlinear part ---------------------------------------------------
+    def nonlinear_force(self, x: np.ndarray) -> np.ndarray:
+        """Nonlinear mount force beyond the linear k y + c y', N, shape (2,) (or (2, m))."""
+        p = self.params
+        q, v = x[:N_Q], x[N_Q:2 * N_Q]
+        y = self.mount_rows @ q
+        yd = self.mount_rows @ v
+        kq = np.array([p["kq5"], p["kq6"]])
+        kc = np.array([p["kc5"], p["kc6"]])
+        cn = np.array([p["cn5"], p["cn6"]])
+        if y.ndim == 2:
+            kq, kc, cn = kq[:, None], kc[:, None], cn[:, None]
+        return kq * y * np.abs(y) + kc * y ** 3 + cn * yd * np.abs(yd)
+
+    def derivative(self, x, u, ud, f) -> np.ndarray:
+        """x' for state x (n,), road u, u' (4,), actuator f (2,)."""
+        dx = self.A @ x + self.Bz @ u + self.Bv @ ud + self.Bf @ f
+        if self.nonlinear:
+            dx = dx + self.G @ self.nonlinear_force(x)
+        return dx
+
+    def outputs(self, x, u, ud, f) -> np.ndarray:
+        """All outputs (see output_names) for state x and inputs."""
+        y = self.Cy @ x + self.Dz @ u + self.Dv @ ud + self.Df @ f
+        if self.nonlinear:
+            y = y + self.Hy @ self.nonlinear_force(x)
+        return y
+
+    def energy(self, x: np.ndarray) -> float:
+        """Kinetic plus elastic energy of a conventional-mount model, J."""
+        q, v = x[:N_Q], x[N_Q:2 * N_Q]
+        return 0.5 * v @ self.M @ v + 0.5 * q @ self.K_total @ q
+
+
+OUTPUTS = (
+    ("seat_az", "m/s2", "Vertical acceleration of the seat attachment point"),
+    ("seat_ax", "m/s2", "Longitudinal (fore-aft) acceleration of the seat attachment point"),
+    ("cab_defl_front", "m", "Front cab mount dynamic deflection y (cab minus frame, + = extended)"),
+    ("cab_defl_rear", "m", "Rear cab mount dynamic deflection y (cab minus frame, + = extended)"),
+    ("cab_defl_rate_front", "m/s", "Front cab mount deflection rate"),
+    ("cab_defl_rate_rear", "m/s", "Rear cab mount deflection rate"),
+    ("cab_z", "m", "Cab CG heave"),
+    ("cab_pitch", "rad", "Cab pitch (+ nose-up)"),
+    ("cab_x", "m", "Cab CG fore-aft displacement relative to the tractor CG's steady motion"),
+    ("cab_az", "m/s2", "Cab CG vertical acceleration"),
+    ("cab_pitch_acc", "rad/s2", "Cab pitch acceleration"),
+    ("tractor_z", "m", "Tractor CG heave"),
+    ("tractor_pitch", "rad", "Tractor pitch (+ nose-up)"),
+    ("trailer_z", "m", "Semitrailer CG heave (follows the king pin)"),
+    ("trailer_pitch", "rad", "Semitrailer pitch (+ nose-up)"),
+    ("trailer_x", "m", "Semitrailer CG fore-aft displacement"),
+    ("axle_z_1", "m", "Tractor front axle heave"),
+    ("axle_z_2", "m", "Tractor rear axle heave"),
+    ("axle_z_3", "m", "Semitrailer first axle heave"),
+    ("axle_z_4", "m", "Semitrailer second axle heave"),
+    ("tire_force_1", "N", "Dynamic tire force, front axle (+ = more compression)"),
+    ("tire_force_2", "N", "Dynamic tire force, tractor rear axle"),
+    ("tire_force_3", "N", "Dynamic tire force, semitrailer first axle"),
+    ("tire_force_4", "N", "Dynamic tire force, semitrailer second axle"),
+    ("mount_force_front", "N", "Passive force in the front cab mount (+ = tension, pulls cab down)"),
+    ("mount_force_rear", "N", "Passive force in the rear cab mount (+ = tension, pulls cab down)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+
+
+def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
+                check: bool = True) -> TruckModel:
+    """Assemble the model for parameter overrides ``params`` (SI) and a cab suspension type."""
+    p = {**DEFAULTS, **(params or {})}
+    if check:
+        check_parameters(p, suspension)
+    bodies = build_bodies(p)
+    elements, mount_rows = build_elements(p, bodies)
+    D = np.array(mount_rows)                                  # (2, 9)
+    M = mass_matrix(bodies)
+    K = sum(el.k * np.outer(el.d, el.d) for el in elements)
+    C = sum(el.c * np.outer(el.d, el.d) for el in elements)
+    Ku = sum(el.k * np.outer(el.d, el.e) for el in elements)
+    Cu = sum(el.c * np.outer(el.d, el.e) for el in elements)
+
+    k = np.array([p["k5"], p["k6"]])
+    c = np.array([p["c5"], p["c6"]])
+    ks = np.array([p["k55"], p["k66"]])
+    nw = 0 if suspension == "conventional" else 2
+    n = 2 * N_Q + nw
+    iq, iv, iw = slice(0, N_Q), slice(N_Q, 2 * N_Q), slice(2 * N_Q, n)
+
+    # mount force F_j = Fx[j] @ x; internal states w_j' = Wx[j] @ x
+    Fx = np.zeros((2, n))
+    Wx = np.zeros((nw, n))
+    for j in range(2):
+        if suspension == "conventional":           # F = k y + c y'
+            Fx[j, iq] = k[j] * D[j]
+            Fx[j, iv] = c[j] * D[j]
+        elif suspension == "eic":                  # F = ks (y - w) = k w + c w'
+            Fx[j, iq] = ks[j] * D[j]
+            Fx[j, 2 * N_Q + j] = -ks[j]
+            Wx[j] = Fx[j] / c[j]
+            Wx[j, 2 * N_Q + j] -= k[j] / c[j]
+        else:                                      # ECD: F = k y + ks (y - w), c w' = ks (y - w)
+            Fx[j, iq] = (k[j] + ks[j]) * D[j]
+            Fx[j, 2 * N_Q + j] = -ks[j]
+            Wx[j, iq] = ks[j] / c[j] * D[j]
+            Wx[j, 2 * N_Q + j] = -ks[j] / c[j]
+
+    Minv = np.linalg.inv(M)
+    A = np.zeros((n, n))
+    A[iq, iv] = np.eye(N_Q)
+    A[iv, iq] = -Minv @ K
+    A[iv, iv] = -Minv @ C
+    A[iv] -= Minv @ D.T @ Fx
+    A[iw] = Wx
+    Bz = np.zeros((n, N_ROAD)); Bz[iv] = Minv @ Ku
+    Bv = np.zeros((n, N_ROAD)); Bv[iv] = Minv @ Cu
+    Bf = np.zeros((n, N_ACT)); Bf[iv] = Minv @ D.T
+    G = -Bf.copy()                                 # nonlinear mount force acts like -f
+
+    # ---- outputs -------------------------------------------------------
+    cab, tr, st = bodies["cab"], bodies["tractor"], bodies["semitrailer"]
+    seat_z_row = cab.point_z(p["seat_x"])
+    seat_x_row = cab.point_x(p["seat_z"])
+    n_out = len(OUTPUTS)
+    Cy = np.zeros((n_out, n)); Dz = np.zeros((n_out, N_ROAD))
+    Dv = np.zeros((n_out, N_ROAD)); Df = np.zeros((n_out, N_ACT)); Hy = np.zeros((n_out, 2))
+    idx = {name: i for i, name in enumerate(OUTPUT_NAMES)}
+
+    def disp(name, row):
+        Cy[idx[name], iq] = row
+
+    def rate(name, row):
+        Cy[idx[name], iv] = row
+
+    def acc(name, row):                            # row @ q'' = row @ (x' rows of q')
+        Cy[idx[name]] = row @ A[iv]
+        Dz[idx[name]] = row @ Bz[iv]
+        Dv[idx[name]] = row @ Bv[iv]
+        Df[idx[name]] = row @ Bf[iv]
+        Hy[idx[name]] = row @ G[iv]
+
+    acc("seat_az", seat_z_row)
+    acc("seat_ax", seat_x_row)
+    acc("cab_az", cab.z)
+    acc("cab_pitch_acc", cab.th)
+    for j, m in enumerate(MOUNTS):
+        disp(f"cab_defl_{m}", D[j])
+        rate(f"cab_defl_rate_{m}", D[j])
+        Cy[idx[f"mount_force_{m}"]] = Fx[j]
+        Hy[idx[f"mount_force_{m}"], j] = 1.0
+    disp("cab_z", cab.z); disp("cab_pitch", cab.th); disp("cab_x", cab.x)
+    disp("tractor_z", tr.z); disp("tractor_pitch", tr.th)
+    disp("trailer_z", st.z); disp("trailer_pitch", st.th); disp("trailer_x", st.x)
+    tires = [el for el in elements if el.name.startswith("tire")]
+    for i in range(4):
+        disp(f"axle_z_{i + 1}", bodies[f"axle{i + 1}"].z)
+        # road pushes up: F = kt (u - z) + ct (u' - z')
+        t = tires[i]
+        Cy[idx[f"tire_force_{i + 1}"], iq] = -t.k * t.d
+        Cy[idx[f"tire_force_{i + 1}"], iv] = -t.c * t.d
+        Dz[idx[f"tire_force_{i + 1}"], i] = t.k
+        Dv[idx[f"tire_force_{i + 1}"], i] = t.c
+
+    return TruckModel(params=p, suspension=suspension, M=M, K=K, C=C, Ku=Ku, Cu=Cu,
+                      mount_rows=D, elements=elements, bodies=bodies, A=A, Bz=Bz, Bv=Bv, Bf=Bf, G=G,
+                      mount_F=Fx, output_names=OUTPUT_NAMES, Cy=Cy, Dz=Dz, Dv=Dv, Df=Df, Hy=Hy)
+
+
+# ---------------------------------------------------------------------------
+# Modes
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class Mode:
+    frequency_hz: float       # undamped: sqrt(eig(K, M)); damped: |lambda| / 2 pi
+    damping_ratio: float
+    label: str                # dominant motion by kinetic-energy share
+    energy_share: float       # that motion's share of the mode's kinetic energy
+
+
+_BODY_WORDS = {"cab": "cab", "tractor": "tractor", "semitrailer": "trailer",
+               "axle1": "front axle", "axle2": "tractor rear axle",
+               "axle3": "trailer axle 1", "axle4": "trailer axle 2"}
+
+
+def motion_energies(model: "TruckModel", shape: np.ndarray) -> Dict[str, float]:
+    """Kinetic energy share of each body motion (bounce, pitch) in a mode
+    shape (9,), summing to 1.  Axle heave is called 'hop'."""
+    e = {}
+    for key, b in model.bodies.items():
+        word = _BODY_WORDS[key]
+        if key.startswith("axle"):
+            e[f"{word} hop"] = b.mass * abs(b.z @ shape) ** 2
+            continue
+        # the cab's and trailer's fore-aft motions are kinematic consequences
+        # of pitch (mount plane and king pin below the CG): count them as pitch
+        e[f"{word} bounce"] = b.mass * abs(b.z @ shape) ** 2
+        e[f"{word} pitch"] = b.inertia * abs(b.th @ shape) ** 2 + b.mass * abs(b.x @ shape) ** 2
+    total = sum(e.values())
+    return {k: v / total for k, v in e.items()}
+
+
+def _label(model: "TruckModel", shape: np.ndarray) -> Tuple[str, float]:
+    e = motion_energies(model, shape)
+    name = max(e, key=e.get)
+    return name, e[name]
+
+
+def undamped_modes(model: TruckModel) -> List[Mode]:
+    """Natural frequencies with every damper removed (tires and springs kept),
+    conventional mount springs included.  Sorted by frequency."""
+    w2, phi = scipy.linalg.eigh(model.K_total, model.M)
+    modes = []
+    for i in np.argsort(w2):
+        label, share = _label(model, phi[:, i])
+        modes.append(Mode(math.sqrt(max(w2[i], 0.0)) / (2 * math.pi), 0.0, label, share))
+    return modes
+
+
+def damped_modes(model: TruckModel) -> List[Mode]:
+    """Modes of A: natural frequency |lambda|/2pi, damping ratio -Re(lambda)/|lambda|.
+    Oscillatory pairs are reported once; real poles (internal mount states,
+    over-damped motions) with frequency |lambda|/2pi and ratio 1."""
+    lam, vec = np.linalg.eig(model.A)
+    modes = []
+    for i in np.argsort(np.abs(lam)):
+        if lam[i].imag < -1e-9:
+            continue
+        shape = vec[:N_Q, i]
+        if np.linalg.norm(shape) < 1e-12:          # a pure internal-state pole
+            label, share = "cab mount internal", 1.0
+        else:
+            label, share = _label(model, shape)
+        wn = abs(lam[i])
+        modes.append(Mode(wn / (2 * math.pi), float(-lam[i].real / wn) if wn > 0 else 1.0, label, share))
+    return modes
+
+
+# ---------------------------------------------------------------------------
+# Time integration
+# ---------------------------------------------------------------------------
+
+
+def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Exact discretization over a step h for inputs linear in time.
+
+    Over [t, t+h] the road is u(t+s) = u0 + v0 s with rate v0 and the
+    actuator force f0 is held.  Returns Phi (n, n) and Gamma (n, 10) with
+    x(t+h) = Phi x(t) + Gamma [u0; v0; f0].  One matrix exponential of the
+    augmented autonomous system [x, u, v, f].
+    """
+    n = model.n_states
+    na = n + 2 * N_ROAD + N_ACT
+    Aa = np.zeros((na, na))
+    Aa[:n, :n] = model.A
+    Aa[:n, n:n + N_ROAD] = model.Bz
+    Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
+    Aa[:n, n + 2 * N_ROAD:] = model.Bf
+    Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
+    E = scipy.linalg.expm(Aa * h)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+def rk4_substeps(model: TruckModel, h: float, h_max: float = 1e-3) -> int:
+    """Number of RK4 substeps for a step h: at most h_max long and short
+    enough that |lambda| h_sub <= 0.2 for the fastest linear pole."""
+    lam = np.max(np.abs(np.linalg.eigvals(model.A)))
+    return max(1, int(math.ceil(h / min(h_max, 0.2 / lam))))
+
+
+def rk4_step(model: TruckModel, x, u0, v0, f0, h: float, nsub: int) -> np.ndarray:
+    """Classical RK4 over [0, h] in nsub substeps with the road u0 + v0 s."""
+    hs = h / nsub
+    for i in range(nsub):
+        s = i * hs
+        k1 = model.derivative(x, u0 + v0 * s, v0, f0)
+        k2 = model.derivative(x + 0.5 * hs * k1, u0 + v0 * (s + 0.5 * hs), v0, f0)
+        k3 = model.derivative(x + 0.5 * hs * k2, u0 + v0 * (s + 0.5 * hs), v0, f0)
+        k4 = model.derivative(x + hs * k3, u0 + v0 * (s + hs), v0, f0)
+        x = x + hs / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+# ---------------------------------------------------------------------------
+# Frequency response (the paper's eq. (4))
+# ---------------------------------------------------------------------------
+
+
+def frequency_response(model: TruckModel, f_hz: np.ndarray, outputs: Optional[Sequence[str]] = None) -> np.ndarray:
+    """Complex response of outputs to the front road elevation q1, with the
+    rear axles fed q1 delayed per eq. (3).  Linear model only (nonlinear
+    terms are ignored).
+
+    f_hz: (nf,) Hz.  Returns H (n_out, nf): output amplitude per m of road.
+    """
+    f_hz = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    names = list(outputs) if outputs is not None else list(model.output_names)
+    rows = [model.output_index(nm) for nm in names]
+    Cy, Dz, Dv = model.Cy[rows], model.Dz[rows], model.Dv[rows]
+    s = 2j * np.pi * f_hz                                   # (nf,)
+    delay = np.exp(-np.outer(s, axle_delays(model.params)))  # (nf, 4)
+    n = model.n_states
+    # (s I - A) X = (Bz + s Bv) e, solved for all frequencies at once
+    lhs = s[:, None, None] * np.eye(n)[None] - model.A[None]
+    rhs = np.einsum("nk,fk->fn", model.Bz, delay) + s[:, None] * np.einsum("nk,fk->fn", model.Bv, delay)
+    X = np.linalg.solve(lhs, rhs[..., None])[..., 0]          # (nf, n)
+    H = X @ Cy.T + (delay @ Dz.T) + s[:, None] * (delay @ Dv.T)  # (nf, n_out)
+    return H.T
