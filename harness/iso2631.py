@@ -1,0 +1,271 @@
+"""ISO 2631 whole-body vibration metrics.
+
+ISO 2631-1:1997 (Annex A) weightings Wk (vertical) and Wd (horizontal) are
+built from the standard's analog transfer functions
+W(s) = Hh(s) Hl(s) Ht(s) Hs(s) (band limits, acceleration-velocity
+transition with its Q, upward step).  ``weighting(name, f)`` returns the
+complex response; ``weight_signal`` filters a sampled signal once, causally
+(a zero-phase filter would apply |W|^2).  Filtering uses the bilinear
+transform at an internal rate of at least 4 kHz (the signal is first
+resampled with a polyphase filter), which keeps the digital response within
+1 % of the analog one from 0.5 to 80 Hz for any input rate >= 500 Hz.
+
+The paper predates 1997: its weighting is the older ISO 2631 (1978/1985)
+one, flat 4-8 Hz vertical and 1-2 Hz horizontal ("w85" here), with the
+fatigue-decreased-proficiency (FDP) boundaries.  Below 1 Hz that standard is
+silent; this project extends its asymptotes (vertical sqrt(f/4), horizontal
+1) down to the paper's 0.1 Hz.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+import scipy.signal
+
+# ISO 2631-1:1997 Table A.2 parameters: f1, f2, Q1(=Q2), f3, f4, Q4, f5, Q5, f6, Q6
+_PARAMS = {
+    "Wk": dict(f1=0.4, f2=100.0, q1=1 / math.sqrt(2), f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91),
+    "Wd": dict(f1=0.4, f2=100.0, q1=1 / math.sqrt(2), f3=2.0, f4=2.0, q4=0.63, f5=None, q5=None, f6=None, q6=None),
+}
+AXIS_WEIGHTING = {"z": "Wk", "x": "Wd", "y": "Wd"}
+# axis multiplying factors k for a seated person (ISO 2631-1 clause 7.2.3 / 8.2.3)
+AXIS_FACTORS = {"health": {"x": 1.4, "y": 1.4, "z": 1.0}, "comfort": {"x": 1.0, "y": 1.0, "z": 1.0}}
+# comfort reactions, ISO 2631-1 Annex C (overlapping bands), m/s2
+COMFORT_SCALE = (
+    (0.0, 0.315, "not uncomfortable"),
+    (0.315, 0.63, "a little uncomfortable"),
+    (0.5, 1.0, "fairly uncomfortable"),
+    (0.8, 1.6, "uncomfortable"),
+    (1.25, 2.5, "very uncomfortable"),
+    (2.0, math.inf, "extremely uncomfortable"),
+)
+# preferred one-third-octave centre frequencies, Hz
+THIRD_OCTAVE_CENTRES = np.array([0.1, 0.125, 0.16, 0.2, 0.25, 0.315, 0.4, 0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0,
+                                 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0, 31.5, 40.0, 50.0,
+                                 63.0, 80.0, 100.0])
+MIN_FILTER_RATE = 4000.0
+
+
+def _check_name(name: str) -> str:
+    key = {"wk": "Wk", "wd": "Wd"}.get(str(name).lower())
+    if key is None:
+        raise ValueError(f"weighting {name!r} is unknown: use 'Wk' (vertical) or 'Wd' (horizontal)")
+    return key
+
+
+def weighting_zpk(name: str) -> Tuple[np.ndarray, np.ndarray, float]:
+    """Analog zeros, poles (rad/s) and gain of Wk or Wd (ISO 2631-1 Annex A)."""
+    p = _PARAMS[_check_name(name)]
+    w = {k: 2 * math.pi * p[k] for k in ("f1", "f2", "f3", "f4", "f5", "f6") if p[k] is not None}
+
+    def quad_roots(wn, q):
+        return np.roots([1.0, wn / q, wn * wn])
+
+    zeros = [0.0, 0.0, -w["f3"]]                                      # Hh: s^2 ; Ht: (s + w3)
+    poles = [*quad_roots(w["f1"], p["q1"]), *quad_roots(w["f2"], p["q1"]), *quad_roots(w["f4"], p["q4"])]
+    gain = w["f2"] ** 2 * w["f4"] ** 2 / w["f3"]                      # Hl numerator, Ht gain
+    if p["f5"] is not None:                                           # Hs: upward step
+        zeros += list(quad_roots(w["f5"], p["q5"]))
+        poles += list(quad_roots(w["f6"], p["q6"]))
+    return np.array(zeros, dtype=complex), np.array(poles, dtype=complex), gain
+
+
+def weighting(name: str, f) -> np.ndarray:
+    """Complex ISO 2631-1:1997 frequency weighting Wk or Wd at frequencies f (Hz)."""
+    z, p, k = weighting_zpk(name)
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    num = np.prod(s[..., None] - z, axis=-1)
+    den = np.prod(s[..., None] - p, axis=-1)
+    return k * num / den
+
+
+def weighting_sos(name: str, fs: float) -> np.ndarray:
+    """Digital Wk/Wd at sampling rate fs (Hz) by the bilinear transform, as SOS."""
+    z, p, k = weighting_zpk(name)
+    zd, pd, kd = scipy.signal.bilinear_zpk(z, p, k, fs)
+    return scipy.signal.zpk2sos(zd, pd, kd)
+
+
+def weight_signal(a, fs: float, name: str) -> np.ndarray:
+    """Frequency-weighted acceleration (same units and length as a), filtered once, causally.
+
+    a: (n,) samples at fs Hz.  Resampled to >= 4 kHz, bilinear-filtered, taken back.
+    """
+    a = np.asarray(a, dtype=float)
+    if not (fs > 0):
+        raise ValueError(f"fs = {fs!r} Hz: must be > 0")
+    up = max(1, int(math.ceil(MIN_FILTER_RATE / fs)))
+    sos = weighting_sos(name, fs * up)
+    if up == 1:
+        return scipy.signal.sosfilt(sos, a)
+    hi = scipy.signal.resample_poly(a, up, 1)
+    return scipy.signal.sosfilt(sos, hi)[::up]
+
+
+def rms(a) -> float:
+    a = np.asarray(a, dtype=float)
+    return float(np.sqrt(np.mean(a * a)))
+
+
+def weighted_rms(a, fs: float, name: str, settle: float = 0.0) -> float:
+    """ISO 2631-1 weighted rms (m/s2) of acceleration a (m/s2) sampled at fs,
+    ignoring the first ``settle`` seconds of the weighted signal."""
+    aw = weight_signal(a, fs, name)
+    return rms(aw[int(round(settle * fs)):])
+
+
+def running_rms(aw, fs: float, tau: float = 1.0) -> np.ndarray:
+    """Running rms with linear integration over tau s (ISO 2631-1 eq. (2)); (n,) array,
+    the first tau s use the samples available."""
+    aw = np.asarray(aw, dtype=float)
+    n = max(1, int(round(tau * fs)))
+    c = np.concatenate(([0.0], np.cumsum(aw * aw)))
+    i = np.arange(1, aw.size + 1)
+    lo = np.maximum(0, i - n)
+    return np.sqrt((c[i] - c[lo]) / (i - lo))
+
+
+def mtvv(aw, fs: float, tau: float = 1.0) -> float:
+    """Maximum transient vibration value: max of the 1 s running rms, m/s2."""
+    aw = np.asarray(aw, dtype=float)
+    n = max(1, int(round(tau * fs)))
+    if aw.size < n:
+        return rms(aw)
+    return float(running_rms(aw, fs, tau)[n - 1:].max())
+
+
+def vdv(aw, fs: float) -> float:
+    """Vibration dose value (integral of aw^4 dt)^(1/4), m/s^1.75."""
+    aw = np.asarray(aw, dtype=float)
+    return float((np.sum(aw ** 4) / fs) ** 0.25)
+
+
+def crest_factor(aw) -> float:
+    aw = np.asarray(aw, dtype=float)
+    r = rms(aw)
+    return float(np.max(np.abs(aw)) / r) if r > 0 else math.nan
+
+
+def vibration_total_value(awx: float, awy: float, awz: float, purpose: str = "comfort") -> float:
+    """a_v = sqrt(kx^2 awx^2 + ky^2 awy^2 + kz^2 awz^2), seated person, m/s2."""
+    k = AXIS_FACTORS[purpose]
+    return math.sqrt((k["x"] * awx) ** 2 + (k["y"] * awy) ** 2 + (k["z"] * awz) ** 2)
+
+
+def comfort_reaction(a_w: float) -> str:
+    """Likely reaction (ISO 2631-1 Annex C) to an overall weighted rms a_w (m/s2);
+    where bands overlap both names are given."""
+    names = [name for lo, hi, name in COMFORT_SCALE if lo <= a_w < hi]
+    return " / ".join(names)
+
+
+def need_additional_methods(aw, fs: float) -> Dict[str, float]:
+    """ISO 2631-1 6.3: ratios that call for running rms/VDV beside the basic method."""
+    r = rms(aw)
+    T = len(aw) / fs
+    return {"crest_factor": crest_factor(aw), "mtvv_ratio": mtvv(aw, fs) / r,
+            "vdv_ratio": vdv(aw, fs) / (r * T ** 0.25)}
+
+
+# ---------------------------------------------------------------------------
+# Older ISO 2631 (1978/1985): the paper's weighting and the FDP boundaries
+# ---------------------------------------------------------------------------
+
+FDP_EXPOSURES = ("24h", "16h", "8h", "4h", "2.5h", "1h", "25min", "16min", "1min")
+_FDP_FLAT = {  # rms m/s2 in the most sensitive band
+    "z": (0.14, 0.212, 0.315, 0.53, 0.71, 1.18, 1.80, 2.12, 2.80),
+    "x": (0.10, 0.15, 0.224, 0.355, 0.50, 0.85, 1.25, 1.50, 2.00),
+}
+
+
+def weighting_1985(f, axis: str = "z") -> np.ndarray:
+    """Older ISO 2631 weighting (magnitude, 1 in the most sensitive band).
+
+    Vertical: sqrt(f/4) below 4 Hz, 1 for 4-8 Hz, 8/f above.
+    Horizontal: 1 below 2 Hz, 2/f above.  The sub-1 Hz parts extend the
+    1-4 Hz (vertical) and 1-2 Hz (horizontal) laws (project choice).
+    """
+    f = np.asarray(f, dtype=float)
+    if axis == "z":
+        return np.where(f < 4.0, np.sqrt(np.maximum(f, 0) / 4.0), np.where(f <= 8.0, 1.0, 8.0 / np.maximum(f, 1e-300)))
+    if axis in ("x", "y"):
+        return np.where(f <= 2.0, 1.0, 2.0 / np.maximum(f, 1e-300))
+    raise ValueError(f"axis {axis!r} is unknown: use 'z', 'x' or 'y'")
+
+
+def fdp_boundary(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
+    """Fatigue-decreased-proficiency boundary, rms m/s2 per one-third-octave
+    band at centre frequency f (Hz): flat-band value / weighting_1985."""
+    if exposure not in FDP_EXPOSURES:
+        raise ValueError(f"exposure {exposure!r} is unknown: use one of {', '.join(FDP_EXPOSURES)}")
+    flat = _FDP_FLAT["z" if axis == "z" else "x"][FDP_EXPOSURES.index(exposure)]
+    return flat / weighting_1985(f, axis)
+
+
+def exposure_limit(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
+    """ISO 2631 (1985) exposure limit = 2 x FDP boundary, m/s2."""
+    return 2.0 * fdp_boundary(f, exposure, axis)
+
+
+def reduced_comfort_boundary(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
+    """ISO 2631 (1985) reduced-comfort boundary = FDP / 3.15, m/s2."""
+    return fdp_boundary(f, exposure, axis) / 3.15
+
+
+def fdp_boundary_psd(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
+    """FDP boundary expressed as an acceleration PSD, (m/s2)^2/Hz: the band
+    rms squared spread over the one-third-octave bandwidth (2^(1/6) - 2^(-1/6)) f.
+    This is how the boundary is drawn on a PSD (the paper's Figs 5-6)."""
+    f = np.asarray(f, dtype=float)
+    return fdp_boundary(f, exposure, axis) ** 2 / ((2 ** (1 / 6) - 2 ** (-1 / 6)) * f)
+
+
+# ---------------------------------------------------------------------------
+# Spectra and band values
+# ---------------------------------------------------------------------------
+
+
+def acceleration_psd(a, fs: float, resolution: float = 0.05) -> Tuple[np.ndarray, np.ndarray]:
+    """One-sided Welch PSD of a (m/s2) at resolution ~``resolution`` Hz
+    (Hann windows of 1/resolution s, 50 % overlap).  Returns f (Hz), S ((m/s2)^2/Hz)."""
+    a = np.asarray(a, dtype=float)
+    nper = min(a.size, int(round(fs / resolution)))
+    return scipy.signal.welch(a, fs=fs, nperseg=nper, detrend="constant")
+
+
+def band_rms_from_psd(f, psd, f_lo: float, f_hi: float, weight=None) -> float:
+    """sqrt(integral over [f_lo, f_hi] of |weight|^2 psd df) on the grid f (trapezoid)."""
+    f = np.asarray(f, dtype=float)
+    g = np.asarray(psd, dtype=float) * (1.0 if weight is None else np.abs(weight) ** 2)
+    m = (f >= f_lo) & (f <= f_hi)
+    if m.sum() < 2:
+        return 0.0
+    return float(math.sqrt(max(np.trapezoid(g[m], f[m]), 0.0)))
+
+
+def third_octave_rms(f, psd, centres: Sequence[float] = THIRD_OCTAVE_CENTRES) -> Tuple[np.ndarray, np.ndarray]:
+    """rms in each one-third-octave band (edges fc 2^(+-1/6)) from a PSD on grid f."""
+    centres = np.asarray(centres, dtype=float)
+    out = np.array([band_rms_from_psd(f, psd, fc * 2 ** (-1 / 6), fc * 2 ** (1 / 6)) for fc in centres])
+    return centres, out
+
+
+def weighted_rms_from_psd(f, psd, name: str = "Wk", f_lo: float = 0.1, f_hi: float = 30.0) -> float:
+    """ISO 2631-1:1997 weighted rms from a PSD (m/s2)."""
+    return band_rms_from_psd(f, psd, f_lo, f_hi, weighting(name, f))
+
+
+def weighted_rms_1985_from_psd(f, psd, axis: str = "z", f_lo: float = 0.1, f_hi: float = 30.0) -> float:
+    """Older-ISO (paper) weighted rms from a PSD (m/s2), default band 0.1-30 Hz as the paper."""
+    return band_rms_from_psd(f, psd, f_lo, f_hi, weighting_1985(f, axis))
+
+
+def weight_signal_1985(a, fs: float, axis: str = "z", f_lo: float = 0.1, f_hi: float = 30.0) -> np.ndarray:
+    """Older-ISO weighting applied in the frequency domain (it has no rational
+    filter form): FFT, multiply by the weighting inside [f_lo, f_hi], inverse FFT."""
+    a = np.asarray(a, dtype=float)
+    f = np.fft.rfftfreq(a.size, 1.0 / fs)
+    w = weighting_1985(f, axis) * ((f >= f_lo) & (f <= f_hi))
+    return np.fft.irfft(np.fft.rfft(a) * w, n=a.size)

@@ -1,0 +1,280 @@
+"""Drive dist/TruckCab.fmu with fmpy.
+
+``FMUSession`` extracts the FMU once and keeps one instance, reset between
+runs (fmi2Reset), so sweeps pay the load cost once.  The stepping loop is
+fmpy's FMU2Slave API called directly: every communication step sets all
+eight road inputs (elevation and rate) and reads the requested outputs, so
+nothing is coarsened or interpolated behind the user's back (fmpy's
+simulate_fmu without output_interval would cap a run at 1000 steps).
+
+All pythonfmu instances in one process share one interpreter: run parallel
+work in processes (``run_many``), not threads.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import sys
+import time
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+import build_fmu
+from fmu_src import truckcab_model as tm
+from harness.road import Road
+
+RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
+ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
+
+
+class FMUError(RuntimeError):
+    """The FMU reported an error; the message is the FMU's own log text."""
+
+
+def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool = True) -> Path:
+    """Path of a built FMU.  rebuild: 'auto' builds when missing or when the
+    sources changed since it was built, 'never' only checks, 'always' builds."""
+    path = Path(path) if path else build_fmu.default_fmu_path()
+    default = path == build_fmu.default_fmu_path()
+    if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
+        build_fmu.build(path, quiet=quiet)
+    elif not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    elif default and build_fmu.is_stale(path):
+        print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
+    return path
+
+
+@dataclass
+class Progress:
+    """A terminal progress bar on stderr, shown only for runs expected to take
+    longer than ``min_seconds``."""
+
+    total: int
+    label: str = "simulating"
+    min_seconds: float = 2.0
+    enabled: bool = True
+    _t0: float = field(default_factory=time.perf_counter)
+    _shown: bool = False
+    _last: float = 0.0
+
+    def update(self, done: int) -> None:
+        if not self.enabled or done == 0:
+            return
+        now = time.perf_counter()
+        elapsed = now - self._t0
+        if not self._shown and elapsed * self.total / done < self.min_seconds:
+            return
+        if now - self._last < 0.2 and done < self.total:
+            return
+        self._shown, self._last = True, now
+        frac = done / self.total
+        bar = "#" * int(30 * frac)
+        eta = elapsed * (1 - frac) / frac
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  {eta:5.1f} s left ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self._shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+class FMUSession:
+    """One extracted TruckCab FMU and one reusable instance.
+
+    >>> with FMUSession() as s:
+    ...     res = s.run(z, v, dt=0.001, params={"k5": 1.2e5})
+    """
+
+    def __init__(self, fmu: Optional[Path] = None, rebuild: str = "auto", instance_name: str = "truckcab"):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path = ensure_fmu(fmu, rebuild)
+        self.md = read_model_description(str(self.path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self._dir = extract(str(self.path))
+        self.messages: List[tuple] = []
+        self._callbacks = self._make_callbacks()
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.fmu.instantiate(callbacks=self._callbacks)
+        self._fresh = True
+
+    def _make_callbacks(self):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        def logger(component, instance, status, category, message):
+            self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))     # formats the FMU's printf-style messages
+        self._logger_ref = logger
+        return cb
+
+    def _call(self, fn, *args):
+        n0 = len(self.messages)
+        try:
+            return fn(*args)
+        except Exception as exc:
+            errors = [m for s, _, m in self.messages[n0:] if s >= 3]
+            raise FMUError("; ".join(errors) or str(exc)) from None
+
+    # -- one run -------------------------------------------------------------
+    def run(self, z: np.ndarray, v: np.ndarray, dt: float, params: Optional[Mapping[str, float]] = None,
+            suspension: str = "conventional", outputs: Sequence[str] = RIDE_OUTPUTS,
+            road_front_only: bool = False, actuator: Optional[np.ndarray] = None,
+            progress: bool = False, start_time: float = 0.0) -> np.ndarray:
+        """Run the FMU over the road inputs.
+
+        z, v: road elevation (m) and rate (m/s) at each communication point,
+        shape (n, 4) (or (n, 1) with road_front_only); dt: step, s.
+        actuator: optional (n, 2) cab forces, N.  Returns a structured array
+        with 'time' (n,) and each output, sampled at the same n points
+        (the first row is the initial state, before any step).
+        """
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        v = np.atleast_2d(np.asarray(v, dtype=float))
+        if z.shape != v.shape:
+            raise ValueError(f"road elevation {z.shape} and rate {v.shape} must have the same shape")
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"step = {dt!r} s: must be > 0")
+        missing = [o for o in outputs if o not in self.vr]
+        if missing:
+            raise ValueError(f"unknown output(s) {', '.join(missing)}: the FMU has "
+                             f"{', '.join(n for n, var in self.vars.items() if var.causality == 'output')}")
+        n, na = z.shape
+        ncol = 1 if road_front_only else 4
+        if na != ncol:
+            raise ValueError(f"road inputs have {na} columns: need {ncol}")
+        f = self.fmu
+        if not self._fresh:
+            self._call(f.reset)
+        self._fresh = False
+        self._call(f.setupExperiment, None, start_time)
+        self._call(f.enterInitializationMode)
+        self._call(f.setString, [self.vr["suspension"]], [suspension])
+        self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
+        if params:
+            unknown = [k for k in params if k not in self.vr]
+            if unknown:
+                raise ValueError(f"unknown parameter(s) {', '.join(unknown)}")
+            self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
+        in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
+        act_vr = [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
+        inputs = np.hstack([z, v])
+        self._call(f.setReal, in_vr, list(inputs[0]))
+        if actuator is not None:
+            self._call(f.setReal, act_vr, list(actuator[0]))
+        self._call(f.exitInitializationMode)
+
+        out_vr = [self.vr[o] for o in outputs]
+        data = np.empty((n, len(outputs)))
+        bar = Progress(n - 1, enabled=progress)
+        set_real, do_step, get_real = f.setReal, f.doStep, f.getReal
+        t = start_time
+        try:
+            data[0] = get_real(out_vr)
+            for k in range(n - 1):
+                set_real(in_vr, inputs[k].tolist())
+                if actuator is not None:
+                    set_real(act_vr, actuator[k].tolist())
+                do_step(t, dt)
+                t = start_time + (k + 1) * dt
+                data[k + 1] = get_real(out_vr)
+                if progress and k % 512 == 0:
+                    bar.update(k + 1)
+        except Exception as exc:
+            errors = [m for s, _, m in self.messages if s >= 3]
+            raise FMUError(errors[-1] if errors else str(exc)) from None
+        finally:
+            bar.close()
+        self._call(f.terminate)
+        res = np.empty(n, dtype=[("time", float)] + [(o, float) for o in outputs])
+        res["time"] = start_time + dt * np.arange(n)
+        for i, o in enumerate(outputs):
+            res[o] = data[:, i]
+        return res
+
+    def close(self):
+        try:
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def time_grid(duration: float, step: float) -> np.ndarray:
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration = {duration!r} s: must be > 0")
+    if not (step > 0 and step < duration):
+        raise ValueError(f"step = {step!r} s: must be > 0 and shorter than the duration {duration} s")
+    n = int(round(duration / step))
+    return step * np.arange(n + 1)
+
+
+def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
+             params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
+             outputs: Sequence[str] = RIDE_OUTPUTS, session: Optional[FMUSession] = None,
+             fmu: Optional[Path] = None, progress: bool = False) -> np.ndarray:
+    """Drive the FMU over ``road`` at ``speed`` (m/s) for ``duration`` s.
+
+    Returns a structured array: 'time', the road elevation under each axle
+    ('road_z_1'..'road_z_4', m) and the requested outputs (SI units).
+    """
+    p = {**(params or {}), "speed": float(speed)}
+    tm.check_parameters(p, suspension)
+    t = time_grid(duration, step)
+    positions = tm.axle_positions({**tm.DEFAULTS, **p})
+    z, v = road.axle_inputs(speed, t, positions)
+    own = session is None
+    s = session or FMUSession(fmu)
+    try:
+        res = s.run(z, v, step, params=p, suspension=suspension, outputs=outputs, progress=progress)
+    finally:
+        if own:
+            s.close()
+    out = np.empty(t.size, dtype=[("time", float)] + [(c, float) for c in ROAD_Z] +
+                   [(o, float) for o in outputs])
+    out["time"] = res["time"]
+    for j, c in enumerate(ROAD_Z):
+        out[c] = z[:, j]
+    for o in outputs:
+        out[o] = res[o]
+    return out
+
+
+def _worker(job):
+    kwargs, fmu = job
+    with FMUSession(fmu, rebuild="never") as s:
+        return simulate(session=s, **kwargs)
+
+
+def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None) -> List[np.ndarray]:
+    """Run ``simulate(**job)`` for each job dict in separate processes (one
+    interpreter per pythonfmu instance set).  Order is preserved."""
+    import multiprocessing as mp
+    path = ensure_fmu(fmu)
+    jobs = [(dict(j), path) for j in jobs]
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(processes or os.cpu_count()) as pool:
+        return pool.map(_worker, jobs)
