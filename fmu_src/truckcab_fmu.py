@@ -53,7 +53,7 @@ class TruckCab(GuardedSlave):
                    "conventional/EIC/ECD cab mounts, nonlinear springs and square-law dampers")
     version = "0.1.0"
     license = "MIT"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -143,14 +143,13 @@ class TruckCab(GuardedSlave):
     def validate_set(self, name, value):
         if name in tm.PARAM_BY_NAME:
             try:
-                tm.check_parameters({name: value}, self.suspension)
+                tm.check_ranges({name: value})
+                # before initialization the combination is checked at fmi2ExitInitializationMode,
+                # so parameters can be set in any order; later a change must leave a valid model
+                if self.mode == "step":
+                    tm.check_combination({**self.params, name: value}, self.suspension)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
-            if self.mode == "step":   # a tunable change must leave a valid model
-                try:
-                    tm.check_parameters({**self.params, name: value}, self.suspension)
-                except tm.ParameterError as exc:
-                    raise InputError(str(exc)) from None
         elif name == "suspension":
             if value not in tm.SUSPENSION_TYPES:
                 raise InputError(f"suspension = {value!r} is not allowed: use one of "

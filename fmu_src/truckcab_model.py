@@ -161,11 +161,8 @@ class ParameterError(ValueError):
     """A parameter is outside its allowed range; the message names it."""
 
 
-def check_parameters(params: Mapping[str, float], suspension: str) -> None:
-    """Raise ParameterError naming the first parameter outside its range."""
-    if suspension not in SUSPENSION_TYPES:
-        raise ParameterError(
-            f"suspension = {suspension!r} is not allowed: use one of {', '.join(SUSPENSION_TYPES)}")
+def check_ranges(params: Mapping[str, float]) -> None:
+    """Raise ParameterError naming the first parameter outside its own range."""
     for name, value in params.items():
         spec = PARAM_BY_NAME.get(name)
         if spec is None:
@@ -178,9 +175,15 @@ def check_parameters(params: Mapping[str, float], suspension: str) -> None:
             bad |= v > spec.upper
         if bad:
             raise ParameterError(f"{name} = {v!r} {spec.unit} is out of range: must be {spec.range_text()}")
-    p = {**DEFAULTS, **params}
-    for j, (k, c, ks, kq, kc, cn) in enumerate((("k5", "c5", "k55", "kq5", "kc5", "cn5"),
-                                                 ("k6", "c6", "k66", "kq6", "kc6", "cn6"))):
+
+
+def check_combination(params: Mapping[str, float], suspension: str) -> None:
+    """Raise ParameterError for a combination no mount can have (all parameters given)."""
+    if suspension not in SUSPENSION_TYPES:
+        raise ParameterError(
+            f"suspension = {suspension!r} is not allowed: use one of {', '.join(SUSPENSION_TYPES)}")
+    p = params
+    for j, (k, c, kq, kc, cn) in enumerate((("k5", "c5", "kq5", "kc5", "cn5"), ("k6", "c6", "kq6", "kc6", "cn6"))):
         if p[k] == 0.0 and p[kq] == 0.0 and p[kc] == 0.0:
             raise ParameterError(f"{k} = 0 N/m leaves the {MOUNTS[j]} cab mount without a spring: "
                                  f"{k} must be > 0 unless {kq} or {kc} is > 0")
@@ -191,6 +194,12 @@ def check_parameters(params: Mapping[str, float], suspension: str) -> None:
             if p[kq] or p[kc] or p[cn]:
                 raise ParameterError(f"{kq}/{kc}/{cn} must be 0 for suspension = {suspension!r}: "
                                      "nonlinear laws apply to the conventional mount only")
+
+
+def check_parameters(params: Mapping[str, float], suspension: str) -> None:
+    """Ranges of the given overrides, then the combination with the defaults filled in."""
+    check_ranges(params)
+    check_combination({**DEFAULTS, **params}, suspension)
 
 
 # ---------------------------------------------------------------------------
