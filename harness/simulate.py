@@ -69,7 +69,7 @@ class Progress:
             return
         now = time.perf_counter()
         elapsed = now - self._t0
-        if not self._shown and elapsed * self.total / done < self.min_seconds:
+        if not self._shown and (elapsed < 0.5 or elapsed * self.total / done < self.min_seconds):
             return
         if now - self._last < 0.2 and done < self.total:
             return

@@ -1,0 +1,296 @@
+"""`truckcab` command line: a thin layer over the harness functions.
+
+    truckcab ride       drive the FMU over a road, ISO 2631 ride metrics, plots, CSV
+    truckcab analyze    the same metrics exactly, in the frequency domain (eq. (4)-(5))
+    truckcab tradeoff   ride/deflection trade-off curves (the paper's Figs 3-4)
+    truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
+    truckcab modes      natural frequencies, damping ratios and mode labels
+    truckcab build      build dist/TruckCab.fmu
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from fmu_src import truckcab_model as tm
+
+KMH = 1 / 3.6
+
+
+class CLIError(Exception):
+    pass
+
+
+# ---------------------------------------------------------------------------
+# shared options
+# ---------------------------------------------------------------------------
+
+
+def _parse_set(items: List[str]) -> Dict[str, float]:
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise CLIError(f"--set {item!r}: use NAME=VALUE, e.g. --set k5=120e3")
+        if name not in tm.PARAM_BY_NAME:
+            raise CLIError(f"--set {name}: unknown parameter; known: {', '.join(tm.PARAM_BY_NAME)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise CLIError(f"--set {name}={value!r}: not a number") from None
+    return out
+
+
+def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
+    from harness.road import ROAD_SPEC_HELP
+    if road:
+        p.add_argument("--road", default="paper", help=f"road: {ROAD_SPEC_HELP} (default paper)")
+    p.add_argument("--speed-kmh", type=float, default=80.0, help="vehicle speed, km/h (default 80)")
+    if duration:
+        p.add_argument("--duration", type=float, default=180.0, help="simulated time, s (default 180)")
+        p.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="random road seed (default 0)")
+    p.add_argument("--suspension", default="conventional", choices=tm.SUSPENSION_TYPES,
+                   help="cab suspension type (default conventional)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
+    p.add_argument("--out", default=None, help="output folder")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+
+
+def _params(args) -> Dict[str, float]:
+    if not (args.speed_kmh > 0 and math.isfinite(args.speed_kmh)):
+        raise CLIError(f"--speed-kmh {args.speed_kmh}: must be > 0")
+    params = _parse_set(args.set)
+    if "speed" in params:
+        raise CLIError("give the speed with --speed-kmh, not --set speed")
+    params["speed"] = args.speed_kmh * KMH
+    tm.check_parameters(params, args.suspension)
+    return params
+
+
+def _out_dir(args, default: str) -> Path:
+    out = Path(args.out or Path("truckcab_out") / default)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _atomic_csv(path: Path, arr: np.ndarray) -> None:
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "w") as fh:
+        fh.write(",".join(arr.dtype.names) + "\n")
+        np.savetxt(fh, np.column_stack([arr[n] for n in arr.dtype.names]), delimiter=",", fmt="%.9g")
+    os.replace(tmp, path)
+
+
+def _print_table(metrics: Dict[str, float], extra: Optional[Dict[str, str]] = None) -> None:
+    from harness.frequency import METRIC_DESCRIPTIONS, METRIC_UNITS
+    print(f"{'metric':<16} {'value':>11}  {'unit':<8} meaning")
+    for k, v in metrics.items():
+        unit = METRIC_UNITS.get(k, "")
+        shown = f"{v * 1e3:11.3f}" if unit == "m" else f"{v:11.4f}"
+        print(f"{k:<16} {shown}  {('mm' if unit == 'm' else unit):<8} {METRIC_DESCRIPTIONS.get(k, '')}")
+    for k, v in (extra or {}).items():
+        print(f"{k}: {v}")
+
+
+def _inputs_record(args, params, **more):
+    rec = {"road": getattr(args, "road", None), "speed_kmh": args.speed_kmh, "seed": args.seed,
+           "suspension": args.suspension, "parameters": {k: v for k, v in params.items() if k != "speed"}}
+    rec.update(more)
+    return rec
+
+
+# ---------------------------------------------------------------------------
+# commands
+# ---------------------------------------------------------------------------
+
+
+def cmd_ride(args) -> int:
+    from harness import frequency, iso2631 as iso, plots
+    from harness.road import road_from_spec
+    from harness.simulate import RIDE_OUTPUTS, simulate
+
+    params = _params(args)
+    speed = params["speed"]
+    if args.settle < 0 or args.settle >= args.duration:
+        raise CLIError(f"--settle {args.settle}: must be >= 0 and shorter than --duration {args.duration}")
+    road = road_from_spec(args.road, speed, seed=args.seed)
+    res = simulate(road, speed, args.duration, args.step, params, args.suspension,
+                   outputs=RIDE_OUTPUTS, fmu=args.fmu, progress=not args.json)
+    metrics = frequency.time_metrics(res, args.step, settle=args.settle)
+    fs = 1.0 / args.step
+    i0 = int(round(args.settle * fs))
+    aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
+    a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
+    extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
+    out = _out_dir(args, "ride")
+    _atomic_csv(out / "ride.csv", res)
+    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
+    plots.time_history(res[res["time"] <= min(args.duration, args.settle + 20.0)], out / "time_history.png", title)
+    sl = slice(i0, None)
+    f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
+    _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
+    keep = f > 0
+    plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, out / "psd.png",
+                              title + " (Welch, 0.1 Hz)")
+    doc = {"command": "ride", "metrics": metrics, "extra": extras,
+           "units": {**{k: frequency.METRIC_UNITS[k] for k in metrics},
+                     "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
+           "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=args.settle),
+           "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
+                     "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
+    _atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2))
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        _print_table(metrics, {
+            "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {iso.comfort_reaction(a_v)} "
+                                                            "(ISO 2631-1 Annex C)",
+            "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
+        print(f"wrote {out}/: ride.csv, time_history.png, psd.png, metrics.json")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from harness import frequency, plots
+    from harness.road import RandomRoad, road_from_spec
+
+    params = _params(args)
+    road = road_from_spec(args.road, params["speed"], seed=args.seed)
+    if not isinstance(road, RandomRoad):
+        raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
+    model = tm.build_model(params, args.suspension)
+    sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
+    metrics = frequency.metrics_from_spectra(sp)
+    out = _out_dir(args, "analyze")
+    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
+    plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
+                              out / "psd.png", title)
+    _atomic_csv(out / "spectra.csv", np.rec.fromarrays([sp.f, *sp.psd.values()],
+                                                       names=["frequency_hz", *sp.psd.keys()]))
+    doc = {"command": "analyze", "metrics": metrics,
+           "units": {k: frequency.METRIC_UNITS[k] for k in metrics},
+           "inputs": _inputs_record(args, params, band_hz=list(frequency.ROAD_BAND),
+                                    paper_band_hz=list(frequency.PAPER_BAND)),
+           "files": {"psd": str(out / "psd.png"), "spectra": str(out / "spectra.csv")}}
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        _print_table(metrics)
+        print(f"wrote {out}/: psd.png, spectra.csv")
+    return 0
+
+
+def cmd_modes(args) -> int:
+    params = _params(args)
+    model = tm.build_model(params, args.suspension)
+    modes = tm.damped_modes(model)
+    undamped = tm.undamped_modes(tm.build_model({**params, **{k: 0.0 for k in (
+        "c1", "c2", "c3", "c4", "ct1", "ct2", "ct3", "ct4", "c5", "c6")}}, "conventional")) \
+        if args.suspension == "conventional" else []
+    if args.json:
+        print(json.dumps({"command": "modes", "damped": [m.__dict__ for m in modes],
+                          "undamped": [m.__dict__ for m in undamped]}))
+        return 0
+    print(f"{'f_n, Hz':>8} {'zeta':>6}  dominant motion (kinetic-energy share)")
+    for m in modes:
+        print(f"{m.frequency_hz:8.3f} {m.damping_ratio:6.3f}  {m.label} ({m.energy_share:.0%})")
+    if undamped:
+        print("\nundamped (all dampers removed):")
+        for m in undamped:
+            print(f"{m.frequency_hz:8.3f}         {m.label} ({m.energy_share:.0%})")
+    return 0
+
+
+def cmd_build(args) -> int:
+    import build_fmu
+    build_fmu.build(args.dest, with_reference=not args.no_reference)
+    return 0
+
+
+def cmd_tradeoff(args) -> int:
+    from harness import tradeoff
+    return tradeoff.cli(args, _params(args))
+
+
+def cmd_optimize(args) -> int:
+    from harness import optimize
+    return optimize.cli(args, _params(args))
+
+
+# ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="truckcab", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("ride", help="drive the FMU over a road and report ISO 2631 ride metrics")
+    _vehicle_options(p)
+    p.add_argument("--settle", type=float, default=5.0, help="initial seconds left out of the metrics (default 5)")
+    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+    p.set_defaults(func=cmd_ride)
+
+    p = sub.add_parser("analyze", help="the ride metrics exactly, in the frequency domain")
+    _vehicle_options(p, duration=False)
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("tradeoff", help="ride/deflection trade-off curves (Figs 3-4)")
+    _vehicle_options(p, road=False, duration=False)
+    p.add_argument("--zeta", default="0.1:0.8:8", help="damping ratios lo:hi:count (default 0.1:0.8:8)")
+    p.add_argument("--ratios", default="2,5,10,20", help="stiffness ratios k_s/k for EIC and ECD (default 2,5,10,20)")
+    p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
+    p.set_defaults(func=cmd_tradeoff)
+
+    p = sub.add_parser("optimize", help="minimise the performance index J (Table 3)")
+    _vehicle_options(p, road=False, duration=False)
+    p.add_argument("--rho", type=float, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
+    p.add_argument("--method", default="hooke-jeeves", choices=["hooke-jeeves", "scipy"],
+                   help="pattern search as the paper, or scipy's Powell for comparison")
+    p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
+    p.add_argument("--table3", action="store_true", help="reproduce all of Table 3 beside the paper's numbers")
+    p.set_defaults(func=cmd_optimize)
+
+    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
+    _vehicle_options(p, road=False, duration=False)
+    p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("build", help="build the FMU")
+    p.add_argument("--dest", default=None, help="output .fmu path or folder (default dist/TruckCab.fmu)")
+    p.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
+    p.set_defaults(func=cmd_build)
+    return ap
+
+
+def main(argv=None) -> int:
+    from harness.simulate import FMUError
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CLIError, ValueError, FMUError, FileNotFoundError) as exc:
+        print(f"truckcab {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("truckcab: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
