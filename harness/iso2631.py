@@ -239,10 +239,14 @@ def band_rms_from_psd(f, psd, f_lo: float, f_hi: float, weight=None) -> float:
     """sqrt(integral over [f_lo, f_hi] of |weight|^2 psd df) on the grid f (trapezoid)."""
     f = np.asarray(f, dtype=float)
     g = np.asarray(psd, dtype=float) * (1.0 if weight is None else np.abs(weight) ** 2)
-    m = (f >= f_lo) & (f <= f_hi)
-    if m.sum() < 2:
+    lo, hi = max(f_lo, f[0]), min(f_hi, f[-1])
+    if hi <= lo:
         return 0.0
-    return float(math.sqrt(max(np.trapezoid(g[m], f[m]), 0.0)))
+    # the band edges fall between grid points: integrate the linear interpolant exactly
+    inner = (f > lo) & (f < hi)
+    x = np.concatenate(([lo], f[inner], [hi]))
+    y = np.concatenate(([np.interp(lo, f, g)], g[inner], [np.interp(hi, f, g)]))
+    return float(math.sqrt(max(np.trapezoid(y, x), 0.0)))
 
 
 def third_octave_rms(f, psd, centres: Sequence[float] = THIRD_OCTAVE_CENTRES) -> Tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,74 @@
+"""The truckcab command line, in process."""
+import json
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.frequency import METRIC_KEYS
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_ride_json_table_and_files(capsys, tmp_path, fmu_path):
+    code, out, err = run(capsys, "ride", "--duration", "20", "--json", "--out", str(tmp_path),
+                         "--fmu", str(fmu_path))
+    assert code == 0
+    doc = json.loads(out)
+    assert set(METRIC_KEYS) | {"az_vdv"} == set(doc["metrics"])
+    assert all(np.isfinite(v) and v > 0 for v in doc["metrics"].values())
+    assert doc["inputs"]["speed_kmh"] == 80.0 and doc["inputs"]["road"] == "paper"
+    for key in ("csv", "time_history", "psd", "json"):
+        assert (tmp_path / doc["files"][key].split("/")[-1]).exists()
+    header = (tmp_path / "ride.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["time", "road_z_1"] and "seat_az" in header and "cab_defl_rear" in header
+    assert not list(tmp_path.glob("*.part"))
+    code, out, _ = run(capsys, "ride", "--duration", "20", "--out", str(tmp_path), "--fmu", str(fmu_path))
+    assert code == 0 and "az_wk_rms" in out and "comfort" in out
+
+
+def test_set_and_suspension_change_the_result(capsys, tmp_path, fmu_path):
+    base = json.loads(run(capsys, "ride", "--duration", "15", "--json", "--out", str(tmp_path),
+                          "--fmu", str(fmu_path))[1])["metrics"]
+    soft = json.loads(run(capsys, "ride", "--duration", "15", "--json", "--out", str(tmp_path),
+                          "--fmu", str(fmu_path), "--set", "c5=2e3", "--set", "c6=1.2e3")[1])["metrics"]
+    assert soft["defl_front_rms"] > 1.4 * base["defl_front_rms"]     # less damping, more stroke
+    eic = json.loads(run(capsys, "ride", "--duration", "15", "--json", "--out", str(tmp_path),
+                         "--fmu", str(fmu_path), "--suspension", "eic")[1])
+    assert eic["inputs"]["suspension"] == "eic" and eic["metrics"]["az_wk_rms"] != base["az_wk_rms"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["ride", "--road", "iso8608:Z"], "iso8608:A .. iso8608:H"),
+    (["ride", "--set", "m_c=-1"], "m_c = -1.0 kg is out of range"),
+    (["ride", "--set", "wheels=6"], "unknown parameter"),
+    (["ride", "--set", "k5"], "NAME=VALUE"),
+    (["ride", "--speed-kmh", "-10"], "--speed-kmh -10.0: must be > 0"),
+    (["ride", "--duration", "1", "--settle", "5"], "--settle"),
+    (["ride", "--road", "csv:/no/such.csv"], "does not exist"),
+    (["analyze", "--road", "bump:height=0.05"], "analyze needs a random road"),
+])
+def test_errors_are_one_clear_line(capsys, argv, words, fmu_path):
+    extra = ["--fmu", str(fmu_path)] if argv[0] == "ride" else []
+    code, out, err = run(capsys, *argv, *extra)
+    assert code == 2
+    assert words in err and err.count("\n") == 1 and err.startswith("truckcab ")
+
+
+def test_analyze_json_has_the_ride_keys(capsys, tmp_path):
+    code, out, _ = run(capsys, "analyze", "--json", "--out", str(tmp_path))
+    assert code == 0
+    doc = json.loads(out)
+    assert set(doc["metrics"]) == set(METRIC_KEYS)
+    assert (tmp_path / "psd.png").exists() and (tmp_path / "spectra.csv").exists()
+
+
+def test_modes_command(capsys):
+    code, out, _ = run(capsys, "modes", "--json")
+    doc = json.loads(out)
+    assert code == 0
+    assert [round(m["frequency_hz"], 3) for m in doc["undamped"]][:2] == [1.142, 1.326]
