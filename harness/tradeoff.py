@@ -1,0 +1,117 @@
+"""Ride/deflection trade-off curves (the paper's Figs 3-4), in the frequency domain.
+
+Table 2's definitions, with Sum over the two mounts:
+  conventional, ECD: w_n = sqrt(Sum k / m_c),  zeta = Sum c / (2 sqrt(m_c Sum k))
+  EIC:               w_n = sqrt(k_e / m_c),    zeta = Sum c / (2 sqrt(m_c k_e)),
+                     k_e = Sum k ks / (k + ks)   (the series stiffness)
+The natural frequency is held at the baseline's (conventional, default k5, k6) and the
+damping ratio swept; the stiffness ratio r = ks/k is set per curve.  For EIC the
+springs are k = k_base (1 + r)/r so that k_e equals the baseline's; for ECD k = k_base.
+Springs and dampers keep the baseline front/rear split.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from fmu_src import truckcab_model as tm
+from harness import frequency as fq
+from harness.road import paper_psd
+
+
+def natural_frequency(params: Mapping[str, float], suspension: str) -> float:
+    """Table 2 cab natural frequency, rad/s."""
+    p = {**tm.DEFAULTS, **params}
+    k = np.array([p["k5"], p["k6"]])
+    if suspension == "eic":
+        ks = np.array([p["k55"], p["k66"]])
+        return math.sqrt(np.sum(k * ks / (k + ks)) / p["m_c"])
+    return math.sqrt(k.sum() / p["m_c"])
+
+
+def damping_ratio(params: Mapping[str, float], suspension: str) -> float:
+    """Table 2 cab damping ratio."""
+    p = {**tm.DEFAULTS, **params}
+    wn = natural_frequency(p, suspension)
+    return (p["c5"] + p["c6"]) / (2 * p["m_c"] * wn)
+
+
+def variant_params(suspension: str, zeta: float, ratio: Optional[float], base: Mapping[str, float]) -> Dict[str, float]:
+    """Mount parameters with the baseline natural frequency, damping ratio zeta and ks/k = ratio."""
+    p = {**tm.DEFAULTS, **base}
+    k = np.array([p["k5"], p["k6"]])
+    if suspension == "eic":
+        k = k * (1 + ratio) / ratio
+    out = {"k5": k[0], "k6": k[1]}
+    if suspension != "conventional":
+        out.update(k55=ratio * k[0], k66=ratio * k[1])
+    wn = math.sqrt((p["k5"] + p["k6"]) / p["m_c"])            # baseline's, held fixed
+    c_sum = 2 * zeta * p["m_c"] * wn
+    split = p["c5"] / (p["c5"] + p["c6"])
+    out.update(c5=c_sum * split, c6=c_sum * (1 - split))
+    return {**base, **out}
+
+
+def curves(zetas: Sequence[float] = tuple(np.linspace(0.1, 0.8, 8)), ratios: Sequence[float] = (2, 5, 10, 20),
+           base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, Dict[str, np.ndarray]]:
+    """Metrics along each curve: {name: {"zeta": (n,), metric: (n,)}}."""
+    base = dict(base or {})
+    out = {}
+    variants = [("conventional", None)] + [(s, r) for s in ("eic", "ecd") for r in ratios]
+    for sus, r in variants:
+        name = sus if r is None else f"{sus} ks/k={r:g}"
+        rows = [fq.analyze(variant_params(sus, z, r, base), sus, spatial_psd, n_per_hz=50) for z in zetas]
+        out[name] = {"zeta": np.asarray(zetas, dtype=float),
+                     **{k: np.array([m[k] for m in rows]) for k in fq.METRIC_KEYS}}
+    return out
+
+
+def _parse_zeta(text: str) -> np.ndarray:
+    try:
+        lo, hi, n = text.split(":")
+        z = np.linspace(float(lo), float(hi), int(n))
+    except ValueError:
+        raise ValueError(f"--zeta {text!r}: use lo:hi:count, e.g. 0.1:0.8:8") from None
+    if np.any(z <= 0) or z.size < 2:
+        raise ValueError(f"--zeta {text!r}: damping ratios must be > 0 and count >= 2")
+    return z
+
+
+def cli(args, params: Dict[str, float]) -> int:
+    import json
+    from harness import plots
+    from harness.cli import _atomic_write_text, _out_dir
+    from harness.optimize import _psd_from
+    zetas = _parse_zeta(args.zeta)
+    try:
+        ratios = [float(r) for r in args.ratios.split(",") if r.strip()]
+    except ValueError:
+        raise ValueError(f"--ratios {args.ratios!r}: use comma-separated numbers, e.g. 2,5,10") from None
+    if not ratios or min(ratios) <= 0:
+        raise ValueError("--ratios: stiffness ratios must be > 0")
+    res = curves(zetas, ratios, params, _psd_from(args.road_psd))
+    out = _out_dir(args, "tradeoff")
+    fn = 2 * math.pi
+    title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
+             f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, {args.speed_kmh:g} km/h")
+    plots.tradeoff(res, out / "tradeoff.png", title)
+    lines = ["curve,zeta," + ",".join(fq.METRIC_KEYS)]
+    for name, c in res.items():
+        for i, z in enumerate(c["zeta"]):
+            lines.append(f"{name},{z:.4g}," + ",".join(f"{c[k][i]:.6g}" for k in fq.METRIC_KEYS))
+    _atomic_write_text(out / "tradeoff.csv", "\n".join(lines) + "\n")
+    if args.json:
+        print(json.dumps({"command": "tradeoff",
+                          "curves": {n: {k: v.tolist() for k, v in c.items()} for n, c in res.items()},
+                          "files": {"figure": str(out / "tradeoff.png"), "csv": str(out / "tradeoff.csv")}}))
+        return 0
+    print(f"{'curve':<20} {'zeta':>5} {'az_w85':>8} {'ax_w85':>8} {'defl mean':>10}   (m/s2, mm)")
+    for name, c in res.items():
+        for i, z in enumerate(c["zeta"]):
+            d = 0.5 * (c["defl_front_rms"][i] + c["defl_rear_rms"][i]) * 1e3
+            print(f"{name:<20} {z:5.2f} {c['az_w85_rms'][i]:8.3f} {c['ax_w85_rms'][i]:8.3f} {d:10.2f}")
+    print(f"wrote {out}/: tradeoff.png, tradeoff.csv")
+    return 0
