@@ -28,6 +28,8 @@ HERE = Path(__file__).resolve().parent
 SRC = HERE / "fmu_src"
 MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
+ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
+ROAD_FACADE = "road_fmu.py"
 SHIM = "status_shim.c"
 DOCS = ["model.md"]
 MODEL_IDENTIFIER = "TruckCab"
@@ -42,7 +44,8 @@ def default_fmu_path() -> Path:
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, shim, docs, this script)."""
     h = hashlib.sha256()
-    files = [SRC / f for f in [FACADE, SHIM, *MODEL_FILES]] + [HERE / "docs" / d for d in DOCS]
+    files = [SRC / f for f in [FACADE, SHIM, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES]]
+    files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
         if f.exists():
@@ -64,7 +67,7 @@ def is_stale(fmu: Path | None = None) -> bool:
     return not fmu.exists() or fmu_source_hash(fmu) != source_hash()
 
 
-def _compile_shim(out: Path) -> None:
+def _compile_shim(out: Path, inner: str = INNER_LIB) -> None:
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -72,7 +75,7 @@ def _compile_shim(out: Path) -> None:
         raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMI status shim "
                          "(apt-get install gcc)")
     cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", f"-I{headers}",
-           f'-DINNER_LIBRARY="{INNER_LIB}"', str(SRC / SHIM), "-ldl", "-o", str(out)]
+           f'-DINNER_LIBRARY="{inner}"', str(SRC / SHIM), "-ldl", "-o", str(out)]
     subprocess.run(cmd, check=True)
 
 
@@ -108,11 +111,35 @@ max_substep (s).</p>
 """)
 
 
-def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False) -> Path:
-    """Build the FMU; returns its path.  Written to a temporary file first and
-    moved into place, so an interrupted build never leaves a half-written FMU."""
+def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs: Path | None) -> None:
+    """pythonfmu build, then swap in the status shim for the linux64 binary."""
     from pythonfmu.builder import FmuBuilder
+    raw = FmuBuilder.build_FMU(SRC / facade, dest=tmp / f"raw_{identifier}.fmu",
+                               project_files=[SRC / f for f in files], documentation_folder=docs,
+                               canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    inner = f"{identifier}_pythonfmu.so"
+    shim = tmp / f"{identifier}_shim.so"
+    _compile_shim(shim, inner)
+    linux = f"binaries/linux64/{identifier}.so"
+    with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            zout.writestr(f"binaries/linux64/{inner}" if item.filename == linux else item, data)
+        zout.write(shim, linux)
+        zout.writestr("resources/source_hash.txt", source_hash())
 
+
+def _install(staged: Path, target: Path) -> None:
+    part = target.with_suffix(".fmu.part")
+    shutil.copyfile(staged, part)
+    os.replace(part, target)
+
+
+def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,
+          with_road: bool = True) -> Path:
+    """Build TruckCab.fmu (and RoadProfile.fmu beside it); returns TruckCab's path.
+    Each FMU is assembled in a temporary folder and moved into place, so an
+    interrupted build never leaves a half-written FMU."""
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
@@ -122,31 +149,18 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
         docs = tmp / "documentation"
         docs.mkdir()
         _documentation(docs)
-        raw = FmuBuilder.build_FMU(SRC / FACADE, dest=tmp / "raw.fmu",
-                                   project_files=[SRC / f for f in MODEL_FILES],
-                                   documentation_folder=docs,
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        shim = tmp / "shim.so"
-        _compile_shim(shim)
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
-        linux = f"binaries/linux64/{MODEL_IDENTIFIER}.so"
-        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item)
-                if item.filename == linux:
-                    zout.writestr(f"binaries/linux64/{INNER_LIB}", data)
-                else:
-                    zout.writestr(item, data)
-            zout.write(shim, linux)
-            zout.writestr("resources/source_hash.txt", source_hash())
+        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, docs)
         if with_reference:
             from harness import reference   # needs the FMU itself: built and run here
             reference.add_reference_results(staged, fmu.parent)
-        tmp_target = fmu.with_suffix(".fmu.part")
-        shutil.copyfile(staged, tmp_target)
-        os.replace(tmp_target, fmu)
+        _install(staged, fmu)
+        if with_road:
+            road = tmp / "RoadProfile.fmu"
+            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, None)
+            _install(road, fmu.parent / "RoadProfile.fmu")
     if not quiet:
-        print(f"built {fmu}")
+        print(f"built {fmu}" + (f" and {fmu.parent / 'RoadProfile.fmu'}" if with_road else ""))
     return fmu
 
 

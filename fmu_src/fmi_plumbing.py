@@ -24,7 +24,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Boolean, Real, String
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 # unit -> exponents of (kg, m, s, rad) for UnitDefinitions/BaseUnit
 UNIT_BASE = {
@@ -33,7 +33,7 @@ UNIT_BASE = {
     "rad/s2": {"rad": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
     "N/m2": {"kg": 1, "m": -1, "s": -2}, "N/m3": {"kg": 1, "m": -2, "s": -2},
-    "N.s2/m2": {"kg": 1, "m": -1},
+    "N.s2/m2": {"kg": 1, "m": -1}, "Hz": {"s": -1},
 }
 
 
@@ -84,6 +84,10 @@ class GuardedSlave(Fmi2Slave):
     def add_string(self, name, getter, setter, *, description, variability=Fmi2Variability.fixed):
         return self._add(String, name, getter, setter, Fmi2Causality.parameter, variability, description, VarSpec())
 
+    def add_integer(self, name, getter, setter, *, description, variability=Fmi2Variability.fixed, start=None):
+        return self._add(Integer, name, getter, setter, Fmi2Causality.parameter, variability, description,
+                         VarSpec(), start=start)
+
     def add_boolean(self, name, getter, setter, *, description, variability=Fmi2Variability.fixed):
         return self._add(Boolean, name, getter, setter, Fmi2Causality.parameter, variability, description, VarSpec())
 
@@ -117,7 +121,7 @@ class GuardedSlave(Fmi2Slave):
         return fallback
 
     # -- setting values: validate the whole batch, then apply -------------
-    def _set(self, kind, vrs, values, convert):
+    def _set_values(self, kind, vrs, values, convert):
         def run():
             pairs = []
             for vr, value in zip(vrs, values):
@@ -139,20 +143,30 @@ class GuardedSlave(Fmi2Slave):
         self._guard("fmi2Set" + kind.__name__, run)
 
     def set_real(self, vrs, values):
-        self._set(Real, vrs, values, float)
+        self._set_values(Real, vrs, values, float)
 
     def set_boolean(self, vrs, values):
-        self._set(Boolean, vrs, values, bool)
+        self._set_values(Boolean, vrs, values, bool)
 
     def set_string(self, vrs, values):
-        self._set(String, vrs, values, str)
+        self._set_values(String, vrs, values, str)
 
     def set_integer(self, vrs, values):
-        self.report("TruckCab has no Integer variables")
+        self._set_values(Integer, vrs, values, int)
 
     def get_real(self, vrs):
         return self._guard("fmi2GetReal", lambda: super(GuardedSlave, self).get_real(vrs),
                            [math.nan] * len(vrs))
+
+    def get_integer(self, vrs):
+        return self._guard("fmi2GetInteger", lambda: super(GuardedSlave, self).get_integer(vrs), [0] * len(vrs))
+
+    def get_boolean(self, vrs):
+        return self._guard("fmi2GetBoolean", lambda: super(GuardedSlave, self).get_boolean(vrs),
+                           [False] * len(vrs))
+
+    def get_string(self, vrs):
+        return self._guard("fmi2GetString", lambda: super(GuardedSlave, self).get_string(vrs), [""] * len(vrs))
 
     # -- life cycle --------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):

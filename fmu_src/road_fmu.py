@@ -1,0 +1,122 @@
+"""RoadProfile: FMI 2.0 co-simulation FMU that outputs the road under four axles.
+
+For hosts that have no road source of their own: connect its road_z_i and
+road_v_i outputs to TruckCab's inputs.  The profile is any road of the
+harness (road_profiles.road_from_spec): the paper's PSD, ISO 8608 classes,
+bumps, potholes, steps, sweeps.  Outputs are the values at the current
+time; the front axle is at x = speed * time, axle j at x - x_j.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+
+import road_profiles as rp
+from fmi_plumbing import GuardedSlave, InputError
+
+OUT = Fmi2Causality.output
+PAR = Fmi2Causality.parameter
+
+
+class RoadProfile(GuardedSlave):
+    """Road elevation and rate under the four axles of TruckCab."""
+
+    author = "TruckCab developers"
+    description = "Road profile source for TruckCab: paper PSD, ISO 8608 classes A-H and discrete events"
+    version = "0.1.0"
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.road = "paper"
+        self.seed = 0
+        self.p = {"speed": 80 / 3.6, "x2": 3.65, "x3": 12.75, "x4": 13.9, "profile_length": 2000.0,
+                  "f_min": 0.1, "f_max": 40.0}
+        self.t = 0.0
+        self._profile = None
+        self._y = np.zeros(8)
+        self.add_string("road", lambda: self.road, self._attr_setter("road"),
+                        description=f"Road: {rp.ROAD_SPEC_HELP}")
+        self.add_integer("seed", lambda: self.seed, self._attr_setter("seed"), start=0,
+                         description="Random road seed (random phases)")
+        units = {"speed": "m/s", "x2": "m", "x3": "m", "x4": "m", "profile_length": "m", "f_min": "Hz", "f_max": "Hz"}
+        desc = {"speed": "Vehicle speed", "x2": "Tractor rear axle behind the front axle",
+                "x3": "Semitrailer first axle behind the front axle", "x4": "Semitrailer second axle behind the front axle",
+                "profile_length": "Length after which a random profile repeats (frequency grid 1/length)",
+                "f_min": "Lowest temporal frequency of a random road", "f_max": "Highest temporal frequency of a random road"}
+        bounds = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
+                  "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
+        for name in self.p:
+            self.add_real(name, self._pget(name), self._pset(name), causality=PAR, variability=Fmi2Variability.fixed,
+                          unit=units[name], description=desc[name],
+                          start=self.p[name], min=bounds[name][0], max=bounds[name][1])
+        for i in range(4):
+            self.add_real(f"road_z_{i + 1}", self._out(i), causality=OUT, unit="m",
+                          description=f"Road elevation under axle {i + 1}")
+        for i in range(4):
+            self.add_real(f"road_v_{i + 1}", self._out(4 + i), causality=OUT, unit="m/s",
+                          description=f"Road vertical rate under axle {i + 1}")
+
+    def _attr_setter(self, name):
+        return lambda v: setattr(self, name, v)
+
+    def _pget(self, name):
+        return lambda: self.p[name]
+
+    def _pset(self, name):
+        def set_(v):
+            self.p[name] = v
+        return set_
+
+    def _out(self, k):
+        return lambda: float(self._y[k])
+
+    def validate_set(self, name, value):
+        if name == "road":
+            try:
+                rp.road_from_spec(value, 20.0)
+            except ValueError as exc:
+                raise InputError(str(exc)) from None
+        elif name in self.p:
+            lo = {"speed": 0.0}.get(name)
+            if not math.isfinite(value) or (name == "speed" and value <= 0) or value < 0:
+                raise InputError(f"{name} = {value!r} is out of range: must be > 0" if lo is not None
+                                 else f"{name} = {value!r} is out of range: must be >= 0")
+
+    def _evaluate(self):
+        x = self.p["speed"] * self.t - np.array([0.0, self.p["x2"], self.p["x3"], self.p["x4"]])
+        self._y[:4] = self._profile.elevation(x)
+        self._y[4:] = self.p["speed"] * self._profile.slope(x)
+
+    def initialize(self):
+        if not self.p["f_min"] < self.p["f_max"]:
+            raise InputError(f"f_min = {self.p['f_min']} must be below f_max = {self.p['f_max']}")
+        try:
+            prof = rp.road_from_spec(self.road, self.p["speed"], seed=int(self.seed),
+                                     f_band=(self.p["f_min"], self.p["f_max"]))
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+        if isinstance(prof, rp.RandomRoad):
+            prof.with_length(self.p["profile_length"])
+        self._profile = prof
+        self.t = self.start_time
+        self._evaluate()
+
+    def step(self, t, h):
+        self.t = t + h
+        self._evaluate()
+
+    def state_dict(self):
+        return {"t": self.t, "road": self.road, "seed": self.seed, "p": dict(self.p)}
+
+    def load_state_dict(self, s):
+        self.road, self.seed, self.p = s["road"], s["seed"], dict(s["p"])
+        self.t = s["t"]
+        if self.mode == "step":
+            self.initialize()
+            self.t = s["t"]
+            self._evaluate()

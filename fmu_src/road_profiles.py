@@ -1,0 +1,387 @@
+"""Road profiles and the axle inputs they make (used by the harness as
+``harness.road`` and shipped inside RoadProfile.fmu; numpy/scipy only).
+
+A road is a profile z(x) along the track (x in m, z in m).  The truck's
+front axle is at x = speed * t; axle j is d_j behind it, so it sees
+z(speed * t - d_j) with rate speed * z'(speed * t - d_j) (eq. (3)).
+
+Spectra (single-sided, spatial frequency n in cycles/m, G in m^3 = m^2/(c/m)):
+
+* ``paper_psd``: the paper's eq. (1), s(n) = s(n0) (n0/n)^w with
+  n0 = 1/(2 pi), w = 2 below n0 and 1.5 above, s(n0) = 100e-6 m^3.
+* ``iso8608_psd``: ISO 8608 classes A-H, Gd(n) = Gd(n0) (n/n0)^-w, n0 = 0.1
+  c/m, w = 2, Gd(n0) the class's geometric mean (ISO8608_GD0).
+* ``temporal_psd``: at speed v, G(f) = Gd(f/v)/v in m^2/Hz.
+
+Random profiles are sums of cosines on a uniform frequency grid dn with
+amplitudes sqrt(2 G(n_i) dn) and uniform random phases (seeded).  Sampled on
+the time grid of a run, the grid is dn = 1/(speed * duration), so the sum is
+an inverse FFT and every axle gets the same series evaluated at x - d_j
+(a phase factor), not a shifted, rounded index.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+N0_PAPER = 1.0 / (2.0 * math.pi)        # c/m
+S0_PAPER = 100e-6                       # m^3/cycle
+N0_ISO = 0.1                            # c/m
+# geometric mean of each class, m^3 (ISO 8608 Table; class limits at half and double)
+ISO8608_GD0 = {c: 16e-6 * 4 ** i for i, c in enumerate("ABCDEFGH")}
+
+
+def paper_psd(n, s0: float = S0_PAPER, n0: float = N0_PAPER, w1: float = 2.0, w2: float = 1.5):
+    """The paper's road PSD (eq. (1)), m^3, for spatial frequency n (c/m, > 0)."""
+    n = np.asarray(n, dtype=float)
+    return s0 * (n0 / n) ** np.where(n <= n0, w1, w2)
+
+
+def iso8608_psd(n, road_class: str = "C", waviness: float = 2.0):
+    """ISO 8608 displacement PSD Gd(n), m^3, of class A..H at n (c/m, > 0)."""
+    cls = str(road_class).upper()
+    if cls not in ISO8608_GD0:
+        raise ValueError(f"road class {road_class!r} is unknown: use one of {', '.join(ISO8608_GD0)}")
+    n = np.asarray(n, dtype=float)
+    return ISO8608_GD0[cls] * (n / N0_ISO) ** (-waviness)
+
+
+def temporal_psd(spatial_psd: Callable, f, speed: float):
+    """Temporal PSD (m^2/Hz) at frequency f (Hz) for a vehicle at ``speed`` m/s."""
+    _check_speed(speed)
+    f = np.asarray(f, dtype=float)
+    return spatial_psd(f / speed) / speed
+
+
+def _check_speed(speed):
+    if not (speed > 0 and math.isfinite(speed)):
+        raise ValueError(f"speed = {speed!r} m/s: must be > 0")
+
+
+# ---------------------------------------------------------------------------
+# Profiles
+# ---------------------------------------------------------------------------
+
+
+class Road:
+    """A road profile: ``elevation(x)`` (m) and ``slope(x)`` (dz/dx) at x (m)."""
+
+    name = "road"
+
+    def elevation(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def slope(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def axle_inputs(self, speed: float, t: np.ndarray, positions: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
+        """Road elevation (m) and vertical rate (m/s) under each axle at times t.
+
+        positions: distance of each axle behind the front one, m (4,).
+        Returns z, v of shape (len(t), len(positions)).
+        """
+        _check_speed(speed)
+        t = np.asarray(t, dtype=float)
+        x = speed * t[:, None] - np.asarray(positions, dtype=float)[None, :]
+        return self.elevation(x), speed * self.slope(x)
+
+
+@dataclass
+class RandomRoad(Road):
+    """Gaussian random profile with a given spatial PSD.
+
+    psd: G(n) in m^3; band [n_min, n_max] c/m; seed for the phases.
+    The frequency grid is set by the run (``axle_inputs``): dn = 1/(speed T).
+    """
+
+    psd: Callable = paper_psd
+    n_min: float = 0.1 / 22.2
+    n_max: float = 40.0 / 22.2
+    seed: int = 0
+    name: str = "random"
+    _length: Optional[float] = field(default=None, repr=False)
+
+    def components(self, length: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Spatial frequencies n_i (c/m), amplitudes A_i (m), phases phi_i (rad)
+        of a profile that repeats after ``length`` m."""
+        dn = 1.0 / length
+        i = np.arange(max(1, math.ceil(self.n_min / dn - 1e-9)), math.floor(self.n_max / dn + 1e-9) + 1)
+        if i.size == 0:
+            raise ValueError(f"no frequency of the grid dn = {dn:g} c/m falls in [{self.n_min:g}, {self.n_max:g}] "
+                             "c/m: make the run longer or the band wider")
+        n = i * dn
+        amp = np.sqrt(2.0 * self.psd(n) * dn)
+        phase = np.random.default_rng(self.seed).uniform(0.0, 2 * np.pi, size=n.size)
+        return n, amp, phase
+
+    def _profile_length(self):
+        if self._length is None:
+            raise ValueError("RandomRoad: call axle_inputs first or set the profile length with with_length()")
+        return self._length
+
+    def with_length(self, length: float) -> "RandomRoad":
+        self._length = float(length)
+        return self
+
+    def elevation(self, x):
+        n, a, p = self.components(self._profile_length())
+        return _cos_sum(np.asarray(x, dtype=float), n, a, p, derivative=False)
+
+    def slope(self, x):
+        n, a, p = self.components(self._profile_length())
+        return _cos_sum(np.asarray(x, dtype=float), n, a, p, derivative=True)
+
+    def axle_inputs(self, speed, t, positions):
+        _check_speed(speed)
+        t = np.asarray(t, dtype=float)
+        nt = t.size
+        dt = (t[-1] - t[0]) / (nt - 1) if nt > 1 else 1.0
+        uniform = nt > 2 and np.allclose(np.diff(t), dt, rtol=1e-9, atol=1e-12)
+        self._length = speed * dt * nt
+        if not uniform:
+            return super().axle_inputs(speed, t, positions)
+        n, a, p = self.components(self._length)
+        m = np.rint(n * self._length).astype(int)        # FFT bin of each component
+        if m.max() >= nt / 2:
+            raise ValueError(f"road band up to {self.n_max * speed:g} Hz exceeds the Nyquist frequency "
+                             f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
+        z = np.empty((nt, len(positions)))
+        v = np.empty_like(z)
+        x0 = speed * t[0]
+        for j, d in enumerate(positions):
+            shift = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d)))
+            c = np.zeros(nt, dtype=complex)
+            c[m] = shift
+            z[:, j] = np.fft.ifft(c).real * nt
+            c[m] = 1j * 2 * np.pi * n * speed * shift
+            v[:, j] = np.fft.ifft(c).real * nt
+        return z, v
+
+
+def _cos_sum(x, n, a, p, derivative):
+    out = np.zeros(x.shape)
+    flat = x.reshape(-1)
+    res = out.reshape(-1)
+    for k0 in range(0, n.size, 256):               # chunks keep memory bounded
+        arg = 2 * np.pi * np.outer(flat, n[k0:k0 + 256]) + p[k0:k0 + 256]
+        if derivative:
+            res -= (np.sin(arg) * (2 * np.pi * n[k0:k0 + 256] * a[k0:k0 + 256])).sum(axis=1)
+        else:
+            res += (np.cos(arg) * a[k0:k0 + 256]).sum(axis=1)
+    return out
+
+
+@dataclass
+class SumOfSines(Road):
+    """z(x) = sum A_i cos(2 pi n_i x + phi_i): exact, for cross-checks."""
+
+    n: np.ndarray
+    amplitude: np.ndarray
+    phase: np.ndarray
+    name: str = "sines"
+
+    def elevation(self, x):
+        return _cos_sum(np.asarray(x, dtype=float), np.asarray(self.n), np.asarray(self.amplitude),
+                        np.asarray(self.phase), derivative=False)
+
+    def slope(self, x):
+        return _cos_sum(np.asarray(x, dtype=float), np.asarray(self.n), np.asarray(self.amplitude),
+                        np.asarray(self.phase), derivative=True)
+
+
+@dataclass
+class Bump(Road):
+    """Half-cosine bump (height > 0) or pothole (height < 0): z = H/2 (1 - cos(2 pi (x - at)/length))
+    for at <= x <= at + length, flat elsewhere."""
+
+    height: float = 0.05
+    length: float = 0.5
+    at: float = 20.0
+    name: str = "bump"
+
+    def __post_init__(self):
+        if not (self.length > 0):
+            raise ValueError(f"bump length = {self.length!r} m: must be > 0")
+
+    def elevation(self, x):
+        x = np.asarray(x, dtype=float)
+        s = (x - self.at) / self.length
+        inside = (s >= 0) & (s <= 1)
+        return np.where(inside, 0.5 * self.height * (1 - np.cos(2 * np.pi * s)), 0.0)
+
+    def slope(self, x):
+        x = np.asarray(x, dtype=float)
+        s = (x - self.at) / self.length
+        inside = (s >= 0) & (s <= 1)
+        return np.where(inside, 0.5 * self.height * 2 * np.pi / self.length * np.sin(2 * np.pi * s), 0.0)
+
+
+@dataclass
+class Step(Road):
+    """Ideal step of ``height`` at x = at (the elevation jumps; its rate is 0)."""
+
+    height: float = 0.02
+    at: float = 20.0
+    name: str = "step"
+
+    def elevation(self, x):
+        return np.where(np.asarray(x, dtype=float) >= self.at, self.height, 0.0)
+
+    def slope(self, x):
+        return np.zeros(np.shape(x))
+
+
+@dataclass
+class SineSweep(Road):
+    """Sine whose temporal frequency at ``speed`` sweeps exponentially from f0 to f1 Hz
+    between x = at and x = at + length; flat outside."""
+
+    amplitude: float = 0.005
+    f0: float = 0.5
+    f1: float = 20.0
+    length: float = 1000.0
+    at: float = 0.0
+    speed: float = 80 / 3.6
+    name: str = "sweep"
+
+    def __post_init__(self):
+        if not (0 < self.f0 < self.f1):
+            raise ValueError(f"sweep needs 0 < f0 < f1, got f0 = {self.f0!r}, f1 = {self.f1!r} Hz")
+        if not (self.length > 0):
+            raise ValueError(f"sweep length = {self.length!r} m: must be > 0")
+
+    def _phase(self, x):
+        n0, n1 = self.f0 / self.speed, self.f1 / self.speed
+        k = math.log(n1 / n0) / self.length
+        s = np.clip(np.asarray(x, dtype=float) - self.at, 0.0, self.length)
+        return 2 * np.pi * n0 * np.expm1(k * s) / k, 2 * np.pi * n0 * np.exp(k * s)
+
+    def elevation(self, x):
+        x = np.asarray(x, dtype=float)
+        ph, _ = self._phase(x)
+        inside = (x >= self.at) & (x <= self.at + self.length)
+        return np.where(inside, self.amplitude * np.sin(ph), 0.0)
+
+    def slope(self, x):
+        x = np.asarray(x, dtype=float)
+        ph, dph = self._phase(x)
+        inside = (x >= self.at) & (x <= self.at + self.length)
+        return np.where(inside, self.amplitude * np.cos(ph) * dph, 0.0)
+
+
+class MeasuredRoad(Road):
+    """A measured profile (distance m, elevation m) resampled by a monotone cubic
+    (PCHIP) interpolant; before the first and after the last point the
+    elevation is held."""
+
+    name = "csv"
+
+    def __init__(self, distance, elevation, name: str = "csv"):
+        from scipy.interpolate import PchipInterpolator
+        d = np.asarray(distance, dtype=float)
+        z = np.asarray(elevation, dtype=float)
+        if d.size < 2:
+            raise ValueError("a measured profile needs at least 2 points (distance, elevation)")
+        if not np.all(np.isfinite(d)) or not np.all(np.isfinite(z)):
+            raise ValueError("the measured profile has non-finite values")
+        if np.any(np.diff(d) <= 0):
+            raise ValueError("the measured profile's distances must increase strictly")
+        self.name = name
+        self._d0, self._d1 = d[0], d[-1]
+        self._f = PchipInterpolator(d, z, extrapolate=False)
+        self._df = self._f.derivative()
+        self._z0, self._z1 = z[0], z[-1]
+
+    def elevation(self, x):
+        x = np.asarray(x, dtype=float)
+        z = self._f(np.clip(x, self._d0, self._d1))
+        return np.where(x < self._d0, self._z0, np.where(x > self._d1, self._z1, z))
+
+    def slope(self, x):
+        x = np.asarray(x, dtype=float)
+        s = self._df(np.clip(x, self._d0, self._d1))
+        return np.where((x < self._d0) | (x > self._d1), 0.0, s)
+
+    @classmethod
+    def from_csv(cls, path) -> "MeasuredRoad":
+        path = Path(path)
+        if not path.exists():
+            raise ValueError(f"road CSV {path} does not exist")
+        rows = []
+        with path.open(newline="") as fh:
+            for k, row in enumerate(csv.reader(fh)):
+                if not row or row[0].strip().startswith("#"):
+                    continue
+                try:
+                    rows.append((float(row[0]), float(row[1])))
+                except (ValueError, IndexError):
+                    if rows or k > 0:
+                        raise ValueError(f"road CSV {path}, line {k + 1}: expected 'distance, elevation' "
+                                         f"numbers, got {row!r}") from None
+        if not rows:
+            raise ValueError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
+        d, z = np.array(rows).T
+        return cls(d, z, name=f"csv:{path.name}")
+
+
+# ---------------------------------------------------------------------------
+# Road from a command-line spec
+# ---------------------------------------------------------------------------
+
+ROAD_SPEC_HELP = ("paper | iso8608:A..H | csv:PATH | bump:height=0.05,length=0.5,at=20 | "
+                  "pothole:depth=0.05,length=0.5,at=20 | step:height=0.02,at=20 | "
+                  "sweep:amplitude=0.005,f0=0.5,f1=20,length=1000")
+
+
+def band_for(speed: float, f_min: float = 0.1, f_max: float = 40.0) -> Tuple[float, float]:
+    """Spatial band (c/m) that gives temporal frequencies f_min..f_max Hz at speed."""
+    _check_speed(speed)
+    return f_min / speed, f_max / speed
+
+
+def _kv(text: str, allowed: Sequence[str], what: str) -> Dict[str, float]:
+    out = {}
+    for item in filter(None, text.split(",")):
+        key, sep, val = item.partition("=")
+        key = key.strip()
+        if not sep or key not in allowed:
+            raise ValueError(f"road {what}: unknown option {item!r}; allowed: {', '.join(allowed)}")
+        try:
+            out[key] = float(val)
+        except ValueError:
+            raise ValueError(f"road {what}: {key} = {val!r} is not a number") from None
+    return out
+
+
+def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, float] = (0.1, 40.0)) -> Road:
+    """Build a road from a spec string (see ROAD_SPEC_HELP)."""
+    _check_speed(speed)
+    kind, _, rest = spec.partition(":")
+    kind = kind.strip().lower()
+    n_min, n_max = band_for(speed, *f_band)
+    if kind == "paper":
+        return RandomRoad(paper_psd, n_min, n_max, seed, name="paper")
+    if kind == "iso8608":
+        cls = rest.strip().upper()
+        if cls not in ISO8608_GD0:
+            raise ValueError(f"road class {rest!r} is unknown: use iso8608:A .. iso8608:H")
+        return RandomRoad(lambda n, c=cls: iso8608_psd(n, c), n_min, n_max, seed, name=f"iso8608:{cls}")
+    if kind == "csv":
+        if not rest:
+            raise ValueError("road csv: give a path, csv:PATH")
+        return MeasuredRoad.from_csv(rest)
+    if kind == "bump":
+        return Bump(**_kv(rest, ("height", "length", "at"), "bump"))
+    if kind == "pothole":
+        kw = _kv(rest, ("depth", "length", "at"), "pothole")
+        return Bump(height=-kw.pop("depth", 0.05), name="pothole", **kw)
+    if kind == "step":
+        return Step(**_kv(rest, ("height", "at"), "step"))
+    if kind == "sweep":
+        return SineSweep(speed=speed, **_kv(rest, ("amplitude", "f0", "f1", "length", "at"), "sweep"))
+    raise ValueError(f"road {spec!r} is unknown: use {ROAD_SPEC_HELP}")
