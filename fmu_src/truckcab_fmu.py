@@ -11,7 +11,7 @@ from collections import OrderedDict
 
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 
 import truckcab_model as tm
 from fmi_plumbing import GuardedSlave, InputError
@@ -204,10 +204,26 @@ class TruckCab(GuardedSlave):
     def _equilibrium(self, z0):
         """Static equilibrium for road elevation z0 and actuator force f: x' = 0, velocities zero."""
         m = self.model
-        x = np.linalg.solve(m.A, -(m.Bz @ z0 + m.Bf @ self.f))
-        if m.nonlinear and (np.any(z0) or np.any(self.f)):
+        rhs = -(m.Bz @ z0 + m.Bf @ self.f)
+        if not np.any(rhs):
+            return np.zeros(m.n_states)
+        # a purely nonlinear mount (k5 = 0, Table 4's first rows) leaves A singular
+        x = np.linalg.lstsq(m.A, rhs, rcond=None)[0]
+        if m.nonlinear:
             import scipy.optimize
-            x = scipy.optimize.fsolve(lambda xx: m.derivative(xx, z0, np.zeros(4), self.f), x, xtol=1e-13)
+            nq = tm.N_Q
+
+            def residual(q):      # static: accelerations zero with velocities zero
+                xx = np.concatenate((q, np.zeros(nq), x[2 * nq:]))
+                return m.derivative(xx, z0, np.zeros(4), self.f)[nq:2 * nq]
+
+            # Levenberg-Marquardt: the cube law's Jacobian is singular at zero deflection
+            sol = scipy.optimize.root(residual, x[:nq], method="lm", options={"xtol": 1e-14, "ftol": 1e-14})
+            x = np.concatenate((sol.x, np.zeros(nq), x[2 * nq:]))
+            left = float(np.abs(residual(sol.x)).max())
+            if left > 1e-3:       # m/s2 (rad/s2): far below what a seat would feel
+                self.report(f"the static equilibrium for the initial road was not found (residual "
+                            f"acceleration {left:.3g}); the run starts with a transient", Fmi2Status.warning)
         return x
 
     # -- time stepping -------------------------------------------------------

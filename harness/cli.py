@@ -4,6 +4,7 @@
     truckcab analyze    the same metrics exactly, in the frequency domain (eq. (4)-(5))
     truckcab tradeoff   ride/deflection trade-off curves (the paper's Figs 3-4)
     truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
+    truckcab nonlinear  nonlinear springs and square-law dampers by FMU runs (Tables 4-5)
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab build      build dist/TruckCab.fmu
 """
@@ -234,6 +235,13 @@ def cmd_optimize(args) -> int:
     return optimize.cli(args, _params(args))
 
 
+def cmd_nonlinear(args) -> int:
+    from harness import nonlinear
+    if not (args.duration > 10):
+        raise CLIError(f"--duration {args.duration}: must be > 10 s")
+    return nonlinear.cli(args)
+
+
 # ---------------------------------------------------------------------------
 
 
@@ -267,6 +275,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
     p.add_argument("--table3", action="store_true", help="reproduce all of Table 3 beside the paper's numbers")
     p.set_defaults(func=cmd_optimize)
+
+    p = sub.add_parser("nonlinear", help="nonlinear springs and square-law dampers by FMU runs (Tables 4-5)")
+    p.add_argument("--duration", type=float, default=120.0, help="road per case, s (default 120)")
+    p.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="random road seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.set_defaults(func=cmd_nonlinear)
 
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
     _vehicle_options(p, road=False, duration=False)

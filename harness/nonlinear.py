@@ -1,0 +1,161 @@
+"""Nonlinear cab mounts (the paper's section 8, Tables 4-5), by time-domain FMU runs.
+
+The paper sizes each nonlinear law "by setting the force balance for the nonlinear
+suspension equal to the peak force obtained from the optimal conventional suspension
+with rho = 1e6" and solves by equivalent linearization.  Here:
+
+* peak deflection y_p and peak rate v_p of each mount: 3 sigma of the linear optimum
+  (frequency domain), the Gaussian 99.7 % level (project choice);
+* linear-square spring, linear part k_l = a k_op:  K_n = (k_op - k_l) / y_p   (eq. (7)),
+  linear-cube spring:                              K_n = (k_op - k_l) / y_p^2 (eq. (8)),
+  so both give the optimum's force k_op y_p at y_p; square-law damper (eq. (9)):
+  c_n = c_op / v_p, so c_n v_p^2 = c_op v_p;
+* the responses come from the FMU itself (RK4), not from linearization, and the
+  "equivalent" stiffness and damping are the statistical-linearization values
+  E[F y]/E[y^2] and E[F_d v]/E[v^2] measured on the run.
+The linear optimum is the paper's (the model defaults): k5 116, k6 69.6 kN/m,
+c5 9.63, c6 5.8 kN.s/m.
+"""
+from __future__ import annotations
+
+import json
+from typing import Dict, List, Mapping, Optional
+
+import numpy as np
+
+from fmu_src import truckcab_model as tm
+from harness import frequency as fq
+
+N_SIGMA = 3.0
+ALPHAS = (0.0, 0.25, 0.5, 0.75)
+G = 9.80665
+# the paper's Table 4 (accelerations in g, deflections in cm, stiffness kN/m) and Table 5
+PAPER_TABLE4 = {
+    ("linear-square", 0.0): (0.130, 0.069, 0.596, 0.536, 68.5, 42.7),
+    ("linear-square", 0.25): (0.134, 0.071, 0.572, 0.511, 79.2, 48.5),
+    ("linear-square", 0.5): (0.138, 0.073, 0.568, 0.504, 90.8, 54.8),
+    ("linear-square", 0.75): (0.141, 0.075, 0.552, 0.486, 108.0, 62.2),
+    ("linear", 1.0): (0.146, 0.078, 0.537, 0.462, 116.0, 69.6),
+    ("linear-cube", 0.0): (0.125, 0.065, 0.615, 0.556, 50.6, 33.1),
+    ("linear-cube", 0.25): (0.129, 0.068, 0.599, 0.534, 65.2, 41.2),
+    ("linear-cube", 0.5): (0.134, 0.071, 0.581, 0.519, 80.8, 49.4),
+    ("linear-cube", 0.75): (0.140, 0.074, 0.560, 0.493, 97.5, 58.7),
+}
+PAPER_TABLE5 = (0.148, 0.092, 0.713, 0.621, 6.1, 3.3)   # square-law damper: az, ax g; defl cm; c_eq kNs/m
+OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
+
+
+def peaks(base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+    """3-sigma deflection (m) and rate (m/s) of each mount of the linear baseline."""
+    m = tm.build_model(base)
+    names = ("cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
+    sp = fq.output_spectra(m, outputs=names)
+    s = {n: N_SIGMA * np.sqrt(np.trapezoid(sp.psd[n], sp.f)) for n in names}
+    return {"y5": s["cab_defl_front"], "y6": s["cab_defl_rear"],
+            "v5": s["cab_defl_rate_front"], "v6": s["cab_defl_rate_rear"]}
+
+
+def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+    """Mount parameters of a law with linear part alpha k_op, sized to the optimum's peak force."""
+    p = {**tm.DEFAULTS, **(base or {})}
+    pk = peaks(base)
+    out = {}
+    for j in ("5", "6"):
+        k_op = p[f"k{j}"]
+        k_l = alpha * k_op
+        y = pk[f"y{j}"]
+        out[f"k{j}"] = k_l
+        if law == "linear-square":
+            out[f"kq{j}"] = (k_op - k_l) / y
+        elif law == "linear-cube":
+            out[f"kc{j}"] = (k_op - k_l) / y ** 2
+        elif law != "linear":
+            raise ValueError(f"spring law {law!r} is unknown: linear, linear-square or linear-cube")
+    return {**(base or {}), **out}
+
+
+def damper_params(base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+    """Square-law dampers c_n = c_op / v_p in place of the viscous ones."""
+    p = {**tm.DEFAULTS, **(base or {})}
+    pk = peaks(base)
+    return {**(base or {}), "c5": 0.0, "c6": 0.0, "cn5": p["c5"] / pk["v5"], "cn6": p["c6"] / pk["v6"]}
+
+
+def _equivalents(res: np.ndarray, params: Mapping[str, float], settle_idx: int) -> Dict[str, float]:
+    p = {**tm.DEFAULTS, **params}
+    out = {}
+    for j, m in (("5", "front"), ("6", "rear")):
+        y = res[f"cab_defl_{m}"][settle_idx:]
+        v = res[f"cab_defl_rate_{m}"][settle_idx:]
+        fs = p[f"k{j}"] * y + p[f"kq{j}"] * y * np.abs(y) + p[f"kc{j}"] * y ** 3
+        fd = p[f"c{j}"] * v + p[f"cn{j}"] * v * np.abs(v)
+        out[f"k_eq_{m}"] = float(np.mean(fs * y) / np.mean(y * y))
+        out[f"c_eq_{m}"] = float(np.mean(fd * v) / np.mean(v * v))
+    return out
+
+
+def cases() -> List[Dict]:
+    rows = [{"law": "linear", "alpha": 1.0, "params": spring_params("linear", 1.0)}]
+    for law in ("linear-square", "linear-cube"):
+        rows += [{"law": law, "alpha": a, "params": spring_params(law, a)} for a in ALPHAS]
+    rows.append({"law": "square-law damper", "alpha": 1.0, "params": damper_params()})
+    return rows
+
+
+def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
+              settle: float = 5.0, processes: Optional[int] = None, fmu=None) -> List[Dict]:
+    """Run each case through the FMU on the paper road (in parallel processes)."""
+    from harness.road import road_from_spec
+    from harness.simulate import run_many
+    speed = tm.DEFAULTS["speed"]
+    road = road_from_spec("paper", speed, seed=seed)
+    jobs = [dict(road=road, speed=speed, duration=duration, step=step, params=r["params"], outputs=OUTPUTS)
+            for r in rows]
+    results = run_many(jobs, fmu=fmu, processes=processes)
+    out = []
+    for r, res in zip(rows, results):
+        met = fq.time_metrics(res, step, settle)
+        out.append({**r, "metrics": met, **_equivalents(res, r["params"], int(round(settle / step)))})
+    return out
+
+
+def format_tables(rows: List[Dict]) -> str:
+    lines = ["Table 4 (ours, the paper's in brackets): spring laws sized to the rho = 1e6 optimum's peak force",
+             "| spring | k_l / k_op | az w85, g | ax w85, g | defl front, mm | defl rear, mm | k_eq front, kN/m | k_eq rear, kN/m |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["law"] == "square-law damper":
+            continue
+        p = PAPER_TABLE4.get((r["law"], r["alpha"]))
+        m = r["metrics"]
+        ours = (m["az_w85_rms"] / G, m["ax_w85_rms"] / G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+                r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
+        paper = p if p else (None,) * 6
+        scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
+        cells = [f"{o:.3f} ({pp * s:.3f})" if pp is not None else f"{o:.3f}" for o, pp, s in zip(ours, paper, scale)]
+        lines.append(f"| {r['law']} | {r['alpha']:.2f} | " + " | ".join(cells) + " |")
+    d = [r for r in rows if r["law"] == "square-law damper"]
+    if d:
+        r, m = d[0], d[0]["metrics"]
+        lines += ["", "Table 5 (ours, the paper's in brackets): square-law dampers sized to the optimum's peak force",
+                  "| az w85, g | ax w85, g | defl front, mm | defl rear, mm | c_eq front, kNs/m | c_eq rear, kNs/m |",
+                  "|---|---|---|---|---|---|"]
+        ours = (m["az_w85_rms"] / G, m["ax_w85_rms"] / G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+                r["c_eq_front"] / 1e3, r["c_eq_rear"] / 1e3)
+        scale = (1, 1, 10, 10, 1, 1)
+        lines.append("| " + " | ".join(f"{o:.3f} ({pp * s:.3f})" for o, pp, s in zip(ours, PAPER_TABLE5, scale)) + " |")
+    return "\n".join(lines)
+
+
+def cli(args) -> int:
+    rows = run_cases(cases(), args.duration, args.step, args.seed)
+    if args.json:
+        print(json.dumps({"command": "nonlinear", "peaks": peaks(),
+                          "cases": [{k: v for k, v in r.items()} for r in rows]}))
+    else:
+        pk = peaks()
+        print(f"peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/{pk['y6'] * 1e3:.2f} mm, "
+              f"v = {pk['v5']:.3f}/{pk['v6']:.3f} m/s (front/rear); {args.duration:g} s of the paper road, "
+              f"seed {args.seed}")
+        print(format_tables(rows))
+    return 0
