@@ -51,6 +51,20 @@ def iso8608_psd(n, road_class: str = "C", waviness: float = 2.0):
     return ISO8608_GD0[cls] * (n / N0_ISO) ** (-waviness)
 
 
+@dataclass(frozen=True)
+class ISO8608PSD:
+    """Picklable ISO 8608 spectrum of one class: ``ISO8608PSD("C")(n)`` = iso8608_psd(n, "C")."""
+
+    road_class: str = "C"
+    waviness: float = 2.0
+
+    def __post_init__(self):
+        iso8608_psd(N0_ISO, self.road_class, self.waviness)      # validates the class
+
+    def __call__(self, n):
+        return iso8608_psd(n, self.road_class, self.waviness)
+
+
 def temporal_psd(spatial_psd: Callable, f, speed: float):
     """Temporal PSD (m^2/Hz) at frequency f (Hz) for a vehicle at ``speed`` m/s."""
     _check_speed(speed)
@@ -370,7 +384,7 @@ def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, 
         cls = rest.strip().upper()
         if cls not in ISO8608_GD0:
             raise ValueError(f"road class {rest!r} is unknown: use iso8608:A .. iso8608:H")
-        return RandomRoad(lambda n, c=cls: iso8608_psd(n, c), n_min, n_max, seed, name=f"iso8608:{cls}")
+        return RandomRoad(ISO8608PSD(cls), n_min, n_max, seed, name=f"iso8608:{cls}")
     if kind == "csv":
         if not rest:
             raise ValueError("road csv: give a path, csv:PATH")

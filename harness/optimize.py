@@ -22,7 +22,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
-from harness.road import iso8608_psd, paper_psd
+from harness.road import ISO8608PSD, paper_psd
 
 OPT_N_PER_HZ = 50           # quadrature grid for J: 8e-6 relative to a 400/Hz grid (measured)
 # search box (project choice): springs 20-2000 kN/m (softer than 20 kN/m per mount lets the
@@ -220,9 +220,7 @@ def _psd_from(spec: str):
     if spec == "paper":
         return paper_psd
     if spec.startswith("iso8608:"):
-        cls = spec.split(":", 1)[1].upper()
-        iso8608_psd(0.1, cls)        # validates the class
-        return lambda n: iso8608_psd(n, cls)
+        return ISO8608PSD(spec.split(":", 1)[1].upper())
     raise ValueError(f"--road-psd {spec!r}: use paper or iso8608:A..H")
 
 

@@ -269,12 +269,22 @@ def _worker(job):
         return simulate(session=s, **kwargs)
 
 
-def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None) -> List[np.ndarray]:
-    """Run ``simulate(**job)`` for each job dict in separate processes (one
-    interpreter per pythonfmu instance set).  Order is preserved."""
-    import multiprocessing as mp
+def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None,
+             client=None) -> List[np.ndarray]:
+    """Run ``simulate(**job)`` for each job dict, in parallel, order preserved.
+
+    Locally: a pool of ``processes`` separate processes (every pythonfmu instance in a
+    process shares one interpreter, so threads would not run in parallel).
+    Past one machine: pass a ``dask.distributed.Client``; each job runs in a worker
+    process, which must see the FMU at the same path (shared file system) or have
+    its own build (``TRUCKCAB_FMU``).
+    """
     path = ensure_fmu(fmu)
     jobs = [(dict(j), path) for j in jobs]
+    if client is not None:
+        futures = client.map(_worker, jobs, pure=False)
+        return client.gather(futures)
+    import multiprocessing as mp
     ctx = mp.get_context("spawn")
     with ctx.Pool(processes or os.cpu_count()) as pool:
         return pool.map(_worker, jobs)

@@ -317,3 +317,16 @@ def test_messages_reach_logger_without_debug_logging(raw_fmu):
     with pytest.raises(FMICallException):
         r.set(m_t=-1.0)
     assert any(s == 3 and "m_t" in m for s, _, m in r.messages)
+
+
+def test_free_and_reload(fmu_path):
+    """Free the instance and unload the library, load again: same answer."""
+    from harness.simulate import FMUSession
+    t = np.arange(0, 2.0, 0.002)
+    z, v = Bump(height=0.04, length=1.0, at=3.0).axle_inputs(SPEED, t, tm.axle_positions(tm.DEFAULTS))
+    runs = []
+    for _ in range(3):
+        with FMUSession(fmu_path, rebuild="never") as s:
+            runs.append(s.run(z, v, 0.002, outputs=["seat_az"])["seat_az"])
+    assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[1], runs[2])
+    assert np.abs(runs[0]).max() > 0.1
