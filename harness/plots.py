@@ -16,6 +16,14 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path, title: str) -> Path:
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def time_history(res: np.ndarray, path: Path, title: str = "") -> Path:
     """Seat accelerations and cab mount deflections against time."""
     plt = _plt()
@@ -33,11 +41,7 @@ def time_history(res: np.ndarray, path: Path, title: str = "") -> Path:
     for a in ax:
         a.grid(True, alpha=0.3)
         a.legend(loc="upper right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path, title: str = "",
@@ -63,11 +67,7 @@ def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path
         ax.set_title(f"seat {label} acceleration")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = "") -> Path:
@@ -84,8 +84,4 @@ def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = 
         ax.set_ylabel(f"weighted rms {lab} acceleration, m/s$^2$ (older ISO)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
