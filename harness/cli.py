@@ -127,11 +127,14 @@ def cmd_ride(args) -> int:
     from harness.road import road_from_spec
     from harness.simulate import RIDE_OUTPUTS, simulate
 
+    from harness.road import RandomRoad
     params = _params(args)
     speed = params["speed"]
+    road = road_from_spec(args.road, speed, seed=args.seed)
+    if args.settle is None:      # a random road starts with a transient; an event is the whole point
+        args.settle = 5.0 if isinstance(road, RandomRoad) else 0.0
     if args.settle < 0 or args.settle >= args.duration:
         raise CLIError(f"--settle {args.settle}: must be >= 0 and shorter than --duration {args.duration}")
-    road = road_from_spec(args.road, speed, seed=args.seed)
     res = simulate(road, speed, args.duration, args.step, params, args.suspension,
                    outputs=RIDE_OUTPUTS, fmu=args.fmu, progress=not args.json)
     metrics = frequency.time_metrics(res, args.step, settle=args.settle)
@@ -252,7 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ride", help="drive the FMU over a road and report ISO 2631 ride metrics")
     _vehicle_options(p)
-    p.add_argument("--settle", type=float, default=5.0, help="initial seconds left out of the metrics (default 5)")
+    p.add_argument("--settle", type=float, default=None,
+                   help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
     p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
     p.set_defaults(func=cmd_ride)
 

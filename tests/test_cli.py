@@ -72,3 +72,27 @@ def test_modes_command(capsys):
     doc = json.loads(out)
     assert code == 0
     assert [round(m["frequency_hz"], 3) for m in doc["undamped"]][:2] == [1.142, 1.326]
+
+
+def test_ride_on_event_and_measured_roads(capsys, tmp_path, fmu_path):
+    profile = tmp_path / "road.csv"
+    x = np.linspace(0, 400, 4001)
+    profile.write_text("distance_m,elevation_m\n" + "\n".join(
+        f"{a:.3f},{0.02 * np.exp(-((a - 100) / 0.8) ** 2):.6f}" for a in x))
+    for road in (f"csv:{profile}", "bump:height=0.05,length=0.5,at=100", "pothole:depth=0.03,length=0.4,at=100",
+                 "step:height=0.01,at=100", "sweep:amplitude=0.002,f0=1,f1=10,length=300"):
+        code, out, err = run(capsys, "ride", "--road", road, "--duration", "12", "--json", "--out", str(tmp_path),
+                             "--fmu", str(fmu_path))
+        assert code == 0, err
+        doc = json.loads(out)
+        m = doc["metrics"]
+        assert doc["inputs"]["settle"] == 0.0                    # events are analysed from the start
+        assert m["az_wk_rms"] > 0.01 and m["defl_front_rms"] > 1e-5, road
+
+
+def test_analyze_iso_class_scales_with_the_class(capsys, tmp_path):
+    """ISO 8608 classes step by a factor 4 in PSD: every rms doubles from one class to the next."""
+    b = json.loads(run(capsys, "analyze", "--road", "iso8608:B", "--json", "--out", str(tmp_path))[1])["metrics"]
+    c = json.loads(run(capsys, "analyze", "--road", "iso8608:C", "--json", "--out", str(tmp_path))[1])["metrics"]
+    for k in METRIC_KEYS:
+        assert c[k] == pytest.approx(2 * b[k], rel=1e-9)
