@@ -330,3 +330,26 @@ def test_free_and_reload(fmu_path):
             runs.append(s.run(z, v, 0.002, outputs=["seat_az"])["seat_az"])
     assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[1], runs[2])
     assert np.abs(runs[0]).max() > 0.1
+
+
+def test_fmu_runs_without_this_project(fmu_path, tmp_path):
+    """The FMU carries its model code: in a fresh interpreter where importing this
+    project's packages is impossible, fmpy still loads and steps it."""
+    import subprocess
+    import sys
+    script = tmp_path / "run.py"
+    script.write_text(f'''
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("harness", "fmu_src", "build_fmu"):
+            raise ImportError("blocked: " + name)
+sys.meta_path.insert(0, Block())
+from fmpy import simulate_fmu
+r = simulate_fmu({str(fmu_path)!r}, stop_time=1.0, output_interval=0.002,
+                 start_values={{"road_front_only": True, "suspension": "eic"}})
+print(len(r), r["seat_az"][-1])
+''')
+    out = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[0] == "501"
