@@ -13,7 +13,6 @@ Prints
 import argparse
 import time
 
-import numpy as np
 
 from harness import frequency as fq
 from harness import optimize as op

@@ -19,7 +19,7 @@ silent; this project extends its asymptotes (vertical sqrt(f/4), horizontal
 from __future__ import annotations
 
 import math
-from typing import Dict, Optional, Sequence, Tuple
+from typing import Dict, Sequence, Tuple
 
 import numpy as np
 import scipy.signal

@@ -12,8 +12,7 @@ Springs and dampers keep the baseline front/rear split.
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence
+from typing import Dict, Mapping, Optional, Sequence
 
 import numpy as np
 

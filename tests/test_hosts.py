@@ -17,7 +17,7 @@ import pytest
 
 from fmu_src import truckcab_model as tm
 from harness import hosts, reference
-from harness.road import Bump, road_from_spec
+from harness.road import Bump
 
 SPEED = 80 / 3.6
 POS = tm.axle_positions(tm.DEFAULTS)

@@ -1,5 +1,4 @@
 """The model's matrices and integrators against independent truths."""
-import math
 
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
 """Nonlinear cab mounts through the FMU: the paper's trends 5 and 6 (Tables 4-5)."""
-import numpy as np
 import pytest
 
 from fmu_src import truckcab_model as tm
