@@ -38,6 +38,23 @@ def test_mass_matrix_from_kinetic_energy_by_hand():
     assert m.M[i["z_1"], i["z_1"]] == pytest.approx(p["m1"])
 
 
+def test_stiffness_matrix_by_hand():
+    """Entries of K (conventional mount springs included) derived by hand from the geometry."""
+    p = tm.DEFAULTS
+    K = tm.build_model().K_total
+    i = {c: k for k, c in enumerate(tm.COORDINATES)}
+    ks = p["k1"] + p["k2"] + p["k3"] + p["k4"]
+    assert K[i["z_t"], i["z_t"]] == pytest.approx(ks + p["k5"] + p["k6"])
+    assert K[i["z_c"], i["z_c"]] == pytest.approx(p["k5"] + p["k6"])
+    assert K[i["z_c"], i["z_t"]] == pytest.approx(-(p["k5"] + p["k6"]))
+    assert K[i["th_c"], i["th_c"]] == pytest.approx(p["k5"] * p["b6"] ** 2 + p["k6"] * p["b7"] ** 2)
+    a3, a4 = p["b4"] + p["b3"], p["b4"] + p["b3"] + p["b9"]        # trailer axles behind the king pin
+    assert K[i["th_s"], i["th_s"]] == pytest.approx(p["k3"] * a3 ** 2 + p["k4"] * a4 ** 2)
+    assert K[i["z_1"], i["z_1"]] == pytest.approx(p["k1"] + p["kt1"])
+    assert K[i["z_4"], i["th_s"]] == pytest.approx(-p["k4"] * -a4)
+    assert K[i["z_1"], i["z_2"]] == 0.0
+
+
 @pytest.mark.parametrize("suspension", tm.SUSPENSION_TYPES)
 def test_uniform_static_lift_is_pure_translation(suspension):
     m = tm.build_model(suspension=suspension)
