@@ -147,8 +147,9 @@ class FMUSession:
         with 'time' (n,) and each output, sampled at the same n points
         (the first row is the initial state, before any step).
         """
-        z = np.atleast_2d(np.asarray(z, dtype=float))
-        v = np.atleast_2d(np.asarray(v, dtype=float))
+        z = np.asarray(z, dtype=float)
+        v = np.asarray(v, dtype=float)
+        z, v = (z[:, None], v[:, None]) if z.ndim == 1 else (z, v)     # one road signal as (n,)
         if z.shape != v.shape:
             raise ValueError(f"road elevation {z.shape} and rate {v.shape} must have the same shape")
         if not (dt > 0 and math.isfinite(dt)):
