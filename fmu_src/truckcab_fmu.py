@@ -6,6 +6,7 @@ fmi_plumbing.py, the single-road delay line in road_input.py.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections import OrderedDict
 
@@ -28,6 +29,7 @@ AXLE_NAMES = ["tractor front axle", "tractor rear axle", "semitrailer first axle
 MAX_SUBSTEP_DEFAULT = 1e-3
 
 
+@functools.lru_cache(maxsize=None)
 def _output_dependencies():
     """Inputs with direct feedthrough to each output, from the model's own
     D matrices (union over the suspension types)."""
@@ -168,7 +170,6 @@ class TruckCab(GuardedSlave):
                 self._model = tm.build_model(self.params, self.suspension)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
-            self._nsub_lam = np.max(np.abs(np.linalg.eigvals(self._model.A)))
         return self._model
 
     def _delays(self):
@@ -254,8 +255,7 @@ class TruckCab(GuardedSlave):
         x = self.x
         for length, u0, v0 in parts:
             if m.nonlinear:
-                nsub = max(1, int(math.ceil(length / min(self.max_substep, 0.2 / self._nsub_lam))))
-                x = tm.rk4_step(m, x, u0, v0, self.f, length, nsub)
+                x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
                 phi, gamma = self._phi_gamma(length)
                 x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))

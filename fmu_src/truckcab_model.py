@@ -28,6 +28,7 @@ f (2, N) acting between cab and frame at the front and rear mounts
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
@@ -352,6 +353,11 @@ class TruckModel:
         p = self.params
         return any(p[k] != 0.0 for k in ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6"))
 
+    @functools.cached_property
+    def fastest_pole(self) -> float:
+        """Largest |eigenvalue| of A, 1/s (sets the RK4 substep for nonlinear mounts)."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.A))))
+
     @property
     def K_total(self) -> np.ndarray:
         """Stiffness with conventional mount springs included (9, 9)."""
@@ -626,8 +632,7 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
 def rk4_substeps(model: TruckModel, h: float, h_max: float = 1e-3) -> int:
     """Number of RK4 substeps for a step h: at most h_max long and short
     enough that |lambda| h_sub <= 0.2 for the fastest linear pole."""
-    lam = np.max(np.abs(np.linalg.eigvals(model.A)))
-    return max(1, int(math.ceil(h / min(h_max, 0.2 / lam))))
+    return max(1, int(math.ceil(h / min(h_max, 0.2 / model.fastest_pole))))
 
 
 def rk4_step(model: TruckModel, x, u0, v0, f0, h: float, nsub: int) -> np.ndarray:

@@ -22,7 +22,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
-from harness.road import ISO8608PSD, paper_psd
+from harness.road import RandomRoad, paper_psd, road_from_spec
 
 OPT_N_PER_HZ = 50           # quadrature grid for J: 8e-6 relative to a 400/Hz grid (measured)
 # search box (project choice): springs 20-2000 kN/m (softer than 20 kN/m per mount lets the
@@ -216,12 +216,11 @@ def neighbours_not_better(opt: Optimum, rel: float = 0.01, base=None, spatial_ps
 
 
 def _psd_from(spec: str):
-    spec = spec.strip().lower()
-    if spec == "paper":
-        return paper_psd
-    if spec.startswith("iso8608:"):
-        return ISO8608PSD(spec.split(":", 1)[1].upper())
-    raise ValueError(f"--road-psd {spec!r}: use paper or iso8608:A..H")
+    """The spatial PSD of a random-road spec (the same specs as --road)."""
+    road = road_from_spec(spec, tm.DEFAULTS["speed"])
+    if not isinstance(road, RandomRoad):
+        raise ValueError(f"--road-psd {spec!r}: use paper or iso8608:A..H")
+    return road.psd
 
 
 def _row(o: Optimum) -> Dict:

@@ -47,7 +47,7 @@ def variant_params(suspension: str, zeta: float, ratio: Optional[float], base: M
     out = {"k5": k[0], "k6": k[1]}
     if suspension != "conventional":
         out.update(k55=ratio * k[0], k66=ratio * k[1])
-    wn = math.sqrt((p["k5"] + p["k6"]) / p["m_c"])            # baseline's, held fixed
+    wn = natural_frequency(p, "conventional")                 # baseline's, held fixed
     c_sum = 2 * zeta * p["m_c"] * wn
     split = p["c5"] / (p["c5"] + p["c6"])
     out.update(c5=c_sum * split, c6=c_sum * (1 - split))
