@@ -25,7 +25,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -34,6 +34,15 @@ S0_PAPER = 100e-6                       # m^3/cycle
 N0_ISO = 0.1                            # c/m
 # geometric mean of each class, m^3 (ISO 8608 Table; class limits at half and double)
 ISO8608_GD0 = {c: 16e-6 * 4 ** i for i, c in enumerate("ABCDEFGH")}
+# an event road must be sampled with at least this many steps per shortest period (project
+# choice: a half-cosine bump over 4.5 steps gave 1/3 of its resolved seat rms)
+MIN_STEPS_PER_PERIOD = 10
+
+
+def _round_down(x: float) -> str:
+    """x rounded down to 2 significant digits, as text."""
+    e = math.floor(math.log10(x)) - 1
+    return f"{math.floor(x / 10 ** e) * 10 ** e:.{max(0, -e)}f}"
 
 
 def paper_psd(n, s0: float = S0_PAPER, n0: float = N0_PAPER, w1: float = 2.0, w2: float = 1.5):
@@ -104,6 +113,54 @@ class Road:
         x = speed * t[:, None] - np.asarray(positions, dtype=float)[None, :]
         return self.elevation(x), speed * self.slope(x)
 
+    def axle_input_chunks(self, speed: float, step: float, n: int, positions: Sequence[float],
+                          chunk: int = 1 << 15):
+        """``axle_inputs`` on the grid t_k = k step, k = 0..n-1, in pieces of ``chunk`` rows:
+        yields (z, v) of shape (rows, len(positions)), so memory does not grow with n."""
+        for k0 in range(0, n, chunk):
+            yield self.axle_inputs(speed, step * np.arange(k0, min(n, k0 + chunk)), positions)
+
+    # -- what a run needs from the road (support and content) ------------------
+    def support(self) -> Optional[Tuple[float, float]]:
+        """Interval of x (m) outside which the road is flat; None: everywhere."""
+        return None
+
+    def shortest_period(self, speed: float) -> Optional[float]:
+        """Shortest period (s) of the road's content at ``speed``; None: no limit known."""
+        return None
+
+    def exact_content(self) -> bool:
+        """True if shortest_period is the road's true content (an analytic road), False if it is
+        only the sampling of a measured one."""
+        return True
+
+    def check_run(self, speed: float, duration: float, step: float, positions: Sequence[float]) -> List[str]:
+        """Refuse (ValueError) a run that this road would make meaningless: the truck never
+        reaches the road's features, or the step cannot resolve them.  Returns warnings."""
+        warnings = []
+        sup = self.support()
+        if sup is not None:
+            a, b = sup
+            reach = speed * duration            # front axle travels [0, reach]; the rear one from -d
+            rear = -float(np.max(positions))
+            if a > reach or b < rear:
+                need = max(0.0, a) / speed
+                raise ValueError(f"road {self.name}: its features lie at x = {a:g}..{b:g} m, but in --duration "
+                                 f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:g}..{reach:g} m; "
+                                 f"use --duration > {need:.3g} s or move the feature (at=)")
+        period = self.shortest_period(speed)
+        if period is None:
+            return warnings
+        if self.exact_content() and step > period / MIN_STEPS_PER_PERIOD:
+            raise ValueError(f"road {self.name}: --step {step:g} s under-resolves its shortest period "
+                             f"{period:.3g} s at {speed * 3.6:g} km/h (needs >= {MIN_STEPS_PER_PERIOD} steps per "
+                             f"period): use --step {_round_down(period / MIN_STEPS_PER_PERIOD)} or smaller")
+        if not self.exact_content() and step > period / 2:
+            warnings.append(f"warning: road {self.name}: --step {step:g} s skips points of the measured profile "
+                            f"(they pass every {period / 2:.3g} s at {speed * 3.6:g} km/h); use --step "
+                            f"{_round_down(period / 2)} or smaller to follow it")
+        return warnings
+
 
 @dataclass
 class RandomRoad(Road):
@@ -155,10 +212,26 @@ class RandomRoad(Road):
         t = np.asarray(t, dtype=float)
         nt = t.size
         dt = (t[-1] - t[0]) / (nt - 1) if nt > 1 else 1.0
-        uniform = nt > 2 and np.allclose(np.diff(t), dt, rtol=1e-9, atol=1e-12)
-        self._length = speed * dt * nt
+        # uniform within a millionth of the step (np.allclose's absolute 1e-12 s fails from
+        # about 17000 s on, where one ulp of t exceeds it)
+        uniform = nt > 2 and dt > 0 and bool(np.all(np.abs(np.diff(t) - dt) <= 1e-6 * dt))
         if not uniform:
+            self._length = speed * dt * nt
             return super().axle_inputs(speed, t, positions)
+        return self._fft_inputs(speed, dt, nt, positions, t[0])
+
+    def axle_input_chunks(self, speed, step, n, positions, chunk=1 << 15):
+        # one inverse FFT per axle for the whole record (the profile repeats after the record),
+        # then handed out in pieces
+        z, v = self._fft_inputs(speed, step, n, positions, 0.0)
+        for k0 in range(0, n, chunk):
+            yield z[k0:k0 + chunk], v[k0:k0 + chunk]
+
+    def _fft_inputs(self, speed, dt, nt, positions, t0):
+        """z, v (nt, axles) on t0 + dt k by a real inverse FFT per axle and quantity
+        (memory: the two outputs plus one half spectrum)."""
+        _check_speed(speed)
+        self._length = speed * dt * nt
         n, a, p = self.components(self._length)
         m = np.rint(n * self._length).astype(int)        # FFT bin of each component
         if m.max() >= nt / 2:
@@ -166,15 +239,19 @@ class RandomRoad(Road):
                              f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
         z = np.empty((nt, len(positions)))
         v = np.empty_like(z)
-        x0 = speed * t[0]
+        x0 = speed * t0
+        c = np.zeros(nt // 2 + 1, dtype=complex)
         for j, d in enumerate(positions):
             shift = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d)))
-            c = np.zeros(nt, dtype=complex)
+            # Re sum_m c_m e^(2 pi i m k / nt) = irfft(c) nt / 2 for bins 0 < m < nt/2
             c[m] = shift
-            z[:, j] = np.fft.ifft(c).real * nt
+            z[:, j] = np.fft.irfft(c, nt) * (0.5 * nt)
             c[m] = 1j * 2 * np.pi * n * speed * shift
-            v[:, j] = np.fft.ifft(c).real * nt
+            v[:, j] = np.fft.irfft(c, nt) * (0.5 * nt)
         return z, v
+
+    def shortest_period(self, speed):
+        return None       # the band is checked against the step's Nyquist frequency in _fft_inputs
 
 
 def _cos_sum(x, n, a, p, derivative):
@@ -219,8 +296,17 @@ class Bump(Road):
     name: str = "bump"
 
     def __post_init__(self):
-        if not (self.length > 0):
-            raise ValueError(f"bump length = {self.length!r} m: must be > 0")
+        what = "pothole" if self.name == "pothole" else "bump"
+        h = "depth" if what == "pothole" else "height"
+        _in_range(what, h, abs(self.height), 0.0, 1.0, lo_open=True)
+        _in_range(what, "length", self.length, 0.0, 1e4, lo_open=True)
+        _in_range(what, "at", self.at, 0.0, 1e9)
+
+    def support(self):
+        return self.at, self.at + self.length
+
+    def shortest_period(self, speed):
+        return self.length / speed
 
     def elevation(self, x):
         x = np.asarray(x, dtype=float)
@@ -243,6 +329,15 @@ class Step(Road):
     at: float = 20.0
     name: str = "step"
 
+    def __post_init__(self):
+        if not (math.isfinite(self.height) and 0 < abs(self.height) <= 1.0):
+            raise ValueError(f"road step: height = {self.height!r} m is out of range: must be nonzero, "
+                             "between -1 and 1 m")
+        _in_range("step", "at", self.at, 0.0, 1e9)
+
+    def support(self):
+        return self.at, self.at
+
     def elevation(self, x):
         return np.where(np.asarray(x, dtype=float) >= self.at, self.height, 0.0)
 
@@ -264,10 +359,19 @@ class SineSweep(Road):
     name: str = "sweep"
 
     def __post_init__(self):
-        if not (0 < self.f0 < self.f1):
-            raise ValueError(f"sweep needs 0 < f0 < f1, got f0 = {self.f0!r}, f1 = {self.f1!r} Hz")
-        if not (self.length > 0):
-            raise ValueError(f"sweep length = {self.length!r} m: must be > 0")
+        _in_range("sweep", "amplitude", self.amplitude, 0.0, 1.0, lo_open=True)
+        _in_range("sweep", "f0", self.f0, 0.0, 1e4, lo_open=True)
+        _in_range("sweep", "f1", self.f1, 0.0, 1e4, lo_open=True)
+        if not (self.f0 < self.f1):
+            raise ValueError(f"road sweep: needs f0 < f1, got f0 = {self.f0!r}, f1 = {self.f1!r} Hz")
+        _in_range("sweep", "length", self.length, 0.0, 1e9, lo_open=True)
+        _in_range("sweep", "at", self.at, 0.0, 1e9)
+
+    def support(self):
+        return self.at, self.at + self.length
+
+    def shortest_period(self, speed):
+        return self.speed / (self.f1 * speed)      # f1 is the temporal frequency at self.speed
 
     def _phase(self, x):
         n0, n1 = self.f0 / self.speed, self.f1 / self.speed
@@ -305,7 +409,11 @@ class MeasuredRoad(Road):
             raise ValueError("the measured profile has non-finite values")
         if np.any(np.diff(d) <= 0):
             raise ValueError("the measured profile's distances must increase strictly")
+        if np.ptp(z) == 0:
+            raise ValueError(f"road {name}: the measured profile is flat (every elevation {z[0]:g} m): "
+                             "it would not excite the truck")
         self.name = name
+        self._spacing = float(np.median(np.diff(d)))
         self._d0, self._d1 = d[0], d[-1]
         self._f = PchipInterpolator(d, z, extrapolate=False)
         self._df = self._f.derivative()
@@ -321,26 +429,48 @@ class MeasuredRoad(Road):
         s = self._df(np.clip(x, self._d0, self._d1))
         return np.where((x < self._d0) | (x > self._d1), 0.0, s)
 
+    def support(self):
+        return self._d0, self._d1
+
+    def shortest_period(self, speed):
+        return 2 * self._spacing / speed            # the profile's own sampling (Nyquist)
+
+    def exact_content(self):
+        return False
+
     @classmethod
     def from_csv(cls, path) -> "MeasuredRoad":
         path = Path(path)
         if not path.exists():
             raise ValueError(f"road CSV {path} does not exist")
+        if path.is_dir():
+            raise ValueError(f"road CSV {path} is a folder, not a file")
         rows = []
-        with path.open(newline="") as fh:
-            for k, row in enumerate(csv.reader(fh)):
-                if not row or row[0].strip().startswith("#"):
-                    continue
-                try:
-                    rows.append((float(row[0]), float(row[1])))
-                except (ValueError, IndexError):
-                    if rows or k > 0:
-                        raise ValueError(f"road CSV {path}, line {k + 1}: expected 'distance, elevation' "
-                                         f"numbers, got {row!r}") from None
+        try:
+            with path.open(newline="", encoding="utf-8-sig") as fh:   # -sig: a byte-order mark is not data
+                rows = cls._read_rows(fh, path)
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"road CSV {path}: not UTF-8 text (byte {exc.start})") from None
+        except OSError as exc:
+            raise ValueError(f"road CSV {path}: cannot read it: {exc.strerror or exc}") from None
         if not rows:
             raise ValueError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
         d, z = np.array(rows).T
         return cls(d, z, name=f"csv:{path.name}")
+
+    @staticmethod
+    def _read_rows(fh, path):
+        rows = []
+        for k, row in enumerate(csv.reader(fh)):
+            if not row or row[0].strip().startswith("#"):
+                continue
+            try:
+                rows.append((float(row[0]), float(row[1])))
+            except (ValueError, IndexError):
+                if rows or k > 0:        # only the first line may be a header
+                    raise ValueError(f"road CSV {path}, line {k + 1}: expected 'distance, elevation' "
+                                     f"numbers, got {row!r}") from None
+        return rows
 
 
 # ---------------------------------------------------------------------------
@@ -365,11 +495,22 @@ def _kv(text: str, allowed: Sequence[str], what: str) -> Dict[str, float]:
         key = key.strip()
         if not sep or key not in allowed:
             raise ValueError(f"road {what}: unknown option {item!r}; allowed: {', '.join(allowed)}")
+        if key in out:
+            raise ValueError(f"road {what}: {key} is given twice")
         try:
             out[key] = float(val)
         except ValueError:
             raise ValueError(f"road {what}: {key} = {val!r} is not a number") from None
+        if not math.isfinite(out[key]):
+            raise ValueError(f"road {what}: {key} = {val.strip()} is not finite")
     return out
+
+
+def _in_range(what: str, key: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
+    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        raise ValueError(f"road {what}: {key} = {value!r} is out of range: must be "
+                         f"{'>' if lo_open else '>='} {lo:g} and <= {hi:g}")
 
 
 def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, float] = (0.1, 40.0)) -> Road:
@@ -379,6 +520,8 @@ def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, 
     kind = kind.strip().lower()
     n_min, n_max = band_for(speed, *f_band)
     if kind == "paper":
+        if rest.strip():
+            raise ValueError(f"road {spec!r}: paper takes no options (use --road paper)")
         return RandomRoad(paper_psd, n_min, n_max, seed, name="paper")
     if kind == "iso8608":
         cls = rest.strip().upper()

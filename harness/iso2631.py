@@ -88,10 +88,17 @@ def weighting_sos(name: str, fs: float) -> np.ndarray:
     return scipy.signal.zpk2sos(zd, pd, kd)
 
 
+FILTER_CHUNK = 1 << 20       # samples at the internal rate per chunk (memory bound of weight_signal)
+_RESAMPLE_MARGIN = 32        # input samples of context per chunk side (resample_poly's filter spans 10)
+
+
 def weight_signal(a, fs: float, name: str) -> np.ndarray:
     """Frequency-weighted acceleration (same units and length as a), filtered once, causally.
 
     a: (n,) samples at fs Hz.  Resampled to >= 4 kHz, bilinear-filtered, taken back.
+    Done in chunks (the filter state carried over, the polyphase resampler given
+    context on both sides), so the memory used is the (n,) result plus one chunk,
+    whatever the duration; the result equals the one-piece computation to rounding.
     """
     a = np.asarray(a, dtype=float)
     if not (fs > 0):
@@ -100,8 +107,17 @@ def weight_signal(a, fs: float, name: str) -> np.ndarray:
     sos = weighting_sos(name, fs * up)
     if up == 1:
         return scipy.signal.sosfilt(sos, a)
-    hi = scipy.signal.resample_poly(a, up, 1)
-    return scipy.signal.sosfilt(sos, hi)[::up]
+    out = np.empty_like(a)
+    zi = np.zeros((sos.shape[0], 2))
+    block = max(1024, FILTER_CHUNK // up)
+    m = _RESAMPLE_MARGIN
+    for k0 in range(0, a.size, block):
+        k1 = min(a.size, k0 + block)
+        lo, hi = max(0, k0 - m), min(a.size, k1 + m)
+        hi_rate = scipy.signal.resample_poly(a[lo:hi], up, 1)[(k0 - lo) * up:(k1 - lo) * up]
+        y, zi = scipy.signal.sosfilt(sos, hi_rate, zi=zi)
+        out[k0:k1] = y[::up]
+    return out
 
 
 def rms(a) -> float:
@@ -128,12 +144,18 @@ def running_rms(aw, fs: float, tau: float = 1.0) -> np.ndarray:
 
 
 def mtvv(aw, fs: float, tau: float = 1.0) -> float:
-    """Maximum transient vibration value: max of the 1 s running rms, m/s2."""
+    """Maximum transient vibration value: max of the 1 s running rms, m/s2
+    (the full windows only; one cumulative sum of the record's size)."""
     aw = np.asarray(aw, dtype=float)
     n = max(1, int(round(tau * fs)))
     if aw.size < n:
         return rms(aw)
-    return float(running_rms(aw, fs, tau)[n - 1:].max())
+    c = np.concatenate(([0.0], np.cumsum(aw * aw)))
+    best = 0.0
+    for k0 in range(n, c.size, 1 << 16):          # window sums in pieces: no second full-size array
+        k1 = min(c.size, k0 + (1 << 16))
+        best = max(best, float((c[k0:k1] - c[k0 - n:k1 - n]).max()))
+    return math.sqrt(max(best, 0.0) / n)
 
 
 def vdv(aw, fs: float) -> float:
@@ -232,7 +254,18 @@ def acceleration_psd(a, fs: float, resolution: float = 0.05) -> Tuple[np.ndarray
     (Hann windows of 1/resolution s, 50 % overlap).  Returns f (Hz), S ((m/s2)^2/Hz)."""
     a = np.asarray(a, dtype=float)
     nper = min(a.size, int(round(fs / resolution)))
-    return scipy.signal.welch(a, fs=fs, nperseg=nper, detrend="constant")
+    hop = nper - nper // 2                      # scipy's default 50 % overlap
+    nseg = 1 + (a.size - nper) // hop
+    per_call = max(1, (1 << 22) // nper)        # segments per call: bounded memory on long records
+    if nseg <= per_call:
+        return scipy.signal.welch(a, fs=fs, nperseg=nper, detrend="constant")
+    total, count = 0.0, 0
+    for s0 in range(0, nseg, per_call):         # the mean over all segments, in groups of segments
+        k = min(per_call, nseg - s0)
+        f, p = scipy.signal.welch(a[s0 * hop:s0 * hop + (k - 1) * hop + nper], fs=fs, nperseg=nper,
+                                  detrend="constant")
+        total, count = total + p * k, count + k
+    return f, total / count
 
 
 def band_rms_from_psd(f, psd, f_lo: float, f_hi: float, weight=None) -> float:

@@ -12,11 +12,16 @@ work in processes (``run_many``), not threads.
 """
 from __future__ import annotations
 
+import fcntl
+import itertools
 import math
 import os
 import shutil
 import sys
+import tempfile
 import time
+import zipfile
+from contextlib import contextmanager
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +31,7 @@ import numpy as np
 
 import build_fmu
 from fmu_src import truckcab_model as tm
+from harness import interrupts
 from harness.road import Road
 
 RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
@@ -37,18 +43,115 @@ class FMUError(RuntimeError):
     """The FMU reported an error; the message is the FMU's own log text."""
 
 
+def check_fmu_file(path: Path) -> Path:
+    """Raise FMUError unless ``path`` is a readable FMU archive (a zip with a modelDescription.xml)."""
+    path = Path(path)
+    if path.is_dir():
+        raise FMUError(f"FMU {path} is a folder, not an .fmu file")
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "modelDescription.xml" not in z.namelist():
+                raise FMUError(f"FMU {path} is not an FMU: the archive has no modelDescription.xml")
+    except zipfile.BadZipFile:
+        raise FMUError(f"FMU {path} is not an FMU: not a zip archive") from None
+    except OSError as exc:
+        raise FMUError(f"FMU {path}: cannot read it: {exc.strerror or exc}") from None
+    return path
+
+
+@contextmanager
+def _build_lock(fmu: Path):
+    """Exclusive lock on ``<fmu>.lock`` beside the FMU: one process builds, the others wait
+    (polling, so that an interrupt is still acted on) and then use its build."""
+    fmu.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(fmu.with_name(fmu.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                interrupts.check()
+                time.sleep(0.05)
+        yield
+    finally:
+        os.close(fd)          # releases the lock
+
+
 def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool = True) -> Path:
     """Path of a built FMU.  rebuild: 'auto' builds when missing or when the
-    sources changed since it was built, 'never' only checks, 'always' builds."""
+    sources changed since it was built, 'never' only checks, 'always' builds.
+    Builds take a lock beside the FMU, so concurrent runs build it once."""
     path = Path(path) if path else build_fmu.default_fmu_path()
     default = path == build_fmu.default_fmu_path()
     if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
-        build_fmu.build(path, quiet=quiet)
-    elif not path.exists():
+        with _build_lock(path):
+            if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
+                build_fmu.build(path, quiet=quiet)
+    elif not path.exists() and not path.is_dir():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
     elif default and build_fmu.is_stale(path):
         print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
-    return path
+    return check_fmu_file(path)
+
+
+# memory of a run, per communication step: the result (time, 4 road columns and the outputs),
+# the random road's elevation and rate under 4 axles, the FFT's half spectrum and output, and
+# the metrics' temporaries (weighted signals, the older weighting's spectrum); measured peak
+# of `truckcab ride` minus its start: about 190 B per step with 4 outputs
+BYTES_PER_STEP_FIXED = 150
+BYTES_PER_OUTPUT = 8
+BASE_BYTES = 300e6          # interpreter, numpy/scipy/matplotlib, the FMU's own copy of them
+
+
+def run_steps(duration: float, step: float) -> int:
+    """Number of rows (communication points, the initial one included) of a run."""
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration = {duration!r} s: must be > 0")
+    if not (step > 0 and step < duration):
+        raise ValueError(f"step = {step!r} s: must be > 0 and shorter than the duration {duration} s")
+    return int(round(duration / step)) + 1
+
+
+def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
+    """Estimated peak memory (bytes) of a run with ``rows`` points and ``n_outputs`` outputs."""
+    return BASE_BYTES + rows * (BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs)
+
+
+def available_memory() -> float:
+    """Memory this process may still use, bytes: MemAvailable, capped by RLIMIT_AS."""
+    avail = math.inf
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            avail = min(avail, float(soft))
+    except (ImportError, ValueError, OSError):
+        pass
+    return avail
+
+
+def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS)) -> int:
+    """Refuse (ValueError, one line) a run whose memory estimate does not fit; returns its rows."""
+    rows = run_steps(duration, step)
+    need, have = memory_needed(rows, n_outputs), available_memory()
+    if need > 0.9 * have:
+        per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
+        fit = max(0.0, (0.9 * have - BASE_BYTES) / per)
+        raise ValueError(f"--duration {duration:g} s at --step {step:g} s is {rows:.3g} steps and needs about "
+                         f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available: shorten --duration "
+                         f"or use a larger --step (at most {fit:.3g} steps, e.g. --duration "
+                         f"{fit * step:.3g} at this step)")
+    return rows
 
 
 @dataclass
@@ -63,6 +166,9 @@ class Progress:
     _t0: float = field(default_factory=time.perf_counter)
     _shown: bool = False
     _last: float = 0.0
+
+    def __post_init__(self):
+        self.enabled = self.enabled and sys.stderr.isatty()     # logs and pipes get no bar
 
     def update(self, done: int) -> None:
         if not self.enabled or done == 0:
@@ -97,17 +203,29 @@ class FMUSession:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
-        self.path = ensure_fmu(fmu, rebuild)
-        self.md = read_model_description(str(self.path))
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self._dir = extract(str(self.path))
-        self.messages: List[tuple] = []
-        self._callbacks = self._make_callbacks()
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self.fmu.instantiate(callbacks=self._callbacks)
-        self._fresh = True
+        self._dir = None
+        self.fmu = None
+        try:
+            with interrupts.deferred():      # the extraction folder must never be left behind
+                self.path = ensure_fmu(fmu, rebuild)
+                try:
+                    self.md = read_model_description(str(self.path))
+                except Exception as exc:
+                    raise FMUError(f"FMU {self.path}: cannot read its model description: {exc}") from None
+                self.vars = {v.name: v for v in self.md.modelVariables}
+                self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+                self._dir = tempfile.mkdtemp(prefix="truckcab_fmu_")
+                extract(str(self.path), unzipdir=self._dir)
+                self.messages: List[tuple] = []
+                self._callbacks = self._make_callbacks()
+                fmu2 = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
+                fmu2.instantiate(callbacks=self._callbacks)
+                self.fmu = fmu2
+                self._fresh = True
+        except BaseException:
+            self.close()
+            raise
 
     def _make_callbacks(self):
         from fmpy import calloc, free
@@ -152,70 +270,106 @@ class FMUSession:
         z, v = (z[:, None], v[:, None]) if z.ndim == 1 else (z, v)     # one road signal as (n,)
         if z.shape != v.shape:
             raise ValueError(f"road elevation {z.shape} and rate {v.shape} must have the same shape")
+        n, na = z.shape
+        ncol = 1 if road_front_only else 4
+        if na != ncol:
+            raise ValueError(f"road inputs have {na} columns: need {ncol}")
+        act = None if actuator is None else np.asarray(actuator, dtype=float)
+        c = 1 << 15
+        chunks = ((z[k:k + c], v[k:k + c], None if act is None else act[k:k + c]) for k in range(0, n, c))
+        return self.run_chunks(chunks, n, dt, params, suspension, outputs, road_front_only, progress, start_time)
+
+    def run_chunks(self, chunks: Iterable, n: int, dt: float, params: Optional[Mapping[str, float]] = None,
+                   suspension: str = "conventional", outputs: Sequence[str] = RIDE_OUTPUTS,
+                   road_front_only: bool = False, progress: bool = False, start_time: float = 0.0,
+                   out: Optional[np.ndarray] = None) -> np.ndarray:
+        """``run`` with the inputs given in pieces: ``chunks`` yields (z, v, actuator or None)
+        with n rows in all, so the inputs need not exist at once.  The outputs go into
+        ``out`` (a structured array of n rows with a field per output; 'time' filled if it
+        has one) or a new array.  Interrupts are acted on between steps."""
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
         if missing:
             raise ValueError(f"unknown output(s) {', '.join(missing)}: the FMU has "
                              f"{', '.join(n for n, var in self.vars.items() if var.causality == 'output')}")
-        n, na = z.shape
-        ncol = 1 if road_front_only else 4
-        if na != ncol:
-            raise ValueError(f"road inputs have {na} columns: need {ncol}")
-        f = self.fmu
-        if not self._fresh:
-            self._call(f.reset)
-        self._fresh = False
-        self._call(f.setupExperiment, None, start_time)
-        self._call(f.enterInitializationMode)
-        self._call(f.setString, [self.vr["suspension"]], [suspension])
-        self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
         if params:
             unknown = [k for k in params if k not in self.vr]
             if unknown:
                 raise ValueError(f"unknown parameter(s) {', '.join(unknown)}")
-            self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
-        in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
-        act_vr = [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
-        inputs = np.hstack([z, v])
-        self._call(f.setReal, in_vr, list(inputs[0]))
-        if actuator is not None:
-            self._call(f.setReal, act_vr, list(actuator[0]))
-        self._call(f.exitInitializationMode)
-
-        out_vr = [self.vr[o] for o in outputs]
-        data = np.empty((n, len(outputs)))
-        bar = Progress(n - 1, enabled=progress)
-        set_real, do_step, get_real = f.setReal, f.doStep, f.getReal
-        t = start_time
-        try:
-            data[0] = get_real(out_vr)
-            for k in range(n - 1):
-                set_real(in_vr, inputs[k].tolist())
-                if actuator is not None:
-                    set_real(act_vr, actuator[k].tolist())
-                do_step(t, dt)
-                t = start_time + (k + 1) * dt
-                data[k + 1] = get_real(out_vr)
-                if progress and k % 512 == 0:
-                    bar.update(k + 1)
-        except Exception as exc:
-            errors = [m for s, _, m in self.messages if s >= 3]
-            raise FMUError(errors[-1] if errors else str(exc)) from None
-        finally:
-            bar.close()
-        self._call(f.terminate)
-        res = np.empty(n, dtype=[("time", float)] + [(o, float) for o in outputs])
-        res["time"] = start_time + dt * np.arange(n)
-        for i, o in enumerate(outputs):
-            res[o] = data[:, i]
-        return res
+        if out is None:
+            out = np.empty(n, dtype=[("time", float)] + [(o, float) for o in outputs])
+        ncol = 1 if road_front_only else 4
+        with interrupts.deferred():
+            it = iter(chunks)
+            first = next(it)
+            f = self.fmu
+            if not self._fresh:
+                self._call(f.reset)
+            self._fresh = False
+            self._call(f.setupExperiment, None, start_time)
+            self._call(f.enterInitializationMode)
+            self._call(f.setString, [self.vr["suspension"]], [suspension])
+            self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
+            if params:
+                self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
+            in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
+            act_vr = [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
+            self._call(f.setReal, in_vr, [*np.asarray(first[0])[0].tolist(), *np.asarray(first[1])[0].tolist()])
+            if first[2] is not None:
+                self._call(f.setReal, act_vr, list(first[2][0]))
+            self._call(f.exitInitializationMode)
+            out_vr = [self.vr[o] for o in outputs]
+            bar = Progress(n - 1, enabled=progress)
+            set_real, do_step, get_real = f.setReal, f.doStep, f.getReal
+            row = 0                                   # input row of the next step
+            try:
+                first_out = get_real(out_vr)
+                for i, o in enumerate(outputs):
+                    out[o][0] = first_out[i]
+                for zc, vc, ac in itertools.chain([first], it):
+                    rows = min(len(zc), n - 1 - row)  # the last row's inputs start no step
+                    if rows <= 0:
+                        break
+                    inputs = np.hstack([zc[:rows], vc[:rows]]).tolist()
+                    acts = None if ac is None else np.asarray(ac[:rows], dtype=float).tolist()
+                    buf = np.empty((rows, len(outputs)))
+                    for i in range(rows):
+                        set_real(in_vr, inputs[i])
+                        if acts is not None:
+                            set_real(act_vr, acts[i])
+                        do_step(start_time + (row + i) * dt, dt)
+                        buf[i] = get_real(out_vr)
+                        if i & 255 == 0:
+                            interrupts.check()
+                            if progress:
+                                bar.update(row + i + 1)
+                    for j, o in enumerate(outputs):
+                        out[o][row + 1:row + 1 + rows] = buf[:, j]
+                    row += rows
+            except Exception as exc:
+                errors = [m for s, _, m in self.messages if s >= 3]
+                raise FMUError(errors[-1] if errors else str(exc)) from None
+            finally:
+                bar.close()
+            if row != n - 1:
+                raise ValueError(f"the road inputs have {row + 1} rows: need {n}")
+            self._call(f.terminate)
+        if "time" in (out.dtype.names or ()):
+            for k0 in range(0, n, 1 << 16):
+                out["time"][k0:k0 + (1 << 16)] = start_time + dt * np.arange(k0, min(n, k0 + (1 << 16)))
+        return out
 
     def close(self):
-        try:
-            self.fmu.freeInstance()
-        finally:
-            shutil.rmtree(self._dir, ignore_errors=True)
+        with interrupts.deferred():
+            try:
+                if self.fmu is not None:
+                    self.fmu.freeInstance()
+                    self.fmu = None
+            finally:
+                if self._dir:
+                    shutil.rmtree(self._dir, ignore_errors=True)
+                    self._dir = None
 
     def __enter__(self):
         return self
@@ -225,12 +379,7 @@ class FMUSession:
 
 
 def time_grid(duration: float, step: float) -> np.ndarray:
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration = {duration!r} s: must be > 0")
-    if not (step > 0 and step < duration):
-        raise ValueError(f"step = {step!r} s: must be > 0 and shorter than the duration {duration} s")
-    n = int(round(duration / step))
-    return step * np.arange(n + 1)
+    return step * np.arange(run_steps(duration, step))
 
 
 def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
@@ -241,26 +390,32 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
 
     Returns a structured array: 'time', the road elevation under each axle
     ('road_z_1'..'road_z_4', m) and the requested outputs (SI units).
+    The road is made and fed in chunks: memory is the result plus a bounded amount
+    (plus, for a random road, its rate inputs: see ``memory_needed``).
     """
     p = {**(params or {}), "speed": float(speed)}
     tm.check_parameters(p, suspension)
-    t = time_grid(duration, step)
+    n = run_steps(duration, step)
     positions = tm.axle_positions({**tm.DEFAULTS, **p})
-    z, v = road.axle_inputs(speed, t, positions)
+    out = np.empty(n, dtype=[("time", float)] + [(c, float) for c in ROAD_Z] + [(o, float) for o in outputs])
+
+    def feed():
+        k0 = 0
+        for z, v in road.axle_input_chunks(speed, step, n, positions):
+            interrupts.check()
+            for j, c in enumerate(ROAD_Z):
+                out[c][k0:k0 + len(z)] = z[:, j]
+            k0 += len(z)
+            yield z, v, None
+
     own = session is None
     s = session or FMUSession(fmu)
     try:
-        res = s.run(z, v, step, params=p, suspension=suspension, outputs=outputs, progress=progress)
+        s.run_chunks(feed(), n, step, params=p, suspension=suspension, outputs=outputs, progress=progress,
+                     out=out)
     finally:
         if own:
             s.close()
-    out = np.empty(t.size, dtype=[("time", float)] + [(c, float) for c in ROAD_Z] +
-                   [(o, float) for o in outputs])
-    out["time"] = res["time"]
-    for j, c in enumerate(ROAD_Z):
-        out[c] = z[:, j]
-    for o in outputs:
-        out[o] = res[o]
     return out
 
 

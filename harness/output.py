@@ -1,0 +1,292 @@
+"""Writing what the commands produce: one home for every command.
+
+* ``RunFolder``: a run's files are written into a fresh temporary folder beside
+  the output folder and moved in as one step at the end (Linux renameat2
+  RENAME_EXCHANGE swaps the two folders atomically).  An interrupted or failed run
+  leaves the output folder exactly as it was; two runs on one folder leave one
+  run's complete output, never a mix.
+* ``atomic_write_text``: one file, written under a unique temporary name and
+  renamed over the target.
+* ``write_csv``: a structured array as CSV, in chunks (memory does not grow with
+  the row count, and an interrupt is acted on between chunks).
+* ``strict_json``: JSON that strict parsers accept (NaN and infinities as null).
+* ``print_table``: the metric table of ``ride``/``analyze``/``optimize``.
+
+Write failures become ``OutputError`` with the path and the OS's reason.
+"""
+from __future__ import annotations
+
+import ctypes
+import errno
+import fcntl
+import json
+import math
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Dict, Iterable, Mapping, Optional
+
+import numpy as np
+
+from harness import interrupts
+
+CSV_CHUNK_ROWS = 1 << 16
+CSV_BYTES_PER_VALUE = 17          # "%.9g" worst case ("-1.23456789e-05") plus the comma
+
+
+class OutputError(OSError):
+    """Writing an output failed or would fail; str() is one line with the path and the reason."""
+
+    def __init__(self, path, reason: str):
+        super().__init__(f"cannot write {path}: {reason}")
+        self.path = Path(path)
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+# ---------------------------------------------------------------------------
+# JSON and tables
+# ---------------------------------------------------------------------------
+
+
+def jsonable(obj):
+    """obj with numpy scalars/arrays as Python values and non-finite floats as None."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def strict_json(obj, **kw) -> str:
+    """json.dumps that never writes NaN/Infinity (they become null)."""
+    return json.dumps(jsonable(obj), allow_nan=False, **kw)
+
+
+def print_table(metrics: Mapping[str, float], extra: Optional[Mapping[str, str]] = None) -> None:
+    """The metric table: name, value (mm for lengths), unit, meaning; then ``extra`` lines."""
+    from harness.frequency import METRIC_DESCRIPTIONS, METRIC_UNITS
+    print(f"{'metric':<16} {'value':>11}  {'unit':<8} meaning")
+    for k, v in metrics.items():
+        unit = METRIC_UNITS.get(k, "")
+        shown = f"{v * 1e3:11.3f}" if unit == "m" else f"{v:11.4f}"
+        print(f"{k:<16} {shown}  {('mm' if unit == 'm' else unit):<8} {METRIC_DESCRIPTIONS.get(k, '')}")
+    for k, v in (extra or {}).items():
+        print(f"{k}: {v}")
+
+
+# ---------------------------------------------------------------------------
+# files
+# ---------------------------------------------------------------------------
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a unique temporary file in the same folder."""
+    path = Path(path)
+    fd, tmp = None, None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fd = None
+            fh.write(text)
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        raise OutputError(path, _reason(exc)) from None
+    finally:
+        if fd is not None:
+            os.close(fd)
+        if tmp is not None:
+            _unlink(tmp)
+    return path
+
+
+def csv_size(n_rows: int, n_columns: int) -> int:
+    """Upper estimate of ``write_csv``'s file size, bytes."""
+    return int(n_rows * n_columns * CSV_BYTES_PER_VALUE + 64 * n_columns)
+
+
+def write_csv(path, arr: np.ndarray) -> Path:
+    """Write a structured array as CSV (header row of field names, %.9g values), in chunks.
+
+    Write it inside a RunFolder (or to a new file): the file itself is not atomic."""
+    path = Path(path)
+    names = arr.dtype.names
+    try:
+        with open(path, "w") as fh:
+            fh.write(",".join(names) + "\n")
+            for k0 in range(0, arr.size, CSV_CHUNK_ROWS):
+                interrupts.check()
+                part = arr[k0:k0 + CSV_CHUNK_ROWS]
+                np.savetxt(fh, np.column_stack([part[n] for n in names]), delimiter=",", fmt="%.9g")
+    except OSError as exc:
+        raise OutputError(path, _reason(exc)) from None
+    return path
+
+
+def _unlink(path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+# ---------------------------------------------------------------------------
+# the run folder
+# ---------------------------------------------------------------------------
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2); False where that is not available."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+@contextmanager
+def _locked_dir(path: Path):
+    """flock on a folder (serializes the final moves of concurrent runs into one parent)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def check_folder(path) -> Path:
+    """Raise OutputError unless ``path`` can become an output folder: no part of it is a
+    file, and its first existing ancestor is a writable folder."""
+    path = Path(path).absolute()
+    if path.exists() and not path.is_dir():
+        raise OutputError(path, "it is a file, not a folder")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError(path, f"{probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(path, f"{probe} is not writable"
+                          + (" (read-only file system)" if _read_only(probe) else ""))
+    return path
+
+
+def _read_only(path: Path) -> bool:
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def check_room(path, need_bytes: int) -> None:
+    """Raise OutputError if the file system of ``path`` (or its first existing ancestor)
+    has less than ``need_bytes`` free."""
+    probe = Path(path).absolute()
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if need_bytes > free:
+        raise OutputError(path, f"not enough room: the run's files need about {_size(need_bytes)}, "
+                          f"{_size(free)} free; shorten --duration, use a larger --step or choose another --out")
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+
+
+class RunFolder:
+    """Files of one run, written to ``self.tmp`` and moved to ``self.path`` by ``commit()``.
+
+    >>> with RunFolder(out) as rf:
+    ...     write_csv(rf / "ride.csv", res)
+    ...     rf.commit()
+
+    Leaving the block without commit (an error, an interrupt) removes the temporary
+    folder and leaves ``path`` untouched.  Files already in ``path`` that the run does
+    not write are kept.
+    """
+
+    def __init__(self, path):
+        self.path = check_folder(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with interrupts.deferred():
+                self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp-", dir=self.path.parent))
+        except OSError as exc:
+            raise OutputError(self.path, _reason(exc)) from None
+        self.committed = False
+
+    def __truediv__(self, name: str) -> Path:
+        return self.tmp / name
+
+    def final(self, name: str) -> Path:
+        """Where ``name`` will be after the commit."""
+        return self.path / name
+
+    def commit(self) -> None:
+        """Move the run's files into place as one step (the last interruptible point is before it)."""
+        interrupts.check()
+        with interrupts.deferred():
+            try:
+                with _locked_dir(self.path.parent):
+                    written = set(os.listdir(self.tmp))
+                    if self.path.is_dir():
+                        for entry in os.scandir(self.path):      # keep what this run does not write
+                            if entry.name not in written and entry.is_file(follow_symlinks=False):
+                                try:
+                                    os.link(entry.path, self.tmp / entry.name)
+                                except OSError:
+                                    shutil.copy2(entry.path, self.tmp / entry.name)
+                        if not _exchange(self.tmp, self.path):
+                            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-", dir=self.path.parent))
+                            os.rename(self.path, old / "x")
+                            os.rename(self.tmp, self.path)
+                            os.rename(old, self.tmp)
+                    else:
+                        os.rename(self.tmp, self.path)
+                    os.chmod(self.path, 0o777 & ~_umask())
+            except OSError as exc:
+                raise OutputError(self.path, _reason(exc)) from None
+            self.committed = True
+            shutil.rmtree(self.tmp, ignore_errors=True)       # now the previous files
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        with interrupts.deferred():
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
