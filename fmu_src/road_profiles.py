@@ -42,7 +42,7 @@ MIN_STEPS_PER_PERIOD = 10
 def _round_down(x: float) -> str:
     """x rounded down to 2 significant digits, as text."""
     e = math.floor(math.log10(x)) - 1
-    return f"{math.floor(x / 10 ** e) * 10 ** e:.{max(0, -e)}f}"
+    return f"{math.floor(x / 10 ** e + 1e-9) * 10 ** e:.2g}"
 
 
 def paper_psd(n, s0: float = S0_PAPER, n0: float = N0_PAPER, w1: float = 2.0, w2: float = 1.5):
@@ -146,7 +146,7 @@ class Road:
             if a > reach or b < rear:
                 need = max(0.0, a) / speed
                 raise ValueError(f"road {self.name}: its features lie at x = {a:g}..{b:g} m, but in --duration "
-                                 f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:g}..{reach:g} m; "
+                                 f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:.4g}..{reach:.4g} m; "
                                  f"use --duration > {need:.3g} s or move the feature (at=)")
         period = self.shortest_period(speed)
         if period is None:
@@ -250,8 +250,17 @@ class RandomRoad(Road):
             v[:, j] = np.fft.irfft(c, nt) * (0.5 * nt)
         return z, v
 
-    def shortest_period(self, speed):
-        return None       # the band is checked against the step's Nyquist frequency in _fft_inputs
+    def check_run(self, speed, duration, step, positions):
+        f_max = self.n_max * speed
+        if step >= 0.5 / f_max:
+            raise ValueError(f"road {self.name}: its band reaches {f_max:g} Hz, above the Nyquist frequency "
+                             f"{0.5 / step:g} Hz of --step {step:g} s: use --step {_round_down(0.5 / f_max)} "
+                             "or smaller")
+        length = speed * step * (int(round(duration / step)) + 1)
+        if math.floor(self.n_max * length + 1e-9) < max(1, math.ceil(self.n_min * length - 1e-9)):
+            raise ValueError(f"road {self.name}: --duration {duration:g} s is too short for its band "
+                             f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
+        return []
 
 
 def _cos_sum(x, n, a, p, derivative):

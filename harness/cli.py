@@ -11,9 +11,7 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -21,6 +19,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from fmu_src import truckcab_model as tm
+from harness import interrupts
+from harness.output import OutputError, atomic_write_text, csv_size, print_table, run_folder, strict_json, write_csv
 
 KMH = 1 / 3.6
 
@@ -30,8 +30,47 @@ class CLIError(Exception):
 
 
 # ---------------------------------------------------------------------------
-# shared options
+# option validation: one place, before any work; messages name the option and its range
 # ---------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block): 'truckcab CMD: error: ...', exit 2."""
+
+    def error(self, message):
+        # "argument --seed: -1: must be ..." -> "--seed -1: must be ..."
+        opt, sep, rest = message.partition(": ")
+        if sep and opt.startswith("argument "):
+            message = f"{opt[len('argument '):].split('/')[0]} {rest}"
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
+    """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
+    kind = "an integer" if integer else "a number"
+    parts = ([f"{'>' if lo_open else '>='} {lo:g}"] if lo > -math.inf else []) + \
+        ([f"<= {hi:g}"] if hi < math.inf else [])
+    rule = f"{kind} {' and '.join(parts)}" if parts else f"{kind}, finite"
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text}: not {kind}, must be {rule}") from None
+        ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text}: must be {rule}")
+        return value
+    parse.__name__ = "number"
+    return parse
+
+
+SPEED_KMH = number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)
+DURATION = number(0.0, 1e9, lo_open=True)
+STEP = number(0.0, 1.0, lo_open=True)
+SEED = number(0, 2 ** 63 - 1, integer=True)
+SETTLE = number(0.0, 1e9)
+RHO = number(0.0, 1e12)
 
 
 def _parse_set(items: List[str]) -> Dict[str, float]:
@@ -50,15 +89,30 @@ def _parse_set(items: List[str]) -> Dict[str, float]:
     return out
 
 
+def _settle(args, road) -> float:
+    """--settle, its default (5 s on random roads, 0 on events), checked against --duration."""
+    from harness.road import RandomRoad
+    if args.settle is None:      # a random road starts with a transient; an event is the whole point
+        settle = 5.0 if isinstance(road, RandomRoad) else 0.0
+        if settle >= args.duration:
+            raise CLIError(f"--duration {args.duration:g}: a random road's first {settle:g} s are left out of "
+                           f"the metrics (its transient): use --duration > {settle:g} or give --settle")
+        return settle
+    if args.settle >= args.duration - 2 * args.step:
+        raise CLIError(f"--settle {args.settle:g}: must be shorter than --duration {args.duration:g} "
+                       "(by at least two steps)")
+    return args.settle
+
+
 def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
     from harness.road import ROAD_SPEC_HELP
     if road:
         p.add_argument("--road", default="paper", help=f"road: {ROAD_SPEC_HELP} (default paper)")
-    p.add_argument("--speed-kmh", type=float, default=80.0, help="vehicle speed, km/h (default 80)")
+    p.add_argument("--speed-kmh", type=SPEED_KMH, default=80.0, help="vehicle speed, km/h (default 80)")
     if duration:
-        p.add_argument("--duration", type=float, default=180.0, help="simulated time, s (default 180)")
-        p.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
-    p.add_argument("--seed", type=int, default=0, help="random road seed (default 0)")
+        p.add_argument("--duration", type=DURATION, default=180.0, help="simulated time, s (default 180)")
+        p.add_argument("--step", type=STEP, default=0.001, help="communication step, s (default 0.001)")
+    p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--suspension", default="conventional", choices=tm.SUSPENSION_TYPES,
                    help="cab suspension type (default conventional)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -68,45 +122,12 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
 
 
 def _params(args) -> Dict[str, float]:
-    if not (args.speed_kmh > 0 and math.isfinite(args.speed_kmh)):
-        raise CLIError(f"--speed-kmh {args.speed_kmh}: must be > 0")
     params = _parse_set(args.set)
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
     tm.check_parameters(params, args.suspension)
     return params
-
-
-def _out_dir(args, default: str) -> Path:
-    out = Path(args.out or Path("truckcab_out") / default)
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _atomic_csv(path: Path, arr: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "w") as fh:
-        fh.write(",".join(arr.dtype.names) + "\n")
-        np.savetxt(fh, np.column_stack([arr[n] for n in arr.dtype.names]), delimiter=",", fmt="%.9g")
-    os.replace(tmp, path)
-
-
-def _print_table(metrics: Dict[str, float], extra: Optional[Dict[str, str]] = None) -> None:
-    from harness.frequency import METRIC_DESCRIPTIONS, METRIC_UNITS
-    print(f"{'metric':<16} {'value':>11}  {'unit':<8} meaning")
-    for k, v in metrics.items():
-        unit = METRIC_UNITS.get(k, "")
-        shown = f"{v * 1e3:11.3f}" if unit == "m" else f"{v:11.4f}"
-        print(f"{k:<16} {shown}  {('mm' if unit == 'm' else unit):<8} {METRIC_DESCRIPTIONS.get(k, '')}")
-    for k, v in (extra or {}).items():
-        print(f"{k}: {v}")
 
 
 def _inputs_record(args, params, **more):
@@ -124,45 +145,55 @@ def _inputs_record(args, params, **more):
 def cmd_ride(args) -> int:
     from harness import frequency, iso2631 as iso, plots
     from harness.road import road_from_spec
-    from harness.simulate import RIDE_OUTPUTS, simulate
+    from harness.simulate import RIDE_OUTPUTS, check_run_size, ensure_fmu, simulate
 
-    from harness.road import RandomRoad
+    # everything is checked before the run: options, road, size, output folder, FMU
     params = _params(args)
     speed = params["speed"]
     road = road_from_spec(args.road, speed, seed=args.seed)
-    if args.settle is None:      # a random road starts with a transient; an event is the whole point
-        args.settle = 5.0 if isinstance(road, RandomRoad) else 0.0
-    if args.settle < 0 or args.settle >= args.duration:
-        raise CLIError(f"--settle {args.settle}: must be >= 0 and shorter than --duration {args.duration}")
-    res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                   outputs=RIDE_OUTPUTS, fmu=args.fmu, progress=not args.json)
-    metrics = frequency.time_metrics(res, args.step, settle=args.settle)
-    fs = 1.0 / args.step
-    i0 = int(round(args.settle * fs))
-    aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
-    a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
-    extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
-    out = _out_dir(args, "ride")
-    _atomic_csv(out / "ride.csv", res)
-    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
-    plots.time_history(res[res["time"] <= min(args.duration, args.settle + 20.0)], out / "time_history.png", title)
-    sl = slice(i0, None)
-    f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
-    _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
-    keep = f > 0
-    plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, out / "psd.png",
-                              title + " (Welch, 0.1 Hz)")
-    doc = {"command": "ride", "metrics": metrics, "extra": extras,
-           "units": {**{k: frequency.METRIC_UNITS[k] for k in metrics},
-                     "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
-           "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=args.settle),
-           "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
-                     "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
-    _atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2))
+    settle = _settle(args, road)
+    warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
+    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS))
+    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
+    with folder:
+        fmu = ensure_fmu(args.fmu)
+        for w in warnings:
+            print(w, file=sys.stderr)
+        res = simulate(road, speed, args.duration, args.step, params, args.suspension,
+                       outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
+        metrics = frequency.time_metrics(res, args.step, settle=settle)
+        fs = 1.0 / args.step
+        i0 = int(round(settle * fs))
+        aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
+        a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
+        extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs),
+                  "az_crest_factor": iso.crest_factor(aw_z)}
+        del aw_z
+        write_csv(folder / "ride.csv", res)
+        title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
+        interrupts.check()
+        plots.time_history(res[res["time"] <= min(args.duration, settle + 20.0)], folder / "time_history.png",
+                           title)
+        interrupts.check()
+        sl = slice(i0, None)
+        f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
+        _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
+        keep = f > 0
+        plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, folder / "psd.png",
+                                  title + " (Welch, 0.1 Hz)")
+        out = folder.path
+        doc = {"command": "ride", "metrics": metrics, "extra": extras,
+               "units": {**{k: frequency.METRIC_UNITS[k] for k in metrics},
+                         "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
+               "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=settle),
+               "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
+                         "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
+        atomic_write_text(folder / "metrics.json", strict_json(doc, indent=2))
+        folder.commit()
     if args.json:
-        print(json.dumps(doc))
+        print(strict_json(doc))
     else:
-        _print_table(metrics, {
+        print_table(metrics, {
             "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {iso.comfort_reaction(a_v)} "
                                                             "(ISO 2631-1 Annex C)",
             "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
@@ -178,24 +209,27 @@ def cmd_analyze(args) -> int:
     road = road_from_spec(args.road, params["speed"], seed=args.seed)
     if not isinstance(road, RandomRoad):
         raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
-    model = tm.build_model(params, args.suspension)
-    sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
-    metrics = frequency.metrics_from_spectra(sp)
-    out = _out_dir(args, "analyze")
-    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
-    plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
-                              out / "psd.png", title)
-    _atomic_csv(out / "spectra.csv", np.rec.fromarrays([sp.f, *sp.psd.values()],
-                                                       names=["frequency_hz", *sp.psd.keys()]))
+    folder = run_folder(args.out, "analyze", 5e6)
+    with folder:
+        model = tm.build_model(params, args.suspension)
+        sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
+        metrics = frequency.metrics_from_spectra(sp)
+        title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
+        plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
+                                  folder / "psd.png", title)
+        write_csv(folder / "spectra.csv", np.rec.fromarrays([sp.f, *sp.psd.values()],
+                                                            names=["frequency_hz", *sp.psd.keys()]))
+        folder.commit()
+    out = folder.path
     doc = {"command": "analyze", "metrics": metrics,
            "units": {k: frequency.METRIC_UNITS[k] for k in metrics},
            "inputs": _inputs_record(args, params, band_hz=list(frequency.ROAD_BAND),
                                     paper_band_hz=list(frequency.PAPER_BAND)),
            "files": {"psd": str(out / "psd.png"), "spectra": str(out / "spectra.csv")}}
     if args.json:
-        print(json.dumps(doc))
+        print(strict_json(doc))
     else:
-        _print_table(metrics)
+        print_table(metrics)
         print(f"wrote {out}/: psd.png, spectra.csv")
     return 0
 
@@ -208,8 +242,8 @@ def cmd_modes(args) -> int:
         "c1", "c2", "c3", "c4", "ct1", "ct2", "ct3", "ct4", "c5", "c6")}}, "conventional")) \
         if args.suspension == "conventional" else []
     if args.json:
-        print(json.dumps({"command": "modes", "damped": [m.__dict__ for m in modes],
-                          "undamped": [m.__dict__ for m in undamped]}))
+        print(strict_json({"command": "modes", "damped": [m.__dict__ for m in modes],
+                           "undamped": [m.__dict__ for m in undamped]}))
         return 0
     print(f"{'f_n, Hz':>8} {'zeta':>6}  dominant motion (kinetic-energy share)")
     for m in modes:
@@ -239,8 +273,6 @@ def cmd_optimize(args) -> int:
 
 def cmd_nonlinear(args) -> int:
     from harness import nonlinear
-    if not (args.duration > 10):
-        raise CLIError(f"--duration {args.duration}: must be > 10 s")
     return nonlinear.cli(args)
 
 
@@ -248,13 +280,13 @@ def cmd_nonlinear(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="truckcab", description=__doc__.splitlines()[0],
+    ap = _Parser(prog="truckcab", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("ride", help="drive the FMU over a road and report ISO 2631 ride metrics")
     _vehicle_options(p)
-    p.add_argument("--settle", type=float, default=None,
+    p.add_argument("--settle", type=SETTLE, default=None,
                    help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
     p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
     p.set_defaults(func=cmd_ride)
@@ -272,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("optimize", help="minimise the performance index J (Table 3)")
     _vehicle_options(p, road=False, duration=False)
-    p.add_argument("--rho", type=float, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
+    p.add_argument("--rho", type=RHO, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
     p.add_argument("--method", default="hooke-jeeves", choices=["hooke-jeeves", "scipy"],
                    help="pattern search as the paper, or scipy's Powell for comparison")
     p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
@@ -280,9 +312,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_optimize)
 
     p = sub.add_parser("nonlinear", help="nonlinear springs and square-law dampers by FMU runs (Tables 4-5)")
-    p.add_argument("--duration", type=float, default=120.0, help="road per case, s (default 120)")
-    p.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
-    p.add_argument("--seed", type=int, default=0, help="random road seed (default 0)")
+    p.add_argument("--duration", type=number(10.0, 1e6, lo_open=True), default=120.0,
+                   help="road per case, s (default 120)")
+    p.add_argument("--step", type=number(0.0, 0.0125, lo_open=True), default=0.001,
+                   help="communication step, s (default 0.001)")
+    p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     p.set_defaults(func=cmd_nonlinear)
 
@@ -297,17 +331,39 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and not isinstance(exc, OutputError) and exc.filename and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    elif isinstance(exc, MemoryError):
+        text = "out of memory: shorten --duration or use a larger --step"
+    else:
+        text = str(exc) or type(exc).__name__
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
 def main(argv=None) -> int:
+    """Run a command.  Errors: one line on stderr, exit 2.  SIGINT/SIGTERM: the line
+    "interrupted", exit 130/143, outputs and temporary files as before the run."""
     from harness.simulate import FMUError
-    args = build_parser().parse_args(argv)
+    previous = interrupts.install()
     try:
-        return args.func(args)
-    except (CLIError, ValueError, FMUError, FileNotFoundError) as exc:
-        print(f"truckcab {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:          # --help, or a one-line usage error (exit 2)
+            return exc.code if isinstance(exc.code, int) else 2
+        try:
+            return args.func(args)
+        except (CLIError, ValueError, FMUError, OSError, MemoryError) as exc:
+            print(f"truckcab {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+    except interrupts.Interrupted as exc:
+        print("truckcab: interrupted", file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         print("truckcab: interrupted", file=sys.stderr)
         return 130
+    finally:
+        interrupts.restore(previous)
 
 
 if __name__ == "__main__":

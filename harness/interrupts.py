@@ -26,7 +26,6 @@ from typing import Optional
 _pending: Optional[int] = None    # signal number received, if any
 _raised = False                   # Interrupted already raised once: do not raise again
 _depth = 0                        # nesting of deferred() sections
-_installed = False
 
 
 class Interrupted(BaseException):
@@ -51,13 +50,18 @@ def _handler(signum, frame):
         raise Interrupted(signum)
 
 
-def install() -> None:
-    """Handle SIGINT and SIGTERM as described above (main thread only)."""
-    global _installed, _pending, _raised
+def install():
+    """Handle SIGINT and SIGTERM as described above (main thread only); returns the
+    previous handlers for ``restore``."""
+    global _pending, _raised
     _pending, _raised = None, False
-    signal.signal(signal.SIGINT, _handler)
-    signal.signal(signal.SIGTERM, _handler)
-    _installed = True
+    return {sig: signal.signal(sig, _handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def restore(previous) -> None:
+    """Put back the handlers ``install`` replaced."""
+    for sig, handler in (previous or {}).items():
+        signal.signal(sig, handler)
 
 
 def pending() -> Optional[int]:

@@ -18,13 +18,14 @@ c5 9.63, c6 5.8 kN.s/m.
 """
 from __future__ import annotations
 
-import json
+
 from typing import Dict, List, Mapping, Optional
 
 import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
+from harness.output import strict_json
 
 N_SIGMA = 3.0
 ALPHAS = (0.0, 0.25, 0.5, 0.75)
@@ -150,7 +151,7 @@ def format_tables(rows: List[Dict]) -> str:
 def cli(args) -> int:
     rows = run_cases(cases(), args.duration, args.step, args.seed)
     if args.json:
-        print(json.dumps({"command": "nonlinear", "peaks": peaks(),
+        print(strict_json({"command": "nonlinear", "peaks": peaks(),
                           "cases": [{k: v for k, v in r.items()} for r in rows]}))
     else:
         pk = peaks()

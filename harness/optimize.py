@@ -12,7 +12,6 @@ comparison.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -22,7 +21,8 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
-from harness.road import RandomRoad, paper_psd, road_from_spec
+from harness.output import print_table, strict_json
+from harness.road import paper_psd, psd_from_spec
 
 OPT_N_PER_HZ = 50           # quadrature grid for J: 8e-6 relative to a 400/Hz grid (measured)
 # search box (project choice): springs 20-2000 kN/m (softer than 20 kN/m per mount lets the
@@ -215,14 +215,6 @@ def neighbours_not_better(opt: Optimum, rel: float = 0.01, base=None, spatial_ps
 # ---------------------------------------------------------------------------
 
 
-def _psd_from(spec: str):
-    """The spatial PSD of a random-road spec (the same specs as --road)."""
-    road = road_from_spec(spec, tm.DEFAULTS["speed"])
-    if not isinstance(road, RandomRoad):
-        raise ValueError(f"--road-psd {spec!r}: use paper or iso8608:A..H")
-    return road.psd
-
-
 def _row(o: Optimum) -> Dict:
     m = o.metrics
     return {"suspension": o.suspension, "rho": o.rho, "J": o.J, **{k: v for k, v in o.params.items()},
@@ -230,8 +222,10 @@ def _row(o: Optimum) -> Dict:
             "seconds": o.seconds, "at_bound": o.at_bound, "method": o.method}
 
 
-def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves") -> List[Optimum]:
-    return [optimize(s, rho, base, spatial_psd, method) for s in tm.SUSPENSION_TYPES for rho in (1e4, 1e6)]
+def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves", x0=None) -> List[Optimum]:
+    return [optimize(s, rho, base, spatial_psd, method, x0={k: v for k, v in (x0 or {}).items()
+                                                            if k in design_variables(s)})
+            for s in tm.SUSPENSION_TYPES for rho in (1e4, 1e6)]
 
 
 def format_table3(results: Sequence[Optimum]) -> str:
@@ -258,25 +252,41 @@ def format_table3(results: Sequence[Optimum]) -> str:
     return "\n".join(lines)
 
 
+def split_set(params: Mapping[str, float], suspension: str, table3: bool = False):
+    """``--set`` for optimize: values of design variables are the start point (they must lie in
+    the search box), every other value is held fixed.  Returns (base, x0)."""
+    names = set(design_variables(suspension)) | (set(BOUNDS) if table3 else set())
+    x0 = {k: v for k, v in params.items() if k in names}
+    for k, v in x0.items():
+        lo, hi = BOUNDS[k]
+        if not (lo <= v <= hi):
+            unit = "N.s/m" if k.startswith("c") else "N/m"
+            raise ValueError(f"--set {k}={v:g}: a start point of the search must lie in its box "
+                             f"{lo:g}..{hi:g} {unit}")
+    return {k: v for k, v in params.items() if k not in names}, x0
+
+
 def cli(args, params: Dict[str, float]) -> int:
-    psd = _psd_from(args.road_psd)
-    base = {k: v for k, v in params.items() if k not in design_variables(args.suspension)}
-    if args.rho < 0:
-        raise ValueError(f"--rho {args.rho}: must be >= 0")
+    psd = psd_from_spec(args.road_psd)
+    base, x0 = split_set(params, args.suspension, args.table3)
     if args.table3:
-        results = table3(base, psd, args.method)
+        results = table3(base, psd, args.method, x0)
         if args.json:
-            print(json.dumps({"command": "optimize", "table3": [_row(o) for o in results]}))
+            print(strict_json({"command": "optimize", "table3": [_row(o) for o in results]}))
         else:
             print("Table 3: TruckCab optimum (the paper's value in brackets); J with sigma_aw in m/s2, y in m")
             print(format_table3(results))
         return 0
-    o = optimize(args.suspension, args.rho, base, psd, args.method)
+    o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0)
+    start = {k: float({**tm.DEFAULTS, **base, **x0}[k]) for k in o.params}
     if args.json:
-        print(json.dumps({"command": "optimize", "optimum": _row(o), "log": o.log}))
+        print(strict_json({"command": "optimize", "optimum": _row(o), "start": start, "fixed": base,
+                           "log": o.log}))
         return 0
     print(f"{o.method} on J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2, rho = {o.rho:g} "
           f"(sigma_aw older-ISO weighted, m/s2; y in m), {o.suspension} mount")
+    print("start: " + ", ".join(f"{k} = {v:.5g}" for k, v in start.items())
+          + (f"; fixed: " + ", ".join(f"{k} = {v:.5g}" for k, v in base.items() if k != "speed") if len(base) > 1 else ""))
     for it, J, step in o.log[:: max(1, len(o.log) // 12)] + o.log[-1:]:
         print(f"  iteration {it:4d}  J = {J:.6g}  largest log-step {step:.2g}")
     print("optimum:")
@@ -286,6 +296,5 @@ def cli(args, params: Dict[str, float]) -> int:
         print(f"  {k:<4} = {v:12.5g} {unit}{flag}")
     print(f"J = {o.J:.6g} (m/s2)^2 after {o.evaluations} evaluations, {o.iterations} iterations, "
           f"{o.seconds:.1f} s, converged: {o.converged}")
-    from harness.cli import _print_table
-    _print_table(o.metrics)
+    print_table(o.metrics)
     return 0

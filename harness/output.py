@@ -90,6 +90,20 @@ def print_table(metrics: Mapping[str, float], extra: Optional[Mapping[str, str]]
 # ---------------------------------------------------------------------------
 
 
+def out_path(out, default: str) -> Path:
+    """The output folder: ``--out`` or truckcab_out/<command>."""
+    return Path(out) if out else Path("truckcab_out") / default
+
+
+def run_folder(out, default: str, need_bytes: float = 0.0) -> "RunFolder":
+    """The command's output folder (``--out`` or truckcab_out/<default>), checked before any
+    work: a folder or creatable, writable, room for ``need_bytes``."""
+    path = out_path(out, default)
+    check_folder(path)
+    check_room(path, int(need_bytes))
+    return RunFolder(path)
+
+
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` to ``path`` through a unique temporary file in the same folder."""
     path = Path(path)
@@ -99,6 +113,7 @@ def atomic_write_text(path, text: str) -> Path:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fd = None
             fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())        # mkstemp makes it private
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:

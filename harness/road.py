@@ -7,3 +7,12 @@ from fmu_src.road_profiles import *  # noqa: F401,F403
 from fmu_src.road_profiles import (ISO8608_GD0, N0_ISO, N0_PAPER, ROAD_SPEC_HELP, S0_PAPER, Bump,  # noqa: F401
                                    ISO8608PSD, MeasuredRoad, RandomRoad, Road, SineSweep, Step, SumOfSines, band_for,
                                    iso8608_psd, paper_psd, road_from_spec, temporal_psd)
+
+
+def psd_from_spec(spec: str, option: str = "--road-psd"):
+    """The spatial PSD of a random-road spec (paper | iso8608:A..H), for the frequency-domain commands."""
+    from fmu_src.truckcab_model import DEFAULTS
+    road = road_from_spec(spec, DEFAULTS["speed"])
+    if not isinstance(road, RandomRoad):
+        raise ValueError(f"{option} {spec!r}: use paper or iso8608:A..H")
+    return road.psd

@@ -97,11 +97,11 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     return check_fmu_file(path)
 
 
-# memory of a run, per communication step: the result (time, 4 road columns and the outputs),
-# the random road's elevation and rate under 4 axles, the FFT's half spectrum and output, and
-# the metrics' temporaries (weighted signals, the older weighting's spectrum); measured peak
-# of `truckcab ride` minus its start: about 190 B per step with 4 outputs
-BYTES_PER_STEP_FIXED = 150
+# memory of a run, per communication step (bytes): the result (time and 4 road columns, 40)
+# plus 8 per output; a random road's elevation and rate under 4 axles (64), its half
+# spectrum (8) and the inverse FFT's work space, up to 152 for a record length with a large
+# prime factor (numpy's pocketfft then uses Bluestein's algorithm; 24 for a smooth length)
+BYTES_PER_STEP_FIXED = 40 + 64 + 8 + 152
 BYTES_PER_OUTPUT = 8
 BASE_BYTES = 300e6          # interpreter, numpy/scipy/matplotlib, the FMU's own copy of them
 

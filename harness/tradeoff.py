@@ -68,44 +68,60 @@ def curves(zetas: Sequence[float] = tuple(np.linspace(0.1, 0.8, 8)), ratios: Seq
     return out
 
 
+ZETA_RANGE = (0.0, 10.0)          # damping ratios (exclusive lower bound)
+RATIO_RANGE = (0.0, 1e6)          # stiffness ratios k_s/k (exclusive lower bound)
+MAX_POINTS = 1000
+
+
 def _parse_zeta(text: str) -> np.ndarray:
     try:
         lo, hi, n = text.split(":")
-        z = np.linspace(float(lo), float(hi), int(n))
+        lo, hi, n = float(lo), float(hi), int(n)
     except ValueError:
         raise ValueError(f"--zeta {text!r}: use lo:hi:count, e.g. 0.1:0.8:8") from None
-    if np.any(z <= 0) or z.size < 2:
-        raise ValueError(f"--zeta {text!r}: damping ratios must be > 0 and count >= 2")
-    return z
+    a, b = ZETA_RANGE
+    if not all(math.isfinite(x) and a < x <= b for x in (lo, hi)) or not (lo < hi) or not (2 <= n <= MAX_POINTS):
+        raise ValueError(f"--zeta {text!r}: damping ratios lo < hi, each > {a:g} and <= {b:g}, "
+                         f"count 2..{MAX_POINTS}")
+    return np.linspace(lo, hi, n)
+
+
+def _parse_ratios(text: str):
+    try:
+        ratios = [float(r) for r in text.split(",") if r.strip()]
+    except ValueError:
+        raise ValueError(f"--ratios {text!r}: use comma-separated numbers, e.g. 2,5,10") from None
+    a, b = RATIO_RANGE
+    if not ratios or not all(math.isfinite(r) and a < r <= b for r in ratios):
+        raise ValueError(f"--ratios {text!r}: stiffness ratios k_s/k must be > {a:g} and <= {b:g}")
+    return ratios
 
 
 def cli(args, params: Dict[str, float]) -> int:
-    import json
     from harness import plots
-    from harness.cli import _atomic_write_text, _out_dir
-    from harness.optimize import _psd_from
+    from harness.output import atomic_write_text, run_folder, strict_json
+    from harness.road import psd_from_spec
     zetas = _parse_zeta(args.zeta)
-    try:
-        ratios = [float(r) for r in args.ratios.split(",") if r.strip()]
-    except ValueError:
-        raise ValueError(f"--ratios {args.ratios!r}: use comma-separated numbers, e.g. 2,5,10") from None
-    if not ratios or min(ratios) <= 0:
-        raise ValueError("--ratios: stiffness ratios must be > 0")
-    res = curves(zetas, ratios, params, _psd_from(args.road_psd))
-    out = _out_dir(args, "tradeoff")
-    fn = 2 * math.pi
-    title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
-             f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, {args.speed_kmh:g} km/h")
-    plots.tradeoff(res, out / "tradeoff.png", title)
-    lines = ["curve,zeta," + ",".join(fq.METRIC_KEYS)]
-    for name, c in res.items():
-        for i, z in enumerate(c["zeta"]):
-            lines.append(f"{name},{z:.4g}," + ",".join(f"{c[k][i]:.6g}" for k in fq.METRIC_KEYS))
-    _atomic_write_text(out / "tradeoff.csv", "\n".join(lines) + "\n")
+    ratios = _parse_ratios(args.ratios)
+    psd = psd_from_spec(args.road_psd)
+    folder = run_folder(args.out, "tradeoff", 5e6)
+    with folder:
+        res = curves(zetas, ratios, params, psd)
+        fn = 2 * math.pi
+        title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
+                 f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, {args.speed_kmh:g} km/h")
+        plots.tradeoff(res, folder / "tradeoff.png", title)
+        lines = ["curve,zeta," + ",".join(fq.METRIC_KEYS)]
+        for name, c in res.items():
+            for i, z in enumerate(c["zeta"]):
+                lines.append(f"{name},{z:.4g}," + ",".join(f"{c[k][i]:.6g}" for k in fq.METRIC_KEYS))
+        atomic_write_text(folder / "tradeoff.csv", "\n".join(lines) + "\n")
+        folder.commit()
+    out = folder.path
     if args.json:
-        print(json.dumps({"command": "tradeoff",
-                          "curves": {n: {k: v.tolist() for k, v in c.items()} for n, c in res.items()},
-                          "files": {"figure": str(out / "tradeoff.png"), "csv": str(out / "tradeoff.csv")}}))
+        print(strict_json({"command": "tradeoff",
+                           "curves": {n: {k: v.tolist() for k, v in c.items()} for n, c in res.items()},
+                           "files": {"figure": str(out / "tradeoff.png"), "csv": str(out / "tradeoff.csv")}}))
         return 0
     print(f"{'curve':<20} {'zeta':>5} {'az_w85':>8} {'ax_w85':>8} {'defl mean':>10}   (m/s2, mm)")
     for name, c in res.items():
