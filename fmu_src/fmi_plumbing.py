@@ -198,10 +198,15 @@ class GuardedSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         def run():
-            if "model" not in state:
+            if not isinstance(state, dict) or "model" not in state:
                 raise InputError("not a TruckCab FMU state")
-            self.load_state_dict(copy.deepcopy(state["model"]))
-            self.mode, self.start_time = state["mode"], state["start_time"]
+            if state.get("mode") not in ("instantiated", "initialization", "step"):
+                raise InputError(f"FMU state: mode {state.get('mode')!r} is not a mode of the FMU")
+            t0 = state.get("start_time")
+            if isinstance(t0, bool) or not isinstance(t0, (int, float)) or not math.isfinite(t0):
+                raise InputError(f"FMU state: start_time = {t0!r} must be a finite number")
+            self.load_state_dict(copy.deepcopy(state["model"]))     # validates before changing anything
+            self.mode, self.start_time = state["mode"], float(t0)
         self._guard("fmi2SetFMUstate", run)
 
     @staticmethod

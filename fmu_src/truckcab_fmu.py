@@ -278,6 +278,7 @@ class TruckCab(GuardedSlave):
                 "history": self.history.state()}
 
     def load_state_dict(self, s):
+        validate_state(s)          # as strictly as fmi2Set*: nothing changes unless all of it is valid
         rebuild = s["params"] != self.params or s["suspension"] != self.suspension
         self.params = dict(s["params"])
         self.suspension = s["suspension"]
@@ -293,3 +294,68 @@ class TruckCab(GuardedSlave):
             self._model = None
             self._disc.clear()
         self._y = None
+
+
+STATE_KEYS = ("params", "suspension", "road_front_only", "max_substep", "u", "v", "f", "t", "x", "s_out",
+              "history")
+
+
+def _finite_vector(s, key, n):
+    try:
+        a = np.asarray(s[key], dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"FMU state: {key} is not a numeric vector") from None
+    if a.shape != (n,):
+        raise InputError(f"FMU state: {key} has shape {a.shape}, must have {n} values")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"FMU state: {key} has non-finite values")
+    return a
+
+
+def _finite_number(s, key, lo=-math.inf):
+    v = s[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo:
+        raise InputError(f"FMU state: {key} = {v!r} must be a finite number >= {lo:g}")
+
+
+def validate_state(s) -> None:
+    """Raise InputError unless ``s`` is a complete, consistent TruckCab state (state_dict's form):
+    every key, parameters in range and consistent with the suspension, vectors of the right
+    length and finite, a well-formed road history."""
+    if not isinstance(s, dict):
+        raise InputError("FMU state: not a TruckCab state")
+    missing = [k for k in STATE_KEYS if k not in s]
+    if missing:
+        raise InputError(f"FMU state: missing {', '.join(missing)}")
+    params = s["params"]
+    if not isinstance(params, dict) or set(params) != set(tm.DEFAULTS):
+        raise InputError("FMU state: params must give every model parameter, and only those")
+    if s["suspension"] not in tm.SUSPENSION_TYPES:
+        raise InputError(f"FMU state: suspension = {s['suspension']!r} is not allowed: use one of "
+                         f"{', '.join(tm.SUSPENSION_TYPES)}")
+    try:
+        tm.check_ranges(params)
+        tm.check_combination(params, s["suspension"])
+    except (tm.ParameterError, TypeError, ValueError) as exc:
+        raise InputError(f"FMU state: {exc}") from None
+    if not isinstance(s["road_front_only"], bool):
+        raise InputError("FMU state: road_front_only must be true or false")
+    _finite_number(s, "max_substep")
+    if not (1e-6 <= s["max_substep"] <= 0.01):
+        raise InputError(f"FMU state: max_substep = {s['max_substep']!r} s is out of range: must be >= 1e-06 and <= 0.01")
+    _finite_vector(s, "u", 4)
+    _finite_vector(s, "v", 4)
+    _finite_vector(s, "f", 2)
+    _finite_number(s, "t")
+    _finite_number(s, "s_out", 0.0)
+    if s["x"] is not None:
+        _finite_vector(s, "x", tm.build_model(params, s["suspension"]).n_states)
+    h = s["history"]
+    if not isinstance(h, dict) or not all(k in h for k in ("t", "z", "v", "z_flat")):
+        raise InputError("FMU state: history must have t, z, v and z_flat")
+    lengths = {len(h[k]) if isinstance(h[k], (list, tuple, np.ndarray)) else -1 for k in ("t", "z", "v")}
+    if len(lengths) != 1 or -1 in lengths:
+        raise InputError("FMU state: history t, z, v must be lists of one length")
+    vals = np.asarray([*h["t"], *h["z"], *h["v"], h["z_flat"]], dtype=float)
+    if not np.all(np.isfinite(vals)) or np.any(np.diff(np.asarray(h["t"], dtype=float)) <= 0):
+        raise InputError("FMU state: history must be finite with increasing times")
