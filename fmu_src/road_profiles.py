@@ -151,11 +151,11 @@ class Road:
         period = self.shortest_period(speed)
         if period is None:
             return warnings
-        if self.exact_content() and step > period / MIN_STEPS_PER_PERIOD:
+        if self.exact_content() and step > period / MIN_STEPS_PER_PERIOD * (1 + 1e-9):
             raise ValueError(f"road {self.name}: --step {step:g} s under-resolves its shortest period "
                              f"{period:.3g} s at {speed * 3.6:g} km/h (needs >= {MIN_STEPS_PER_PERIOD} steps per "
                              f"period): use --step {_round_down(period / MIN_STEPS_PER_PERIOD)} or smaller")
-        if not self.exact_content() and step > period / 2:
+        if not self.exact_content() and step > period / 2 * (1 + 1e-9):
             warnings.append(f"warning: road {self.name}: --step {step:g} s skips points of the measured profile "
                             f"(they pass every {period / 2:.3g} s at {speed * 3.6:g} km/h); use --step "
                             f"{_round_down(period / 2)} or smaller to follow it")
