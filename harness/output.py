@@ -42,6 +42,7 @@ class OutputError(OSError):
     def __init__(self, path, reason: str):
         super().__init__(f"cannot write {path}: {reason}")
         self.path = Path(path)
+        self.reason = reason
 
 
 def _reason(exc: OSError) -> str:
@@ -295,9 +296,12 @@ class RunFolder:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, tb):
         with interrupts.deferred():
             shutil.rmtree(self.tmp, ignore_errors=True)
+        if isinstance(exc, OutputError) and self.tmp in exc.path.parents:
+            # name the file the user asked for, not its temporary place
+            raise OutputError(self.path / exc.path.relative_to(self.tmp), exc.reason) from None
         return False
 
 

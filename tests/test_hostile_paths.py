@@ -1,0 +1,134 @@
+"""Class 2 of issue 11: output and input paths are checked before the run; a failure while
+writing is one line naming the path and the OS's reason, exit 2, and leaves nothing behind
+(no .part file, no temporary folder, the output folder as it was)."""
+import errno
+import os
+import zipfile
+
+import pytest
+
+from harness import output
+from harness.cli import main
+
+
+def _snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())} if folder.exists() else None
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_error_line(code, out, err):
+    assert code == 2 and out == "", (code, out, err)
+    assert err.count("\n") == 1 and ": error: " in err, err
+
+
+@pytest.fixture
+def short_ride(fmu_path):
+    return ["ride", "--road", "bump:height=0.03,length=0.5,at=5", "--duration", "2", "--fmu", str(fmu_path)]
+
+
+def test_out_is_a_file_or_under_a_file(capsys, tmp_path, short_ride):
+    f = tmp_path / "plain.txt"
+    f.write_text("x")
+    for out, words in ((f, "it is a file, not a folder"), (f / "sub", f"{f} is a file, not a folder"),
+                       (f / "a" / "b", f"{f} is a file")):
+        code, o, err = _run(capsys, *short_ride, "--out", str(out))
+        _one_error_line(code, o, err)
+        assert f"cannot write {out}" in err and words in err
+    assert f.read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
+def test_out_in_a_read_only_folder(capsys, tmp_path, short_ride):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        code, o, err = _run(capsys, *short_ride, "--out", str(ro / "out"))
+        _one_error_line(code, o, err)
+        assert "not writable" in err or "Permission denied" in err
+    finally:
+        ro.chmod(0o755)
+
+
+def test_not_enough_room_is_refused_before_the_run(capsys, monkeypatch, tmp_path, short_ride):
+    import shutil
+    real = shutil.disk_usage
+    monkeypatch.setattr(output.shutil, "disk_usage", lambda p: real(p)._replace(free=1000))
+    code, o, err = _run(capsys, *short_ride, "--out", str(tmp_path / "o"))
+    _one_error_line(code, o, err)
+    assert "not enough room" in err and "1 kB free" in err
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("victim", ["write_csv", "metrics"])
+def test_a_full_disk_while_writing(capsys, monkeypatch, tmp_path, short_ride, victim):
+    """ENOSPC in the middle of the CSV (or of metrics.json): one line with the path and the
+    reason, exit 2, the previous output untouched, no .part and no temporary folder."""
+    out = tmp_path / "o"
+    assert _run(capsys, *short_ride, "--out", str(out))[0] == 0
+    before = _snapshot(out)
+    if victim == "write_csv":
+        real = output.np.savetxt
+
+        def savetxt(fh, *a, **k):
+            real(fh, *a, **k)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        monkeypatch.setattr(output.np, "savetxt", savetxt)
+        name = "ride.csv"
+    else:
+        real_fdopen = output.os.fdopen
+
+        class Full:
+            def __init__(self, fh):
+                self.fh = fh
+
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *exc):
+                self.fh.close()
+
+            def write(self, text):
+                self.fh.write(text[:10])
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        monkeypatch.setattr(output.os, "fdopen", lambda fd, *a, **k: Full(real_fdopen(fd, *a, **k)))
+        name = "metrics.json"
+    code, o, err = _run(capsys, *short_ride, "--out", str(out), "--seed", "4")
+    _one_error_line(code, o, err)
+    assert "No space left on device" in err and f"cannot write {out / name}:" in err
+    assert _snapshot(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]          # no .o.tmp-*, no .part
+
+
+def test_road_csv_paths(capsys, tmp_path, short_ride):
+    (tmp_path / "d").mkdir()
+    cases = [(f"csv:{tmp_path / 'd'}", "is a folder, not a file"),
+             (f"csv:{tmp_path / 'missing.csv'}", "does not exist"),
+             ("csv:", "give a path")]
+    for spec, words in cases:
+        code, o, err = _run(capsys, *short_ride, "--road", spec, "--out", str(tmp_path / "o"))
+        _one_error_line(code, o, err)
+        assert words in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_fmu_paths(capsys, tmp_path, short_ride):
+    text = tmp_path / "notes.fmu"
+    text.write_text("not a zip")
+    empty_zip = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(empty_zip, "w") as z:
+        z.writestr("readme.txt", "hello")
+    folder = tmp_path / "folder.fmu"
+    folder.mkdir()
+    argv = [a for a in short_ride if not a.endswith(".fmu") and a != "--fmu"]
+    for fmu, words in ((text, "not a zip archive"), (empty_zip, "no modelDescription.xml"),
+                       (folder, "is a folder"), (tmp_path / "none.fmu", "does not exist")):
+        code, o, err = _run(capsys, *argv, "--fmu", str(fmu), "--out", str(tmp_path / "o"))
+        _one_error_line(code, o, err)
+        assert str(fmu) in err and words in err, err
+        assert not (tmp_path / "o").exists()
