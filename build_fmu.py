@@ -130,9 +130,17 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs:
 
 
 def _install(staged: Path, target: Path) -> None:
-    part = target.with_suffix(".fmu.part")
-    shutil.copyfile(staged, part)
-    os.replace(part, target)
+    # a unique temporary name: two builds never write into one file (harness.simulate.ensure_fmu
+    # also takes a lock so that only one of them builds)
+    fd, part = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    os.close(fd)
+    try:
+        shutil.copyfile(staged, part)
+        os.chmod(part, 0o644)
+        os.replace(part, target)
+    finally:
+        if os.path.exists(part):
+            os.unlink(part)
 
 
 def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,

@@ -1,0 +1,75 @@
+"""Class 5 of issue 11: concurrent runs.
+
+Two `truckcab ride` with the same --out at once: both succeed and the folder holds one run's
+complete output (its CSV parses and agrees with its metrics.json), never a mix.  The stale-FMU
+rebuild takes a lock beside the FMU: with two processes one builds, the other waits and uses it."""
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _env(tmp_path, **more):
+    (tmp_path / "home").mkdir(exist_ok=True)
+    return {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "TMPDIR": str(tmp_path),
+            "HOME": str(tmp_path / "home"), **more}
+
+
+def _start(argv, cwd, env):
+    return subprocess.Popen([sys.executable, *argv], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_two_rides_on_one_folder_leave_one_complete_output(tmp_path, fmu_path):
+    runs = {}
+    for trial in range(2):
+        procs = []
+        for duration in ("3", "4"):          # the row count tells the runs apart
+            argv = ["-m", "harness.cli", "ride", "--road", "bump:height=0.04,length=0.5,at=5", "--duration",
+                    duration, "--seed", str(trial), "--out", "out", "--fmu", str(fmu_path)]
+            procs.append(_start(argv, tmp_path, _env(tmp_path)))
+        for p in procs:
+            out, err = p.communicate(timeout=300)
+            assert p.returncode == 0, err
+        doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+        data = np.loadtxt(tmp_path / "out" / "ride.csv", delimiter=",", skiprows=1)
+        rows = int(round(doc["inputs"]["duration"] / doc["inputs"]["step"])) + 1
+        assert data.shape == (rows, 9)                        # the CSV is the run that wrote metrics.json
+        assert data[-1, 0] == doc["inputs"]["duration"]
+        assert np.all(np.isfinite(data))
+        assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+            "metrics.json", "psd.png", "ride.csv", "time_history.png"]
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["home", "out"]   # no temporary folders left
+        runs[trial] = doc["inputs"]["duration"]
+    assert set(runs.values()) <= {3.0, 4.0}
+
+
+def test_stale_fmu_is_built_once_by_two_processes(tmp_path):
+    """TRUCKCAB_FMU names the default FMU; it does not exist, so both processes find it stale.
+    Each counts its builds in a log: one build in all, both end with the same valid FMU."""
+    fmu = tmp_path / "dist" / "TruckCab.fmu"
+    log = tmp_path / "builds.log"
+    code = (f"import build_fmu, harness.simulate as s\n"
+            f"real = build_fmu.build\n"
+            f"def build(*a, **k):\n"
+            f"    open({str(log)!r}, 'a').write('build\\n')\n"
+            f"    return real(*a, **{{**k, 'with_reference': False}})\n"
+            f"build_fmu.build = build\n"
+            f"print(s.ensure_fmu())\n")
+    env = _env(tmp_path, TRUCKCAB_FMU=str(fmu))
+    procs = [_start(["-c", code], tmp_path, env) for _ in range(2)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        outs.append(out.strip())
+    assert outs == [str(fmu), str(fmu)]
+    assert log.read_text() == "build\n"
+    with zipfile.ZipFile(fmu) as z:
+        assert "modelDescription.xml" in z.namelist()
+    assert not list((tmp_path / "dist").glob("*.part"))
