@@ -2,7 +2,8 @@
 
 * ``RunFolder``: a run's files are written into a fresh temporary folder beside
   the output folder and moved in as one step at the end (Linux renameat2
-  RENAME_EXCHANGE swaps the two folders atomically).  An interrupted or failed run
+  RENAME_EXCHANGE swaps the two folders atomically; a folder with subfolders, or the
+  working directory, is never swapped: its files are replaced one by one, each atomically).  An interrupted or failed run
   leaves the output folder exactly as it was; two runs on one folder leave one
   run's complete output, never a mix.
 * ``atomic_write_text``: one file, written under a unique temporary name and
@@ -273,7 +274,12 @@ class RunFolder:
             try:
                 with _locked_dir(self.path.parent):
                     written = set(os.listdir(self.tmp))
-                    if self.path.is_dir():
+                    if self.path.is_dir() and not self._swappable():
+                        # a folder with subfolders, or the working directory: never swap it away;
+                        # each file is replaced atomically, under the lock (commits do not interleave)
+                        for name in sorted(written):
+                            os.replace(self.tmp / name, self.path / name)
+                    elif self.path.is_dir():
                         for entry in os.scandir(self.path):      # keep what this run does not write
                             if entry.name not in written and entry.is_file(follow_symlinks=False):
                                 try:
@@ -292,6 +298,14 @@ class RunFolder:
                 raise OutputError(self.path, _reason(exc)) from None
             self.committed = True
             shutil.rmtree(self.tmp, ignore_errors=True)       # now the previous files
+
+    def _swappable(self) -> bool:
+        """The folder holds files only and is not (an ancestor of) the working directory."""
+        cwd = Path.cwd().resolve()
+        here = self.path.resolve()
+        if here == cwd or here in cwd.parents:
+            return False
+        return all(not e.is_dir(follow_symlinks=False) for e in os.scandir(self.path))
 
     def __enter__(self):
         return self

@@ -73,3 +73,24 @@ def test_stale_fmu_is_built_once_by_two_processes(tmp_path):
     with zipfile.ZipFile(fmu) as z:
         assert "modelDescription.xml" in z.namelist()
     assert not list((tmp_path / "dist").glob("*.part"))
+
+
+def test_a_folder_with_subfolders_or_the_working_directory_is_kept(tmp_path, monkeypatch):
+    """The run folder swap never deletes what it did not write: subfolders survive, and
+    --out . (the working directory) is not swapped away."""
+    from harness.output import RunFolder, atomic_write_text
+    out = tmp_path / "out"
+    (out / "sub").mkdir(parents=True)
+    (out / "sub" / "keep.txt").write_text("keep")
+    (out / "old.txt").write_text("old")
+    with RunFolder(out) as rf:
+        atomic_write_text(rf / "new.txt", "new")
+        rf.commit()
+    assert (out / "sub" / "keep.txt").read_text() == "keep"
+    assert sorted(p.name for p in out.iterdir()) == ["new.txt", "old.txt", "sub"]
+    monkeypatch.chdir(out)
+    with RunFolder(".") as rf:
+        atomic_write_text(rf / "new.txt", "newer")
+        rf.commit()
+    assert Path.cwd() == out and (out / "new.txt").read_text() == "newer"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
