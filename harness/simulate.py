@@ -419,10 +419,21 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
     return out
 
 
+def _worker_init():
+    """Pool workers: SIGTERM (the pool's terminate) is acted on between steps, so the
+    worker's FMU extraction folder is removed; SIGINT is left to the parent."""
+    import signal
+    interrupts.install()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _worker(job):
     kwargs, fmu = job
-    with FMUSession(fmu, rebuild="never") as s:
-        return simulate(session=s, **kwargs)
+    try:
+        with FMUSession(fmu, rebuild="never") as s:
+            return simulate(session=s, **kwargs)
+    except interrupts.Interrupted as exc:     # cleaned up above; leave without a traceback
+        os._exit(exc.exit_status)
 
 
 def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None,
@@ -442,5 +453,5 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
         return client.gather(futures)
     import multiprocessing as mp
     ctx = mp.get_context("spawn")
-    with ctx.Pool(processes or os.cpu_count()) as pool:
+    with ctx.Pool(processes or os.cpu_count(), initializer=_worker_init) as pool:
         return pool.map(_worker, jobs)
