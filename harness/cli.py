@@ -48,8 +48,9 @@ class _Parser(argparse.ArgumentParser):
 def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
     """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
     kind = "an integer" if integer else "a number"
-    parts = ([f"{'>' if lo_open else '>='} {lo:g}"] if lo > -math.inf else []) + \
-        ([f"<= {hi:g}"] if hi < math.inf else [])
+    fmt = "{}" if integer else "{:g}"
+    parts = ([f"{'>' if lo_open else '>='} {fmt.format(lo)}"] if lo > -math.inf else []) + \
+        ([f"<= {fmt.format(hi)}"] if hi < math.inf else [])
     rule = f"{kind} {' and '.join(parts)}" if parts else f"{kind}, finite"
 
     def parse(text: str):
@@ -68,7 +69,7 @@ def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, i
 SPEED_KMH = number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
-SEED = number(0, 2 ** 63 - 1, integer=True)
+SEED = number(0, 2 ** 32 - 1, integer=True)
 SETTLE = number(0.0, 1e9)
 RHO = number(0.0, 1e12)
 
@@ -94,9 +95,9 @@ def _settle(args, road) -> float:
     from harness.road import RandomRoad
     if args.settle is None:      # a random road starts with a transient; an event is the whole point
         settle = 5.0 if isinstance(road, RandomRoad) else 0.0
-        if settle >= args.duration:
+        if settle >= args.duration - 2 * args.step:
             raise CLIError(f"--duration {args.duration:g}: a random road's first {settle:g} s are left out of "
-                           f"the metrics (its transient): use --duration > {settle:g} or give --settle")
+                           f"the metrics (its transient): use --duration > {settle + 2 * args.step:g} or give --settle")
         return settle
     if args.settle >= args.duration - 2 * args.step:
         raise CLIError(f"--settle {args.settle:g}: must be shorter than --duration {args.duration:g} "
