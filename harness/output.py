@@ -197,6 +197,8 @@ def check_folder(path) -> Path:
     """Raise OutputError unless ``path`` can become an output folder: no part of it is a
     file, and its first existing ancestor is a writable folder."""
     path = Path(path).absolute()
+    if path.is_symlink():
+        path = path.resolve()          # swap the folder it names, not the link
     if path.exists() and not path.is_dir():
         raise OutputError(path, "it is a file, not a folder")
     probe = path
