@@ -55,6 +55,18 @@ def test_out_in_a_read_only_folder(capsys, tmp_path, short_ride):
         ro.chmod(0o755)
 
 
+def test_a_read_only_file_system_is_one_line_before_the_run(capsys, monkeypatch, tmp_path, short_ride):
+    """(Root can write into a chmod 555 folder, so the file system's refusal is simulated where
+    the run folder is created: that happens before the road or the FMU is touched.)"""
+    def refuse(*a, **k):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+    monkeypatch.setattr(output.tempfile, "mkdtemp", refuse)
+    code, o, err = _run(capsys, *short_ride, "--out", str(tmp_path / "o"))
+    _one_error_line(code, o, err)
+    assert f"cannot write {tmp_path / 'o'}: Read-only file system" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
 def test_not_enough_room_is_refused_before_the_run(capsys, monkeypatch, tmp_path, short_ride):
     import shutil
     real = shutil.disk_usage

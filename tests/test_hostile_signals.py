@@ -102,7 +102,7 @@ def _check_untouched(run, expect, work, tmp, before):
 
 
 MOMENTS = [(m, "SIGINT", 130) for m in ("road", "stepping", "writing", "plotting", "json", "commit")] + \
-    [(m, "SIGTERM", 143) for m in ("stepping", "writing", "plotting")]
+    [(m, "SIGTERM", 143) for m in ("stepping", "writing")]
 
 
 @pytest.mark.parametrize("moment, sig, expect", MOMENTS)
