@@ -454,7 +454,6 @@ class MeasuredRoad(Road):
             raise ValueError(f"road CSV {path} does not exist")
         if path.is_dir():
             raise ValueError(f"road CSV {path} is a folder, not a file")
-        rows = []
         try:
             with path.open(newline="", encoding="utf-8-sig") as fh:   # -sig: a byte-order mark is not data
                 rows = cls._read_rows(fh, path)
