@@ -57,13 +57,20 @@ def reference_inputs() -> Dict[str, np.ndarray]:
 
 
 def replay(fmu: Path, inputs: Dict[str, np.ndarray], outputs: Sequence[str] = REF_OUTPUTS) -> Dict[str, np.ndarray]:
-    """Run the FMU (FMPy) on an _in.csv table with the default parameters."""
-    from harness.simulate import FMUSession
-    z = np.column_stack([inputs[f"road_z_{i}"] for i in range(1, 5)])
-    v = np.column_stack([inputs[f"road_v_{i}"] for i in range(1, 5)])
-    step = float(inputs["time"][1] - inputs["time"][0])
-    with FMUSession(fmu, rebuild="never") as s:
-        res = s.run(z, v, step, outputs=outputs, start_time=float(inputs["time"][0]))
+    """Run the FMU with FMPy's own master (fmpy.simulate_fmu, the FMI cross-check
+    tool) on an _in.csv table, default parameters, output at every step.  Not the
+    harness's driver: the reference stays independent of it, and building the FMU
+    (which writes the reference) does not depend on harness.simulate."""
+    import fmpy
+    t = inputs["time"]
+    step = float(t[1] - t[0])
+    names = [n for n in inputs if n != "time"]
+    signals = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in names] +
+                       [(n, float) for n in ("cab_force_front", "cab_force_rear")])
+    for n in ["time", *names]:
+        signals[n] = inputs[n]
+    res = fmpy.simulate_fmu(str(fmu), start_time=float(t[0]), stop_time=float(t[-1]), step_size=step,
+                            output_interval=step, input=signals, output=list(outputs), validate=False)
     return {"time": res["time"], **{o: res[o] for o in outputs}}
 
 
