@@ -6,6 +6,7 @@
     truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
     truckcab nonlinear  nonlinear springs and square-law dampers by FMU runs (Tables 4-5)
     truckcab modes      natural frequencies, damping ratios and mode labels
+    truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
     truckcab build      build dist/TruckCab.fmu
 """
 from __future__ import annotations
@@ -237,6 +238,11 @@ def cmd_optimize(args) -> int:
     return optimize.cli(args, _params(args))
 
 
+def cmd_sweep(args) -> int:
+    from harness import sweep
+    return sweep.cli(args)
+
+
 def cmd_nonlinear(args) -> int:
     from harness import nonlinear
     if not (args.duration > 10):
@@ -289,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
     _vehicle_options(p, road=False, duration=False)
     p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("sweep", help="run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV")
+    from harness.sweep import add_arguments
+    add_arguments(p)
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("build", help="build the FMU")
     p.add_argument("--dest", default=None, help="output .fmu path or folder (default dist/TruckCab.fmu)")

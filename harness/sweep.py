@@ -1,0 +1,378 @@
+"""Run a design study (``harness.study``) on a dask.distributed cluster, resumably.
+
+    truckcab sweep STUDY.toml --out RESULTS [--workers N | --scheduler ADDRESS] [--resume]
+
+* Workers: by default a local cluster of ``N`` worker processes on this machine,
+  one thread each (pythonfmu instances in one process share one interpreter);
+  ``--scheduler`` connects to an existing cluster instead, as to a remote one.
+  Each worker process loads the FMU once (the FMU's bytes are sent to the
+  workers, so they need no shared file system, only this package installed)
+  and resets it between cases.
+* Results: each finished case becomes one row, written at once by this process
+  as RESULTS/parts/<case_id>.parquet (a temporary file moved into place, so a
+  part is whole or absent).  ``--resume`` skips the cases that have a part, so
+  a killed sweep loses only the cases in flight and computes none twice.  At the
+  end the parts of the study's cases are gathered, in the study's order, into
+  RESULTS/results.parquet and RESULTS/results.csv: one tidy row per case with
+  case_id, index, the inputs, the metrics, status ("ok" | "failed"), error
+  (the one-line message of a failed case) and elapsed_s (compute time).
+* A case that fails (a parameter out of range, an FMU error, a worker lost)
+  is recorded as failed with its message; the sweep goes on.
+"""
+from __future__ import annotations
+
+import atexit
+import hashlib
+import math
+import os
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
+
+from harness.study import ALL_METRICS, Case, Study
+
+INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
+STATUS_COLUMNS = ("status", "error", "elapsed_s")
+NONLINEAR = ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6")
+
+
+# ---------------------------------------------------------------------------
+# one case (runs in a worker, or here)
+# ---------------------------------------------------------------------------
+
+
+def evaluate(case: Case, session=None) -> Dict[str, float]:
+    """The metrics (ALL_METRICS, SI) of one case; raises on a bad case.
+    session: an FMUSession for time cases (reset and reused)."""
+    from fmu_src import truckcab_model as tm
+    from harness import frequency as fq
+    from harness.road import road_from_spec
+    params = case.model_params()
+    tm.check_parameters(params, case.suspension)
+    road = road_from_spec(case.road, params["speed"], seed=case.seed or 0)
+    if case.method == "frequency":
+        nl = [k for k in NONLINEAR if params.get(k)]
+        if nl:
+            raise ValueError(f"{', '.join(nl)} > 0: the frequency domain is linear, use method = \"time\"")
+        return fq.analyze(params, case.suspension, road.psd)
+    if session is None:
+        raise ValueError("a time case needs an FMU session")
+    from harness.simulate import simulate
+    res = simulate(road, params["speed"], case.duration, case.step, params, case.suspension, session=session)
+    return fq.time_metrics(res, case.step, settle=case.settle)
+
+
+def run_case(case: Case, session=None) -> Dict[str, Any]:
+    """One result row: case_id, inputs, parameters, metrics, status, error, elapsed_s.
+    Never raises for a bad case: it is recorded as failed with its message."""
+    t0 = time.perf_counter()
+    row: Dict[str, Any] = {"case_id": case.case_id, **{k: getattr(case, k) for k in INPUT_COLUMNS},
+                           **dict(case.params)}
+    try:
+        metrics = evaluate(case, session() if callable(session) else session)
+        status, error = "ok", ""
+    except Exception as exc:      # a case's failure is data, not the end of the sweep
+        metrics = {}
+        status, error = "failed", _one_line(exc)
+    # a metric not computed (failed case, az_vdv in the frequency domain) is empty, not NaN
+    row.update({k: None if metrics.get(k) is None or math.isnan(metrics[k]) else float(metrics[k])
+                for k in ALL_METRICS})
+    row.update(status=status, error=error, elapsed_s=time.perf_counter() - t0)
+    return row
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if isinstance(exc, (ValueError, RuntimeError)) else f"{type(exc).__name__}: {text}"
+
+
+# per worker process: FMU digest -> FMUSession, loaded once and reset between cases;
+# the lock keeps one case at a time on it if a worker runs several threads
+_SESSIONS: Dict[str, Any] = {}
+_LOCK = threading.Lock()
+
+
+def _worker_session(digest: str, data: bytes):
+    s = _SESSIONS.get(digest)
+    if s is None:
+        from harness.simulate import FMUSession
+        path = Path(tempfile.gettempdir()) / f"truckcab-{digest[:16]}-{os.getpid()}.fmu"
+        path.write_bytes(data)
+        try:
+            s = FMUSession(path, rebuild="never")
+        finally:
+            path.unlink(missing_ok=True)     # FMUSession keeps its own extracted copy
+        atexit.register(s.close)
+        _SESSIONS[digest] = s
+    return s
+
+
+def _task(inputs: Mapping[str, Any], fmu: Optional[tuple] = None) -> Dict[str, Any]:
+    """A dask task: one case from its inputs; fmu = (digest, bytes) for time cases."""
+    case = Case.from_inputs(inputs)
+    with _LOCK:
+        return run_case(case, (lambda: _worker_session(*fmu)) if fmu else None)
+
+
+# ---------------------------------------------------------------------------
+# the table
+# ---------------------------------------------------------------------------
+
+
+def _schema(param_names: Sequence[str], metrics: Sequence[str] = ALL_METRICS, with_index: bool = False):
+    import pyarrow as pa
+    cols = [("case_id", pa.string())] + ([("index", pa.int64())] if with_index else [])
+    cols += [("method", pa.string()), ("suspension", pa.string()), ("road", pa.string()),
+             ("speed_kmh", pa.float64()), ("seed", pa.int64()), ("duration", pa.float64()),
+             ("step", pa.float64()), ("settle", pa.float64())]
+    cols += [(p, pa.float64()) for p in param_names] + [(m, pa.float64()) for m in metrics]
+    cols += [("status", pa.string()), ("error", pa.string()), ("elapsed_s", pa.float64())]
+    return pa.schema(cols)
+
+
+def _atomic(path: Path, write) -> None:
+    """write(tmp_path) then move into place: the file is whole or absent."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_part(parts: Path, row: Mapping[str, Any], run_id: str) -> Path:
+    """One finished case as parts/<case_id>.parquet (plus the run that computed it)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    names = [k for k in row if k not in ("case_id", *INPUT_COLUMNS, *ALL_METRICS, *STATUS_COLUMNS)]
+    schema = _schema(names).append(pa.field("run_id", pa.string()))
+    table = pa.Table.from_pylist([{**row, "run_id": run_id}], schema=schema)
+    path = parts / f"{row['case_id']}.parquet"
+    _atomic(path, lambda tmp: pq.write_table(table, tmp))
+    return path
+
+
+def finished_ids(parts: Path) -> set:
+    """Case ids with a part file (stray temporary files are removed: they are no result)."""
+    if not parts.is_dir():
+        return set()
+    for tmp in parts.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+    return {p.stem for p in parts.glob("*.parquet")}
+
+
+def gather(study: Study, out: Path):
+    """The results table (pyarrow.Table) of the study's cases found in out/parts, in study order."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    rows = []
+    for i, case in enumerate(study.cases()):
+        part = out / "parts" / f"{case.case_id}.parquet"
+        if part.exists():
+            rows.append({**pq.read_table(part).to_pylist()[0], "index": i})
+    return pa.Table.from_pylist(rows, schema=_schema(study.parameter_names(), study.metrics, with_index=True))
+
+
+def write_results(table, out: Path) -> None:
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+    _atomic(out / "results.parquet", lambda tmp: pq.write_table(table, tmp))
+    _atomic(out / "results.csv", lambda tmp: pacsv.write_csv(table, tmp))
+
+
+# ---------------------------------------------------------------------------
+# progress
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class SweepProgress:
+    """Cases done, failed and time left on stderr: one updated line on a terminal,
+    a plain line every 10 % (or 30 s) otherwise."""
+
+    total: int
+    stream: Any = None
+    enabled: bool = True
+
+    def __post_init__(self):
+        self.stream = self.stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.done = self.failed = 0
+        self._last, self._last_decile = 0.0, -1
+
+    def update(self, ok: bool) -> None:
+        self.done += 1
+        self.failed += not ok
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        decile = 10 * self.done // max(self.total, 1)
+        if self.tty:
+            if now - self._last < 0.2 and self.done < self.total:
+                return
+        elif decile == self._last_decile and now - self._last < 30 and self.done < self.total:
+            return
+        self._last, self._last_decile = now, decile
+        self.stream.write(("\r" if self.tty else "") + self.line(now) + ("" if self.tty else "\n"))
+        self.stream.flush()
+
+    def line(self, now: Optional[float] = None) -> str:
+        el = (now or time.perf_counter()) - self.t0
+        frac = self.done / max(self.total, 1)
+        left = el * (1 - frac) / frac if self.done else math.nan
+        bar = "#" * int(24 * frac)
+        return (f"sweep [{bar:<24}] {self.done}/{self.total} done, {self.failed} failed, "
+                f"{_duration(el)} elapsed, ~{_duration(left)} left ")
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self.done:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    return f"{s:.0f} s" if s < 120 else f"{s / 60:.1f} min"
+
+
+# ---------------------------------------------------------------------------
+# the sweep
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class SweepResult:
+    table: Any                  # pyarrow.Table, one row per case
+    computed: int               # cases computed by this run
+    reused: int                 # cases found from earlier runs
+    failed: int                 # failed cases in the table
+    seconds: float
+    out: Path
+
+    def summary(self) -> str:
+        n = self.table.num_rows
+        lines = [f"sweep: {n} cases, {n - self.failed} ok, {self.failed} failed "
+                 f"({self.computed} computed in {self.seconds:.1f} s, {self.reused} from earlier runs)"]
+        if self.failed:
+            st, err, cid = (self.table.column(c).to_pylist() for c in ("status", "error", "case_id"))
+            shown = [(c, e) for c, s, e in zip(cid, st, err) if s == "failed"]
+            lines += [f"  failed {c}: {e}" for c, e in shown[:5]]
+            if len(shown) > 5:
+                lines.append(f"  ... {len(shown) - 5} more (status column of results.csv)")
+        lines.append(f"wrote {self.out}/: results.parquet, results.csv, parts/")
+        return "\n".join(lines)
+
+
+def _fmu_bytes(fmu) -> tuple:
+    from harness.simulate import ensure_fmu
+    data = Path(ensure_fmu(fmu)).read_bytes()
+    return hashlib.sha256(data).hexdigest(), data
+
+
+def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optional[str] = None,
+              resume: bool = False, fmu=None, client=None, progress: bool = True) -> SweepResult:
+    """Run every case of ``study`` not yet in ``out`` and write the results table.
+
+    workers: local worker processes (default: the number of CPUs); scheduler:
+    address of an existing dask scheduler; client: an existing dask Client.
+    Without ``resume`` an ``out`` that already holds parts is an error.
+    """
+    out = Path(out)
+    parts = out / "parts"
+    cases = study.cases()
+    done = finished_ids(parts)
+    if done and not resume:
+        raise ValueError(f"--out {out} already holds results of a sweep: pass --resume to continue it, "
+                         "or choose another folder")
+    if workers is not None and (workers < 1 or (scheduler or client) is not None):
+        raise ValueError(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
+    parts.mkdir(parents=True, exist_ok=True)
+    import json
+    _atomic(out / "study.json", lambda tmp: tmp.write_text(json.dumps(study.to_dict(), indent=2)))
+    todo = [c for c in cases if c.case_id not in done]
+    t0 = time.perf_counter()
+    computed = 0
+    if todo:
+        computed = _compute(todo, parts, workers, scheduler, fmu, client, progress)
+    table = gather(study, out)
+    write_results(table, out)
+    failed = sum(s == "failed" for s in table.column("status").to_pylist())
+    return SweepResult(table, computed, len(cases) - len(todo), failed, time.perf_counter() - t0, out)
+
+
+def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, progress) -> int:
+    from distributed import Client, LocalCluster, as_completed
+    run_id = uuid.uuid4().hex
+    fmu_data = _fmu_bytes(fmu) if any(c.method == "time" for c in todo) else None
+    cluster = own_client = None
+    try:
+        if client is None:
+            if scheduler:
+                client = own_client = Client(scheduler)
+            else:
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
+                client = own_client = Client(cluster)
+        fmu_arg = client.scatter(fmu_data, broadcast=True) if fmu_data else None
+        futures = client.map(_task, [c.inputs() for c in todo], fmu=fmu_arg, pure=False)
+        by_key = {f.key: c for f, c in zip(futures, todo)}
+        bar = SweepProgress(len(todo), enabled=progress)
+        n = 0
+        try:
+            for fut in as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as exc:        # the task itself died (e.g. a lost worker)
+                    row = _lost(by_key[fut.key], exc)
+                write_part(parts, row, run_id)
+                n += 1
+                bar.update(row["status"] == "ok")
+                fut.release()
+        finally:
+            bar.close()
+        return n
+    finally:
+        if own_client is not None:
+            own_client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _lost(case: Case, exc: BaseException) -> Dict[str, Any]:
+    row = {"case_id": case.case_id, **{k: getattr(case, k) for k in INPUT_COLUMNS}, **dict(case.params)}
+    row.update({k: None for k in ALL_METRICS})
+    row.update(status="failed", error=f"the task failed on the cluster: {_one_line(exc)}", elapsed_s=None)
+    return row
+
+
+# ---------------------------------------------------------------------------
+# command line (`truckcab sweep`)
+# ---------------------------------------------------------------------------
+
+
+def add_arguments(p) -> None:
+    p.add_argument("study", help="study file (TOML), see harness/study.py")
+    p.add_argument("--out", default=None, help="results folder (default truckcab_out/sweep/<study name>)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per CPU); not with --scheduler")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need truckcab)")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished cases")
+    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+
+
+def cli(args) -> int:
+    from harness.study import load_study
+    study = load_study(args.study)
+    out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
+    res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, fmu=args.fmu)
+    print(res.summary())
+    return 0
