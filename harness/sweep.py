@@ -373,6 +373,13 @@ def cli(args) -> int:
     from harness.study import load_study
     study = load_study(args.study)
     out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
-    res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, fmu=args.fmu)
+    try:
+        res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                        fmu=args.fmu)
+    except KeyboardInterrupt:
+        n = len(finished_ids(out / "parts"))
+        print(f"truckcab sweep: interrupted; {n} finished cases are kept in {out}/parts: "
+              f"continue with --resume", file=sys.stderr)
+        return 130
     print(res.summary())
     return 0

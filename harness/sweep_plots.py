@@ -31,7 +31,7 @@ def groups(cols: Mapping[str, list], by: Sequence[str]) -> Dict[str, np.ndarray]
     out: Dict[str, list] = {}
     for i in range(n):
         key = ", ".join(f"{b}={cols[b][i]:g}" if isinstance(cols[b][i], float) else f"{cols[b][i]}"
-                        for b in by) or "all"
+                        for b in by if cols[b][i] is not None) or "all"
         out.setdefault(key, []).append(i)
     return {k: np.array(v) for k, v in out.items()}
 

@@ -1,0 +1,61 @@
+"""Benchmark: sweep throughput (cases per second) of a time-domain study on 1 and 2
+local worker processes, and the parallel efficiency (target >= 85 % on 2 workers).
+
+    python benchmarks/bench_sweep.py [--cases 16] [--duration 10] [--step 0.001] [--workers 1,2]
+
+Each worker count gets its own local cluster (processes, one thread each); a
+warm-up sweep of one case per worker loads the FMU in every worker first, so
+the timed sweep measures the steady state a long study runs in: FMU runs, road
+synthesis, metrics and the Parquet part files, not the cluster's start.
+Efficiency on n workers = rate(n) / (n rate(1)).  Needs an otherwise idle
+machine with at least as many cores as workers.
+"""
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from harness.study import Study
+from harness.sweep import run_sweep
+
+
+def study(name, seeds, duration, step):
+    return Study(name=name, method="time", roads="iso8608:C", seeds={"range": list(seeds)},
+                 duration=duration, step=step, settle=1.0, parameters={"k5": [1.16e5]})
+
+
+def rate(workers: int, cases: int, duration: float, step: float, fmu) -> float:
+    from distributed import Client, LocalCluster
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        warm = study("warm", (10_000, 10_000 + workers), duration, step)
+        run_sweep(warm, Path(tmp) / "warm", client=client, fmu=fmu, progress=False)
+        timed = study("timed", (0, cases), duration, step)
+        t0 = time.perf_counter()
+        res = run_sweep(timed, Path(tmp) / "timed", client=client, fmu=fmu, progress=False)
+        wall = time.perf_counter() - t0
+    assert res.failed == 0 and res.computed == cases
+    return cases / wall
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=16, help="timed cases per worker count (default 16)")
+    ap.add_argument("--duration", type=float, default=10.0, help="road per case, s (default 10)")
+    ap.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
+    ap.add_argument("--workers", default="1,2", help="worker counts, comma separated (default 1,2)")
+    ap.add_argument("--fmu", default=None, help="FMU (default dist/TruckCab.fmu, built if missing or stale)")
+    args = ap.parse_args()
+    counts = [int(w) for w in args.workers.split(",")]
+    print(f"time-domain study: {args.cases} cases of {args.duration:g} s of road at {args.step:g} s "
+          f"({int(round(args.duration / args.step))} FMU steps each)")
+    rates = {}
+    for n in counts:
+        rates[n] = rate(n, args.cases, args.duration, args.step, args.fmu)
+        eff = f"   parallel efficiency {rates[n] / (n * rates[counts[0]] / counts[0]):6.1%}" if n != counts[0] else ""
+        print(f"{n} worker(s): {rates[n]:6.2f} cases/s  ({1 / rates[n]:.2f} s per case){eff}")
+
+
+if __name__ == "__main__":
+    main()
