@@ -52,6 +52,8 @@ def main():
     ax.errorbar(ds, 100 * m, 100 * s, fmt="o-", capsize=4, label="mean +- 1 std over the seeds")
     ax.axhline(0.0, color="k", lw=1, label=f"frequency domain ({exact:.3f})")
     ax.set_xscale("log")
+    ax.set_xticks(ds, [f"{d:g}" for d in ds])
+    ax.minorticks_off()
     ax.set_xlabel("duration of the run, s")
     ax.set_ylabel(f"{args.metric}: time / frequency domain - 1, %")
     ax.grid(True, which="both", alpha=0.3)

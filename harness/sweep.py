@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import math
 import os
@@ -287,13 +288,35 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
     """
     out = Path(out)
     parts = out / "parts"
+    if workers is not None and (workers < 1 or (scheduler or client) is not None):
+        raise ValueError(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
     cases = study.cases()
+    out.mkdir(parents=True, exist_ok=True)
+    with _exclusive(out):
+        return _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, progress)
+
+
+@contextlib.contextmanager
+def _exclusive(out: Path):
+    """One sweep at a time in a folder (an advisory lock the system drops when the process dies)."""
+    try:
+        import fcntl
+    except ImportError:                      # pragma: no cover - not on POSIX
+        yield
+        return
+    with open(out / ".lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ValueError(f"--out {out}: another sweep is running in this folder") from None
+        yield
+
+
+def _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, progress) -> SweepResult:
     done = finished_ids(parts)
     if done and not resume:
         raise ValueError(f"--out {out} already holds results of a sweep: pass --resume to continue it, "
                          "or choose another folder")
-    if workers is not None and (workers < 1 or (scheduler or client) is not None):
-        raise ValueError(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
     parts.mkdir(parents=True, exist_ok=True)
     import json
     _atomic(out / "study.json", lambda tmp: tmp.write_text(json.dumps(study.to_dict(), indent=2)))
@@ -321,7 +344,7 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, dashboard_address=None)
                 client = own_client = Client(cluster)
-        fmu_arg = client.scatter(fmu_data, broadcast=True) if fmu_data else None
+        fmu_arg = client.scatter([fmu_data], broadcast=True)[0] if fmu_data else None   # one object
         futures = client.map(_task, [c.inputs() for c in todo], fmu=fmu_arg, pure=False)
         by_key = {f.key: c for f, c in zip(futures, todo)}
         bar = SweepProgress(len(todo), enabled=progress)

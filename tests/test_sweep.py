@@ -192,6 +192,10 @@ def test_an_out_folder_with_results_needs_resume(tmp_path):
         sweep.run_sweep(s, tmp_path, progress=False)
     again = sweep.run_sweep(s, tmp_path, resume=True, progress=False)
     assert again.computed == 0 and again.reused == 1
+    # a value added to the study: resuming computes only the new case
+    more = sweep.run_sweep(Study(method="frequency", parameters={"k5": [1e5, 1.2e5]}), tmp_path, resume=True,
+                           progress=False)
+    assert (more.computed, more.reused) == (1, 1) and more.table.column("k5").to_pylist() == [1e5, 1.2e5]
 
 
 KILLABLE = """
@@ -279,3 +283,16 @@ def test_plots_from_a_results_table(tmp_path):
     assert front.size == len(rows) and 1 <= front.sum() < len(rows)
     with pytest.raises(ValueError, match="no column 'c9'"):
         metric_vs_parameter(table, "az_w85_rms", "c9", tmp_path / "c.png")
+
+
+def test_one_sweep_at_a_time_in_a_folder(tmp_path):
+    fcntl = pytest.importorskip("fcntl")
+    s = Study(method="frequency")
+    with open(tmp_path / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        with pytest.raises(ValueError, match="another sweep is running in this folder"):
+            sweep.run_sweep(s, tmp_path, progress=False)
+    assert not (tmp_path / "parts").exists()
+    with pytest.raises(ValueError, match="--workers 0: must be >= 1"):
+        sweep.run_sweep(s, tmp_path / "new", workers=0, progress=False)
+    assert not (tmp_path / "new").exists()
