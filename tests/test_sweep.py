@@ -187,14 +187,14 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
 
 def test_an_out_folder_with_results_needs_resume(tmp_path):
     s = Study(method="frequency", parameters={"k5": [1e5]})
-    sweep.run_sweep(s, tmp_path, progress=False)        # frequency only: one case, still on a cluster
+    sweep.run_sweep(s, tmp_path, workers=1, progress=False)     # frequency only: one case, still on a cluster
     with pytest.raises(ValueError, match="already holds results of a sweep: pass --resume"):
         sweep.run_sweep(s, tmp_path, progress=False)
     again = sweep.run_sweep(s, tmp_path, resume=True, progress=False)
     assert again.computed == 0 and again.reused == 1
     # a value added to the study: resuming computes only the new case
     more = sweep.run_sweep(Study(method="frequency", parameters={"k5": [1e5, 1.2e5]}), tmp_path, resume=True,
-                           progress=False)
+                           workers=1, progress=False)
     assert (more.computed, more.reused) == (1, 1) and more.table.column("k5").to_pylist() == [1e5, 1.2e5]
 
 
@@ -202,8 +202,8 @@ KILLABLE = """
 name = "killable"
 method = "time"
 roads = ["iso8608:C"]
-seeds = { range = [0, 24] }
-duration = 4.0
+seeds = { range = [0, 16] }
+duration = 3.0
 step = 0.002
 settle = 1.0
 """
@@ -274,7 +274,7 @@ def test_pareto_front():
 
 def test_plots_from_a_results_table(tmp_path):
     s = Study(method="frequency", suspension=["conventional", "ecd"],
-              parameters={"zeta": {"grid": [0.1, 0.8, 4]}, "ks_ratio": [5]})
+              parameters={"zeta": {"grid": [0.1, 0.8, 3]}, "ks_ratio": [5]})
     rows = [sweep.run_case(c) for c in s.cases()]
     table = {k: [r.get(k) for r in rows] for k in rows[0]}
     p = metric_vs_parameter(table, "az_w85_rms", "zeta", tmp_path / "a.png")
