@@ -18,13 +18,13 @@ seeds, durations), of its parameter grids and lists, and of its sampled points
     [parameters]                          # model parameters (SI) or design variables
     zeta = { grid = [0.1, 0.8, 8] }       # lo, hi, count (scale = "log" for geometric)
     ks_ratio = [2, 5, 10, 20]             # a list
-    k5 = 116e3                            # a single value
+    k6 = 69.6e3                           # a single value
 
     [sample]                              # jointly sampled points, crossed with the rest
     method = "lhs"                        # lhs | random
     n = 16
     seed = 1
-    bounds = { c5 = [2e3, 2e4], k5 = { lo = 5e4, hi = 2e5, scale = "log" } }
+    bounds = { m_c = [800.0, 1100.0], k5 = { lo = 5e4, hi = 2e5, scale = "log" } }
 
 Design variables (Table 2, as ``harness.tradeoff``): ``zeta``, the cab damping
 ratio at the baseline natural frequency, and ``ks_ratio`` = k55/k5 of an EIC or

@@ -73,6 +73,28 @@ def test_a_bad_study_is_one_line_naming_the_key(tmp_path, text, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+def test_the_shipped_studies_and_the_documented_one_are_valid(tmp_path):
+    import textwrap
+    import harness.study as st
+    assert len(load_study(ROOT / "examples" / "damping_sweep.toml").cases()) == 8 + 2 * 8 * 4
+    mc = load_study(ROOT / "examples" / "montecarlo_seeds.toml").cases()
+    assert len(mc) == 12 * 4 + 1 and sum(c.method == "frequency" for c in mc) == 1
+    doc = st.__doc__[st.__doc__.index('    name = "damping"'):st.__doc__.index("\n\nDesign variables")]
+    s = _study(tmp_path, textwrap.dedent(doc))        # the module docstring's example
+    # frequency cases ignore the seeds: 16 samples x (8 conventional + 8 zeta x 4 ratios for eic and ecd)
+    assert s.sample["n"] == 16 and len(s.cases()) == 16 * (8 + 2 * 8 * 4)
+    assert len(s.cases()) == len({c.case_id for c in s.cases()})
+
+
+def test_cli_reports_a_bad_study_in_one_line(tmp_path, capsys):
+    from harness.cli import main
+    (tmp_path / "bad.toml").write_text("seeds = [1.5]\n")
+    assert main(["sweep", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "R")]) == 2
+    err = capsys.readouterr().err
+    assert err == "truckcab sweep: error: study key 'seeds': 1.5 is not an integer\n"
+    assert not (tmp_path / "R").exists()
+
+
 def test_bad_toml_names_the_file(tmp_path):
     with pytest.raises(StudyError, match=r"study\.toml: not valid TOML"):
         _study(tmp_path, "method = [")
@@ -144,6 +166,11 @@ def test_run_case_frequency_is_the_frequency_domain_and_failures_are_rows():
     assert nl["status"] == "failed" and "use method = \"time\"" in nl["error"]
 
 
+def _sessions_loaded():
+    from harness import sweep
+    return len(sweep._SESSIONS)
+
+
 @pytest.fixture(scope="module")
 def one_by_one(session, tmp_path_factory):
     """The dozen cases run here, one after the other, on one FMU session."""
@@ -164,6 +191,8 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
         r2 = sweep.run_sweep(s, tmp_path / "w2", scheduler=cl.scheduler_address, fmu=fmu_path, progress=False)
         with distributed.Client(cl.scheduler_address) as c:
             assert len(c.scheduler_info()["workers"]) == 2
+            loaded = c.run(_sessions_loaded)       # one FMU per worker process, loaded once, reused
+            assert all(n <= 1 for n in loaded.values()) and sum(loaded.values()) >= 1
     t1, t2 = _comparable(r1.table), _comparable(r2.table)
     assert t1 == t2
     assert t1 == {k: v for k, v in _comparable(one_by_one).items() if k in t1}
