@@ -8,7 +8,10 @@ warm-up sweep of one case per worker loads the FMU in every worker first, so
 the timed sweep measures the steady state a long study runs in: FMU runs, road
 synthesis, metrics and the Parquet part files, not the cluster's start.
 Efficiency on n workers = rate(n) / (n rate(1)).  Needs an otherwise idle
-machine with at least as many cores as workers.
+machine with at least as many cores as workers.  Also printed: the workers'
+busy fraction, sum of the cases' compute times / (n x wall time), the share of
+the wall time the workers spend inside cases (the rest is the sweep's own
+overhead: scheduling, transfers, part files); it holds on a loaded machine too.
 """
 import argparse
 import tempfile
@@ -24,7 +27,8 @@ def study(name, seeds, duration, step):
                  duration=duration, step=step, settle=1.0, parameters={"k5": [1.16e5]})
 
 
-def rate(workers: int, cases: int, duration: float, step: float, fmu) -> float:
+def rate(workers: int, cases: int, duration: float, step: float, fmu):
+    """(cases per second, busy fraction) of the timed sweep on ``workers`` processes."""
     from distributed import Client, LocalCluster
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
@@ -36,7 +40,8 @@ def rate(workers: int, cases: int, duration: float, step: float, fmu) -> float:
         res = run_sweep(timed, Path(tmp) / "timed", client=client, fmu=fmu, progress=False)
         wall = time.perf_counter() - t0
     assert res.failed == 0 and res.computed == cases
-    return cases / wall
+    busy = sum(res.table.column("elapsed_s").to_pylist()) / (workers * wall)
+    return cases / wall, busy
 
 
 def main():
@@ -52,9 +57,10 @@ def main():
           f"({int(round(args.duration / args.step))} FMU steps each)")
     rates = {}
     for n in counts:
-        rates[n] = rate(n, args.cases, args.duration, args.step, args.fmu)
-        eff = f"   parallel efficiency {rates[n] / (n * rates[counts[0]] / counts[0]):6.1%}" if n != counts[0] else ""
-        print(f"{n} worker(s): {rates[n]:6.2f} cases/s  ({1 / rates[n]:.2f} s per case){eff}")
+        rates[n], busy = rate(n, args.cases, args.duration, args.step, args.fmu)
+        eff = f", parallel efficiency {rates[n] / (n * rates[counts[0]] / counts[0]):.1%}" if n != counts[0] else ""
+        print(f"{n} worker(s): {rates[n]:6.2f} cases/s ({1 / rates[n]:.2f} s per case), "
+              f"workers busy {busy:.1%}{eff}")
 
 
 if __name__ == "__main__":
