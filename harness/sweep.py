@@ -24,6 +24,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import hashlib
+import logging
 import math
 import os
 import sys
@@ -342,8 +343,12 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
                 client = own_client = Client(scheduler)
             else:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                                       processes=True, dashboard_address=None, silence_logs=logging.ERROR)
                 client = own_client = Client(cluster)
+        if progress:
+            where = f"the cluster at {scheduler}" if scheduler else \
+                f"{len(client.scheduler_info()['workers'])} worker(s)"
+            print(f"sweep: {len(todo)} case(s) to compute on {where}", file=sys.stderr, flush=True)
         fmu_arg = client.scatter([fmu_data], broadcast=True)[0] if fmu_data else None   # one object
         futures = client.map(_task, [c.inputs() for c in todo], fmu=fmu_arg, pure=False)
         by_key = {f.key: c for f, c in zip(futures, todo)}
@@ -390,6 +395,7 @@ def add_arguments(p) -> None:
                    help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need truckcab)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished cases")
     p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
 
 
 def cli(args) -> int:
@@ -404,5 +410,14 @@ def cli(args) -> int:
         print(f"truckcab sweep: interrupted; {n} finished cases are kept in {out}/parts: "
               f"continue with --resume", file=sys.stderr)
         return 130
-    print(res.summary())
+    if args.json:
+        import json
+        st = res.table.column("status").to_pylist()
+        print(json.dumps({"command": "sweep", "study": study.name, "cases": len(st), "ok": st.count("ok"),
+                          "failed": st.count("failed"), "computed": res.computed, "reused": res.reused,
+                          "seconds": res.seconds, "files": {"parquet": str(out / "results.parquet"),
+                                                            "csv": str(out / "results.csv"),
+                                                            "parts": str(out / "parts")}}))
+    else:
+        print(res.summary())
     return 0
