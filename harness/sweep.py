@@ -69,9 +69,10 @@ def evaluate(case: Case, session=None) -> Dict[str, float]:
     return fq.time_metrics(res, case.step, settle=case.settle)
 
 
-def run_case(case: Case, session=None) -> Dict[str, Any]:
+def run_case(case: Case, session=None, on_error=None) -> Dict[str, Any]:
     """One result row: case_id, inputs, parameters, metrics, status, error, elapsed_s.
-    Never raises for a bad case: it is recorded as failed with its message."""
+    Never raises for a bad case: it is recorded as failed with its message (and
+    passed to ``on_error``).  session: an FMUSession or a function returning one."""
     t0 = time.perf_counter()
     row: Dict[str, Any] = {"case_id": case.case_id, **{k: getattr(case, k) for k in INPUT_COLUMNS},
                            **dict(case.params)}
@@ -81,6 +82,8 @@ def run_case(case: Case, session=None) -> Dict[str, Any]:
     except Exception as exc:      # a case's failure is data, not the end of the sweep
         metrics = {}
         status, error = "failed", _one_line(exc)
+        if on_error is not None:
+            on_error(exc)
     # a metric not computed (failed case, az_vdv in the frequency domain) is empty, not NaN
     row.update({k: None if metrics.get(k) is None or math.isnan(metrics[k]) else float(metrics[k])
                 for k in ALL_METRICS})
@@ -97,6 +100,7 @@ def _one_line(exc: BaseException) -> str:
 # the lock keeps one case at a time on it if a worker runs several threads
 _SESSIONS: Dict[str, Any] = {}
 _LOCK = threading.Lock()
+LOADS = [0]            # FMU instances made in this process (for tests and curiosity)
 
 
 def _worker_session(digest: str, data: bytes):
@@ -111,6 +115,7 @@ def _worker_session(digest: str, data: bytes):
             path.unlink(missing_ok=True)     # FMUSession keeps its own extracted copy
         atexit.register(s.close)
         _SESSIONS[digest] = s
+        LOADS[0] += 1
     return s
 
 
@@ -118,7 +123,18 @@ def _task(inputs: Mapping[str, Any], fmu: Optional[tuple] = None) -> Dict[str, A
     """A dask task: one case from its inputs; fmu = (digest, bytes) for time cases."""
     case = Case.from_inputs(inputs)
     with _LOCK:
-        return run_case(case, (lambda: _worker_session(*fmu)) if fmu else None)
+        return run_case(case, (lambda: _worker_session(*fmu)) if fmu else None,
+                        on_error=(lambda exc: _drop_session(fmu[0], exc)) if fmu else None)
+
+
+def _drop_session(digest: str, exc: BaseException) -> None:
+    """After an error inside the FMU the instance may be unusable: the next case gets a
+    fresh one.  A bad input found before the FMU runs (ValueError) leaves it as it was."""
+    from harness.simulate import FMUError
+    if digest in _SESSIONS and (isinstance(exc, FMUError) or not isinstance(exc, ValueError)):
+        s = _SESSIONS.pop(digest)
+        atexit.unregister(s.close)
+        s.close()
 
 
 # ---------------------------------------------------------------------------

@@ -168,7 +168,7 @@ def test_run_case_frequency_is_the_frequency_domain_and_failures_are_rows():
 
 def _sessions_loaded():
     from harness import sweep
-    return len(sweep._SESSIONS)
+    return len(sweep._SESSIONS), sweep.LOADS[0]
 
 
 @pytest.fixture(scope="module")
@@ -192,7 +192,7 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
         with distributed.Client(cl.scheduler_address) as c:
             assert len(c.scheduler_info()["workers"]) == 2
             loaded = c.run(_sessions_loaded)       # one FMU per worker process, loaded once, reused
-            assert all(n <= 1 for n in loaded.values()) and sum(loaded.values()) >= 1
+            assert all(n == (1, 1) for n in loaded.values() if n != (0, 0)) and (1, 1) in loaded.values()
     t1, t2 = _comparable(r1.table), _comparable(r2.table)
     assert t1 == t2
     assert t1 == {k: v for k, v in _comparable(one_by_one).items() if k in t1}
@@ -325,3 +325,21 @@ def test_one_sweep_at_a_time_in_a_folder(tmp_path):
     with pytest.raises(ValueError, match="--workers 0: must be >= 1"):
         sweep.run_sweep(s, tmp_path / "new", workers=0, progress=False)
     assert not (tmp_path / "new").exists()
+
+
+def test_an_fmu_error_replaces_the_workers_instance(monkeypatch):
+    from harness.simulate import FMUError
+
+    class Fake:
+        closed = False
+
+        def close(self):
+            self.closed = True
+    monkeypatch.setattr(sweep, "_SESSIONS", {})
+    kept, dropped = Fake(), Fake()
+    sweep._SESSIONS["a"] = kept
+    sweep._drop_session("a", ValueError("k5 = -5.0 N/m is out of range"))    # found before the FMU ran
+    assert sweep._SESSIONS == {"a": kept} and not kept.closed
+    sweep._SESSIONS["a"] = dropped
+    sweep._drop_session("a", FMUError("the FMU said no"))
+    assert sweep._SESSIONS == {} and dropped.closed
