@@ -90,3 +90,41 @@ def tradeoff_scatter(table, path, acceleration: str = "az_w85_rms", by: Sequence
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     return _save(plt, fig, Path(path), title), front
+
+
+def spread_by_duration(table, metric: str) -> Tuple[Dict[float, np.ndarray], float]:
+    """Monte Carlo over road seeds: {duration: time-domain value / frequency-domain value - 1,
+    one entry per seed} and the frequency-domain value (the table must hold exactly one
+    frequency case of ``metric``)."""
+    c = columns(table)
+    exact = [v for m, v in zip(c["method"], c[metric]) if m == "frequency"]
+    if len(exact) != 1:
+        raise ValueError(f"the table needs exactly one frequency-domain case, it has {len(exact)}")
+    out: Dict[float, list] = {}
+    for m, d, v in zip(c["method"], c["duration"], c[metric]):
+        if m == "time":
+            out.setdefault(d, []).append(v / exact[0] - 1)
+    return {d: np.array(v) for d, v in sorted(out.items())}, exact[0]
+
+
+def spread_plot(table, metric: str, path, title: str = "time-domain rms around the exact value") -> Path:
+    """Each seed's relative deviation against the run's duration, mean +- one standard
+    deviation over the seeds, and the frequency-domain value as the zero line."""
+    dev, exact = spread_by_duration(table, metric)
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ds = np.array(list(dev))
+    for d, r in dev.items():
+        ax.plot(np.full(r.size, d), 100 * r, "o", color="0.6", ms=3)
+    m = np.array([r.mean() for r in dev.values()])
+    sd = np.array([r.std(ddof=1) if r.size > 1 else 0.0 for r in dev.values()])
+    ax.errorbar(ds, 100 * m, 100 * sd, fmt="o-", capsize=4, label="mean +- 1 std over the seeds")
+    ax.axhline(0.0, color="k", lw=1, label=f"frequency domain ({exact:.4g})")
+    ax.set_xscale("log")
+    ax.set_xticks(ds, [f"{d:g}" for d in ds])
+    ax.minorticks_off()
+    ax.set_xlabel("duration of the run, s")
+    ax.set_ylabel(f"{metric}: time / frequency domain - 1, %")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(plt, fig, Path(path), title)

@@ -16,7 +16,8 @@ pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is not installed")
 from harness import frequency as fq  # noqa: E402
 from harness import sweep, tradeoff  # noqa: E402
 from harness.study import Case, Study, StudyError, load_study  # noqa: E402
-from harness.sweep_plots import pareto_front, tradeoff_scatter, metric_vs_parameter  # noqa: E402
+from harness.sweep_plots import (metric_vs_parameter, pareto_front, spread_by_duration, spread_plot,  # noqa: E402
+                                 tradeoff_scatter)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -343,3 +344,16 @@ def test_an_fmu_error_replaces_the_workers_instance(monkeypatch):
     sweep._SESSIONS["a"] = dropped
     sweep._drop_session("a", FMUError("the FMU said no"))
     assert sweep._SESSIONS == {} and dropped.closed
+
+
+def test_spread_by_duration(tmp_path):
+    t = {"method": ["frequency", "time", "time", "time", "time", "time"],
+         "duration": [None, 10.0, 10.0, 40.0, 40.0, 40.0],
+         "az_w85_rms": [2.0, 2.2, 1.9, 2.02, 1.98, None],
+         "status": ["ok"] * 5 + ["failed"]}
+    dev, exact = spread_by_duration(t, "az_w85_rms")
+    assert exact == 2.0 and list(dev) == [10.0, 40.0]
+    assert dev[10.0] == pytest.approx([0.1, -0.05]) and dev[40.0] == pytest.approx([0.01, -0.01])
+    assert spread_plot(t, "az_w85_rms", tmp_path / "s.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="exactly one frequency-domain case, it has 0"):
+        spread_by_duration({k: v[1:] for k, v in t.items()}, "az_w85_rms")
