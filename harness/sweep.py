@@ -356,7 +356,10 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
     try:
         if client is None:
             if scheduler:
-                client = own_client = Client(scheduler)
+                try:
+                    client = own_client = Client(scheduler)
+                except (OSError, ValueError, TypeError) as exc:
+                    raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
             else:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR)

@@ -357,3 +357,11 @@ def test_spread_by_duration(tmp_path):
     assert spread_plot(t, "az_w85_rms", tmp_path / "s.png").stat().st_size > 1000
     with pytest.raises(ValueError, match="exactly one frequency-domain case, it has 0"):
         spread_by_duration({k: v[1:] for k, v in t.items()}, "az_w85_rms")
+
+
+def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
+    import dask
+    s = Study(method="frequency")
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        with pytest.raises(ValueError, match=r"^--scheduler tcp://127.0.0.1:9: cannot connect \("):
+            sweep.run_sweep(s, tmp_path, scheduler="tcp://127.0.0.1:9", progress=False)
