@@ -16,6 +16,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 
 import truckcab_model as tm
 from fmi_plumbing import GuardedSlave, InputError
+from pythonfmu.variables import Real
 from road_input import FrontHistory, pieces
 
 IN = Fmi2Causality.input
@@ -27,6 +28,8 @@ ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
 ACTUATORS = ["cab_force_front", "cab_force_rear"]
 AXLE_NAMES = ["tractor front axle", "tractor rear axle", "semitrailer first axle", "semitrailer second axle"]
 MAX_SUBSTEP_DEFAULT = 1e-3
+N_IN = 2 * tm.N_ROAD + tm.N_ACT           # 10 inputs: road_z_*, road_v_*, cab_force_*
+NX_MAX = 2 * tm.N_Q + 2                   # largest state (EIC/ECD)
 
 
 @functools.lru_cache(maxsize=None)
@@ -47,6 +50,20 @@ def _output_dependencies():
     return {k: sorted(v, key=order.index) for k, v in deps.items()}
 
 
+def _mount_projection(m, na):
+    """(4, na) map of [u, v, f, x] to the mount deflections and deflection rates (front, rear)."""
+    P = np.zeros((4, na))
+    P[0:2, N_IN:N_IN + tm.N_Q] = m.mount_rows
+    P[2:4, N_IN + tm.N_Q:N_IN + 2 * tm.N_Q] = m.mount_rows
+    return P
+
+
+def _law(p):
+    """Nonlinear mount coefficients (kq5, kq6, kc5, kc6, cn5, cn6): the force beyond the linear
+    one is kq y|y| + kc y^3 + cn y'|y'| (tm.TruckModel.nonlinear_force, with Python floats)."""
+    return p["kq5"], p["kq6"], p["kc5"], p["kc6"], p["cn5"], p["cn6"]
+
+
 class TruckCab(GuardedSlave):
     """Tractor-semitrailer with a suspended cab (9 DOF, planar)."""
 
@@ -57,42 +74,57 @@ class TruckCab(GuardedSlave):
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
+    # The hot calls (set the 10 inputs, step, get outputs) run through precomputed
+    # fast paths; False runs the plain generic ones instead (the tests compare both).
+    fast = True
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.params = dict(tm.DEFAULTS)
         self.suspension = "conventional"
         self.road_front_only = False
         self.max_substep = MAX_SUBSTEP_DEFAULT
-        self.u = np.zeros(4)          # road elevation inputs, m
-        self.v = np.zeros(4)          # road rate inputs, m/s
-        self.f = np.zeros(2)          # actuator forces, N
+        # one vector [u (4), v (4), f (2), x (n), nonlinear mount forces (2)], so that a step
+        # and the outputs are each one matrix product over it; u, v, f, x are views into it
+        self._z = np.zeros(N_IN + NX_MAX + 2)
+        self.u = self._z[0:4]         # road elevation inputs, m
+        self.v = self._z[4:8]         # road rate inputs, m/s
+        self.f = self._z[8:10]        # actuator forces, N
         self.t = 0.0
-        self.x = None                 # state, built at initialization
+        self.x = None                 # state (a view into _z), built at initialization
         self.s_out = 0.0              # time since the inputs were applied, for outputs
         self.history = FrontHistory()
         self._model = None
         self._disc = OrderedDict()
+        self._fastc = {}              # per-model fast-path matrices (see _fast_step_data/_fast_out_matrix)
         self._y = None
+        self._in_slot = {}            # input value reference -> index into _z
+        self._out_row = {}            # output value reference -> output row
+        self._set_plan = {}           # tuple(vrs) -> where the values go in _z (False: not all inputs)
+        self._get_plan = {}           # tuple(vrs) -> output rows (False: not all outputs)
         self._register()
 
     # -- variables ---------------------------------------------------------
     def _register(self):
+        def inp(slot, *args, **kw):
+            self._in_slot[self.add_real(*args, **kw).value_reference] = slot
+
         for i in range(4):
-            self.add_real(ROAD_Z[i], self._getter(self.u, i), self._setter(self.u, i), causality=IN, unit="m",
-                          start=0.0, description=f"Road elevation under the {AXLE_NAMES[i]} "
-                          "(from static equilibrium)")
+            inp(i, ROAD_Z[i], self._getter(self.u, i), self._setter(self.u, i), causality=IN, unit="m",
+                start=0.0, description=f"Road elevation under the {AXLE_NAMES[i]} (from static equilibrium)")
         for i in range(4):
-            self.add_real(ROAD_V[i], self._getter(self.v, i), self._setter(self.v, i), causality=IN, unit="m/s",
-                          start=0.0, description=f"Road vertical rate under the {AXLE_NAMES[i]}; the road is "
-                          f"taken as {ROAD_Z[i]} + {ROAD_V[i]} * (time since the step began) over each step")
+            inp(4 + i, ROAD_V[i], self._getter(self.v, i), self._setter(self.v, i), causality=IN, unit="m/s",
+                start=0.0, description=f"Road vertical rate under the {AXLE_NAMES[i]}; the road is "
+                f"taken as {ROAD_Z[i]} + {ROAD_V[i]} * (time since the step began) over each step")
         for i, m in enumerate(tm.MOUNTS):
-            self.add_real(ACTUATORS[i], self._getter(self.f, i), self._setter(self.f, i), causality=IN, unit="N",
-                          start=0.0, description=f"Actuator force between cab and frame at the {m} mount "
-                          "(+ pushes them apart), held over a step")
+            inp(8 + i, ACTUATORS[i], self._getter(self.f, i), self._setter(self.f, i), causality=IN, unit="N",
+                start=0.0, description=f"Actuator force between cab and frame at the {m} mount "
+                "(+ pushes them apart), held over a step")
         deps = _output_dependencies()
         for k, (name, unit, desc) in enumerate(tm.OUTPUTS):
-            self.add_real(name, self._output(k), causality=OUT, unit=unit, description=desc,
-                          depends_on=deps[name])
+            var = self.add_real(name, self._output(k), causality=OUT, unit=unit, description=desc,
+                                depends_on=deps[name])
+            self._out_row[var.value_reference] = k
         self.add_string("suspension", lambda: self.suspension, self._set_attr("suspension"),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
@@ -121,6 +153,7 @@ class TruckCab(GuardedSlave):
     def _set_attr(self, name):
         def set_(value):
             setattr(self, name, value)
+            self._fastc.clear()
         return set_
 
     def _param_getter(self, name):
@@ -129,17 +162,208 @@ class TruckCab(GuardedSlave):
     def _param_setter(self, name):
         def set_(value):
             self.params[name] = value
-            self._model = None
-            self._disc.clear()
-            self._y = None
+            self._forget_model()
         return set_
+
+    def _forget_model(self):
+        self._model = None
+        self._disc.clear()
+        self._fastc.clear()
+        self._y = None
 
     def _output(self, k):
         def get():
             if self._y is None:
-                self._y = self._compute_outputs()
+                self._y = self._outputs()
             return float(self._y[k])
         return get
+
+    # -- fast paths for the hot calls -------------------------------------------
+    def set_real(self, vrs, values):
+        """Inputs only: one table look-up, one finite check over the batch, one write.
+        Anything else (parameters, a non-finite value) takes the generic path, which
+        validates value by value and names the culprit."""
+        if self.fast:
+            key = tuple(vrs)
+            where = self._set_plan.get(key)
+            if where is None:
+                where = self._plan_set(key)
+            if where is not False:
+                total = sum(values)            # NaN/inf anywhere (or overflow) -> total - total is NaN
+                if total - total == 0.0:
+                    self._z[where] = values
+                    self.s_out = 0.0
+                    self._y = None
+                    return
+        self._set_values(Real, vrs, values, float)
+
+    def _plan_set(self, key):
+        slots = [self._in_slot.get(vr) for vr in key]
+        if not key or None in slots or len(set(slots)) != len(slots):
+            where = False
+        elif slots == list(range(slots[0], slots[0] + len(slots))):
+            where = slice(slots[0], slots[0] + len(slots))
+        else:
+            where = np.array(slots)
+        if len(self._set_plan) < 256:
+            self._set_plan[key] = where
+        return where
+
+    def get_real(self, vrs):
+        """Outputs only: computed once per step when first read (one matrix product), then indexed."""
+        if self.fast:
+            key = tuple(vrs)
+            rows = self._get_plan.get(key)
+            if rows is None:
+                rows = self._plan_get(key)
+            if rows is not False:
+                y = self._y
+                if y is None:
+                    try:
+                        y = self._y = self._outputs()
+                    except Exception:
+                        return super().get_real(vrs)     # reports the problem
+                return [y[i] for i in rows]
+        return super().get_real(vrs)
+
+    def _plan_get(self, key):
+        rows = [self._out_row.get(vr) for vr in key]
+        rows = False if not key or None in rows else tuple(rows)
+        if len(self._get_plan) < 256:
+            self._get_plan[key] = rows
+        return rows
+
+    def do_step(self, current_time, step_size):
+        if self.fast and self.mode == "step" and not self.road_front_only:
+            d = self._fastc.get("step")
+            if d is None or d[0] != step_size:
+                d = self._fast_step_data(step_size)
+            t = self.t
+            if d is not None and abs(current_time - t) <= 1e-9 * max(1.0, abs(t)):
+                h, xs, M, zv, xnew, rk4 = d
+                try:
+                    # the inputs were checked finite when set: no per-step input check
+                    if rk4 is None:
+                        M.dot(zv, out=xnew)            # x+ = [Gamma | Phi] [u, v, f, x]
+                    else:
+                        self._rk4_fast(rk4, xnew)
+                    if not math.isfinite(sum(xnew.tolist())) and not np.all(np.isfinite(xnew)):
+                        raise InputError(f"the state became non-finite in the step from t = {current_time} s; "
+                                         "reduce max_substep or check the parameters")
+                    self._z[xs] = xnew
+                    self.t = current_time + h
+                    self.s_out = h
+                    self._y = None
+                except InputError as exc:
+                    self.report(f"fmi2DoStep: {exc}")
+                except Exception as exc:  # a bug must not take the host down
+                    self.report(f"fmi2DoStep: internal error {type(exc).__name__}: {exc}")
+                return True
+        return super().do_step(current_time, step_size)   # validation messages, front-only mode
+
+    def _fast_step_data(self, h):
+        """(h, state slice of _z, [Gamma | Phi], view of _z it multiplies, result buffer,
+        RK4 data or None), cached per step size; None when h is not a valid step."""
+        if not (0.0 < h < math.inf):
+            return None
+        key = ("step", round(h * 1e12))
+        d = self._fastc.get(key)
+        if d is None:
+            try:
+                d = self._build_step_data(h)
+            except Exception:
+                return None                      # the generic path reports it
+            if len(self._fastc) > 256:
+                self._fastc.clear()
+            self._fastc[key] = d
+        self._fastc["step"] = d
+        return d
+
+    def _build_step_data(self, h):
+        m = self.model
+        n = m.n_states
+        na = N_IN + n
+        xs = slice(N_IN, na)
+        if not m.nonlinear:
+            phi, gamma = self._phi_gamma(h)
+            return h, xs, np.hstack((gamma, phi)), self._z[:na], np.empty(n), None
+        # RK4 on the augmented linear system X = [u, v, f, x], X' = Aa X + Ga F(P X), whose
+        # u' = v makes every stage's road u0 + v0 s exact.  All stages are linear maps of
+        # Y = [X, F1, F2, F3, F4] (the stage forces, 2 each): precompute them once.
+        nsub = tm.rk4_substeps(m, h, self.max_substep)
+        hs = h / nsub
+        ny = na + 8
+        Aa = np.zeros((na, na))
+        Aa[0:4, 4:8] = np.eye(4)
+        Aa[N_IN:, 0:4], Aa[N_IN:, 4:8], Aa[N_IN:, 8:10], Aa[N_IN:, N_IN:] = m.Bz, m.Bv, m.Bf, m.A
+        Ga = np.zeros((na, 2))
+        Ga[N_IN:] = m.G
+        P = _mount_projection(m, na)
+        X = np.eye(na, ny)
+
+        def F(i):                                   # stage i's forces as a map of Y
+            e = np.zeros((2, ny))
+            e[:, na + 2 * i:na + 2 * i + 2] = np.eye(2)
+            return e
+
+        K1 = Aa @ X + Ga @ F(0)
+        X2 = X + 0.5 * hs * K1
+        K2 = Aa @ X2 + Ga @ F(1)
+        X3 = X + 0.5 * hs * K2
+        K3 = Aa @ X3 + Ga @ F(2)
+        X4 = X + hs * K3
+        K4 = Aa @ X4 + Ga @ F(3)
+        Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+        stages = (P.copy(), (P @ X2)[:, :na + 2].copy(), (P @ X3)[:, :na + 4].copy(), (P @ X4)[:, :na + 6].copy())
+        work = np.zeros(ny)
+        rk4 = (nsub, na, work, np.empty(na), [(E, work[:na + 2 * i]) for i, E in enumerate(stages)], Xn,
+               _law(m.params))
+        return h, xs, None, None, np.empty(n), rk4
+
+    def _rk4_fast(self, rk4, xnew):
+        nsub, na, w, tmp, stages, Xn, (kq5, kq6, kc5, kc6, cn5, cn6) = rk4
+        w[:na] = self._z[:na]
+        for _ in range(nsub):
+            i = na
+            for E, wv in stages:                    # stage deflections/rates -> stage forces
+                y5, y6, d5, d6 = E.dot(wv).tolist()
+                w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
+                w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+                i += 2
+            Xn.dot(w, out=tmp)
+            w[:na] = tmp
+        xnew[:] = w[N_IN:na]
+
+    def _outputs(self):
+        """All outputs (list) at the current time."""
+        if not self.fast or self.road_front_only or self.x is None:
+            return self._compute_outputs().tolist()
+        last = self._fastc.get("out")
+        if last is None or last[0] != self.s_out:
+            key = ("out", round(self.s_out * 1e12))
+            last = self._fastc.get(key)
+            if last is None:
+                last = self._fastc[key] = self._build_out_data(self.s_out)
+            self._fastc["out"] = last
+        s_out, C, zv, law, P, i = last
+        if law is not None:               # nonlinear mount forces at x, into the slots after x
+            kq5, kq6, kc5, kc6, cn5, cn6 = law
+            y5, y6, d5, d6 = P.dot(zv[:i]).tolist()
+            self._z[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
+            self._z[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+        return C.dot(zv).tolist()
+
+    def _build_out_data(self, s_out):
+        # y = Cy x + Dz (u + v s) + Dv v + Df f (+ Hy F_nl(x)): one matrix over _z
+        m = self.model
+        na = N_IN + m.n_states
+        nl = m.nonlinear
+        C = np.hstack((m.Dz, m.Dz * s_out + m.Dv, m.Df, m.Cy) + ((m.Hy,) if nl else ()))
+        if len(self._fastc) > 256:
+            self._fastc.clear()
+        if not nl:
+            return s_out, C, self._z[:na], None, None, na
+        return s_out, C, self._z[:na + 2], _law(m.params), _mount_projection(m, na), na
 
     # -- validation ----------------------------------------------------------
     def validate_set(self, name, value):
@@ -199,8 +423,17 @@ class TruckCab(GuardedSlave):
         if self.road_front_only:
             z0[:] = self.u[0]
             self.history = FrontHistory(z_flat=self.u[0])
-        self.x = self._equilibrium(z0)
+        self._put_state(self._equilibrium(z0))
         self._y = None
+
+    def _put_state(self, x):
+        """Store the state in _z; self.x is the view."""
+        if x is None:
+            self.x = None
+            return
+        n = len(x)
+        self._z[N_IN:N_IN + n] = x
+        self.x = self._z[N_IN:N_IN + n]
 
     def _equilibrium(self, z0):
         """Static equilibrium for road elevation z0 and actuator force f: x' = 0, velocities zero."""
@@ -262,7 +495,7 @@ class TruckCab(GuardedSlave):
         if not np.all(np.isfinite(x)):
             raise InputError(f"the state became non-finite in the step from t = {t} s; "
                              "reduce max_substep or check the parameters")
-        self.x = x
+        self._put_state(x)
         self.t = t + h
         self.s_out = h
         self._y = None
@@ -286,10 +519,10 @@ class TruckCab(GuardedSlave):
         # in place: the input variables' getters/setters hold these arrays
         self.u[:] = s["u"]; self.v[:] = s["v"]; self.f[:] = s["f"]
         self.t = float(s["t"])
-        self.x = None if s["x"] is None else np.array(s["x"], dtype=float)
+        self._put_state(None if s["x"] is None else np.array(s["x"], dtype=float))
         self.s_out = float(s["s_out"])
         self.history = FrontHistory.from_state(s["history"])
         if rebuild:
-            self._model = None
-            self._disc.clear()
+            self._forget_model()
+        self._fastc.pop("step", None)       # max_substep may differ
         self._y = None
