@@ -442,10 +442,13 @@ def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = 
     elements, mount_rows = build_elements(p, bodies)
     D = np.array(mount_rows)                                  # (2, 9)
     M = mass_matrix(bodies)
-    K = sum(el.k * np.outer(el.d, el.d) for el in elements)
-    C = sum(el.c * np.outer(el.d, el.d) for el in elements)
-    Ku = sum(el.k * np.outer(el.d, el.e) for el in elements)
-    Cu = sum(el.c * np.outer(el.d, el.e) for el in elements)
+    # sum over elements of k d d^T etc., as products of the stacked rows
+    Ed = np.array([el.d for el in elements])                  # (n_el, 9)
+    Ee = np.array([el.e for el in elements])                  # (n_el, 4)
+    ke = np.array([el.k for el in elements])[:, None]
+    ce = np.array([el.c for el in elements])[:, None]
+    K, C = Ed.T @ (ke * Ed), Ed.T @ (ce * Ed)
+    Ku, Cu = Ed.T @ (ke * Ee), Ed.T @ (ce * Ee)
 
     k = np.array([p["k5"], p["k6"]])
     c = np.array([p["c5"], p["c6"]])
@@ -653,19 +656,80 @@ def rk4_step(model: TruckModel, x, u0, v0, f0, h: float, nsub: int) -> np.ndarra
 # ---------------------------------------------------------------------------
 
 
-def frequency_response(model: TruckModel, f_hz: np.ndarray, outputs: Optional[Sequence[str]] = None) -> np.ndarray:
+MODAL_COND_LIMIT = 1e8      # eigenvector matrix condition number above which A counts as near-defective
+
+
+@dataclass
+class Modal:
+    """Eigen-decomposition A = V diag(lam) V^-1 with the inputs in modal coordinates.
+
+    lam: (n,) poles, 1/s; V: (n, n); VinvB: (n, 8) = V^-1 [Bz | Bv];
+    cond: 1-norm condition number of V; ok: cond <= MODAL_COND_LIMIT (otherwise A is
+    defective or nearly so: repeated poles with too few eigenvectors, e.g. a free cab or a
+    critically damped pair, and modal sums lose accuracy)."""
+
+    lam: np.ndarray
+    V: np.ndarray
+    VinvB: np.ndarray
+    cond: float
+    ok: bool
+
+
+def modal_decomposition(model: TruckModel) -> Modal:
+    """One eig of A per model (cached on the model)."""
+    hit = model.__dict__.get("_modal")
+    if hit is not None:
+        return hit
+    lam, V = np.linalg.eig(model.A)
+    try:
+        Vinv = np.linalg.inv(V)
+        cond = float(np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1))
+    except np.linalg.LinAlgError:
+        Vinv, cond = np.full_like(V, np.nan), math.inf
+    ok = bool(math.isfinite(cond) and cond <= MODAL_COND_LIMIT)
+    out = Modal(lam, V, Vinv @ np.hstack((model.Bz, model.Bv)), cond, ok)
+    model.__dict__["_modal"] = out
+    return out
+
+
+def _rows_matmul(a: np.ndarray, b: np.ndarray, block: int = 512) -> np.ndarray:
+    """a @ b for a tall a (nf, k) and a small b (k, m), in blocks of rows with contiguous
+    operands: on a busy machine OpenBLAS's threaded path for a few thousand complex rows
+    (or a transposed operand) runs up to 100x slower than these single-block calls (measured)."""
+    b = np.ascontiguousarray(b)
+    out = np.empty((a.shape[0], b.shape[1]), dtype=np.result_type(a, b))
+    for i in range(0, a.shape[0], block):
+        np.matmul(a[i:i + block], b, out=out[i:i + block])
+    return out
+
+
+def frequency_response(model: TruckModel, f_hz: np.ndarray, outputs: Optional[Sequence[str]] = None,
+                       method: str = "auto") -> np.ndarray:
     """Complex response of outputs to the front road elevation q1, with the
     rear axles fed q1 delayed per eq. (3).  Linear model only (nonlinear
     terms are ignored).
 
     f_hz: (nf,) Hz.  Returns H (n_out, nf): output amplitude per m of road.
+    method: "modal" sums the modes in closed form,
+    H(s) = C V diag(1/(s - lam)) V^-1 (Bz + s Bv) e(s) + (Dz + s Dv) e(s), one eig for all
+    frequencies; "solve" solves (s I - A) X = (Bz + s Bv) e(s) at every frequency (batched);
+    "auto" takes the modal sum unless A is defective or nearly so (Modal.ok).
     """
+    if method not in ("auto", "modal", "solve"):
+        raise ValueError(f"method = {method!r}: use 'auto', 'modal' or 'solve'")
     f_hz = np.atleast_1d(np.asarray(f_hz, dtype=float))
     names = list(outputs) if outputs is not None else list(model.output_names)
     rows = [model.output_index(nm) for nm in names]
     Cy, Dz, Dv = model.Cy[rows], model.Dz[rows], model.Dv[rows]
     s = 2j * np.pi * f_hz                                   # (nf,)
     delay = np.exp(-np.outer(s, axle_delays(model.params)))  # (nf, 4)
+    if method != "solve":
+        md = modal_decomposition(model)
+        if md.ok or method == "modal":
+            Es = np.hstack((delay, s[:, None] * delay))           # (nf, 8): [e, s e]
+            Q = _rows_matmul(Es, md.VinvB.T) / (s[:, None] - md.lam[None, :])   # modal coordinates (nf, n)
+            H = _rows_matmul(Q, (Cy @ md.V).T) + _rows_matmul(Es, np.hstack((Dz, Dv)).T)   # (nf, n_out)
+            return H.T
     n = model.n_states
     # (s I - A) X = (Bz + s Bv) e, solved for all frequencies at once
     lhs = s[:, None, None] * np.eye(n)[None] - model.A[None]

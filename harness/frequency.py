@@ -4,11 +4,19 @@ X(i w) = (i w I - A)^-1 (B + i w Bv) e(w) q1(i w), e = [1, e^-iw tau12, e^-iw ta
 (truckcab_model.frequency_response), and the output PSD
 S_y(f) = H(f) S_q(f) H(f)^*, S_q(f) = G(f/v)/v (single-sided, m^2/Hz).
 Everything here is exact up to the quadrature of the frequency integrals,
-done on a fine uniform grid (``n_freq`` points per Hz; the metric changes by
+done on a fine uniform grid (``n_per_hz`` points per Hz; the metric changes by
 < 1e-4 relative when the grid is halved, see tests).
+
+Speed: H comes from the modal sum (one eig of A per parameter set, closed form at every
+frequency: truckcab_model.frequency_response), and ``analyze`` folds the road PSD, the
+weightings and the trapezoid rule with its band edges into one weight vector per metric,
+cached per (grid, road, speed, axle delays): a metric is then sqrt(sum_f q(f) |H(f)|^2),
+the same number as metrics_from_spectra on the same grid (to rounding).
 """
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import Callable, Dict, Mapping, Optional, Sequence, Tuple
 
@@ -16,7 +24,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import iso2631 as iso
-from harness.road import paper_psd, temporal_psd
+from harness.road import N0_PAPER, paper_psd, temporal_psd
 
 # the ride metrics shared by `truckcab ride` (time domain) and `truckcab analyze`
 METRIC_KEYS = ("az_wk_rms", "ax_wd_rms", "az_w85_rms", "ax_w85_rms", "defl_front_rms", "defl_rear_rms")
@@ -79,10 +87,139 @@ def metrics_from_spectra(sp: Spectra, band: Tuple[float, float] = ROAD_BAND,
 
 def analyze(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
             spatial_psd: Callable = paper_psd, band: Tuple[float, float] = ROAD_BAND,
-            n_per_hz: int = 200) -> Dict[str, float]:
-    """The six ride metrics (METRIC_KEYS, SI) of the linear model on a random road, exactly."""
+            n_per_hz: Optional[int] = None) -> Dict[str, float]:
+    """The six ride metrics (METRIC_KEYS, SI) of the linear model on a random road, exactly.
+
+    n_per_hz None (default): Gauss-Legendre panels fitted to the model's poles (modal_rule);
+    an integer: the uniform grid of n_per_hz points per Hz with the trapezoid rule, the same
+    numbers as metrics_from_spectra(output_spectra(model, spatial_psd, band, n_per_hz), band).
+    Either way the response is the modal sum (one eig of A)."""
     model = tm.build_model(params, suspension)
-    return metrics_from_spectra(output_spectra(model, spatial_psd, band, n_per_hz), band)
+    speed = float(model.params["speed"])
+    if n_per_hz is None:
+        f, q = modal_rule(model, spatial_psd, band)
+    else:
+        f = _grid(band, n_per_hz)
+        try:
+            q = _metric_weights(band, PAPER_BAND, n_per_hz, spatial_psd, speed)
+        except TypeError:                   # an unhashable spectrum: no cache
+            q = _metric_weights.__wrapped__(band, PAPER_BAND, n_per_hz, spatial_psd, speed)
+    H = tm.frequency_response(model, f, RIDE_SPECTRA)                      # (4, nf)
+    H2 = H.real ** 2 + H.imag ** 2
+    return {k: float(np.sqrt(max(H2[row] @ w, 0.0))) for k, (row, w) in zip(METRIC_KEYS, q)}
+
+
+# Gauss-Legendre panels for analyze: nodes per panel, widest panel (Hz), and at most
+# GL_DELAY_CYCLES of the fastest delay ripple e^(-i w tau_max) per panel
+GL_NODES = 6
+GL_PANEL_HZ = 1.0
+GL_DELAY_CYCLES = 0.5
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(GL_NODES)
+
+
+def modal_rule(model: tm.TruckModel, spatial_psd: Callable = paper_psd,
+               band: Tuple[float, float] = ROAD_BAND, paper_band: Tuple[float, float] = PAPER_BAND):
+    """Quadrature nodes f (nf,) and, per metric, (row in RIDE_SPECTRA, q (nf,)) with
+    metric^2 = q @ |H_row(f)|^2 (q = Gauss-Legendre weight x |weighting|^2 x road PSD).
+
+    Panels of at most GL_PANEL_HZ (and GL_DELAY_CYCLES / tau_max, the rear axle's delay), split at every point where the integrand has a kink (band
+    edges, the older ISO weighting's corners, the paper spectrum's corner n0 v) and refined
+    geometrically around every lightly damped pole (widths of its half-power bandwidth x 1, 2, 4 ...),
+    so a resonance of any sharpness is resolved with GL_NODES nodes per panel."""
+    lo, hi = band
+    speed = float(model.params["speed"])
+    width = min(GL_PANEL_HZ, GL_DELAY_CYCLES / max(float(tm.axle_delays(model.params)[-1]), 1e-9))
+    cuts = [np.linspace(lo, hi, int(math.ceil((hi - lo) / width)) + 1),
+            [paper_band[0], paper_band[1], 2.0, 4.0, 8.0]]
+    if spatial_psd is paper_psd:
+        cuts.append([N0_PAPER * speed])
+    lam = tm.modal_decomposition(model).lam
+    fp, gam = np.abs(lam.imag) / (2 * math.pi), np.abs(lam.real) / (2 * math.pi)
+    sharp = (gam < width) & (fp > lo - width) & (fp < hi + width) & (lam.imag >= 0)
+    if np.any(sharp):
+        k = 2.0 ** np.arange(-1, max(1, int(np.ceil(np.log2(width / max(gam[sharp].min(), 1e-6))))) + 1)
+        off = np.outer(gam[sharp], np.concatenate(([0.0], k, -k)))        # fp + {0, +-1/2, +-1, +-2, ...} gamma
+        near = np.abs(off) <= width
+        cuts.append((fp[sharp, None] + off)[near])
+    b = np.unique(np.clip(np.concatenate([np.ravel(c) for c in cuts]), lo, hi))
+    b = b[np.concatenate(([True], np.diff(b) > 1e-9 * (hi - lo)))]
+    b[-1] = hi
+    a, w = b[:-1], np.diff(b)
+    f = (a[:, None] + 0.5 * w[:, None] * (_GL_X + 1.0)).ravel()
+    wq = (0.5 * w[:, None] * _GL_W).ravel()
+    in_paper = (f >= paper_band[0]) & (f <= paper_band[1])
+    wq_p = np.where(in_paper, wq, 0.0)
+    sq = temporal_psd(spatial_psd, f, speed)
+    wk, wd = _weighting2("Wk", f), _weighting2("Wd", f)
+    spec = ((0, wq * wk), (1, wq * wd), (0, wq_p * iso.weighting_1985(f, "z") ** 2),
+            (1, wq_p * iso.weighting_1985(f, "x") ** 2), (2, wq), (3, wq))
+    return f, tuple((row, w * sq) for row, w in spec)
+
+
+@functools.lru_cache(maxsize=None)
+def _zpk(name):
+    return iso.weighting_zpk(name)
+
+
+def _weighting2(name: str, f: np.ndarray) -> np.ndarray:
+    """|W(f)|^2 of iso.weighting (zeros, poles, gain computed once)."""
+    z, p, k = _zpk(name)
+    s = 2j * np.pi * f[:, None]
+    r = np.prod(s - z, axis=1) / np.prod(s - p, axis=1)
+    return k * k * (r.real ** 2 + r.imag ** 2)
+
+
+RIDE_SPECTRA = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+
+
+def _grid(band: Tuple[float, float], n_per_hz: int) -> np.ndarray:
+    return np.linspace(band[0], band[1], int((band[1] - band[0]) * n_per_hz) + 1)
+
+
+def band_weights(f: np.ndarray, f_lo: float, f_hi: float) -> np.ndarray:
+    """w (nf,) with w @ g = the integral iso.band_rms_from_psd takes of g over [f_lo, f_hi]
+    (trapezoid on the grid inside, the band edges by linear interpolation)."""
+    f = np.asarray(f, dtype=float)
+    w = np.zeros(f.size)
+    lo, hi = max(f_lo, f[0]), min(f_hi, f[-1])
+    if hi <= lo:
+        return w
+    inner = np.flatnonzero((f > lo) & (f < hi))
+    x = np.concatenate(([lo], f[inner], [hi]))
+    wx = np.empty(x.size)                       # trapezoid weights on x
+    d = np.diff(x)
+    wx[0], wx[-1] = 0.5 * d[0], 0.5 * d[-1]
+    wx[1:-1] = 0.5 * (d[:-1] + d[1:])
+    w[inner] += wx[1:-1]
+    for edge, we in ((lo, wx[0]), (hi, wx[-1])):    # np.interp's linear interpolant at the edge
+        j = int(np.clip(np.searchsorted(f, edge, side="right") - 1, 0, f.size - 2))
+        t = (edge - f[j]) / (f[j + 1] - f[j])
+        w[j] += we * (1.0 - t)
+        w[j + 1] += we * t
+    return w
+
+
+@functools.lru_cache(maxsize=64)
+def _metric_weights(band, paper_band, n_per_hz, spatial_psd, speed):
+    """Per metric (METRIC_KEYS order): (row in RIDE_SPECTRA, q (nf,)) with
+    metric^2 = q @ |H_row|^2, q = quadrature weight x |weighting|^2 x road PSD."""
+    f = _grid(band, n_per_hz)
+    sq = temporal_psd(spatial_psd, f, speed)
+    wb, wp = band_weights(f, *band), band_weights(f, *paper_band)
+    spec = (
+        (0, wb * np.abs(iso.weighting("Wk", f)) ** 2),
+        (1, wb * np.abs(iso.weighting("Wd", f)) ** 2),
+        (0, wp * iso.weighting_1985(f, "z") ** 2),
+        (1, wp * iso.weighting_1985(f, "x") ** 2),
+        (2, wb),
+        (3, wb),
+    )
+    out = []
+    for row, w in spec:
+        q = w * sq
+        q.setflags(write=False)
+        out.append((row, q))
+    return tuple(out)
 
 
 def sines_metrics(model: tm.TruckModel, n: np.ndarray, amplitude: np.ndarray) -> Dict[str, float]:

@@ -24,7 +24,7 @@ from fmu_src import truckcab_model as tm
 from harness import frequency as fq
 from harness.road import RandomRoad, paper_psd, road_from_spec
 
-OPT_N_PER_HZ = 50           # quadrature grid for J: 8e-6 relative to a 400/Hz grid (measured)
+OPT_N_PER_HZ = None         # quadrature for J: the modal Gauss-Legendre rule (frequency.modal_rule), ~4e-9 relative
 # search box (project choice): springs 20-2000 kN/m (softer than 20 kN/m per mount lets the
 # 950 kg cab sag > 0.2 m under its weight), dampers 0.5-50 kN.s/m, series springs 50 kN/m-100 MN/m
 BOUNDS = {"k5": (20e3, 2e6), "k6": (20e3, 2e6), "c5": (500.0, 50e3), "c6": (500.0, 50e3),
@@ -129,7 +129,7 @@ def design_variables(suspension: str) -> List[str]:
 
 
 def objective(params: Mapping[str, float], suspension: str, rho: float, spatial_psd=paper_psd,
-              n_per_hz: int = OPT_N_PER_HZ) -> Tuple[float, Dict[str, float]]:
+              n_per_hz: Optional[int] = OPT_N_PER_HZ) -> Tuple[float, Dict[str, float]]:
     m = fq.analyze(params, suspension, spatial_psd, n_per_hz=n_per_hz)
     return fq.performance_index(m, rho), m
 

@@ -176,30 +176,20 @@ class FMUSession:
                 raise ValueError(f"unknown parameter(s) {', '.join(unknown)}")
             self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
         in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
-        act_vr = [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
-        inputs = np.hstack([z, v])
-        self._call(f.setReal, in_vr, list(inputs[0]))
-        if actuator is not None:
-            self._call(f.setReal, act_vr, list(actuator[0]))
+        inputs = [z, v]
+        if actuator is not None:                 # one batch of inputs per step
+            in_vr += [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
+            inputs.append(np.asarray(actuator, dtype=float).reshape(n, 2))
+        inputs = np.ascontiguousarray(np.hstack(inputs))
+        self._call(f.setReal, in_vr, inputs[0].tolist())
         self._call(f.exitInitializationMode)
 
         out_vr = [self.vr[o] for o in outputs]
         data = np.empty((n, len(outputs)))
         bar = Progress(n - 1, enabled=progress)
-        set_real, do_step, get_real = f.setReal, f.doStep, f.getReal
-        t = start_time
         try:
-            data[0] = get_real(out_vr)
-            for k in range(n - 1):
-                set_real(in_vr, inputs[k].tolist())
-                if actuator is not None:
-                    set_real(act_vr, actuator[k].tolist())
-                do_step(t, dt)
-                t = start_time + (k + 1) * dt
-                data[k + 1] = get_real(out_vr)
-                if progress and k % 512 == 0:
-                    bar.update(k + 1)
-        except Exception as exc:
+            step_loop(f, in_vr, inputs, out_vr, data, start_time, dt, bar.update if progress else None)
+        except FMUError as exc:
             errors = [m for s, _, m in self.messages if s >= 3]
             raise FMUError(errors[-1] if errors else str(exc)) from None
         finally:
@@ -222,6 +212,55 @@ class FMUSession:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _raw(fmu, name: str, *argtypes):
+    """The FMU's own C function ``name`` with plain argument types (addresses as integers),
+    bypassing fmpy's per-call wrapper."""
+    import ctypes
+    fn = fmu._functions[name]          # fmpy's ctypes binding of the FMU's symbol
+    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, *argtypes)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[int], out: np.ndarray,
+              start_time: float, dt: float, progress=None) -> None:
+    """The co-simulation loop on an initialized fmpy FMU2Slave, as lean as ctypes allows.
+
+    inputs: (n, len(in_vr)) values set before each step k = 0..n-2 (row n-1 is not used);
+    out: (n, len(out_vr)) filled with the outputs at t0 (row 0) and after each step.
+    Per step: fmi2SetReal, fmi2DoStep, fmi2GetReal, called directly on preallocated value
+    reference arrays and on the rows of ``inputs``/``out`` themselves (no Python lists,
+    no copies).  Raises FMUError naming the call that failed.
+    progress: optional callable(steps done), called every 512 steps.
+    """
+    import ctypes
+    from ctypes import c_double, c_int, c_size_t, c_void_p
+    n = inputs.shape[0]
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+    if not (out.flags.c_contiguous and out.dtype == np.float64 and out.shape == (n, len(out_vr))):
+        raise ValueError("out must be a C-contiguous float64 array of shape (n, len(out_vr))")
+    if inputs.shape[1] != len(in_vr):
+        raise ValueError(f"inputs have {inputs.shape[1]} columns for {len(in_vr)} value references")
+    set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
+    get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
+    do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
+    comp = fmu.component
+    vr_in = (ctypes.c_uint * len(in_vr))(*in_vr)
+    vr_out = (ctypes.c_uint * len(out_vr))(*out_vr)
+    vin, vout = ctypes.addressof(vr_in), ctypes.addressof(vr_out)
+    nin, nout = len(in_vr), len(out_vr)
+    a_in, a_out = inputs.ctypes.data, out.ctypes.data
+    row_in, row_out = inputs.strides[0], out.strides[0]
+    if get_real(comp, vout, nout, a_out) > 1:
+        raise FMUError("fmi2GetReal failed at the start time")
+    for k in range(n - 1):
+        # a status above fmi2Warning stops the loop at that call
+        if (set_real(comp, vin, nin, a_in + k * row_in) > 1 or do_step(comp, start_time + k * dt, dt, 1) > 1
+                or get_real(comp, vout, nout, a_out + (k + 1) * row_out) > 1):
+            raise FMUError(f"the FMU failed in the step from t = {start_time + k * dt:.9g} s")
+        if progress is not None and k % 512 == 0:
+            progress(k + 1)
 
 
 def time_grid(duration: float, step: float) -> np.ndarray:

@@ -62,7 +62,7 @@ def curves(zetas: Sequence[float] = tuple(np.linspace(0.1, 0.8, 8)), ratios: Seq
     variants = [("conventional", None)] + [(s, r) for s in ("eic", "ecd") for r in ratios]
     for sus, r in variants:
         name = sus if r is None else f"{sus} ks/k={r:g}"
-        rows = [fq.analyze(variant_params(sus, z, r, base), sus, spatial_psd, n_per_hz=50) for z in zetas]
+        rows = [fq.analyze(variant_params(sus, z, r, base), sus, spatial_psd) for z in zetas]
         out[name] = {"zeta": np.asarray(zetas, dtype=float),
                      **{k: np.array([m[k] for m in rows]) for k in fq.METRIC_KEYS}}
     return out
