@@ -92,9 +92,13 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 def _atomic_csv(path: Path, arr: np.ndarray) -> None:
     tmp = path.with_name(path.name + ".part")
+    table = np.column_stack([arr[n] for n in arr.dtype.names])
+    row = ",".join(["%.9g"] * table.shape[1]) + "\n"
     with open(tmp, "w") as fh:
         fh.write(",".join(arr.dtype.names) + "\n")
-        np.savetxt(fh, np.column_stack([arr[n] for n in arr.dtype.names]), delimiter=",", fmt="%.9g")
+        for k in range(0, table.shape[0], 8192):   # np.savetxt's format, one % per block of rows
+            block = table[k:k + 8192]
+            fh.write((row * block.shape[0]) % tuple(block.ravel().tolist()))
     os.replace(tmp, path)
 
 
@@ -134,24 +138,27 @@ def cmd_ride(args) -> int:
         args.settle = 5.0 if isinstance(road, RandomRoad) else 0.0
     if args.settle < 0 or args.settle >= args.duration:
         raise CLIError(f"--settle {args.settle}: must be >= 0 and shorter than --duration {args.duration}")
+    figures = plots.Background()      # matplotlib loads and draws in a child process, beside the run
     res = simulate(road, speed, args.duration, args.step, params, args.suspension,
                    outputs=RIDE_OUTPUTS, fmu=args.fmu, progress=not args.json)
+    out = _out_dir(args, "ride")
+    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
+    figures.submit("time_history", res[res["time"] <= min(args.duration, args.settle + 20.0)],
+                   out / "time_history.png", title)
     metrics = frequency.time_metrics(res, args.step, settle=args.settle)
     fs = 1.0 / args.step
     i0 = int(round(args.settle * fs))
-    aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
-    a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
-    extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
-    out = _out_dir(args, "ride")
-    _atomic_csv(out / "ride.csv", res)
-    title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
-    plots.time_history(res[res["time"] <= min(args.duration, args.settle + 20.0)], out / "time_history.png", title)
     sl = slice(i0, None)
     f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
     _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
     keep = f > 0
-    plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, out / "psd.png",
-                              title + " (Welch, 0.1 Hz)")
+    figures.submit("psd_with_boundaries", f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, out / "psd.png",
+                   title + " (Welch, 0.1 Hz)")
+    aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
+    a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
+    extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
+    _atomic_csv(out / "ride.csv", res)
+    figures.join()
     doc = {"command": "ride", "metrics": metrics, "extra": extras,
            "units": {**{k: frequency.METRIC_UNITS[k] for k in metrics},
                      "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
