@@ -18,8 +18,8 @@ Prints (``--json``: the same numbers as one JSON object)
 * Table 3 (six Hooke-Jeeves optimizations) wall time;
 * how the cost grows with the duration of a run and with the number of frequency points.
 
-Timings are the minimum over interleaved rounds (the machine may be shared); the ratios are
-taken from the same run.  Nothing here is a test: run it by hand.
+Timings are the minimum over many short interleaved rounds (on a shared machine a long loop
+is mostly preemption); the ratios are taken from the same run.  Nothing here is a test: run it by hand.
 """
 from __future__ import annotations
 
@@ -77,6 +77,10 @@ def build_trivial(folder: Path) -> Path:
     script = folder / "trivial.py"
     script.write_text(TRIVIAL_SLAVE)
     return Path(FmuBuilder.build_FMU(script, dest=folder / "Trivial.fmu"))
+
+
+def trivial_script(fmu: Path) -> Path:
+    return fmu.parent / "trivial.py"
 
 
 class Instance:
@@ -148,6 +152,67 @@ def recursion_linear(m, u):
     return per_step, y
 
 
+def recursion_numpy(m, u):
+    """The same recursion as a lean numpy loop: x+ = [Gamma | Phi] [w, x], y = C [w, x]."""
+    phi, gamma = tm.step_matrices(m, DT)
+    rows = [m.output_index(o) for o in OUTPUTS]
+    n = m.n_states
+    M = np.hstack((gamma, phi))
+    C = np.hstack((m.Dz[rows], m.Dz[rows] * DT + m.Dv[rows], m.Df[rows], m.Cy[rows]))
+    z = np.zeros(10 + n)
+    z[10:] = equilibrium(m, u[0])
+    xb = np.empty(n)
+    y = np.empty((u.shape[0] - 1, len(rows)))
+    t0 = time.perf_counter()
+    for k in range(u.shape[0] - 1):
+        z[:10] = u[k]
+        M.dot(z, out=xb)
+        z[10:] = xb
+        C.dot(z, out=y[k])
+    return (time.perf_counter() - t0) / (u.shape[0] - 1), y
+
+
+def python_side(fmu_src_slave, steps: int, rounds: int, params=None) -> float:
+    """Seconds per step of the slave's own set_real/do_step/get_real called directly in Python
+    (what runs inside the FMU, without the FMI binary)."""
+    s = fmu_src_slave
+    vr = {v.name: k for k, v in s.vars.items()}
+    names_in = INPUTS if "road_z_1" in vr else [f"u{i}" for i in range(10)]
+    names_out = OUTPUTS if "seat_az" in vr else [f"y{i}" for i in range(4)]
+    s.setup_experiment(0.0, None, None)
+    s.enter_initialization_mode()
+    if params:
+        s.set_real([vr[k] for k in params], list(params.values()))
+    s.exit_initialization_mode()
+    iv, ov = [vr[k] for k in names_in], [vr[k] for k in names_out]
+    u = road_inputs(steps + 1).tolist()
+    for k in range(steps):                   # warm up: the step matrices are built on the first step
+        s.set_real(iv, u[k])
+        s.do_step(k * DT, DT)
+    best = math.inf
+    for _ in range(rounds):
+        t = getattr(s, "t", steps * DT)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            s.set_real(iv, u[k])
+            s.do_step(t, DT)
+            t += DT
+            s.get_real(ov)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def _slaves(trivial_py: Path):
+    src = Path(tm.__file__).parent
+    sys.path[:0] = [str(src), str(trivial_py.parent)]
+    try:
+        import trivial
+        import truckcab_fmu
+    finally:
+        del sys.path[:2]
+    return trivial.Trivial, truckcab_fmu.TruckCab
+
+
 def rk4_loop(m, u, x0):
     rows = [m.output_index(o) for o in OUTPUTS]
     nsub = tm.rk4_substeps(m, DT, 1e-3)
@@ -164,7 +229,7 @@ def rel_err(a, b):
     return float(np.max(np.abs(a - b).max(axis=0) / np.abs(b).max(axis=0)))
 
 
-def fmu_steps(fmu: Path, trivial: Path, steps: int, rounds: int) -> dict:
+def fmu_steps(fmu: Path, trivial: Path, steps: int, rounds: int, chunk: int) -> dict:
     u = road_inputs(steps + 1)
     cases = {
         "trivial": Instance(trivial, "trivial", [f"u{i}" for i in range(10)], [f"y{i}" for i in range(4)]),
@@ -174,12 +239,13 @@ def fmu_steps(fmu: Path, trivial: Path, steps: int, rounds: int) -> dict:
     best = {k: math.inf for k in cases}
     outs = {}
     try:
-        for r in range(rounds):
-            for name, inst in cases.items():      # interleaved: the same load for every case
-                inst.start(u[0])
-                dt, y = inst.run(u)
+        for name, inst in cases.items():           # one whole run each: the outputs to check
+            inst.start(u[0])
+            _, outs[name] = inst.run(u)
+        for r in range(rounds):                     # then short interleaved rounds: per-step cost
+            for name, inst in cases.items():
+                dt, _ = inst.run(u[:chunk + 1])
                 best[name] = min(best[name], dt)
-                outs[name] = y
     finally:
         for inst in cases.values():
             inst.close()
@@ -188,14 +254,22 @@ def fmu_steps(fmu: Path, trivial: Path, steps: int, rounds: int) -> dict:
     res["nonlinear_ratio"] = best["nonlinear"] / best["trivial"]
     # the limit: the same recursion as a numpy loop, and the FMU's agreement with it
     m = tm.build_model()
-    lim, y = recursion_linear(m, u)
-    res["recursion_linear_us"] = lim * 1e6
+    _, y = recursion_linear(m, u)
+    res["recursion_dlsim_us"] = min(recursion_linear(m, u[:chunk + 1])[0] for _ in range(max(3, rounds // 4))) * 1e6
     res["linear_vs_recursion_rel"] = rel_err(outs["linear"][1:], y)
+    _, y2 = recursion_numpy(m, u)
+    res["recursion_numpy_us"] = min(recursion_numpy(m, u[:chunk + 1])[0] for _ in range(rounds)) * 1e6
+    res["linear_vs_numpy_loop_rel"] = rel_err(outs["linear"][1:], y2)
     mn = tm.build_model(NONLINEAR)
     x0 = _fmu_initial_state(fmu, u[0])
-    lim_nl, y_nl = rk4_loop(mn, u, x0)
-    res["recursion_rk4_us"] = lim_nl * 1e6
+    _, y_nl = rk4_loop(mn, u, x0)
+    res["recursion_rk4_us"] = min(rk4_loop(mn, u[:chunk + 1], x0)[0] for _ in range(max(3, rounds // 4))) * 1e6
     res["nonlinear_vs_recursion_rel"] = rel_err(outs["nonlinear"][1:], y_nl)
+    # the Python side alone (the slaves' methods called directly): what is ours, beside the binary's floor
+    Trivial, TruckCab = _slaves(trivial_script(trivial))
+    res["python_side_trivial_us"] = python_side(Trivial(instance_name="t"), chunk, rounds) * 1e6
+    res["python_side_linear_us"] = python_side(TruckCab(instance_name="l"), chunk, rounds) * 1e6
+    res["python_side_nonlinear_us"] = python_side(TruckCab(instance_name="n"), chunk, rounds, NONLINEAR) * 1e6
     return res
 
 
@@ -266,8 +340,8 @@ def _best(fn, repeat, number=1):
 
 def frequency_domain(repeat: int) -> dict:
     m = tm.build_model()
-    t_eig = _best(lambda: np.linalg.eig(m.A), repeat, 200)
-    t_an = _best(lambda: fq.analyze(), repeat, 20)
+    t_eig = _best(lambda: np.linalg.eig(m.A), repeat, 50)
+    t_an = _best(lambda: fq.analyze(), repeat, 5)
     got = fq.analyze()
     # the dense uniform grid it replaced: 200 points/Hz, a batched solve at every frequency
     f = np.linspace(0.1, 40, int(39.9 * 200) + 1)
@@ -277,7 +351,7 @@ def frequency_domain(repeat: int) -> dict:
         sq = fq.temporal_psd(fq.paper_psd, f, m.params["speed"])
         return fq.metrics_from_spectra(fq.Spectra(f, {o: np.abs(H[i]) ** 2 * sq for i, o in enumerate(OUTPUTS)}, sq))
 
-    t_dense = _best(dense, max(1, repeat // 2))
+    t_dense = _best(dense, 3)
     want = dense()
     return {"eig_us": t_eig * 1e6, "analyze_ms": t_an * 1e3, "analyze_over_eig": t_an / t_eig,
             "dense_grid_ms": t_dense * 1e3, "dense_over_eig": t_dense / t_eig,
@@ -295,7 +369,7 @@ def table3() -> dict:
 def scaling(fmu: Path, repeat: int) -> dict:
     """Cost against the run's length (FMU loop) and the number of frequency points."""
     from harness.simulate import FMUSession
-    lengths = [5.0, 10.0, 20.0, 40.0]
+    lengths = [2.0, 4.0, 8.0, 16.0]
     loop_s = {}
     with FMUSession(fmu, rebuild="never") as s:
         for T in lengths:
@@ -311,7 +385,7 @@ def scaling(fmu: Path, repeat: int) -> dict:
     fr_s = {}
     for nf in points:
         f = np.linspace(0.1, 40, nf)
-        fr_s[nf] = _best(lambda: tm.frequency_response(m, f, OUTPUTS), repeat, 5)
+        fr_s[nf] = _best(lambda: tm.frequency_response(m, f, OUTPUTS), 10, 3)
     return {"fmu_run_s": {f"{k:g}": v for k, v in loop_s.items()},
             "fmu_us_per_step": {f"{k:g}": v / (k / DT) * 1e6 for k, v in loop_s.items()},
             "response_ms": {str(k): v * 1e3 for k, v in fr_s.items()},
@@ -321,8 +395,9 @@ def scaling(fmu: Path, repeat: int) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--steps", type=int, default=20000, help="steps per loop and round (default 20000)")
-    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the minimum is kept (default 5)")
+    ap.add_argument("--steps", type=int, default=20000, help="steps of the whole runs that check agreement (default 20000)")
+    ap.add_argument("--chunk", type=int, default=1000, help="steps per timed round (default 1000)")
+    ap.add_argument("--rounds", type=int, default=30, help="interleaved timed rounds; the minimum is kept (default 30)")
     ap.add_argument("--ride-seconds", type=float, default=180.0)
     ap.add_argument("--quick", action="store_true", help="skip Table 3 and the scaling runs")
     ap.add_argument("--fmu", default=None, help="TruckCab FMU (default dist/TruckCab.fmu, built if missing)")
@@ -333,12 +408,12 @@ def main(argv=None) -> int:
                        "load_average": list(os.getloadavg())}}
     with tempfile.TemporaryDirectory() as tmp:
         trivial = build_trivial(Path(tmp))
-        out["step"] = fmu_steps(fmu, trivial, args.steps, args.rounds)
+        out["step"] = fmu_steps(fmu, trivial, args.steps, args.rounds, args.chunk)
     out["ride"] = ride(fmu, args.ride_seconds)
     out["analyze"] = frequency_domain(args.rounds)
     if not args.quick:
         out["table3"] = table3()
-        out["scaling"] = scaling(fmu, max(2, args.rounds // 2))
+        out["scaling"] = scaling(fmu, 3)
     out["machine"]["load_average_end"] = list(os.getloadavg())
 
     if args.json:
@@ -352,10 +427,15 @@ def main(argv=None) -> int:
     print(f"  trivial pythonfmu FMU          {s['trivial_us']:8.1f} us")
     print(f"  TruckCab, linear mounts        {s['linear_us']:8.1f} us   {s['linear_ratio']:5.2f} x trivial")
     print(f"  TruckCab, linear-square (RK4)  {s['nonlinear_us']:8.1f} us   {s['nonlinear_ratio']:5.2f} x trivial")
-    print(f"  the limit: dlsim recursion     {s['recursion_linear_us']:8.1f} us   FMU agrees to "
-          f"{s['linear_vs_recursion_rel']:.1e} (relative to each output's range)")
+    print(f"  the limit: numpy recursion     {s['recursion_numpy_us']:8.1f} us   FMU agrees to "
+          f"{s['linear_vs_numpy_loop_rel']:.1e} (relative to each output's range)")
+    print(f"  scipy.signal.dlsim recursion   {s['recursion_dlsim_us']:8.1f} us   FMU agrees to "
+          f"{s['linear_vs_recursion_rel']:.1e}")
     print(f"  the limit: RK4 numpy loop      {s['recursion_rk4_us']:8.1f} us   FMU agrees to "
           f"{s['nonlinear_vs_recursion_rel']:.1e}")
+    print(f"  inside the FMU, the Python side alone (set/step/get called directly): trivial "
+          f"{s['python_side_trivial_us']:.2f} us, TruckCab linear {s['python_side_linear_us']:.2f} us, "
+          f"RK4 {s['python_side_nonlinear_us']:.2f} us; the rest of a step is the FMI binary and FMPy")
     print(f"truckcab ride, {r['duration_s']:g} s road: {r['wall_s']:.2f} s wall, real-time factor "
           f"{r['real_time_factor']:.1f}; FMU loop {r['fmu_loop_s']:.2f} s ({r['loop_us_per_step']:.1f} us/step), "
           f"outside it {100 * r['outside_loop_share']:.0f} % (Python start, imports, FMU load, road, metrics, CSV, plots)")

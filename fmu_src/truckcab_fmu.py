@@ -58,6 +58,12 @@ def _mount_projection(m, na):
     return P
 
 
+def _output_matrix(m, s_out):
+    """(n_out, 10 + n): y = Cy x + Dz (u + v s) + Dv v + Df f as one matrix over [u, v, f, x]
+    (s: time since the inputs were set; nonlinear mount forces not included)."""
+    return np.hstack((m.Dz, m.Dz * s_out + m.Dv, m.Df, m.Cy))
+
+
 def _law(p):
     """Nonlinear mount coefficients (kq5, kq6, kc5, kc6, cn5, cn6): the force beyond the linear
     one is kq y|y| + kc y^3 + cn y'|y'| (tm.TruckModel.nonlinear_force, with Python floats)."""
@@ -240,20 +246,25 @@ class TruckCab(GuardedSlave):
                 d = self._fast_step_data(step_size)
             t = self.t
             if d is not None and abs(current_time - t) <= 1e-9 * max(1.0, abs(t)):
-                h, xs, M, zv, xnew, rk4 = d
+                h, xs, S, zv, buf, xnew, n, rk4 = d
                 try:
                     # the inputs were checked finite when set: no per-step input check
                     if rk4 is None:
-                        M.dot(zv, out=xnew)            # x+ = [Gamma | Phi] [u, v, f, x]
+                        # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
+                        S.dot(zv, out=buf)
+                        vals = buf.tolist()
+                        y = vals[n:]
                     else:
                         self._rk4_fast(rk4, xnew)
-                    if not math.isfinite(sum(xnew.tolist())) and not np.all(np.isfinite(xnew)):
+                        vals = xnew.tolist()
+                        y = None                     # computed when read (the mount forces at x+)
+                    if not math.isfinite(sum(vals)) and not np.all(np.isfinite(xnew)):
                         raise InputError(f"the state became non-finite in the step from t = {current_time} s; "
                                          "reduce max_substep or check the parameters")
                     self._z[xs] = xnew
                     self.t = current_time + h
                     self.s_out = h
-                    self._y = None
+                    self._y = y
                 except InputError as exc:
                     self.report(f"fmi2DoStep: {exc}")
                 except Exception as exc:  # a bug must not take the host down
@@ -262,8 +273,9 @@ class TruckCab(GuardedSlave):
         return super().do_step(current_time, step_size)   # validation messages, front-only mode
 
     def _fast_step_data(self, h):
-        """(h, state slice of _z, [Gamma | Phi], view of _z it multiplies, result buffer,
-        RK4 data or None), cached per step size; None when h is not a valid step."""
+        """(h, state slice of _z, S, view of _z it multiplies, result buffer, its state part,
+        n states, RK4 data or None), cached per step size; None when h is not a valid step.
+        Linear: S = [Gamma | Phi; C_h] with the outputs y+ = C_h [u, v, f, x] after the step."""
         if not (0.0 < h < math.inf):
             return None
         key = ("step", round(h * 1e12))
@@ -286,7 +298,13 @@ class TruckCab(GuardedSlave):
         xs = slice(N_IN, na)
         if not m.nonlinear:
             phi, gamma = self._phi_gamma(h)
-            return h, xs, np.hstack((gamma, phi)), self._z[:na], np.empty(n), None
+            M = np.hstack((gamma, phi))
+            # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
+            C = _output_matrix(m, h)
+            Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
+            S = np.vstack((M, Cw + C[:, N_IN:] @ M))
+            buf = np.empty(S.shape[0])
+            return h, xs, S, self._z[:na], buf, buf[:n], n, None
         # RK4 on the augmented linear system X = [u, v, f, x], X' = Aa X + Ga F(P X), whose
         # u' = v makes every stage's road u0 + v0 s exact.  All stages are linear maps of
         # Y = [X, F1, F2, F3, F4] (the stage forces, 2 each): precompute them once.
@@ -318,7 +336,7 @@ class TruckCab(GuardedSlave):
         work = np.zeros(ny)
         rk4 = (nsub, na, work, np.empty(na), [(E, work[:na + 2 * i]) for i, E in enumerate(stages)], Xn,
                _law(m.params))
-        return h, xs, None, None, np.empty(n), rk4
+        return h, xs, None, None, None, np.empty(n), n, rk4
 
     def _rk4_fast(self, rk4, xnew):
         nsub, na, w, tmp, stages, Xn, (kq5, kq6, kc5, kc6, cn5, cn6) = rk4
@@ -358,7 +376,7 @@ class TruckCab(GuardedSlave):
         m = self.model
         na = N_IN + m.n_states
         nl = m.nonlinear
-        C = np.hstack((m.Dz, m.Dz * s_out + m.Dv, m.Df, m.Cy) + ((m.Hy,) if nl else ()))
+        C = np.hstack((_output_matrix(m, s_out),) + ((m.Hy,) if nl else ()))
         if len(self._fastc) > 256:
             self._fastc.clear()
         if not nl:
