@@ -316,14 +316,18 @@ def ride(fmu: Path, duration: float) -> dict:
         cmd = [sys.executable, "-c", RIDE_PROBE, "ride", "--duration", str(duration), "--json",
                "--out", tmp, "--fmu", str(fmu)]
         env = {**os.environ, "PYTHONPATH": str(HERE.parent) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        import resource
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     line = [x for x in p.stderr.splitlines() if x.startswith("RIDE_PROBE ")]
     if p.returncode or not line:
         raise RuntimeError(f"truckcab ride failed: {p.stderr[-2000:]}")
     probe = json.loads(line[-1][len("RIDE_PROBE "):])
-    return {"duration_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
+    return {"duration_s": duration, "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "fmu_loop_s": probe["loop_s"], "outside_loop_share": 1.0 - probe["loop_s"] / wall,
             "loop_us_per_step": probe["loop_s"] / (duration / DT) * 1e6}
 
@@ -361,9 +365,10 @@ def frequency_domain(repeat: int) -> dict:
 
 def table3() -> dict:
     from harness import optimize as op
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = op.table3()
-    return {"wall_s": time.perf_counter() - t0, "evaluations": int(sum(o.evaluations for o in res))}
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+            "evaluations": int(sum(o.evaluations for o in res))}
 
 
 def scaling(fmu: Path, repeat: int) -> dict:
@@ -376,16 +381,16 @@ def scaling(fmu: Path, repeat: int) -> dict:
             u = road_inputs(int(T / DT) + 1)
             best = math.inf
             for _ in range(repeat):
-                t0 = time.perf_counter()
+                t0 = time.process_time()           # CPU time: a long run on a shared machine is preempted
                 s.run(u[:, :4], u[:, 4:8], DT)
-                best = min(best, time.perf_counter() - t0)
+                best = min(best, time.process_time() - t0)
             loop_s[T] = best
     m = tm.build_model()
     points = [500, 1000, 2000, 4000, 8000]
     fr_s = {}
     for nf in points:
         f = np.linspace(0.1, 40, nf)
-        fr_s[nf] = _best(lambda: tm.frequency_response(m, f, OUTPUTS), 10, 3)
+        fr_s[nf] = _best(lambda: tm.frequency_response(m, f, OUTPUTS), 30, 1)
     return {"fmu_run_s": {f"{k:g}": v for k, v in loop_s.items()},
             "fmu_us_per_step": {f"{k:g}": v / (k / DT) * 1e6 for k, v in loop_s.items()},
             "response_ms": {str(k): v * 1e3 for k, v in fr_s.items()},
@@ -436,7 +441,8 @@ def main(argv=None) -> int:
     print(f"  inside the FMU, the Python side alone (set/step/get called directly): trivial "
           f"{s['python_side_trivial_us']:.2f} us, TruckCab linear {s['python_side_linear_us']:.2f} us, "
           f"RK4 {s['python_side_nonlinear_us']:.2f} us; the rest of a step is the FMI binary and FMPy")
-    print(f"truckcab ride, {r['duration_s']:g} s road: {r['wall_s']:.2f} s wall, real-time factor "
+    print(f"truckcab ride, {r['duration_s']:g} s road: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} s CPU, "
+          "both processes), real-time factor "
           f"{r['real_time_factor']:.1f}; FMU loop {r['fmu_loop_s']:.2f} s ({r['loop_us_per_step']:.1f} us/step), "
           f"outside it {100 * r['outside_loop_share']:.0f} % (Python start, imports, FMU load, road, metrics, CSV, plots)")
     print(f"analyze (six metrics): {a['analyze_ms']:.2f} ms = {a['analyze_over_eig']:.1f} x one eig of A "
@@ -444,9 +450,10 @@ def main(argv=None) -> int:
           f"of the dense grid ({a['dense_grid_ms']:.0f} ms = {a['dense_over_eig']:.0f} x eig)")
     if "table3" in out:
         t = out["table3"]
-        print(f"Table 3 (six optimizations, {t['evaluations']} evaluations): {t['wall_s']:.2f} s")
+        print(f"Table 3 (six optimizations, {t['evaluations']} evaluations): {t['wall_s']:.2f} s wall, "
+              f"{t['cpu_s']:.2f} s CPU")
         c = out["scaling"]
-        print("cost vs run length (FMUSession.run, us/step): " +
+        print("cost vs run length (FMUSession.run, CPU us/step): " +
               ", ".join(f"{k} s: {v:.1f}" for k, v in c["fmu_us_per_step"].items()))
         print("cost vs frequency points (frequency_response, us/point): " +
               ", ".join(f"{k}: {v:.2f}" for k, v in c["response_us_per_point"].items()))

@@ -104,6 +104,7 @@ class TruckCab(GuardedSlave):
         self._disc = OrderedDict()
         self._fastc = {}              # per-model fast-path matrices (see _fast_step_data/_fast_out_matrix)
         self._y = None
+        self._f_at_x = None           # nonlinear mount forces at x, kept between fast RK4 steps
         self._in_slot = {}            # input value reference -> index into _z
         self._out_row = {}            # output value reference -> output row
         self._set_plan = {}           # tuple(vrs) -> where the values go in _z (False: not all inputs)
@@ -172,6 +173,7 @@ class TruckCab(GuardedSlave):
         return set_
 
     def _forget_model(self):
+        self._f_at_x = None
         self._model = None
         self._disc.clear()
         self._fastc.clear()
@@ -255,13 +257,17 @@ class TruckCab(GuardedSlave):
                         vals = buf.tolist()
                         y = vals[n:]
                     else:
-                        self._rk4_fast(rk4, xnew)
+                        f_end = self._rk4_fast(rk4, xnew)
                         vals = xnew.tolist()
-                        y = None                     # computed when read (the mount forces at x+)
                     if not math.isfinite(sum(vals)) and not np.all(np.isfinite(xnew)):
                         raise InputError(f"the state became non-finite in the step from t = {current_time} s; "
                                          "reduce max_substep or check the parameters")
                     self._z[xs] = xnew
+                    if rk4 is not None:
+                        # the mount forces at x+ (kept for the next step's first stage) and the outputs
+                        na = rk4[1]
+                        self._z[na], self._z[na + 1] = self._f_at_x = f_end
+                        y = rk4[7].dot(rk4[8]).tolist()
                     self.t = current_time + h
                     self.s_out = h
                     self._y = y
@@ -334,16 +340,26 @@ class TruckCab(GuardedSlave):
         Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
         stages = (P.copy(), (P @ X2)[:, :na + 2].copy(), (P @ X3)[:, :na + 4].copy(), (P @ X4)[:, :na + 6].copy())
         work = np.zeros(ny)
+        Cout = np.hstack((_output_matrix(m, h), m.Hy))        # outputs after the step, over [u, v, f, x, F(x)]
         rk4 = (nsub, na, work, np.empty(na), [(E, work[:na + 2 * i]) for i, E in enumerate(stages)], Xn,
-               _law(m.params))
+               _law(m.params), Cout, self._z[:na + 2])
         return h, xs, None, None, None, np.empty(n), n, rk4
 
     def _rk4_fast(self, rk4, xnew):
-        nsub, na, w, tmp, stages, Xn, (kq5, kq6, kc5, kc6, cn5, cn6) = rk4
+        """RK4 substeps from _z into xnew; returns the mount forces (F5, F6) at xnew."""
+        nsub, na, w, tmp, stages, Xn, (kq5, kq6, kc5, kc6, cn5, cn6) = rk4[:7]
+        E1 = stages[0][0]
         w[:na] = self._z[:na]
+        f1 = self._f_at_x                           # the forces at the current x, from the last step
         for _ in range(nsub):
-            i = na
-            for E, wv in stages:                    # stage deflections/rates -> stage forces
+            if f1 is None:
+                y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
+                f1 = (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
+                      y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+            w[na], w[na + 1] = f1
+            f1 = None
+            i = na + 2
+            for E, wv in stages[1:]:                # stage deflections/rates -> stage forces
                 y5, y6, d5, d6 = E.dot(wv).tolist()
                 w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
                 w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
@@ -351,6 +367,9 @@ class TruckCab(GuardedSlave):
             Xn.dot(w, out=tmp)
             w[:na] = tmp
         xnew[:] = w[N_IN:na]
+        y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
+        return (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
+                y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
 
     def _outputs(self):
         """All outputs (list) at the current time."""
@@ -446,6 +465,7 @@ class TruckCab(GuardedSlave):
 
     def _put_state(self, x):
         """Store the state in _z; self.x is the view."""
+        self._f_at_x = None                     # the mount forces cached for the fast RK4 step
         if x is None:
             self.x = None
             return
