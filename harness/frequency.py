@@ -3,9 +3,10 @@
 X(i w) = (i w I - A)^-1 (B + i w Bv) e(w) q1(i w), e = [1, e^-iw tau12, e^-iw tau13, e^-iw tau14]
 (truckcab_model.frequency_response), and the output PSD
 S_y(f) = H(f) S_q(f) H(f)^*, S_q(f) = G(f/v)/v (single-sided, m^2/Hz).
-Everything here is exact up to the quadrature of the frequency integrals,
-done on a fine uniform grid (``n_per_hz`` points per Hz; the metric changes by
-< 1e-4 relative when the grid is halved, see tests).
+Everything here is exact up to the quadrature of the frequency integrals: ``analyze``
+uses Gauss-Legendre panels fitted to the model's poles and axle delays (modal_rule,
+~4e-9 relative), the spectra for plots and ``analyze(n_per_hz=N)`` a fine uniform grid
+with the trapezoid rule (the metric changes by < 1e-4 relative when the grid is halved).
 
 Speed: H comes from the modal sum (one eig of A per parameter set, closed form at every
 frequency: truckcab_model.frequency_response), and ``analyze`` folds the road PSD, the

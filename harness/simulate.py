@@ -1,8 +1,9 @@
 """Drive dist/TruckCab.fmu with fmpy.
 
 ``FMUSession`` extracts the FMU once and keeps one instance, reset between
-runs (fmi2Reset), so sweeps pay the load cost once.  The stepping loop is
-fmpy's FMU2Slave API called directly: every communication step sets all
+runs (fmi2Reset), so sweeps pay the load cost once.  The stepping loop
+(``step_loop``) calls the FMU's fmi2SetReal/fmi2DoStep/fmi2GetReal through
+fmpy's FMU2Slave bindings on preallocated arrays: every communication step sets all
 eight road inputs (elevation and rate) and reads the requested outputs, so
 nothing is coarsened or interpolated behind the user's back (fmpy's
 simulate_fmu without output_interval would cap a run at 1000 steps).
