@@ -164,17 +164,41 @@ class RandomRoad(Road):
         if m.max() >= nt / 2:
             raise ValueError(f"road band up to {self.n_max * speed:g} Hz exceeds the Nyquist frequency "
                              f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
-        z = np.empty((nt, len(positions)))
-        v = np.empty_like(z)
         x0 = speed * t[0]
-        for j, d in enumerate(positions):
-            shift = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d)))
-            c = np.zeros(nt, dtype=complex)
-            c[m] = shift
-            z[:, j] = np.fft.ifft(c).real * nt
-            c[m] = 1j * 2 * np.pi * n * speed * shift
-            v[:, j] = np.fft.ifft(c).real * nt
-        return z, v
+        d = np.asarray(positions, dtype=float)
+        shift = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d[:, None])))      # (axles, components)
+        # every axle's elevation and rate as one batch of inverse DFTs over the occupied bins
+        rows = np.concatenate((shift, 1j * 2 * np.pi * n * speed * shift))
+        zv = sparse_idft(rows, int(m[0]), nt).real.T                          # (nt, 2 axles)
+        k = len(positions)
+        return np.ascontiguousarray(zv[:, :k]), np.ascontiguousarray(zv[:, k:])
+
+
+def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
+    """X[..., k] = sum_j c[..., j] exp(2 pi i (m0 + j) k / nt), k = 0..nt-1: the inverse DFT
+    (times nt) of a length-nt spectrum whose only nonzero bins are m0 .. m0 + M - 1.
+
+    Bluestein's chirp-z transform on a fast length >= nt + M - 1, so a record of prime
+    length (180001 samples for 180 s at 1 ms) costs a few FFTs of ~nt instead of pocketfft's
+    2 nt Bluestein per signal; the chirps' angles are reduced exactly (integer k^2 mod 2 nt),
+    so the result equals np.fft.ifft(...) * nt to rounding (tested to 1e-12)."""
+    import scipy.fft
+    c = np.asarray(c, dtype=complex)
+    M = c.shape[-1]
+    N = scipy.fft.next_fast_len(nt + M - 1)
+
+    def chirp(l):                       # exp(i pi l^2 / nt) for integer l
+        l = np.asarray(l, dtype=np.int64)
+        return np.exp(1j * np.pi * ((l * l) % (2 * nt)) / nt)
+
+    a = np.zeros(c.shape[:-1] + (N,), dtype=complex)
+    a[..., :M] = c * chirp(np.arange(M))
+    b = np.zeros(N, dtype=complex)
+    b[:nt + M - 1] = np.conj(chirp(np.arange(-(M - 1), nt)))
+    conv = scipy.fft.ifft(scipy.fft.fft(a, axis=-1) * scipy.fft.fft(b), axis=-1)
+    k = np.arange(nt, dtype=np.int64)
+    turn = np.exp(2j * np.pi * ((m0 * k) % nt) / nt)           # the bins start at m0
+    return conv[..., M - 1:M - 1 + nt] * (chirp(k) * turn)
 
 
 def _cos_sum(x, n, a, p, derivative):

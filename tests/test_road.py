@@ -141,3 +141,16 @@ def test_bad_arguments(tmp_path):
         rd.road_from_spec("cobbles", SPEED)
     with pytest.raises(ValueError, match="Nyquist"):
         rd.road_from_spec("paper", SPEED).axle_inputs(SPEED, np.arange(0, 10, 0.02), POS)
+
+
+def test_sparse_idft_equals_numpy_ifft():
+    """The road synthesis' batched chirp-z inverse DFT over the occupied bins equals
+    np.fft.ifft of the full spectrum (times its length), prime lengths included."""
+    from fmu_src.road_profiles import sparse_idft
+    rng = np.random.default_rng(2)
+    for nt, m0, M in [(180001, 7, 3000), (4001, 0, 1500), (1024, 3, 40), (97, 1, 47)]:
+        c = rng.normal(size=(2, M)) + 1j * rng.normal(size=(2, M))
+        full = np.zeros((2, nt), complex)
+        full[:, m0:m0 + M] = c
+        want = np.fft.ifft(full, axis=-1) * nt
+        assert np.abs(sparse_idft(c, m0, nt) - want).max() <= 1e-12 * np.abs(want).max()
