@@ -39,8 +39,12 @@ class Background:
         if "fork" in mp.get_all_start_methods():
             ctx = mp.get_context("fork")
             self._jobs, self._done = ctx.SimpleQueue(), ctx.SimpleQueue()
-            self._proc = ctx.Process(target=_serve, args=(self._jobs, self._done), daemon=True)
-            self._proc.start()
+            proc = ctx.Process(target=_serve, args=(self._jobs, self._done), daemon=True)
+            try:
+                proc.start()
+                self._proc = proc
+            except OSError:                  # no process to spare: draw inline
+                self._proc = None
 
     def submit(self, name: str, *args, **kwargs) -> None:
         if self._proc is None:
