@@ -197,7 +197,10 @@ class TruckCab(GuardedSlave):
             if where is None:
                 where = self._plan_set(key)
             if where is not False:
-                total = sum(values)            # NaN/inf anywhere (or overflow) -> total - total is NaN
+                try:
+                    total = sum(values)        # NaN/inf anywhere (or overflow) -> total - total is NaN
+                except TypeError:              # not numbers: the generic path reports it
+                    total = math.nan
                 if total - total == 0.0:
                     self._z[where] = values
                     self.s_out = 0.0
@@ -218,7 +221,8 @@ class TruckCab(GuardedSlave):
         return where
 
     def get_real(self, vrs):
-        """Outputs only: computed once per step when first read (one matrix product), then indexed."""
+        """Outputs only: all outputs computed once per step (in the step's own product for
+        linear mounts, else when first read: one matrix product), then indexed."""
         if self.fast:
             key = tuple(vrs)
             rows = self._get_plan.get(key)
