@@ -692,14 +692,14 @@ def modal_decomposition(model: TruckModel) -> Modal:
     return out
 
 
-def _rows_matmul(a: np.ndarray, b: np.ndarray, block: int = 512) -> np.ndarray:
-    """a @ b for a tall a (nf, k) and a small b (k, m), in blocks of rows with contiguous
-    operands: on a busy machine OpenBLAS's threaded path for a few thousand complex rows
-    (or a transposed operand) runs up to 100x slower than these single-block calls (measured)."""
-    b = np.ascontiguousarray(b)
-    out = np.empty((a.shape[0], b.shape[1]), dtype=np.result_type(a, b))
-    for i in range(0, a.shape[0], block):
-        np.matmul(a[i:i + block], b, out=out[i:i + block])
+def _rows_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for a tall a (nf, k) and a small b (k, m), as k multiply-adds of columns.
+
+    Not BLAS: on a busy machine OpenBLAS's threaded zgemm for these shapes took up to
+    4 ms per call (measured, OpenBLAS 0.3.31, 2 cores under load) against ~0.1 ms here."""
+    out = a[:, 0, None] * b[0]
+    for k in range(1, a.shape[1]):
+        out += a[:, k, None] * b[k]
     return out
 
 
