@@ -1,6 +1,6 @@
 """Benchmark: how fast the FMU, the ride harness and the frequency domain are, measured in one run.
 
-    python benchmarks/bench_speed.py [--json] [--steps 20000] [--rounds 5] [--quick]
+    python benchmarks/bench_speed.py [--json] [--steps 20000] [--chunk 300] [--rounds 60] [--quick]
 
 Prints (``--json``: the same numbers as one JSON object)
 
@@ -401,8 +401,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--steps", type=int, default=20000, help="steps of the whole runs that check agreement (default 20000)")
-    ap.add_argument("--chunk", type=int, default=1000, help="steps per timed round (default 1000)")
-    ap.add_argument("--rounds", type=int, default=30, help="interleaved timed rounds; the minimum is kept (default 30)")
+    ap.add_argument("--chunk", type=int, default=300, help="steps per timed round (default 300)")
+    ap.add_argument("--rounds", type=int, default=60, help="interleaved timed rounds; the minimum is kept (default 60)")
     ap.add_argument("--ride-seconds", type=float, default=180.0)
     ap.add_argument("--quick", action="store_true", help="skip Table 3 and the scaling runs")
     ap.add_argument("--fmu", default=None, help="TruckCab FMU (default dist/TruckCab.fmu, built if missing)")
