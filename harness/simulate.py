@@ -1,8 +1,9 @@
 """Drive dist/TruckCab.fmu with fmpy.
 
 ``FMUSession`` extracts the FMU once and keeps one instance, reset between
-runs (fmi2Reset), so sweeps pay the load cost once.  The stepping loop is
-fmpy's FMU2Slave API called directly: every communication step sets all
+runs (fmi2Reset), so sweeps pay the load cost once.  The stepping loop
+(``step_loop``) calls the FMU's fmi2SetReal/fmi2DoStep/fmi2GetReal through
+fmpy's FMU2Slave bindings on preallocated arrays: every communication step sets all
 eight road inputs (elevation and rate) and reads the requested outputs, so
 nothing is coarsened or interpolated behind the user's back (fmpy's
 simulate_fmu without output_interval would cap a run at 1000 steps).
@@ -314,40 +315,42 @@ class FMUSession:
             if params:
                 self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
             in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
-            act_vr = [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
-            self._call(f.setReal, in_vr, [*np.asarray(first[0])[0].tolist(), *np.asarray(first[1])[0].tolist()])
-            if first[2] is not None:
-                self._call(f.setReal, act_vr, list(first[2][0]))
+            if first[2] is not None:              # one batch of inputs per step
+                in_vr += [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
+
+            def batch(zc, vc, ac):
+                cols = [np.asarray(zc, dtype=float), np.asarray(vc, dtype=float)]
+                if ac is not None:
+                    cols.append(np.asarray(ac, dtype=float).reshape(len(zc), 2))
+                return np.ascontiguousarray(np.hstack(cols))
+
+            first_in = batch(*first)
+            self._call(f.setReal, in_vr, first_in[0].tolist())
             self._call(f.exitInitializationMode)
             out_vr = [self.vr[o] for o in outputs]
             bar = Progress(n - 1, enabled=progress)
-            set_real, do_step, get_real = f.setReal, f.doStep, f.getReal
             row = 0                                   # input row of the next step
             try:
-                first_out = get_real(out_vr)
-                for i, o in enumerate(outputs):
-                    out[o][0] = first_out[i]
-                for zc, vc, ac in itertools.chain([first], it):
-                    rows = min(len(zc), n - 1 - row)  # the last row's inputs start no step
+                buf = np.empty((1, len(outputs)))
+                step_loop(f, in_vr, first_in[:1], out_vr, buf, start_time, dt)   # outputs at t0
+                for j, o in enumerate(outputs):
+                    out[o][0] = buf[0, j]
+                pending = first_in
+                for chunk in itertools.chain([None], it):
+                    inputs = pending if chunk is None else batch(*chunk)
+                    rows = min(len(inputs), n - 1 - row)   # the last row's inputs start no step
                     if rows <= 0:
                         break
-                    inputs = np.hstack([zc[:rows], vc[:rows]]).tolist()
-                    acts = None if ac is None else np.asarray(ac[:rows], dtype=float).tolist()
-                    buf = np.empty((rows, len(outputs)))
-                    for i in range(rows):
-                        set_real(in_vr, inputs[i])
-                        if acts is not None:
-                            set_real(act_vr, acts[i])
-                        do_step(start_time + (row + i) * dt, dt)
-                        buf[i] = get_real(out_vr)
-                        if i & 255 == 0:
-                            interrupts.check()
-                            if progress:
-                                bar.update(row + i + 1)
+                    # step_loop's row k sets the inputs of step k and row k + 1 takes its outputs
+                    buf = np.empty((rows + 1, len(outputs)))
+                    step_loop(f, in_vr, np.vstack((inputs[:rows], inputs[rows - 1:rows])), out_vr, buf,
+                              start_time + row * dt, dt,
+                              (lambda k, r=row: bar.update(r + k)) if progress else None)
                     for j, o in enumerate(outputs):
-                        out[o][row + 1:row + 1 + rows] = buf[:, j]
+                        out[o][row + 1:row + 1 + rows] = buf[1:, j]
                     row += rows
-            except Exception as exc:
+                    interrupts.check()
+            except FMUError as exc:
                 errors = [m for s, _, m in self.messages if s >= 3]
                 raise FMUError(errors[-1] if errors else str(exc)) from None
             finally:
@@ -376,6 +379,55 @@ class FMUSession:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _raw(fmu, name: str, *argtypes):
+    """The FMU's own C function ``name`` with plain argument types (addresses as integers),
+    bypassing fmpy's per-call wrapper."""
+    import ctypes
+    fn = fmu._functions[name]          # fmpy's ctypes binding of the FMU's symbol
+    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, *argtypes)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[int], out: np.ndarray,
+              start_time: float, dt: float, progress=None) -> None:
+    """The co-simulation loop on an initialized fmpy FMU2Slave, as lean as ctypes allows.
+
+    inputs: (n, len(in_vr)) values set before each step k = 0..n-2 (row n-1 is not used);
+    out: (n, len(out_vr)) filled with the outputs at t0 (row 0) and after each step.
+    Per step: fmi2SetReal, fmi2DoStep, fmi2GetReal, called directly on preallocated value
+    reference arrays and on the rows of ``inputs``/``out`` themselves (no Python lists,
+    no copies).  Raises FMUError naming the call that failed.
+    progress: optional callable(steps done), called every 512 steps.
+    """
+    import ctypes
+    from ctypes import c_double, c_int, c_size_t, c_void_p
+    n = inputs.shape[0]
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+    if not (out.flags.c_contiguous and out.dtype == np.float64 and out.shape == (n, len(out_vr))):
+        raise ValueError("out must be a C-contiguous float64 array of shape (n, len(out_vr))")
+    if inputs.shape[1] != len(in_vr):
+        raise ValueError(f"inputs have {inputs.shape[1]} columns for {len(in_vr)} value references")
+    set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
+    get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
+    do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
+    comp = fmu.component
+    vr_in = (ctypes.c_uint * len(in_vr))(*in_vr)
+    vr_out = (ctypes.c_uint * len(out_vr))(*out_vr)
+    vin, vout = ctypes.addressof(vr_in), ctypes.addressof(vr_out)
+    nin, nout = len(in_vr), len(out_vr)
+    a_in, a_out = inputs.ctypes.data, out.ctypes.data
+    row_in, row_out = inputs.strides[0], out.strides[0]
+    if get_real(comp, vout, nout, a_out) > 1:
+        raise FMUError("fmi2GetReal failed at the start time")
+    for k in range(n - 1):
+        # a status above fmi2Warning stops the loop at that call
+        if (set_real(comp, vin, nin, a_in + k * row_in) > 1 or do_step(comp, start_time + k * dt, dt, 1) > 1
+                or get_real(comp, vout, nout, a_out + (k + 1) * row_out) > 1):
+            raise FMUError(f"the FMU failed in the step from t = {start_time + k * dt:.9g} s")
+        if progress is not None and k % 512 == 0:
+            progress(k + 1)
 
 
 def time_grid(duration: float, step: float) -> np.ndarray:
