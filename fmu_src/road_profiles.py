@@ -238,7 +238,7 @@ class RandomRoad(Road):
             raise ValueError(f"road band up to {self.n_max * speed:g} Hz exceeds the Nyquist frequency "
                              f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
         x0 = speed * t0
-        if nt > 1 << 21:
+        if nt > 1 << 18:
             # long records: one real inverse FFT per axle and quantity keeps the memory at the
             # two outputs plus one half spectrum (the batch below needs ~6 complex copies)
             z = np.empty((nt, len(positions)))
@@ -259,6 +259,18 @@ class RandomRoad(Road):
         zv = sparse_idft(rows, int(m[0]), nt).real.T                          # (nt, 2 axles)
         k = len(positions)
         return np.ascontiguousarray(zv[:, :k]), np.ascontiguousarray(zv[:, k:])
+
+    def check_run(self, speed, duration, step, positions):
+        f_max = self.n_max * speed
+        if step >= 0.5 / f_max:
+            raise ValueError(f"road {self.name}: its band reaches {f_max:g} Hz, above the Nyquist frequency "
+                             f"{0.5 / step:g} Hz of --step {step:g} s: use --step {_round_down(0.5 / f_max)} "
+                             "or smaller")
+        length = speed * step * (int(round(duration / step)) + 1)
+        if math.floor(self.n_max * length + 1e-9) < max(1, math.ceil(self.n_min * length - 1e-9)):
+            raise ValueError(f"road {self.name}: --duration {duration:g} s is too short for its band "
+                             f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
+        return []
 
 
 def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:

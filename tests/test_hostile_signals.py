@@ -35,8 +35,21 @@ def hook(owner, name, when=1):
     setattr(owner, name, wrapper)
 
 if moment == "stepping":
-    import fmpy.fmi2
-    hook(fmpy.fmi2.FMU2Slave, "doStep", when=1500)
+    # the harness steps through the FMU's own C functions (harness.simulate._raw)
+    import harness.simulate
+    real_raw = harness.simulate._raw
+    def counted_raw(fmu, name, *argtypes):
+        fn = real_raw(fmu, name, *argtypes)
+        if name != "fmi2DoStep":
+            return fn
+        calls = [0]
+        def do_step(*a):
+            calls[0] += 1
+            if calls[0] == 1500:
+                fire()
+            return fn(*a)
+        return do_step
+    harness.simulate._raw = counted_raw
 elif moment == "road":
     import harness.road
     hook(harness.road.Bump, "elevation", when=1)
