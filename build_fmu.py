@@ -2,10 +2,13 @@
 
 1. pythonfmu packs fmu_src/truckcab_fmu.py with the model modules; the
    facade's to_xml writes a complete model description (units, ModelStructure).
-2. The status shim (fmu_src/status_shim.c) is compiled with the system C
-   compiler and becomes binaries/linux64/TruckCab.so; pythonfmu's library is
-   kept beside it as TruckCab_pythonfmu.so.  Without a C compiler the build
-   stops with a clear message (pythonfmu alone cannot report fmi2Error).
+2. The FMI bridge (fmu_src/fmi2_bridge.c) is compiled with the system C
+   compiler and becomes the whole binaries/linux64/<id>.so; pythonfmu's own
+   linux64 library is not shipped (it corrupts the host's heap at exit and
+   needs LD_PRELOAD in non-Python hosts).  The Python environment of this
+   build is recorded in resources/python_environment.txt for the bridge.
+   Without a C compiler the build stops with a clear message.  win64 keeps
+   pythonfmu's own binary.
 3. The documentation folder and the cross-check reference results
    (extra/TruckCab_in.csv, _ref.csv, _ref.opt) are added.
 A hash of the sources is stored in resources/source_hash.txt so that the
@@ -30,10 +33,10 @@ MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
-SHIM = "status_shim.c"
+BRIDGE = "fmi2_bridge.c"
+ENV_RECORD = "python_environment.txt"
 DOCS = ["model.md"]
 MODEL_IDENTIFIER = "TruckCab"
-INNER_LIB = f"{MODEL_IDENTIFIER}_pythonfmu.so"
 
 
 def default_fmu_path() -> Path:
@@ -42,9 +45,9 @@ def default_fmu_path() -> Path:
 
 
 def source_hash() -> str:
-    """Hash of everything that goes into the FMU (sources, shim, docs, this script)."""
+    """Hash of everything that goes into the FMU (sources, bridge, docs, this script)."""
     h = hashlib.sha256()
-    files = [SRC / f for f in [FACADE, SHIM, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES]]
+    files = [SRC / f for f in [FACADE, BRIDGE, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
@@ -67,16 +70,38 @@ def is_stale(fmu: Path | None = None) -> bool:
     return not fmu.exists() or fmu_source_hash(fmu) != source_hash()
 
 
-def _compile_shim(out: Path, inner: str = INNER_LIB) -> None:
+def _compile_bridge(out: Path, identifier: str) -> None:
+    """Compile fmu_src/fmi2_bridge.c into the FMU's linux64 binary (no libpython link)."""
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
-        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMI status shim "
+        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
                          "(apt-get install gcc)")
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", f"-I{headers}",
-           f'-DINNER_LIBRARY="{inner}"', str(SRC / SHIM), "-ldl", "-o", str(out)]
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
+           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), "-ldl", "-lpthread",
+           "-o", str(out)]
     subprocess.run(cmd, check=True)
+
+
+def python_environment() -> str:
+    """resources/python_environment.txt: the interpreter that built the FMU, which the
+    bridge starts in a host without Python (TRUCKCAB_PYTHON overrides it)."""
+    import site
+    import sysconfig
+    from harness.hosts import libpython
+    try:
+        lib = str(libpython())
+    except FileNotFoundError:
+        lib = ""            # the bridge then says that this Python cannot be embedded
+    sites = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    lines = ["# Python environment recorded when this FMU was built; read by binaries/linux64/*.so",
+             "# in hosts that have no Python of their own.  TRUCKCAB_PYTHON (an executable) and",
+             "# TRUCKCAB_LIBPYTHON (its shared library) override it.",
+             f"executable={sys.executable}", f"libpython={lib}", f"prefix={sys.prefix}",
+             f"version={sysconfig.get_python_version()}"]
+    lines += [f"site={p}" for p in sites]
+    return "\n".join(lines) + "\n"
 
 
 def _documentation(dirpath: Path) -> None:
@@ -95,7 +120,8 @@ def _documentation(dirpath: Path) -> None:
 <html><head><meta charset="utf-8"><title>TruckCab</title></head><body>
 <h1>TruckCab: tractor-semitrailer with a suspended cab</h1>
 <p>FMI 2.0 co-simulation FMU built with pythonfmu. Needs a Python 3 with numpy and scipy in the host
-process (a non-Python host: LD_PRELOAD the interpreter's libpython, see the project's docs/hosts.md).</p>
+process, or (Linux) the Python recorded at build time in resources/python_environment.txt, started by the
+FMU's own binary; TRUCKCAB_PYTHON names another interpreter (see the project's docs/hosts.md).</p>
 <h2>Inputs</h2><ul>
 <li>road_z_1..road_z_4 (m), road_v_1..road_v_4 (m/s): road elevation and rate under each axle, front first.
 Over a step the road is road_z + road_v * (time since the step began). With road_front_only = true only
@@ -112,20 +138,21 @@ max_substep (s).</p>
 
 
 def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs: Path | None) -> None:
-    """pythonfmu build, then swap in the status shim for the linux64 binary."""
+    """pythonfmu build, then the project's FMI bridge as the whole linux64 binary."""
     from pythonfmu.builder import FmuBuilder
     raw = FmuBuilder.build_FMU(SRC / facade, dest=tmp / f"raw_{identifier}.fmu",
                                project_files=[SRC / f for f in files], documentation_folder=docs,
                                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    inner = f"{identifier}_pythonfmu.so"
-    shim = tmp / f"{identifier}_shim.so"
-    _compile_shim(shim, inner)
+    bridge = tmp / f"{identifier}_bridge.so"
+    _compile_bridge(bridge, identifier)
     linux = f"binaries/linux64/{identifier}.so"
     with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
-            data = zin.read(item)
-            zout.writestr(f"binaries/linux64/{inner}" if item.filename == linux else item, data)
-        zout.write(shim, linux)
+            if item.filename.startswith("binaries/linux64/"):
+                continue                       # pythonfmu's library: replaced, not shipped
+            zout.writestr(item, zin.read(item))
+        zout.write(bridge, linux)
+        zout.writestr(f"resources/{ENV_RECORD}", python_environment())
         zout.writestr("resources/source_hash.txt", source_hash())
 
 

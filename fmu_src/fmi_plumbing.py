@@ -7,8 +7,8 @@ What pythonfmu 0.7.0 leaves out and this module adds:
   every Real, output dependencies and InitialUnknowns.
 * Guarded calls: no Python exception ever leaves a call (pythonfmu would turn
   it into fmi2Fatal and destroy the instance).  Problems are logged with
-  status Error and the call returns normally; the status shim
-  (status_shim.c) turns "an error was logged" into fmi2Error.
+  status Error and the call returns normally; the FMU's binary
+  (fmi2_bridge.c) turns "an error was logged" into fmi2Error.
 * Whole-batch validation: a set call with one bad value changes nothing.
 * A complete, JSON-serialized FMU state (numpy arrays included), instead of
   pythonfmu's registered-variables-only state.

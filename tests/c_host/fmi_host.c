@@ -1,0 +1,189 @@
+/*
+ * A minimal FMI 2.0 co-simulation host in plain C, as a tool vendor would write
+ * one: dlopen the FMU's binary, instantiate, set parameters, step with inputs
+ * from a text file, terminate, free, dlclose, exit.  No FMI library, no Python.
+ * The tests compile it with `cc` (tests/test_dropin.py).
+ *
+ *   fmi_host --fmu DIR --id MODEL_IDENTIFIER --guid GUID [--steps N] [--dt H]
+ *            [--param VR=VALUE]... [--input VR]... [--inputs FILE]
+ *            [--output VR]... [--out FILE] [--fmu2 DIR] [--no-free] [--no-dlclose]
+ *
+ * DIR is an unzipped FMU.  --inputs: one row of values (one per --input, in
+ * order) per step.  --out: per step "time out1 out2 ..." with 17 digits.
+ * --fmu2: a second unzip folder of the same FMU, loaded as a second library
+ * and stepped alongside the first (its outputs follow the first's).
+ * --no-free: never call fmi2FreeInstance; --no-dlclose: never dlclose.
+ * Exit status: 0 all calls OK, 3 an FMI call failed, 4 fmi2Instantiate
+ * returned NULL, 2 usage or loading error.
+ */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef unsigned int fmi2ValueReference;
+typedef int fmi2Status;                  /* 0 OK, 1 Warning, 2 Discard, 3 Error, 4 Fatal */
+typedef struct {
+    void (*logger)(void *env, const char *name, fmi2Status status, const char *category, const char *message, ...);
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void (*stepFinished)(void *, fmi2Status);
+    void *componentEnvironment;
+} Callbacks;
+
+typedef fmi2Component (*InstantiateF)(const char *, int, const char *, const char *, const Callbacks *, int, int);
+typedef void (*FreeF)(fmi2Component);
+typedef fmi2Status (*SetupF)(fmi2Component, int, double, double, int, double);
+typedef fmi2Status (*ModeF)(fmi2Component);
+typedef fmi2Status (*SetRealF)(fmi2Component, const fmi2ValueReference *, size_t, const double *);
+typedef fmi2Status (*GetRealF)(fmi2Component, const fmi2ValueReference *, size_t, double *);
+typedef fmi2Status (*DoStepF)(fmi2Component, double, double, int);
+
+typedef struct {
+    void *lib;
+    fmi2Component c;
+    InstantiateF instantiate;
+    FreeF free_instance;
+    SetupF setup;
+    ModeF enter_init, exit_init, terminate;
+    SetRealF set_real;
+    GetRealF get_real;
+    DoStepF do_step;
+} Fmu;
+
+static void logger(void *env, const char *name, fmi2Status status, const char *category, const char *message, ...) {
+    (void)env;
+    char text[4096];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(text, sizeof text, message, ap);
+    va_end(ap);
+    fprintf(stderr, "[%s] status %d %s: %s\n", name, status, category ? category : "", text);
+}
+
+static int check(fmi2Status s, const char *what) {
+    if (s >= 3) {
+        fprintf(stderr, "fmi_host: %s returned status %d\n", what, s);
+        return 0;
+    }
+    return 1;
+}
+
+static void *sym(void *lib, const char *name) {
+    void *f = dlsym(lib, name);
+    if (!f) {
+        fprintf(stderr, "fmi_host: %s missing from the FMU binary\n", name);
+        exit(2);
+    }
+    return f;
+}
+
+static void load(Fmu *f, const char *dir, const char *id) {
+    char path[4096];
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
+    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!f->lib) {
+        const char *e = dlerror();
+        fprintf(stderr, "fmi_host: cannot load %s: %s\n", path, e ? e : "?");
+        exit(2);
+    }
+    f->instantiate = (InstantiateF)sym(f->lib, "fmi2Instantiate");
+    f->free_instance = (FreeF)sym(f->lib, "fmi2FreeInstance");
+    f->setup = (SetupF)sym(f->lib, "fmi2SetupExperiment");
+    f->enter_init = (ModeF)sym(f->lib, "fmi2EnterInitializationMode");
+    f->exit_init = (ModeF)sym(f->lib, "fmi2ExitInitializationMode");
+    f->terminate = (ModeF)sym(f->lib, "fmi2Terminate");
+    f->set_real = (SetRealF)sym(f->lib, "fmi2SetReal");
+    f->get_real = (GetRealF)sym(f->lib, "fmi2GetReal");
+    f->do_step = (DoStepF)sym(f->lib, "fmi2DoStep");
+}
+
+#define MAXV 64
+
+int main(int argc, char **argv) {
+    const char *dir = NULL, *dir2 = NULL, *id = NULL, *guid = "", *inputs = NULL, *out = NULL;
+    long steps = 100;
+    double dt = 0.002;
+    int no_free = 0, no_dlclose = 0, n_par = 0, n_in = 0, n_out = 0;
+    fmi2ValueReference par_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
+    double par_val[MAXV];
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(a, "--no-free")) { no_free = 1; continue; }
+        if (!strcmp(a, "--no-dlclose")) { no_dlclose = 1; continue; }
+        if (!v) { fprintf(stderr, "fmi_host: %s needs a value\n", a); return 2; }
+        i++;
+        if (!strcmp(a, "--fmu")) dir = v;
+        else if (!strcmp(a, "--fmu2")) dir2 = v;
+        else if (!strcmp(a, "--id")) id = v;
+        else if (!strcmp(a, "--guid")) guid = v;
+        else if (!strcmp(a, "--steps")) steps = strtol(v, NULL, 10);
+        else if (!strcmp(a, "--dt")) dt = strtod(v, NULL);
+        else if (!strcmp(a, "--inputs")) inputs = v;
+        else if (!strcmp(a, "--out")) out = v;
+        else if (!strcmp(a, "--input") && n_in < MAXV) in_vr[n_in++] = (fmi2ValueReference)strtoul(v, NULL, 10);
+        else if (!strcmp(a, "--output") && n_out < MAXV) out_vr[n_out++] = (fmi2ValueReference)strtoul(v, NULL, 10);
+        else if (!strcmp(a, "--param") && n_par < MAXV) {
+            const char *eq = strchr(v, '=');
+            if (!eq) { fprintf(stderr, "fmi_host: --param VR=VALUE\n"); return 2; }
+            par_vr[n_par] = (fmi2ValueReference)strtoul(v, NULL, 10);
+            par_val[n_par++] = strtod(eq + 1, NULL);
+        } else { fprintf(stderr, "fmi_host: unknown option %s\n", a); return 2; }
+    }
+    if (!dir || !id) { fprintf(stderr, "fmi_host: --fmu DIR and --id ID are required\n"); return 2; }
+
+    FILE *fin = NULL, *fout = NULL;
+    if (inputs && !(fin = fopen(inputs, "r"))) { perror(inputs); return 2; }
+    if (out && !(fout = fopen(out, "w"))) { perror(out); return 2; }
+
+    Fmu fmu[2];
+    memset(fmu, 0, sizeof fmu);
+    int n_fmu = dir2 ? 2 : 1;
+    Callbacks cb = {logger, calloc, free, NULL, NULL};
+    int ok = 1;
+    for (int k = 0; k < n_fmu; k++) {
+        const char *d = k ? dir2 : dir;
+        char uri[4200];
+        load(&fmu[k], d, id);
+        snprintf(uri, sizeof uri, "file://%s/resources", d);
+        fmu[k].c = fmu[k].instantiate(k ? "second" : "first", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 0);
+        if (!fmu[k].c) {
+            fprintf(stderr, "fmi_host: fmi2Instantiate returned NULL\n");
+            return 4;
+        }
+        Fmu *f = &fmu[k];
+        ok = ok && check(f->setup(f->c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment")
+                && check(f->enter_init(f->c), "fmi2EnterInitializationMode")
+                && (n_par == 0 || check(f->set_real(f->c, par_vr, (size_t)n_par, par_val), "fmi2SetReal(parameters)"))
+                && check(f->exit_init(f->c), "fmi2ExitInitializationMode");
+    }
+    double u[MAXV], y[MAXV];
+    for (long s = 0; ok && s < steps; s++) {
+        for (int j = 0; j < n_in; j++) {
+            if (!fin || fscanf(fin, "%lf", &u[j]) != 1) {
+                fprintf(stderr, "fmi_host: input file ends at step %ld\n", s);
+                return 2;
+            }
+        }
+        double t = s * dt;
+        if (fout) fprintf(fout, "%.17g", t + dt);
+        for (int k = 0; ok && k < n_fmu; k++) {
+            Fmu *f = &fmu[k];
+            ok = (n_in == 0 || check(f->set_real(f->c, in_vr, (size_t)n_in, u), "fmi2SetReal(inputs)"))
+                 && check(f->do_step(f->c, t, dt, 1), "fmi2DoStep")
+                 && (n_out == 0 || check(f->get_real(f->c, out_vr, (size_t)n_out, y), "fmi2GetReal"));
+            for (int j = 0; ok && fout && j < n_out; j++) fprintf(fout, " %.17g", y[j]);
+        }
+        if (fout) fputc('\n', fout);
+    }
+    for (int k = 0; k < n_fmu; k++) {
+        if (ok) ok = check(fmu[k].terminate(fmu[k].c), "fmi2Terminate");
+        if (!no_free) fmu[k].free_instance(fmu[k].c);
+        if (!no_dlclose && !no_free) dlclose(fmu[k].lib);
+    }
+    if (fin) fclose(fin);
+    if (fout) fclose(fout);
+    return ok ? 0 : 3;
+}
