@@ -452,17 +452,22 @@ static int ensure_python(const char *resources, char *err, size_t errlen) {
                              exe, OVERRIDE_PYTHON, OVERRIDE_LIBPYTHON);
             }
             void *h = NULL;
-            if (!why[0]) {
+            int loaded = 0;
+            if (!why[0] && is_init) {
                 /* a libpython that is loaded but not started (e.g. an LD_PRELOAD) is used as is:
                    two Python runtimes in one process would not work */
-                h = is_init ? RTLD_DEFAULT : dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
+                h = RTLD_DEFAULT;
+                loaded = 1;
+            } else if (!why[0]) {
+                h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
+                loaded = h != NULL;
                 if (!h) {
                     const char *e = dlerror();
                     snprintf(why, sizeof why, "cannot load the Python library %s: %s%s", lib,
                              e ? e : "unknown reason", over_lib && *over_lib ? " (set by " OVERRIDE_LIBPYTHON ")" : "");
                 }
             }
-            if (h && bind_python(h, why, sizeof why)) {
+            if (loaded && bind_python(h, why, sizeof why)) {
                 if (py.IsInitialized()) {
                     ok = 1;                        /* another copy of this library started it */
                 } else if (start_interpreter(exe, why, sizeof why)) {
