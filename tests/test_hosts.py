@@ -1,5 +1,6 @@
 """The FMU in FMI hosts that are not FMPy: libcosim (libcosimpy), ecos in process,
-the ecos command line (a non-Python process) and proxyfmu (the FMU in its own process).
+the ecos command line (a non-Python process, run with an empty environment) and
+proxyfmu (the FMU in its own process).
 
 Every host is compared with the FMPy run of the same case.  A host that cannot be
 installed here skips with its reason; none passes silently.
@@ -200,12 +201,13 @@ def test_ecos_in_process_matches_fmpy(session, fmu_path):
         assert _rel(got[o][1:], ref[o][1:]) < 1e-9, o
 
 
-def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, monkeypatch):
-    """proxyfmu runs the FMU in a separate (non-Python) process: it needs the host environment."""
+def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, tmp_path, monkeypatch):
+    """proxyfmu runs the FMU in a separate (non-Python) process; nothing is set up for it.
+    It writes logs/ into its working folder: run it in a temporary one."""
     _ecospy()
-    for k, val in hosts.host_environment().items():
-        if k in ("LD_PRELOAD", "PATH", "PYTHONPATH"):
-            monkeypatch.setenv(k, val)
+    monkeypatch.chdir(tmp_path)
+    for k in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME"):
+        monkeypatch.delenv(k, raising=False)
     t, z, v = _bump_case(1.5)
     got = _ecos_run(f"proxyfmu://localhost?file={fmu_path}", z, v, t.size - 1)
     ref = session.run(z, v, DT, outputs=OUTS)
@@ -256,30 +258,39 @@ def _read_ecos_csv(path):
     return cols
 
 
+def _printed_like(value, printed, rel=1e-9):
+    """ecos writes its CSV with six decimals ("%.6f"): does some number within rel
+    of value print as printed?"""
+    return any(float(f"{x:.6f}") == printed for x in (value, value * (1 - rel), value * (1 + rel)))
+
+
 def test_ecos_command_line_non_python_host(session, fmu_path, tmp_path):
-    """`ecos simulate` is a C++ executable: with the host environment it loads both
-    pythonfmu FMUs (RoadProfile driving TruckCab) and matches FMPy to its CSV precision
-    (six decimals); without LD_PRELOAD it cannot load them."""
+    """`ecos simulate` is a C++ executable.  Under env -i (no LD_PRELOAD, no venv,
+    no PYTHONPATH) it loads both FMUs (RoadProfile driving TruckCab) and every value
+    it prints is FMPy's value to 1e-9 relative, printed the way ecos prints it (its
+    CSV carries six decimals, so that is all a comparison can see)."""
     binaries = _ecospy()
     ssp = _ssp(tmp_path, fmu_path, "bump:height=0.05,length=1,at=8")
     cmd = [str(binaries / "ecos"), "simulate", "--path", str(ssp), "--stopTime", "2", "--stepSize", str(DT),
            "--parameterSet", "case", "-l", "warn"]
-    env = hosts.host_environment()
-    run = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    run = subprocess.run(cmd, cwd=tmp_path, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
+                         timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     res = _read_ecos_csv(tmp_path / "truckcab.csv")
     t, z, v = _bump_case(2.0)
-    ref = session.run(z, v, DT, outputs=OUTS + ["tire_force_1"])
+    ref = session.run(z, v, DT, outputs=OUTS)
     k = np.rint(res["time"] / DT).astype(int)
     assert np.allclose(res["truck::road_z_1[REAL]"], z[k, 0], atol=1e-6)     # RoadProfile -> TruckCab
     for o in OUTS:
         got = res[f"truck::{o}[REAL]"]
-        assert np.max(np.abs(got - ref[o][k])) < 2e-6 * max(1.0, np.abs(ref[o]).max()), o
+        off = [i for i in range(len(k)) if not _printed_like(ref[o][k[i]], got[i])]
+        assert not off, (o, [(res["time"][i], got[i], ref[o][k[i]]) for i in off[:5]])
     assert np.abs(ref["seat_az"]).max() > 0.1                     # the bump did excite the cab
 
-    bare = {k: val for k, val in os.environ.items() if k != "LD_PRELOAD"}
-    fail = subprocess.run(cmd, cwd=tmp_path, env=bare, capture_output=True, text=True, timeout=300)
-    assert fail.returncode != 0          # measured: segmentation fault, exit status 139
+    # the old recipe (harness.hosts.host_environment: LD_PRELOAD, PATH, PYTHONPATH) still works
+    old = subprocess.run(cmd + ["--noCsv"], cwd=tmp_path, env=hosts.host_environment(), capture_output=True,
+                         text=True, timeout=300)
+    assert old.returncode == 0, old.stdout + old.stderr
 
 
 def test_fmu_called_from_a_worker_thread(fmu_path):
