@@ -1,19 +1,20 @@
-"""Running the pythonfmu-based FMUs in FMI hosts that are not Python.
+"""The environment that pythonfmu's own FMU binary needed in hosts that are not Python.
 
-A pythonfmu FMU's binary embeds the Python interpreter of the host process.
-A Python host (FMPy, libcosimpy, ecospy in process) already has one; any
-other host (OpenModelica, Simulink, Dymola, libcosim's cosim CLI, ecos,
-proxyfmu, fmusim) must be started with
+**No longer needed for the project's FMUs on Linux.**  Their linux64 binary
+(fmu_src/fmi2_bridge.c) loads the libpython recorded at build time and starts
+the interpreter itself, so a C or C++ host (ecos, proxyfmu, libcosim's cosim
+CLI, fmusim, OpenModelica, ...) needs nothing prepared (docs/hosts.md).
 
-* ``LD_PRELOAD`` = this interpreter's shared libpython (the FMU binary does
-  not link against it: without it the host fails to load the FMU with
-  "undefined symbol: PyGILState_Ensure" or similar);
-* the interpreter's environment active: its ``bin`` folder (a venv's bin)
-  first on ``PATH`` and ``PYTHONPATH`` naming its site-packages, so that the
-  embedded interpreter finds numpy and scipy.
+Kept, and still working, for FMUs built with pythonfmu's own binary (and for
+scripts that used it): such a host had to be started with
+
+* ``LD_PRELOAD`` = this interpreter's shared libpython;
+* the interpreter's environment active: its ``bin`` folder first on ``PATH``
+  and ``PYTHONPATH`` naming its site-packages.
 
 ``host_environment()`` returns exactly that environment; ``python -m
-harness.hosts`` prints it as shell ``export`` lines (docs/hosts.md).
+harness.hosts`` prints it as shell ``export`` lines.  ``libpython()`` is also
+what build_fmu.py records for the bridge.
 """
 from __future__ import annotations
 

@@ -299,9 +299,8 @@ def _memcheck(cmd, log, **kw):
     return subprocess.run(vg + cmd, capture_output=True, text=True, timeout=900, **kw)
 
 
-def _errors_in(log, lib_marker):
-    """Memcheck error reports (invalid read/write/free, uninitialised values) with a
-    frame in the FMU's library; and the whole log."""
+def _reports(log):
+    """The memcheck log as one string per error report (the ==pid== prefixes removed)."""
     text = Path(log).read_text()
     lines = [line.split("== ", 1)[1] if line.startswith("==") and "== " in line else line
              for line in text.splitlines()]
@@ -312,36 +311,53 @@ def _errors_in(log, lib_marker):
         elif cur:
             blocks.append("\n".join(cur))
             cur = []
-    kinds = ("Invalid read", "Invalid write", "Invalid free", "uninitialised", "Mismatched free")
-    return [b for b in blocks if any(k in b for k in kinds) and lib_marker in b], text
+    errors = [b for b in blocks if b.startswith(("Invalid", "Conditional jump", "Use of uninitialised",
+                                                  "Mismatched free", "Syscall param", "Source and destination"))]
+    return errors, text
+
+
+def _summary(text):
+    lines = [line for line in text.splitlines() if "ERROR SUMMARY" in line]
+    return lines[-1].split("== ", 1)[-1] if lines else "no summary"
+
+
+FMU_LIB = "TruckCab.so"
 
 
 @needs_valgrind
 def test_c_host_under_valgrind(c_host, unzipped, model, tmp_path):
+    """The C host, no environment: memcheck finds nothing at all (glibc's loader and
+    CPython's allocator suppressed), exit at status 0."""
     cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=200)
     log = tmp_path / "memcheck.txt"
     run = _memcheck(cmd, log, env=BARE)
-    bad, text = _errors_in(log, "TruckCab.so")
-    summary = [line for line in text.splitlines() if "ERROR SUMMARY" in line]
-    print("valgrind | C host (env -i), 200 steps |", summary[-1] if summary else "?")
-    assert not bad, bad[0]
+    errors, text = _reports(log)
+    print(f"valgrind | C host (env -i), 200 steps, free + dlclose | {_summary(text)}")
+    assert not errors, errors[0]
     assert run.returncode == 0, text[-4000:]
-    assert "ERROR SUMMARY: 0 errors" in text
 
 
 @needs_valgrind
 def test_fmpy_under_valgrind(fmu_path, tmp_path):
+    """FMPy, the error path (k5 = -1), PYTHONMALLOC=malloc so that memcheck sees every
+    Python object: no invalid read, write or free anywhere in the process, no report
+    of any kind with a frame in the FMU's library, and the process exits normally.
+    CPython 3.11 itself makes uninitialised-value reports (int objects built by
+    _PyLong_New, the same without the FMU): those are the only ones allowed."""
     script = tmp_path / "host.py"
-    script.write_text(PY_CASES["FMPy | error path (k5 = -1 rejected)"])
+    script.write_text(PY_CASES["FMPy | error path (k5 = -1 rejected)"] + "print('script done')\n")
     log = tmp_path / "memcheck.txt"
-    # CPython's own allocator is not valgrind-clean by design; plain malloc is
     run = _memcheck([sys.executable, str(script), str(fmu_path)], log, cwd=tmp_path,
                     env={**os.environ, "PYTHONMALLOC": "malloc"})
-    bad, text = _errors_in(log, "TruckCab.so")
-    summary = [line for line in text.splitlines() if "ERROR SUMMARY" in line]
-    print("valgrind | FMPy error path |", summary[-1] if summary else "?")
-    assert not bad, bad[0]
-    assert run.returncode == 0, text[-4000:]
+    errors, text = _reports(log)
+    ours = [e for e in errors if FMU_LIB in e]
+    invalid = [e for e in errors if not e.startswith(("Conditional jump", "Use of uninitialised"))]
+    print(f"valgrind | FMPy error path, PYTHONMALLOC=malloc | {_summary(text)}; "
+          f"{len(ours)} with a frame in {FMU_LIB}, {len(invalid)} invalid read/write/free")
+    assert not ours, ours[0]
+    assert not invalid, invalid[0]
+    assert "script done" in run.stdout, run.stdout + run.stderr
+    assert run.returncode in (0, 99), text[-4000:]      # 99: --error-exitcode, CPython's own reports
 
 
 # -------------------------------------------- failures in words, UTF-8
