@@ -310,7 +310,7 @@ def test_bad_step_and_fixed_parameter_after_init(raw_fmu):
 
 
 def test_messages_reach_logger_without_debug_logging(raw_fmu):
-    """pythonfmu alone drops every message unless debug logging is on; the shim does not."""
+    """pythonfmu alone drops every message unless debug logging is on; the FMU's bridge does not."""
     r = raw_fmu()
     r.fmu.setupExperiment(startTime=0.0)
     r.fmu.enterInitializationMode()
