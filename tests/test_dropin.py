@@ -433,12 +433,21 @@ class BuggyTruckCab(TruckCab):
     assert "ZeroDivisionError: planted bug" in run.stdout + run.stderr
 
 
-def test_linux_binary_is_the_bridge_only(fmu_path):
-    """The FMU ships its own linux64 binary and the recorded environment, not
-    pythonfmu's export library; it needs no libpython at load time."""
-    with zipfile.ZipFile(fmu_path) as z:
+@pytest.mark.parametrize("identifier", ["TruckCab", "RoadProfile"])
+def test_linux_binary_is_the_bridge_only(fmu_path, identifier, tmp_path):
+    """Every FMU the project builds ships the bridge as its whole linux64 binary and the
+    recorded environment, not pythonfmu's export library; the binary is not linked
+    against libpython."""
+    path = Path(fmu_path).parent / f"{identifier}.fmu"
+    with zipfile.ZipFile(path) as z:
         names = z.namelist()
         env = z.read("resources/python_environment.txt").decode()
-    assert [n for n in names if n.startswith("binaries/linux64/")] == ["binaries/linux64/TruckCab.so"]
+        (tmp_path / "lib.so").write_bytes(z.read(f"binaries/linux64/{identifier}.so"))
+    assert [n for n in names if n.startswith("binaries/linux64/")] == [f"binaries/linux64/{identifier}.so"]
     assert f"executable={sys.executable}" in env
-    assert "binaries/win64/TruckCab.dll" in names          # pythonfmu's own, unchanged
+    assert f"binaries/win64/{identifier}.dll" in names          # pythonfmu's own, unchanged
+    readelf = shutil.which("readelf")
+    if readelf:
+        dyn = subprocess.run([readelf, "-d", str(tmp_path / "lib.so")], capture_output=True, text=True).stdout
+        needed = [line for line in dyn.splitlines() if "(NEEDED)" in line]
+        assert needed and not any("python" in line for line in needed), needed
