@@ -31,9 +31,6 @@ BARE = {"PATH": "/usr/bin:/bin"}          # env -i PATH=/usr/bin:/bin
 OUTS = ["seat_az", "cab_defl_front"]
 ROAD = [f"road_z_{i}" for i in range(1, 5)] + [f"road_v_{i}" for i in range(1, 5)]
 
-pytestmark = pytest.mark.slow
-
-
 def run_processes(cmd, n=RUNS, **kw):
     """Run cmd in n fresh processes, PARALLEL at a time; returns the CompletedProcess list."""
     kw.setdefault("timeout", 300)
@@ -122,6 +119,7 @@ def test_c_host_without_environment_equals_fmpy(c_host, unzipped, model, session
     assert np.abs(ref["seat_az"]).max() > 0.1           # the bump did excite the cab
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant, extra", [
     ("free + dlclose", []),
     ("never calls fmi2FreeInstance", ["--no-free"]),
@@ -264,6 +262,7 @@ def _host_available(case):
         _ecospy()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(PY_CASES))
 def test_python_hosts_exit_cleanly(case, fmu_path, tmp_path):
     _host_available(case)
@@ -277,6 +276,7 @@ def test_python_hosts_exit_cleanly(case, fmu_path, tmp_path):
     assert_all_exit_zero(runs, case)
 
 
+@pytest.mark.slow
 def test_ecos_command_line_exits_cleanly(fmu_path, tmp_path):
     """`ecos simulate` (C++, no Python) on the SSP, under env -i, RUNS times."""
     from test_hosts import _ecospy, _ssp
@@ -324,6 +324,7 @@ def _summary(text):
 FMU_LIB = "TruckCab.so"
 
 
+@pytest.mark.slow
 @needs_valgrind
 def test_c_host_under_valgrind(c_host, unzipped, model, tmp_path):
     """The C host, no environment: memcheck finds nothing at all (glibc's loader and
@@ -337,6 +338,7 @@ def test_c_host_under_valgrind(c_host, unzipped, model, tmp_path):
     assert run.returncode == 0, text[-4000:]
 
 
+@pytest.mark.slow
 @needs_valgrind
 def test_fmpy_under_valgrind(fmu_path, tmp_path):
     """FMPy, the error path (k5 = -1), PYTHONMALLOC=malloc so that memcheck sees every
