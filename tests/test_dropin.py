@@ -136,20 +136,34 @@ def test_c_host_exits_cleanly(c_host, unzipped, model, tmp_path, variant, extra)
         assert np.array_equal(out[:, 1:3], out[:, 3:5])
 
 
-def test_moved_fmu_says_what_was_looked_for(c_host, unzipped, model, tmp_path):
-    """The recorded interpreter is gone (here: the override points at a missing path):
-    fmi2Instantiate returns NULL with one message that names what was looked for,
-    the variable that overrides it, and the fix."""
-    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=10)
+@pytest.mark.parametrize("how", ["override", "record"])
+def test_moved_fmu_says_what_was_looked_for(c_host, unzipped, model, tmp_path, how):
+    """The recorded interpreter is gone: the override points at a missing path, or the
+    record itself names one (an FMU moved to a machine without that Python).
+    fmi2Instantiate returns NULL with one message that names what was looked for, the
+    variable that overrides it, and the fix."""
     missing = str(tmp_path / "no-such-python" / "bin" / "python3")
-    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_PYTHON": missing}, capture_output=True, text=True, timeout=60)
+    env = dict(BARE)
+    folders = list(unzipped)
+    if how == "override":
+        env["TRUCKCAB_PYTHON"] = missing
+    else:
+        moved = tmp_path / "moved"
+        shutil.copytree(unzipped[0], moved)
+        rec = moved / "resources" / "python_environment.txt"
+        rec.write_text("\n".join(f"executable={missing}" if line.startswith("executable=") else line
+                                  for line in rec.read_text().splitlines()) + "\n")
+        folders[0] = moved
+    cmd = c_host_cmd(c_host, folders, model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert run.returncode == 4                        # the C host's code for "fmi2Instantiate returned NULL"
     msgs = [line for line in run.stderr.splitlines() if line.startswith("[first]")]
     assert len(msgs) == 1, run.stderr
     msg = msgs[0]
     assert "status 3" in msg and "(null)" not in msg
-    assert missing in msg and "TRUCKCAB_PYTHON" in msg and sys.executable in msg
-    assert "Fix:" in msg
+    assert f"looked for {missing}" in msg and "TRUCKCAB_PYTHON" in msg and "Fix:" in msg
+    if how == "override":
+        assert f"recorded when the FMU was built is {sys.executable}" in msg
 
 
 def test_override_names_a_working_interpreter(c_host, unzipped, model, tmp_path):
@@ -363,26 +377,29 @@ def test_fmpy_under_valgrind(fmu_path, tmp_path):
 
 
 # -------------------------------------------- failures in words, UTF-8
-def test_set_string_rejects_invalid_utf8(raw_fmu):
-    """fmi2SetString with bytes that are not UTF-8: fmi2Error naming the variable,
-    nothing changed (issue 11 item 7)."""
+@pytest.mark.parametrize("bad", [b"ecd\xff", b"ec\xc3", b"\xed\xa0\x80", b"\xc0\xaf", b"\x80eic"])
+def test_set_string_rejects_invalid_utf8(raw_fmu, bad):
+    """fmi2SetString with bytes that are not UTF-8 (a stray byte, a truncated sequence,
+    an encoded surrogate, an overlong form, a lone continuation byte): fmi2Error naming
+    the variable, nothing of the batch changed, the instance usable (issue 11 item 7)."""
     import ctypes
     from fmpy.fmi1 import FMICallException
     r = raw_fmu()
     f = r.fmu
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
-    vr = (ctypes.c_uint * 1)(r.vr["suspension"])
-    bad = (ctypes.c_char_p * 1)(b"ecd\xff")
+    vr = (ctypes.c_uint * 2)(r.vr["suspension"], r.vr["suspension"])
+    batch = (ctypes.c_char_p * 2)(b"eic", bad)          # a good value first: not applied either
     n0 = len(r.messages)
     with pytest.raises(FMICallException) as exc:
-        f.fmi2SetString(f.component, vr, 1, bad)
+        f.fmi2SetString(f.component, vr, 2, batch)
     assert exc.value.status == 3
     msg = " ".join(m for _, _, m in r.messages[n0:])
-    assert "suspension" in msg and "UTF-8" in msg
+    assert "suspension" in msg and "not valid UTF-8" in msg
     assert f.getString([r.vr["suspension"]]) == [b"conventional"]
     f.setString([r.vr["suspension"]], ["eic"])           # valid UTF-8 still works
     assert f.getString([r.vr["suspension"]]) == [b"eic"]
+    f.exitInitializationMode()
 
 
 BUGGY_HOST = '''
