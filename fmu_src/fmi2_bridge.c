@@ -319,16 +319,26 @@ static int libpython_for(const char *exe, char *out, size_t n) {
         fclose(f);
         break;
     }
-    char pattern[PATH_MAX + 32];
-    snprintf(pattern, sizeof pattern, "%s/lib/libpython3.*.so*", base);
-    glob_t g;
+    /* prefer the library of the executable's own version (python3.11 -> libpython3.11) */
+    char real[PATH_MAX], want[32] = "libpython3.";
+    const char *name = realpath(exe, real) ? strrchr(real, '/') : NULL;
+    if (name && !strncmp(name + 1, "python3.", 8)) snprintf(want, sizeof want, "lib%s", name + 1);
+    const char *subdirs[3] = {"lib", "lib/*-linux-gnu", "lib64"};   /* Debian puts it in lib/<triplet> */
     int found = 0;
-    if (glob(pattern, 0, NULL, &g) == 0) {
-        for (size_t i = 0; i < g.gl_pathc && !found; i++) {
-            snprintf(out, n, "%s", g.gl_pathv[i]);
-            found = 1;
+    for (int pass = 0; pass < 2 && !found; pass++) {
+        for (int d = 0; d < 3 && !found; d++) {
+            char pattern[PATH_MAX + 64];
+            snprintf(pattern, sizeof pattern, "%s/%s/libpython3.*.so*", base, subdirs[d]);
+            glob_t g;
+            if (glob(pattern, 0, NULL, &g) != 0) continue;
+            for (size_t i = 0; i < g.gl_pathc && !found; i++) {
+                const char *file = strrchr(g.gl_pathv[i], '/') + 1;
+                if (pass == 0 && strncmp(file, want, strlen(want))) continue;
+                snprintf(out, n, "%s", g.gl_pathv[i]);
+                found = 1;
+            }
+            globfree(&g);
         }
-        globfree(&g);
     }
     return found;
 }

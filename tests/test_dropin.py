@@ -166,11 +166,21 @@ def test_moved_fmu_says_what_was_looked_for(c_host, unzipped, model, tmp_path, h
         assert f"recorded when the FMU was built is {sys.executable}" in msg
 
 
-def test_override_names_a_working_interpreter(c_host, unzipped, model, tmp_path):
-    """TRUCKCAB_PYTHON pointing at an interpreter (here the same one) is used."""
+@pytest.mark.parametrize("how", ["interpreter", "venv"])
+def test_override_names_a_working_interpreter(c_host, unzipped, model, tmp_path, how):
+    """TRUCKCAB_PYTHON naming another interpreter is used: its libpython is found beside
+    it (the executable python3.X -> <prefix>/lib/libpython3.X.so; a venv -> the base
+    named in its pyvenv.cfg).  Here both lead to this machine's Python."""
+    real = os.path.realpath(sys.executable)
+    if how == "venv":
+        venv = tmp_path / "venv"
+        subprocess.run([real, "-m", "venv", "--without-pip", "--system-site-packages", str(venv)], check=True,
+                       timeout=120)
+        exe = str(venv / "bin" / "python")
+    else:
+        exe = real
     cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=20)
-    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_PYTHON": sys.executable}, capture_output=True, text=True,
-                         timeout=120)
+    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_PYTHON": exe}, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
 
 
