@@ -30,7 +30,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 UNIT_BASE = {
     "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "m": {"m": 1}, "s": {"s": 1},
     "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1},
-    "rad/s2": {"rad": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
+    "rad/s2": {"rad": 1, "s": -2}, "rad/s": {"rad": 1, "s": -1}, "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
     "N/m2": {"kg": 1, "m": -1, "s": -2}, "N/m3": {"kg": 1, "m": -2, "s": -2},
     "N.s2/m2": {"kg": 1, "m": -1}, "Hz": {"s": -1},

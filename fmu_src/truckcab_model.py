@@ -428,8 +428,28 @@ OUTPUTS = (
     ("tire_force_4", "N", "Dynamic tire force, semitrailer second axle"),
     ("mount_force_front", "N", "Passive force in the front cab mount (+ = tension, pulls cab down)"),
     ("mount_force_rear", "N", "Passive force in the rear cab mount (+ = tension, pulls cab down)"),
+    # measurements for a cab controller (CabController.fmu): absolute velocities
+    ("cab_vz_front", "m/s", "Absolute vertical velocity of the cab at the front mount"),
+    ("cab_vz_rear", "m/s", "Absolute vertical velocity of the cab at the rear mount"),
+    ("frame_vz_front", "m/s", "Absolute vertical velocity of the tractor frame below the front cab mount"),
+    ("frame_vz_rear", "m/s", "Absolute vertical velocity of the tractor frame below the rear cab mount"),
+    ("cab_vz", "m/s", "Cab CG vertical velocity"),
+    ("cab_pitch_rate", "rad/s", "Cab pitch rate"),
+    ("tractor_vz", "m/s", "Tractor CG vertical velocity"),
+    ("tractor_pitch_rate", "rad/s", "Tractor pitch rate"),
+    ("trailer_pitch_rate", "rad/s", "Semitrailer pitch rate"),
+    ("axle_vz_1", "m/s", "Tractor front axle vertical velocity"),
+    ("axle_vz_2", "m/s", "Tractor rear axle vertical velocity"),
+    ("axle_vz_3", "m/s", "Semitrailer first axle vertical velocity"),
+    ("axle_vz_4", "m/s", "Semitrailer second axle vertical velocity"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+# the outputs equal to q and dq/dt, in COORDINATES order: the full state of a
+# conventional-mount model, for state feedback (CabController's lqr law)
+STATE_OUTPUTS = ("cab_z", "cab_pitch", "tractor_z", "tractor_pitch", "trailer_pitch",
+                 "axle_z_1", "axle_z_2", "axle_z_3", "axle_z_4",
+                 "cab_vz", "cab_pitch_rate", "tractor_vz", "tractor_pitch_rate", "trailer_pitch_rate",
+                 "axle_vz_1", "axle_vz_2", "axle_vz_3", "axle_vz_4")
 
 
 def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
@@ -515,6 +535,14 @@ def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = 
         rate(f"cab_defl_rate_{m}", D[j])
         Cy[idx[f"mount_force_{m}"]] = Fx[j]
         Hy[idx[f"mount_force_{m}"], j] = 1.0
+    for j, m in enumerate(MOUNTS):
+        a = p["b6"] if j == 0 else -p["b7"]
+        rate(f"cab_vz_{m}", cab.point_z(a))
+        rate(f"frame_vz_{m}", tr.point_z(p["b5"] + a))
+    rate("cab_vz", cab.z); rate("cab_pitch_rate", cab.th)
+    rate("tractor_vz", tr.z); rate("tractor_pitch_rate", tr.th); rate("trailer_pitch_rate", st.th)
+    for i in range(4):
+        rate(f"axle_vz_{i + 1}", bodies[f"axle{i + 1}"].z)
     disp("cab_z", cab.z); disp("cab_pitch", cab.th); disp("cab_x", cab.x)
     disp("tractor_z", tr.z); disp("tractor_pitch", tr.th)
     disp("trailer_z", st.z); disp("trailer_pitch", st.th); disp("trailer_x", st.x)

@@ -1,0 +1,138 @@
+"""Active cab suspension: the closed loop TruckCab + CabController, exactly in
+the frequency domain, and the extra metrics of an actuator.
+
+The closed loop composes TruckCab's linear model with the same linear law the
+controller FMU runs (fmu_src/cab_control.py), actuator lag included,
+saturation off: states X = [x, f, x_w],
+
+    f_cmd = Ky y + Kf f + Kw x_w,     y = Cm x + Dm f + Dmz u + Dmv u'   (the measurements)
+    f'    = 2 pi f_b (f_cmd - f),     x_w' = Aw x_w + Bw seat_az
+
+It is a TruckModel again (A, Bz, Bv, Cy, Dz, Dv replaced; outputs: TruckCab's
+plus the two actuator forces), so truckcab_model.frequency_response and
+harness.frequency work on it unchanged.  Continuous time: no coupling delay,
+no sampling; the co-simulation (harness/cosim.py) converges to it as the step
+shrinks.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Dict, Mapping, Optional, Sequence
+
+import numpy as np
+
+from fmu_src import cab_control as cc
+from fmu_src import truckcab_model as tm
+from harness import frequency as fq
+from harness import iso2631 as iso
+from harness.road import paper_psd
+
+ACTIVE_KEYS = ("act_force_front_rms", "act_force_rear_rms", "act_force_front_peak", "act_force_rear_peak",
+               "act_power_mean", "act_power_positive_mean")
+ACTIVE_UNITS = {"act_force_front_rms": "N", "act_force_rear_rms": "N", "act_force_front_peak": "N",
+                "act_force_rear_peak": "N", "act_power_mean": "W", "act_power_positive_mean": "W"}
+ACTIVE_DESCRIPTIONS = {
+    "act_force_front_rms": "front actuator force rms",
+    "act_force_rear_rms": "rear actuator force rms",
+    "act_force_front_peak": "front actuator force peak |f|",
+    "act_force_rear_peak": "rear actuator force peak |f|",
+    "act_power_mean": "mean mechanical power f*y' of both actuators (+ = delivered to the truck)",
+    "act_power_positive_mean": "mean of the delivered part max(f*y', 0), both actuators (what a supply gives)",
+}
+RATES = ("cab_defl_rate_front", "cab_defl_rate_rear")
+
+
+def closed_loop_model(model: tm.TruckModel, law: str, cparams: Optional[Mapping[str, float]] = None,
+                      design: Optional[tm.TruckModel] = None) -> tm.TruckModel:
+    """TruckCab's linear model with the controller's linear law in the loop.
+
+    design: the model the lqr law is designed on (default: TruckCab's defaults,
+    as the FMU does).  Outputs: model.output_names + cab_control.FORCES.
+    """
+    p = cc.check_parameters(law, dict(cparams or {}))
+    lin = cc.linear_law(law, p, design)
+    n, nw = model.n_states, lin.Aw.shape[0]
+    rows = [model.output_index(name) for name in cc.INPUTS]
+    Cm, Dm, Dmz, Dmv = model.Cy[rows], model.Df[rows], model.Dz[rows], model.Dv[rows]
+    iaz = cc.INPUTS.index("seat_az")
+    wa = 2 * np.pi * p["actuator_bandwidth"]
+    N = n + 2 + nw
+    A = np.zeros((N, N))
+    A[:n, :n] = model.A
+    A[:n, n:n + 2] = model.Bf
+    A[n:n + 2, :n] = wa * lin.Ky @ Cm
+    A[n:n + 2, n:n + 2] = wa * (lin.Ky @ Dm + lin.Kf - np.eye(2))
+    A[n:n + 2, n + 2:] = wa * lin.Kw
+    A[n + 2:, :n] = lin.Bw @ Cm[iaz][None, :]
+    A[n + 2:, n:n + 2] = lin.Bw @ Dm[iaz][None, :]
+    A[n + 2:, n + 2:] = lin.Aw
+    Bz = np.zeros((N, tm.N_ROAD)); Bv = np.zeros((N, tm.N_ROAD))
+    Bz[:n], Bv[:n] = model.Bz, model.Bv
+    Bz[n:n + 2], Bv[n:n + 2] = wa * lin.Ky @ Dmz, wa * lin.Ky @ Dmv
+    Bz[n + 2:], Bv[n + 2:] = lin.Bw @ Dmz[iaz][None, :], lin.Bw @ Dmv[iaz][None, :]
+    no = len(model.output_names)
+    Cy = np.zeros((no + 2, N))
+    Cy[:no, :n], Cy[:no, n:n + 2] = model.Cy, model.Df
+    Cy[no:, n:n + 2] = np.eye(2)
+    Dz = np.vstack([model.Dz, np.zeros((2, tm.N_ROAD))])
+    Dv = np.vstack([model.Dv, np.zeros((2, tm.N_ROAD))])
+    return dataclasses.replace(model, A=A, Bz=Bz, Bv=Bv, Bf=np.zeros((N, 2)), G=np.zeros((N, 2)),
+                               mount_F=np.zeros((2, N)), output_names=tuple(model.output_names) + cc.FORCES,
+                               Cy=Cy, Dz=Dz, Dv=Dv, Df=np.zeros((no + 2, 2)), Hy=np.zeros((no + 2, 2)))
+
+
+def closed_loop_poles(params: Optional[Mapping[str, float]] = None, law: str = "lqr",
+                      cparams: Optional[Mapping[str, float]] = None) -> np.ndarray:
+    """Eigenvalues of the closed loop, 1/s."""
+    return np.linalg.eigvals(closed_loop_model(tm.build_model(params), law, cparams).A)
+
+
+def analyze(params: Optional[Mapping[str, float]] = None, law: str = "passive",
+            cparams: Optional[Mapping[str, float]] = None, spatial_psd: Callable = paper_psd,
+            band=fq.ROAD_BAND, n_per_hz: int = 200, spectra: bool = False):
+    """Ride metrics (frequency.METRIC_KEYS) plus actuator force rms and mean
+    power of the closed loop on a random road, exactly (saturation off).
+    With spectra=True also returns the Spectra (seat_az, seat_ax, forces)."""
+    cl = closed_loop_model(tm.build_model(params), law, cparams)
+    outs = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear") + cc.FORCES + RATES
+    sp = fq.output_spectra(cl, spatial_psd, band, n_per_hz, outputs=outs)
+    m = fq.metrics_from_spectra(sp, band)
+    for j, mount in enumerate(tm.MOUNTS):
+        m[f"act_force_{mount}_rms"] = iso.band_rms_from_psd(sp.f, sp.psd[cc.FORCES[j]], *band)
+    power = 0.0
+    for j in range(2):
+        s = fq.cross_spectrum(cl, cc.FORCES[j], RATES[j], sp.f, spatial_psd)
+        power += float(np.trapezoid(s.real, sp.f))
+    m["act_power_mean"] = power
+    return (m, sp) if spectra else m
+
+
+def time_metrics(res: np.ndarray, step: float, settle: float = 10.0) -> Dict[str, float]:
+    """frequency.time_metrics plus ACTIVE_KEYS from a co-simulation result
+    (fields seat_az, seat_ax, cab_defl_*, cab_defl_rate_*, cab_force_*)."""
+    m = fq.time_metrics(res, step, settle)
+    i0 = int(round(settle / step))
+    power = np.zeros(res.size - i0)
+    for j, mount in enumerate(tm.MOUNTS):
+        f = res[cc.FORCES[j]][i0:]
+        m[f"act_force_{mount}_rms"] = iso.rms(f)
+        m[f"act_force_{mount}_peak"] = float(np.max(np.abs(f)))
+        power += f * res[RATES[j]][i0:]
+    m["act_power_mean"] = float(np.mean(power))
+    m["act_power_positive_mean"] = float(np.mean(np.maximum(power, 0.0)))
+    return m
+
+
+def law_summary(law: str, cparams: Mapping[str, float]) -> str:
+    p = cc.check_parameters(law, dict(cparams))
+    keys = {"passive": [], "skyhook": ["c_sky"], "groundhook": ["c_gnd"],
+            "semi-active": ["c_sky", "c_min", "c_max"], "lqr": ["lqr_defl_ref", "lqr_force_ref"]}[law]
+    keys += ["f_max", "actuator_bandwidth"]
+    return ", ".join(f"{k}={p[k]:g} {cc.PARAM_BY_NAME[k].unit}" for k in keys)
+
+
+def sweep(law: str, gain: str, values: Sequence[float], params=None, cparams=None,
+          spatial_psd: Callable = paper_psd) -> Dict[str, np.ndarray]:
+    """Frequency-domain metrics as one controller parameter is swept: {gain: (n,), key: (n,)}."""
+    rows = [analyze(params, law, {**(cparams or {}), gain: v}, spatial_psd, n_per_hz=50) for v in values]
+    return {gain: np.asarray(values, dtype=float), **{k: np.array([r[k] for r in rows]) for k in rows[0]}}
