@@ -30,6 +30,8 @@ MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
+CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "../harness/iso2631.py"]
+CONTROL_FACADE = "cab_controller_fmu.py"
 SHIM = "status_shim.c"
 DOCS = ["model.md"]
 MODEL_IDENTIFIER = "TruckCab"
@@ -44,7 +46,7 @@ def default_fmu_path() -> Path:
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, shim, docs, this script)."""
     h = hashlib.sha256()
-    files = [SRC / f for f in [FACADE, SHIM, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES]]
+    files = [SRC / f for f in [FACADE, SHIM, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE, *CONTROL_FILES]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
@@ -159,8 +161,12 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
             road = tmp / "RoadProfile.fmu"
             _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, None)
             _install(road, fmu.parent / "RoadProfile.fmu")
+            ctrl = tmp / "CabController.fmu"
+            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, None)
+            _install(ctrl, fmu.parent / "CabController.fmu")
     if not quiet:
-        print(f"built {fmu}" + (f" and {fmu.parent / 'RoadProfile.fmu'}" if with_road else ""))
+        print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
+                                 if with_road else ""))
     return fmu
 
 

@@ -46,7 +46,10 @@ if __package__:                      # the harness: fmu_src.cab_control
     from harness import iso2631 as iso
     from . import truckcab_model as tm
 else:                                # inside the FMU: resources/ is on sys.path
-    import iso2631 as iso
+    try:
+        import iso2631 as iso
+    except ImportError:              # building the FMU: fmu_src/ on sys.path, not harness/
+        from harness import iso2631 as iso
     import truckcab_model as tm
 
 LAWS = ("passive", "skyhook", "groundhook", "semi-active", "lqr")

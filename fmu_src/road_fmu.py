@@ -73,7 +73,23 @@ class RoadProfile(GuardedSlave):
         return set_
 
     def _out(self, k):
-        return lambda: float(self._y[k])
+        def get():
+            if self.mode != "step":
+                self._preview()
+            return float(self._y[k])
+        return get
+
+    def _preview(self):
+        """Outputs before initialization has finished: the road at the start time
+        for the parameters set so far (a master that passes values on in
+        initialization mode then starts TruckCab in equilibrium with it)."""
+        key = (self.road, self.seed, tuple(self.p.values()), self.start_time)
+        if getattr(self, "_preview_key", None) != key:
+            self._preview_key = key
+            try:
+                self.initialize()
+            except InputError:
+                self._y[:] = 0.0      # reported when initialization is asked for
 
     def validate_set(self, name, value):
         if name == "road":

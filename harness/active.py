@@ -17,6 +17,7 @@ shrinks.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Callable, Dict, Mapping, Optional, Sequence
 
 import numpy as np
@@ -136,3 +137,84 @@ def sweep(law: str, gain: str, values: Sequence[float], params=None, cparams=Non
     """Frequency-domain metrics as one controller parameter is swept: {gain: (n,), key: (n,)}."""
     rows = [analyze(params, law, {**(cparams or {}), gain: v}, spatial_psd, n_per_hz=50) for v in values]
     return {gain: np.asarray(values, dtype=float), **{k: np.array([r[k] for r in rows]) for k in rows[0]}}
+
+
+# ---------------------------------------------------------------------------
+# The co-simulated system: TruckCab + CabController (+ RoadProfile)
+# ---------------------------------------------------------------------------
+
+TRUCK_RECORD = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear") + RATES
+
+
+def connections(road_fmu: bool = False):
+    """The system's connections: measurements to the controller, forces to the
+    truck, and (road_fmu) the road source's eight outputs to the truck."""
+    conns = [("truck", n, "controller", n) for n in cc.INPUTS]
+    conns += [("controller", f, "truck", f) for f in cc.FORCES]
+    if road_fmu:
+        conns += [("road", f"road_{q}_{i}", "truck", f"road_{q}_{i}") for q in "zv" for i in range(1, 5)]
+    return conns
+
+
+def fmu_paths(fmu: Optional[Path] = None) -> Dict[str, Path]:
+    """TruckCab.fmu (built if missing or stale) and its siblings CabController.fmu, RoadProfile.fmu."""
+    from harness.simulate import ensure_fmu
+    truck = ensure_fmu(fmu)
+    paths = {"truck": truck, "controller": truck.parent / "CabController.fmu", "road": truck.parent / "RoadProfile.fmu"}
+    for k, p in paths.items():
+        if not p.exists():
+            raise FileNotFoundError(f"{p} does not exist: build it with `python build_fmu.py`")
+    return paths
+
+
+def system(law: str = "passive", cparams=None, params=None, suspension: str = "conventional",
+           road_params=None, fmu: Optional[Path] = None):
+    """A cosim.System of truck + controller (+ road when road_params is given:
+    RoadProfile.fmu's start values, e.g. {"road": "paper", "seed": 0, "speed": v})."""
+    from harness.cosim import Component, System
+    cparams = cc.check_parameters(law, dict(cparams or {}))
+    p = {**(params or {})}
+    tm.check_parameters(p, suspension)
+    paths = fmu_paths(fmu)
+    comps = []
+    if road_params is not None:
+        comps.append(Component("road", paths["road"], dict(road_params)))
+    comps.append(Component("controller", paths["controller"], {"law": law, **cparams}))
+    comps.append(Component("truck", paths["truck"], {"suspension": suspension, **p}))
+    return System(comps, connections(road_params is not None))
+
+
+def simulate(road, speed: float, duration: float, step: float = 0.001, params=None,
+             suspension: str = "conventional", law: str = "passive", cparams=None, order: str = "jacobi",
+             sys_=None, fmu: Optional[Path] = None, progress: bool = False) -> np.ndarray:
+    """TruckCab with CabController in the loop over ``road`` (harness road
+    arrays, as harness.simulate.simulate); sys_: a reusable ``system()`` (the
+    law and parameters given here are set for this run).  Returns a structured array: time,
+    road_z_1..4, TRUCK_RECORD and the actuator forces cab_force_front/rear
+    (the controller's outputs, read as the coupling order says)."""
+    from harness.simulate import ROAD_V, ROAD_Z, time_grid
+    p = {**(params or {}), "speed": float(speed)}
+    cp = cc.check_parameters(law, dict(cparams or {}))
+    tm.check_parameters(p, suspension)
+    t = time_grid(duration, step)
+    z, v = road.axle_inputs(speed, t, tm.axle_positions({**tm.DEFAULTS, **p}))
+    own = sys_ is None
+    s = sys_ or system(law, cparams, p, suspension, fmu=fmu)
+    try:
+        ext = {"truck": {**{ROAD_Z[j]: z[:, j] for j in range(4)}, **{ROAD_V[j]: v[:, j] for j in range(4)}}}
+        res = s.run(step, t.size - 1, inputs=ext, record={"truck": TRUCK_RECORD, "controller": cc.FORCES},
+                    order=order, progress=progress,
+                    params={"controller": {"law": law, **cp}, "truck": {"suspension": suspension, **p}})
+    finally:
+        if own:
+            s.close()
+    names = ["time", *ROAD_Z, *TRUCK_RECORD, *cc.FORCES]
+    out = np.empty(t.size, dtype=[(n, float) for n in names])
+    out["time"] = res["time"]["t"]
+    for j, c in enumerate(ROAD_Z):
+        out[c] = z[:, j]
+    for n in TRUCK_RECORD:
+        out[n] = res["truck"][n]
+    for n in cc.FORCES:
+        out[n] = res["controller"][n]
+    return out

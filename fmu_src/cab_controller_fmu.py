@@ -1,0 +1,122 @@
+"""CabController: FMI 2.0 co-simulation facade over cab_control.
+
+Inputs are TruckCab outputs of the same names (connect them one to one),
+outputs the two actuator forces (connect to TruckCab's cab_force_front/rear).
+The laws and the actuator are in cab_control.py; this file is only the FMI view.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+
+import cab_control as cc
+import truckcab_model as tm
+from fmi_plumbing import GuardedSlave, InputError
+
+IN = Fmi2Causality.input
+OUT = Fmi2Causality.output
+PAR = Fmi2Causality.parameter
+_TRUCK_OUT = {name: (unit, desc) for name, unit, desc in tm.OUTPUTS}
+
+
+class CabController(GuardedSlave):
+    """Active / semi-active cab suspension controller for TruckCab."""
+
+    author = "TruckCab developers"
+    description = ("Cab suspension controller for TruckCab: passive, skyhook, groundhook, semi-active "
+                   "(skyhook-clipped damper) and LQR state feedback, with force saturation and actuator lag")
+    version = "0.1.0"
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.law = "passive"
+        self.params = dict(cc.DEFAULTS)
+        self.y = np.zeros(len(cc.INPUTS))
+        self.ctrl = None
+        for i, name in enumerate(cc.INPUTS):
+            unit, desc = _TRUCK_OUT[name]
+            self.add_real(name, self._get_y(i), self._set_y(i), causality=IN, unit=unit, start=0.0,
+                          description=f"Measurement: TruckCab output {name} ({desc})")
+        for j, (name, mount) in enumerate(zip(cc.FORCES, tm.MOUNTS)):
+            self.add_real(name, self._force(j), causality=OUT, unit="N",
+                          depends_on=[f"cab_defl_rate_{mount}"],
+                          description=f"Actuator force at the {mount} cab mount, + pushes cab and frame apart "
+                          "(connect to TruckCab's input of the same name)")
+        self.add_string("law", lambda: self.law, self._set_law,
+                        description="Control law: " + " | ".join(cc.LAWS))
+        for p in cc.PARAMS:
+            self.add_real(p.name, self._get_p(p.name), self._set_p(p.name), causality=PAR,
+                          variability=Fmi2Variability.fixed, unit=p.unit, start=p.default,
+                          min=p.lower, max=p.upper, description=p.description)
+
+    # -- variables ---------------------------------------------------------
+    def _get_y(self, i):
+        return lambda: float(self.y[i])
+
+    def _set_y(self, i):
+        def set_(value):
+            self.y[i] = value
+        return set_
+
+    def _get_p(self, name):
+        return lambda: self.params[name]
+
+    def _set_p(self, name):
+        def set_(value):
+            self.params[name] = value
+        return set_
+
+    def _set_law(self, value):
+        self.law = value
+
+    def _force(self, j):
+        def get():
+            return 0.0 if self.ctrl is None else float(self.ctrl.outputs(self.y)[j])
+        return get
+
+    # -- validation ----------------------------------------------------------
+    def validate_set(self, name, value):
+        if name == "law":
+            if value not in cc.LAWS:
+                raise InputError(f"law = {value!r} is not allowed: use one of {', '.join(cc.LAWS)}")
+        elif name in cc.PARAM_BY_NAME:
+            try:
+                cc.PARAM_BY_NAME[name].check(value)
+            except cc.ControlError as exc:
+                raise InputError(str(exc)) from None
+        elif self.mode == "step" and not math.isfinite(value):
+            # before initialization a host may pass on TruckCab's not yet defined outputs
+            raise InputError(f"measurement {name} = {value!r} is not finite")
+
+    def initialize(self):
+        try:
+            self.ctrl = cc.Controller(self.law, self.params)
+        except cc.ControlError as exc:
+            raise InputError(str(exc)) from None
+
+    def step(self, t, h):
+        bad = [n for n, v in zip(cc.INPUTS, self.y) if not math.isfinite(v)]
+        if bad:
+            raise InputError(f"measurement {bad[0]} = {self.y[cc.INPUTS.index(bad[0])]!r} is not finite")
+        self.ctrl.step(self.y, h)
+
+    # -- FMU state -------------------------------------------------------
+    def state_dict(self):
+        return {"law": self.law, "params": dict(self.params), "y": self.y.copy(),
+                "ctrl": None if self.ctrl is None else self.ctrl.state()}
+
+    def load_state_dict(self, s):
+        rebuild = self.ctrl is None or s["law"] != self.law or s["params"] != self.params
+        self.law, self.params = s["law"], dict(s["params"])
+        self.y[:] = s["y"]
+        if s["ctrl"] is None:
+            self.ctrl = None
+            return
+        if rebuild:
+            self.ctrl = cc.Controller(self.law, self.params)
+        self.ctrl.load(s["ctrl"])

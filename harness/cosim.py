@@ -1,0 +1,230 @@
+"""A fixed-step co-simulation master on FMPy: several FMUs, outputs to inputs.
+
+Coupling orders (``order``):
+
+* ``"jacobi"`` (default; what libcosim's fixed-step algorithm and ecos do):
+  at each communication point t_k every connection copies the source's
+  output, as read right after the source's last step (or after
+  initialization), to the destination's input; external inputs (arrays) row
+  k are set; then every FMU steps from t_k to t_k+1 with its inputs held.
+  Outputs are recorded right after the step, before the next transfer (row
+  k+1).  A value crosses one connection per step: a measurement taken at t_k
+  reaches the controller for the step from t_k, and the force it commands
+  reaches the truck for the step from t_k+1 -- one communication step of
+  delay around the loop, plus the zero-order hold.
+* ``"consistent"``: before each step the connections are applied in sweeps
+  (in the order the components are listed) until no input changes, so
+  outputs with direct feedthrough (the semi-active damper force -c y') are
+  consistent with the inputs at t_k; outputs are recorded at the
+  communication point after that (row k).  Without direct feedthrough around
+  the loop this equals jacobi except for where the rows are read.
+
+Initialization (both orders): every component gets its parameters and row 0
+of its external inputs in initialization mode; the components then leave
+initialization mode in the listed order, each one after its connected inputs
+were set from the outputs of those already initialized (so TruckCab starts in
+equilibrium with the road at t = 0 when RoadProfile is listed first).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from harness.simulate import FMUError, FMUSession, Progress
+
+ORDERS = ("jacobi", "consistent")
+
+
+@dataclass
+class Component:
+    """One FMU instance in the system: name, FMU file, start values (any type)."""
+
+    name: str
+    fmu: Path
+    params: Dict[str, Any] = field(default_factory=dict)
+
+
+Connection = Tuple[str, str, str, str]      # (source component, output, destination component, input)
+
+
+def _setter(session: FMUSession, names: Sequence[str]):
+    """Group variables by FMI type: [(setter, getter, value refs, positions in names)]."""
+    groups: Dict[str, List[int]] = {}
+    for i, n in enumerate(names):
+        if n not in session.vars:
+            raise ValueError(f"{session.path.name} has no variable {n!r}")
+        groups.setdefault(session.vars[n].type, []).append(i)
+    f = session.fmu
+    fns = {"Real": (f.setReal, float), "Integer": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
+           "String": (f.setString, str), "Enumeration": (f.setInteger, int)}
+    return [(fns[t][0], fns[t][1], [session.vr[names[i]] for i in idx], idx) for t, idx in groups.items()]
+
+
+def _set(session: FMUSession, names: Sequence[str], values: Sequence[Any]) -> None:
+    for fn, conv, vrs, idx in _setter(session, names):
+        session._call(fn, vrs, [conv(values[i]) for i in idx])
+
+
+class System:
+    """Components and connections, instantiated once and reusable (fmi2Reset between runs)."""
+
+    def __init__(self, components: Sequence[Component], connections: Sequence[Connection]):
+        names = [c.name for c in components]
+        if len(set(names)) != len(names):
+            raise ValueError(f"component names must be unique: {names}")
+        self.components = list(components)
+        self.connections = list(connections)
+        self.sessions: Dict[str, FMUSession] = {}
+        try:
+            for c in self.components:
+                self.sessions[c.name] = FMUSession(c.fmu, rebuild="never", instance_name=c.name)
+        except Exception:
+            self.close()
+            raise
+        seen = set()
+        for src, out, dst, inp in self.connections:
+            for comp, var, causality in ((src, out, "output"), (dst, inp, "input")):
+                s = self.sessions.get(comp)
+                if s is None:
+                    raise ValueError(f"connection {src}.{out} -> {dst}.{inp}: no component {comp!r}")
+                v = s.vars.get(var)
+                if v is None or v.causality != causality:
+                    raise ValueError(f"connection {src}.{out} -> {dst}.{inp}: {comp}.{var} is not an {causality}")
+            if (dst, inp) in seen:
+                raise ValueError(f"{dst}.{inp} is connected twice")
+            seen.add((dst, inp))
+        # per destination: (source name, source vrs, destination vrs), Real only
+        self._links = []
+        for c in self.components:
+            for src in self.sessions:
+                pairs = [(o, i) for s, o, d, i in self.connections if s == src and d == c.name]
+                if pairs:
+                    ss, ds = self.sessions[src], self.sessions[c.name]
+                    self._links.append((c.name, ss, [ss.vr[o] for o, _ in pairs], ds, [ds.vr[i] for _, i in pairs]))
+
+    def close(self):
+        for s in self.sessions.values():
+            try:
+                s.close()
+            except Exception:
+                pass
+        self.sessions = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _transfer(self, dst: Optional[str] = None, detect: bool = False) -> bool:
+        """Copy connected outputs to inputs (all destinations, or one).  With
+        detect, only changed inputs are set and the return says if any was."""
+        changed = False
+        for name, ss, svr, ds, dvr in self._links:
+            if dst is not None and name != dst:
+                continue
+            vals = ss.fmu.getReal(svr)
+            if detect:
+                if vals == ds.fmu.getReal(dvr):
+                    continue
+                changed = True
+            ds.fmu.setReal(dvr, vals)
+        return changed
+
+    def run(self, step: float, n_steps: int, inputs: Optional[Mapping[str, Mapping[str, np.ndarray]]] = None,
+            record: Optional[Mapping[str, Sequence[str]]] = None, order: str = "jacobi",
+            start_time: float = 0.0, progress: bool = False,
+            params: Optional[Mapping[str, Mapping[str, Any]]] = None) -> Dict[str, Dict[str, np.ndarray]]:
+        """Run n_steps fixed steps of ``step`` s.
+
+        params: {component: {variable: start value}} for this run, over the Component's own.
+        inputs: {component: {input: (n_steps + 1,) array}}, row k set before the step from t_k.
+        record: {component: [variables]}.  Returns {"time": {"t": (n+1,)}, component: {variable: (n+1,)}}.
+        """
+        if order not in ORDERS:
+            raise ValueError(f"order = {order!r}: use one of {', '.join(ORDERS)}")
+        if not (step > 0 and math.isfinite(step)) or n_steps < 1:
+            raise ValueError(f"step = {step!r} s and n_steps = {n_steps!r}: need step > 0 and n_steps >= 1")
+        inputs = {k: dict(v) for k, v in (inputs or {}).items()}
+        record = {k: list(v) for k, v in (record or {}).items()}
+        for comp, cols in inputs.items():
+            for name, arr in cols.items():
+                if np.shape(arr) != (n_steps + 1,):
+                    raise ValueError(f"input {comp}.{name}: shape {np.shape(arr)}, need ({n_steps + 1},)")
+        ext = {c: ([self.sessions[c].vr[n] for n in cols], np.column_stack(list(cols.values())))
+               for c, cols in inputs.items()}
+        rec = {c: [self.sessions[c].vr[n] for n in names] for c, names in record.items()}
+        data = {c: np.empty((n_steps + 1, len(names))) for c, names in record.items()}
+
+        # -- initialization ---------------------------------------------------
+        for c in self.components:
+            s = self.sessions[c.name]
+            if not s._fresh:
+                s._call(s.fmu.reset)
+            s._fresh = False
+            s._call(s.fmu.setupExperiment, None, start_time)
+            s._call(s.fmu.enterInitializationMode)
+            start = {**c.params, **(params or {}).get(c.name, {})}
+            if start:
+                _set(s, list(start), list(start.values()))
+            if c.name in ext:
+                vrs, arr = ext[c.name]
+                s._call(s.fmu.setReal, vrs, arr[0].tolist())
+        for c in self.components:
+            s = self.sessions[c.name]
+            self._transfer(c.name)
+            s._call(s.fmu.exitInitializationMode)
+
+        sessions = list(self.sessions.values())
+
+        def read(k):
+            for cname, vrs in rec.items():
+                data[cname][k] = self.sessions[cname].fmu.getReal(vrs)
+
+        def set_external(k):
+            for cname, (vrs, arr) in ext.items():
+                self.sessions[cname].fmu.setReal(vrs, arr[k].tolist())
+
+        bar = Progress(n_steps, enabled=progress)
+        t = start_time
+        try:
+            if order == "jacobi":
+                read(0)
+            for k in range(n_steps):
+                set_external(k)
+                if order == "jacobi":
+                    self._transfer()
+                else:
+                    for _ in range(len(self.components) + 1):
+                        if not self._transfer(detect=True):
+                            break
+                    else:
+                        raise FMUError("the connections did not become consistent: an algebraic loop")
+                    read(k)
+                for s in sessions:
+                    s.fmu.doStep(t, step)
+                t = start_time + (k + 1) * step
+                if order == "jacobi":
+                    read(k + 1)
+                if progress and k % 512 == 0:
+                    bar.update(k + 1)
+            if order == "consistent":
+                self._transfer()
+                read(n_steps)
+        except FMUError:
+            raise
+        except Exception as exc:
+            errors = [f"{name}: {m}" for name, s in self.sessions.items() for st, _, m in s.messages if st >= 3]
+            raise FMUError(errors[-1] if errors else str(exc)) from None
+        finally:
+            bar.close()
+        for s in sessions:
+            s._call(s.fmu.terminate)
+        out = {"time": {"t": start_time + step * np.arange(n_steps + 1)}}
+        for cname, names in record.items():
+            out[cname] = {n: data[cname][:, i] for i, n in enumerate(names)}
+        return out

@@ -1,0 +1,113 @@
+"""The active cab system as an SSP 1.0 file (System Structure and Parameterization).
+
+``write_ssp`` writes ``<name>.ssp``: a zip with SystemStructure.ssd and, under
+resources/, RoadProfile.fmu, CabController.fmu and TruckCab.fmu.  The system
+has the components ``road``, ``controller`` and ``truck`` and the connections
+of harness.active.connections(road_fmu=True): RoadProfile's eight road
+outputs to TruckCab, the controller's measurements from TruckCab's outputs of
+the same names, its two forces to TruckCab's cab_force_front/rear.
+
+Parameter values are ParameterBindings inside each component (inline SSV
+ParameterSets), one named set per case so that a host can choose it
+(``ecos simulate --parameterSet NAME``); libcosim applies the first set.
+"""
+from __future__ import annotations
+
+import html
+import shutil
+import zipfile
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Sequence
+
+from fmu_src import cab_control as cc
+from fmu_src import truckcab_model as tm
+from harness import active
+
+SSD_NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+          'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+          'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
+ROAD_OUTPUTS = [f"road_{q}_{i}" for q in "zv" for i in range(1, 5)]
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return f'<ssv:Boolean value="{str(v).lower()}"/>'
+    if isinstance(v, int):
+        return f'<ssv:Integer value="{v}"/>'
+    if isinstance(v, str):
+        return f'<ssv:String value="{html.escape(v, quote=True)}"/>'
+    return f'<ssv:Real value="{float(v)!r}"/>'
+
+
+def _bindings(sets: Mapping[str, Mapping[str, Any]]) -> str:
+    if not any(sets.values()):
+        return ""
+    out = []
+    for name, values in sets.items():
+        params = "".join(f'<ssv:Parameter name="{k}">{_value(v)}</ssv:Parameter>' for k, v in values.items())
+        out.append(f'<ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet version="1.0" name="{name}">'
+                   f'<ssv:Parameters>{params}</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
+                   '</ssd:ParameterBinding>')
+    return "<ssd:ParameterBindings>" + "".join(out) + "</ssd:ParameterBindings>"
+
+
+def _connectors(inputs: Sequence[str], outputs: Sequence[str]) -> str:
+    c = [f'<ssd:Connector name="{n}" kind="input"><ssc:Real/></ssd:Connector>' for n in inputs]
+    c += [f'<ssd:Connector name="{n}" kind="output"><ssc:Real/></ssd:Connector>' for n in outputs]
+    return "<ssd:Connectors>" + "".join(c) + "</ssd:Connectors>"
+
+
+def system_structure(cases: Mapping[str, Mapping[str, Mapping[str, Any]]], stop_time: float = 10.0,
+                     name: str = "truckcab_active") -> str:
+    """SystemStructure.ssd text.  cases: {set name: {component: {parameter: value}}}."""
+    def sets(comp):
+        return {case: dict(v.get(comp, {})) for case, v in cases.items()}
+    conns = "".join(f'<ssd:Connection startElement="{s}" startConnector="{o}" endElement="{d}" endConnector="{i}"/>'
+                    for s, o, d, i in active.connections(road_fmu=True))
+    truck_out = list(cc.INPUTS)
+    return f'''<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {SSD_NS} name="{name}" version="1.0">
+ <ssd:System name="{name}">
+  <ssd:Elements>
+   <ssd:Component name="road" source="resources/RoadProfile.fmu" type="application/x-fmu-sharedlibrary">
+    {_connectors([], ROAD_OUTPUTS)}{_bindings(sets("road"))}</ssd:Component>
+   <ssd:Component name="controller" source="resources/CabController.fmu" type="application/x-fmu-sharedlibrary">
+    {_connectors(cc.INPUTS, cc.FORCES)}{_bindings(sets("controller"))}</ssd:Component>
+   <ssd:Component name="truck" source="resources/TruckCab.fmu" type="application/x-fmu-sharedlibrary">
+    {_connectors(ROAD_OUTPUTS + list(cc.FORCES), truck_out)}{_bindings(sets("truck"))}</ssd:Component>
+  </ssd:Elements>
+  <ssd:Connections>{conns}</ssd:Connections>
+ </ssd:System>
+ <ssd:DefaultExperiment startTime="0" stopTime="{stop_time!r}"/>
+</ssd:SystemStructureDescription>
+'''
+
+
+def case(law: str = "passive", cparams: Optional[Mapping[str, float]] = None,
+         params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
+         road: str = "paper", seed: int = 0, speed: float = 80 / 3.6) -> Dict[str, Dict[str, Any]]:
+    """One parameter set: {component: {parameter: value}}, checked."""
+    cp = {k: float(v) for k, v in (cparams or {}).items()}
+    cc.check_parameters(law, cp)
+    p = {**(params or {}), "speed": float(speed)}
+    tm.check_parameters(p, suspension)
+    x = tm.axle_positions({**tm.DEFAULTS, **p})
+    return {"road": {"road": road, "seed": int(seed), "speed": float(speed),
+                     "x2": float(x[1]), "x3": float(x[2]), "x4": float(x[3])},
+            "controller": {"law": law, **cp},
+            "truck": {"suspension": suspension, **p}}
+
+
+def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu: Optional[Path] = None,
+              stop_time: float = 10.0) -> Path:
+    """Write the .ssp (atomically: a .part file moved into place)."""
+    path = Path(path)
+    paths = active.fmu_paths(fmu)
+    part = path.with_name(path.name + ".part")
+    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", system_structure(cases, stop_time))
+        for key, fname in (("road", "RoadProfile.fmu"), ("controller", "CabController.fmu"),
+                           ("truck", "TruckCab.fmu")):
+            z.write(paths[key], f"resources/{fname}")
+    shutil.move(str(part), str(path))
+    return path
