@@ -124,10 +124,9 @@ class System:
         """Copy connected outputs to inputs (all destinations, or one).  With
         detect, only changed inputs are set and the return says if any was."""
         changed = False
-        for name, ss, svr, ds, dvr in self._links:
-            if dst is not None and name != dst:
-                continue
-            vals = ss.fmu.getReal(svr)
+        links = [lk for lk in self._links if dst is None or lk[0] == dst]
+        values = [ss.fmu.getReal(svr) for _, ss, svr, _, _ in links]     # all read, then all set
+        for (_, _, _, ds, dvr), vals in zip(links, values):
             if detect:
                 if vals == ds.fmu.getReal(dvr):
                     continue
@@ -138,13 +137,21 @@ class System:
     def run(self, step: float, n_steps: int, inputs: Optional[Mapping[str, Mapping[str, np.ndarray]]] = None,
             record: Optional[Mapping[str, Sequence[str]]] = None, order: str = "jacobi",
             start_time: float = 0.0, progress: bool = False,
-            params: Optional[Mapping[str, Mapping[str, Any]]] = None) -> Dict[str, Dict[str, np.ndarray]]:
+            params: Optional[Mapping[str, Mapping[str, Any]]] = None,
+            sample: str = "step") -> Dict[str, Dict[str, np.ndarray]]:
         """Run n_steps fixed steps of ``step`` s.
 
         params: {component: {variable: start value}} for this run, over the Component's own.
+        sample (jacobi only): "step" records outputs right after each step (as
+        libcosim's observers and harness.simulate do), "transfer" after the
+        following transfer (as ecos's get_real and CSV writer do); they differ
+        only for outputs with direct feedthrough from a connected input.
         inputs: {component: {input: (n_steps + 1,) array}}, row k set before the step from t_k.
         record: {component: [variables]}.  Returns {"time": {"t": (n+1,)}, component: {variable: (n+1,)}}.
         """
+        if sample not in ("step", "transfer"):
+            raise ValueError(f"sample = {sample!r}: use step or transfer")
+        late = order == "consistent" or sample == "transfer"
         if order not in ORDERS:
             raise ValueError(f"order = {order!r}: use one of {', '.join(ORDERS)}")
         if not (step > 0 and math.isfinite(step)) or n_steps < 1:
@@ -189,31 +196,35 @@ class System:
             for cname, (vrs, arr) in ext.items():
                 self.sessions[cname].fmu.setReal(vrs, arr[k].tolist())
 
+        def couple():
+            if order == "jacobi":
+                self._transfer()
+                return
+            for _ in range(len(self.components) + 1):
+                if not self._transfer(detect=True):
+                    return
+            raise FMUError("the connections did not become consistent: an algebraic loop")
+
         bar = Progress(n_steps, enabled=progress)
         t = start_time
         try:
-            if order == "jacobi":
+            if not late:
                 read(0)
             for k in range(n_steps):
                 set_external(k)
-                if order == "jacobi":
-                    self._transfer()
-                else:
-                    for _ in range(len(self.components) + 1):
-                        if not self._transfer(detect=True):
-                            break
-                    else:
-                        raise FMUError("the connections did not become consistent: an algebraic loop")
+                couple()
+                if late:
                     read(k)
                 for s in sessions:
                     s.fmu.doStep(t, step)
                 t = start_time + (k + 1) * step
-                if order == "jacobi":
+                if not late:
                     read(k + 1)
                 if progress and k % 512 == 0:
                     bar.update(k + 1)
-            if order == "consistent":
-                self._transfer()
+            if late:
+                set_external(n_steps)
+                couple()
                 read(n_steps)
         except FMUError:
             raise
