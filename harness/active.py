@@ -218,3 +218,31 @@ def simulate(road, speed: float, duration: float, step: float = 0.001, params=No
     for n in cc.FORCES:
         out[n] = res["controller"][n]
     return out
+
+
+def steady_state_metrics(model: tm.TruckModel, road, t: np.ndarray, settle: float) -> Dict[str, float]:
+    """The six ride metrics of the exact steady-state response to the very road
+    cosines a run used (road: a RandomRoad after axle_inputs on the uniform
+    grid t), computed as time signals on the run's own window t >= settle:
+    the frequency-domain truth for a finite record of one realization (no
+    record-length spread).  model: a linear TruckModel or closed_loop_model().
+    The components sit on the record's FFT bins, so each signal is one inverse FFT."""
+    n, amp, phase = road.components(road._profile_length())
+    nt = t.size
+    m = np.rint(n * road._profile_length()).astype(int)
+    f = n * model.params["speed"]
+    names = ["seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear"]
+    H = tm.frequency_response(model, f, names)
+    in_paper = (f >= fq.PAPER_BAND[0]) & (f <= fq.PAPER_BAND[1])
+    weights = {"az_wk_rms": (0, iso.weighting("Wk", f)), "ax_wd_rms": (1, iso.weighting("Wd", f)),
+               "az_w85_rms": (0, iso.weighting_1985(f, "z") * in_paper),
+               "ax_w85_rms": (1, iso.weighting_1985(f, "x") * in_paper),
+               "defl_front_rms": (2, 1.0), "defl_rear_rms": (3, 1.0)}
+    keep = t >= settle - 1e-12
+    out = {}
+    for key, (i, w) in weights.items():
+        spec = np.zeros(nt, dtype=complex)
+        spec[m] = amp * H[i] * w * np.exp(1j * (phase + 2 * np.pi * f * t[0]))
+        sig = (np.fft.ifft(spec) * nt).real[keep]
+        out[key] = iso.rms(sig - sig.mean()) if key.startswith("defl") else iso.rms(sig)
+    return out

@@ -125,13 +125,16 @@ class System:
         detect, only changed inputs are set and the return says if any was."""
         changed = False
         links = [lk for lk in self._links if dst is None or lk[0] == dst]
-        values = [ss.fmu.getReal(svr) for _, ss, svr, _, _ in links]     # all read, then all set
-        for (_, _, _, ds, dvr), vals in zip(links, values):
-            if detect:
-                if vals == ds.fmu.getReal(dvr):
-                    continue
+        if not detect:                      # jacobi: all outputs read, then all inputs set
+            values = [ss.fmu.getReal(svr) for _, ss, svr, _, _ in links]
+            for (_, _, _, ds, dvr), vals in zip(links, values):
+                ds.fmu.setReal(dvr, vals)
+            return True
+        for _, ss, svr, ds, dvr in links:   # a Gauss-Seidel sweep in component order
+            vals = ss.fmu.getReal(svr)
+            if vals != ds.fmu.getReal(dvr):
                 changed = True
-            ds.fmu.setReal(dvr, vals)
+                ds.fmu.setReal(dvr, vals)
         return changed
 
     def run(self, step: float, n_steps: int, inputs: Optional[Mapping[str, Mapping[str, np.ndarray]]] = None,
@@ -200,7 +203,7 @@ class System:
             if order == "jacobi":
                 self._transfer()
                 return
-            for _ in range(len(self.components) + 1):
+            for _ in range(2 * len(self.components) + 2):
                 if not self._transfer(detect=True):
                     return
             raise FMUError("the connections did not become consistent: an algebraic loop")

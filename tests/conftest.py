@@ -28,7 +28,7 @@ class RawFMU:
         self.dir = extract(str(fmu_path))
         self.messages = []
         self._cb = FMUSession._make_callbacks(self)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier="TruckCab",
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=name)
         self.fmu.instantiate(callbacks=self._cb)
 
