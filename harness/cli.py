@@ -122,6 +122,9 @@ def _inputs_record(args, params, **more):
 
 
 def cmd_ride(args) -> int:
+    if args.controller or any(item.startswith("controller.") for item in args.set):
+        from harness import active      # CabController.fmu in the loop (harness/cosim.py)
+        return active.cli_ride(args)
     from harness import frequency, iso2631 as iso, plots
     from harness.road import road_from_spec
     from harness.simulate import RIDE_OUTPUTS, simulate
@@ -257,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, default=None,
                    help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
     p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+    p.add_argument("--controller", default=None, metavar="LAW",
+                   help="co-simulate with CabController.fmu: passive | skyhook | groundhook | semi-active | lqr; "
+                        "its parameters by --set controller.NAME=VALUE (docs/active.md)")
     p.set_defaults(func=cmd_ride)
 
     p = sub.add_parser("analyze", help="the ride metrics exactly, in the frequency domain")

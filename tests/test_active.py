@@ -273,3 +273,24 @@ def test_controller_fmu_reports_bad_values_as_fmi2error(fmu_path):
         assert "c_min" in r.messages[-1][2]
     finally:
         r.close()
+
+
+def test_ride_controller_command(capsys, tmp_path, fmu_path):
+    import json
+    from harness.cli import main
+    argv = ["ride", "--controller", "skyhook", "--set", "controller.c_sky=12e3", "--set", "k5=120e3",
+            "--duration", "6", "--json", "--out", str(tmp_path), "--fmu", str(fmu_path)]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(fq.METRIC_KEYS) | {"az_vdv"} | set(active.ACTIVE_KEYS) == set(doc["metrics"])
+    assert doc["inputs"]["controller"]["parameters"]["c_sky"] == 12e3
+    assert doc["inputs"]["parameters"]["k5"] == 120e3
+    assert 100 < doc["metrics"]["act_force_front_rms"] < doc["metrics"]["act_force_front_peak"] <= 6000
+    assert "cab_force_front" in (tmp_path / "ride.csv").read_text().splitlines()[0]
+    for bad, words in [(["--set", "controller.c_sky=1"], "needs --controller"),
+                       (["--controller", "lqr", "--set", "controller.f_max=-1"], "f_max"),
+                       (["--controller", "bang"], "law = 'bang'"),
+                       (["--controller", "lqr", "--set", "controller.zz=1"], "unknown controller parameter")]:
+        assert main(["ride", "--duration", "6", "--out", str(tmp_path), "--fmu", str(fmu_path), *bad]) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err
