@@ -111,3 +111,29 @@ def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], 
             z.write(paths[key], f"resources/{fname}")
     shutil.move(str(part), str(path))
     return path
+
+
+def study_cases(road: str = "paper", seed: int = 0, speed: float = 80 / 3.6) -> Dict[str, Dict[str, Dict[str, Any]]]:
+    """One parameter set per law at docs/active.md's settings (the semi-active damper
+    replaces the passive dampers there)."""
+    from harness.active_study import LAWS
+    return {name: case(law, cp, tp, road=road, seed=seed, speed=speed) for name, (law, cp, tp) in LAWS.items()}
+
+
+def main(argv=None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description="write the active cab system as an SSP 1.0 file")
+    ap.add_argument("--dest", default=None, help="output .ssp (default dist/TruckCabActive.ssp beside the FMUs)")
+    ap.add_argument("--road", default="paper", help="RoadProfile's road spec (default paper)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    paths = active.fmu_paths()
+    dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
+    write_ssp(dest, study_cases(args.road, args.seed))
+    print(f"wrote {dest}: parameter sets {', '.join(study_cases())}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
