@@ -54,6 +54,20 @@ class CabController(GuardedSlave):
                           variability=Fmi2Variability.fixed, unit=p.unit, start=p.default,
                           min=p.lower, max=p.upper, description=p.description)
 
+        # value reference -> position in y, for the fast path of set_real
+        self._in_pos = {vr: cc.INPUTS.index(v.name) for vr, v in self.vars.items() if v.name in cc.INPUTS}
+
+    def set_real(self, vrs, values):
+        """Measurements every step: one vectorized check instead of the generic
+        per-value path (which still handles everything else, errors included)."""
+        if self.mode == "step":
+            pos = [self._in_pos.get(vr) for vr in vrs]
+            vals = np.asarray(values, dtype=float)
+            if None not in pos and vals.shape == (len(pos),) and np.all(np.isfinite(vals)):
+                self.y[pos] = vals
+                return
+        super().set_real(vrs, values)
+
     # -- variables ---------------------------------------------------------
     def _get_y(self, i):
         return lambda: float(self.y[i])

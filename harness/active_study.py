@@ -4,7 +4,7 @@ PART (each writes its figure under --out and prints its table as markdown,
 and saves the numbers as JSON beside the figure):
 
   table      passive vs the laws on the paper road and ISO 8608 B-D at 80 km/h,
-             by co-simulation (0.5 ms, 60 s, seed 0) with the exact values of the
+             by co-simulation (1 ms, 30 s, seed 0) with the exact values of the
              linear laws beside (frequency domain)
   spectra    seat acceleration spectra against the ISO 2631 8 h FDP boundary (exact)
   tradeoff   seat acceleration against deflection as each law's gain is swept,
@@ -54,7 +54,7 @@ def _save_json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=1, default=conv))
 
 
-def part_table(out: Path, duration=60.0, step=0.0005) -> None:
+def part_table(out: Path, duration=30.0, step=0.001) -> None:
     rows = {}
     with active.system() as s:
         for road in ROADS:
@@ -82,7 +82,7 @@ def part_table(out: Path, duration=60.0, step=0.0005) -> None:
               f"{m['act_power_mean']:.1f} / {m['act_power_positive_mean']:.1f} |")
 
 
-def part_spectra(out: Path, duration=120.0, step=0.001) -> None:
+def part_spectra(out: Path, duration=60.0, step=0.001) -> None:
     psd = {}
     for name, (law, cp, _) in LAWS.items():
         if law == "semi-active":
@@ -124,13 +124,13 @@ def part_tradeoff(out: Path) -> None:
         c = active.sweep(law, gain, values, cparams=base)
         curves[name] = c
         saved[name] = c
-    # semi-active: nonlinear, by co-simulation (30 s, 1 ms, seed 0)
+    # semi-active: nonlinear, by co-simulation (20 s, 1 ms, seed 0)
     rows = []
     road = road_from_spec("paper", SPEED, seed=0)
     values = np.array([0.0, 5e3, 10e3, 20e3, 40e3])
     with active.system() as s:
         for v in values:
-            res = active.simulate(road, SPEED, 30.0, 0.001, params=SEMI_TRUCK, law="semi-active",
+            res = active.simulate(road, SPEED, 20.0, 0.001, params=SEMI_TRUCK, law="semi-active",
                                   cparams={"c_sky": v, "c_min": 500.0, "c_max": 30e3}, sys_=s)
             rows.append(active.time_metrics(res, 0.001, settle=5.0))
     c = {"c_sky": values, **{k: np.array([r[k] for r in rows]) for k in rows[0]}}
@@ -147,11 +147,11 @@ def part_tradeoff(out: Path) -> None:
               f"az_wk {c['az_wk_rms'][i]:.3f}")
 
 
-def part_exactness(out: Path, duration=600.0, step=0.00025) -> None:
+def part_exactness(out: Path, duration=600.0, step=0.0005) -> None:
     rows = {}
     road = road_from_spec("paper", SPEED, seed=0)
     with active.system() as s:
-        for law, cp in (("skyhook", {"c_sky": 10e3}), ("lqr", {})):
+        for law, cp in (("lqr", {}),):
             t0 = time.time()
             res = active.simulate(road, SPEED, duration, step, law=law, cparams={**cp, "f_max": 1e6}, sys_=s)
             m = active.time_metrics(res, step, settle=5.0)
@@ -165,7 +165,7 @@ def part_exactness(out: Path, duration=600.0, step=0.00025) -> None:
                   f"{100 * (v['time'][k] / v['exact'][k] - 1):+.2f} % |")
 
 
-def part_delay(out: Path, duration=30.0) -> None:
+def part_delay(out: Path, duration=15.0) -> None:
     steps = [0.00025, 0.0005, 0.001, 0.002, 0.005, 0.01]
     road = road_from_spec("paper", SPEED, seed=0)
     err = {}
@@ -190,7 +190,7 @@ def part_delay(out: Path, duration=30.0) -> None:
     ax.set_ylabel("|co-simulation / exact closed loop - 1|, %")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    plots._save(plt, fig, out / "active_delay.png", "the one-step coupling delay, paper road (30 s, seed 0)")
+    plots._save(plt, fig, out / "active_delay.png", f"the one-step coupling delay, paper road ({duration:g} s, seed 0)")
     print("| step, ms | " + " | ".join(f"{law} {k}" for law in err for k in err[law]) + " |")
     print("|---|" + "---|" * sum(len(v) for v in err.values()))
     for i, h in enumerate(steps):
