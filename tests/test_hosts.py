@@ -200,9 +200,10 @@ def test_ecos_in_process_matches_fmpy(session, fmu_path):
         assert _rel(got[o][1:], ref[o][1:]) < 1e-9, o
 
 
-def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, monkeypatch):
+def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, monkeypatch, tmp_path):
     """proxyfmu runs the FMU in a separate (non-Python) process: it needs the host environment."""
     _ecospy()
+    monkeypatch.chdir(tmp_path)          # proxyfmu writes logs/<instance>.txt into the working folder
     for k, val in hosts.host_environment().items():
         if k in ("LD_PRELOAD", "PATH", "PYTHONPATH"):
             monkeypatch.setenv(k, val)
