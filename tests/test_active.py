@@ -294,3 +294,36 @@ def test_ride_controller_command(capsys, tmp_path, fmu_path):
         assert main(["ride", "--duration", "6", "--out", str(tmp_path), "--fmu", str(fmu_path), *bad]) == 2
         err = capsys.readouterr().err
         assert words in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("law", ["lqr", "semi-active"])
+def test_controller_fmu_state_round_trip(fmu_path, law):
+    """Get/set and serialization of the controller's whole state (actuator, valve,
+    weighting filter): a continuation from a restored state is bit-identical."""
+    from conftest import RawFMU
+    r = RawFMU(fmu_path.parent / "CabController.fmu", "state")
+    f = r.fmu
+    try:
+        r.setup(strings={"law": law})
+        rng = np.random.default_rng(1)
+        inputs = [dict(zip(cc.INPUTS, rng.normal(0, 0.05, len(cc.INPUTS)))) for _ in range(6)]
+
+        def steps(k0, k1):
+            out = []
+            for k in range(k0, k1):
+                r.set(**inputs[k])
+                f.doStep(k * 0.001, 0.001)
+                out.append(r.get(*cc.FORCES))
+            return out
+        steps(0, 3)
+        state = f.getFMUstate()
+        first = steps(3, 6)
+        blob = f.serializeFMUstate(state)
+        f.freeFMUstate(state)
+        state = f.deSerializeFMUstate(blob)
+        f.setFMUstate(state)
+        f.freeFMUstate(state)
+        again = steps(3, 6)
+        assert again == first and np.abs(first).max() > 0
+    finally:
+        r.close()
