@@ -274,11 +274,10 @@ def split_controller_sets(items: Sequence[str]):
     return ctrl, rest
 
 
-def cli_ride(args) -> int:
-    """`truckcab ride --controller LAW`: the co-simulation, the ride metrics and ACTIVE_KEYS."""
-    import json
-    from harness import cli, plots
-    from harness.road import RandomRoad, road_from_spec
+def ride_controller(args) -> dict:
+    """`truckcab ride --controller LAW`: the law and its parameters from the command line,
+    checked before any work; the controller.NAME=VALUE items are taken out of args.set
+    (the rest are TruckCab parameters).  Returns the record the run's metrics.json keeps."""
     if not args.controller:
         raise ValueError("--set controller.NAME=VALUE needs --controller LAW")
     cparams, args.set = split_controller_sets(args.set)
@@ -286,41 +285,12 @@ def cli_ride(args) -> int:
         cp = cc.check_parameters(args.controller, cparams)
     except cc.ControlError as exc:
         raise ValueError(f"--controller {args.controller}: {exc}") from None
-    params = cli._params(args)
-    speed = params["speed"]
-    road = road_from_spec(args.road, speed, seed=args.seed)
-    if args.settle is None:
-        args.settle = 5.0 if isinstance(road, RandomRoad) else 0.0
-    if args.settle < 0 or args.settle >= args.duration:
-        raise ValueError(f"--settle {args.settle}: must be >= 0 and shorter than --duration {args.duration}")
-    res = simulate(road, speed, args.duration, args.step, params, args.suspension, args.controller, cparams,
-                   fmu=args.fmu, progress=not args.json)
-    metrics = time_metrics(res, args.step, settle=args.settle)
-    out = cli._out_dir(args, "ride")
-    cli._atomic_csv(out / "ride.csv", res)
-    title = f"{args.controller} cab control, road {args.road}, {args.speed_kmh:g} km/h"
-    plots.time_history(res[res["time"] <= min(args.duration, args.settle + 20.0)], out / "time_history.png", title)
-    fs = 1.0 / args.step
-    sl = slice(int(round(args.settle * fs)), None)
-    f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
-    _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
-    plots.psd_with_boundaries(f[f > 0], {"seat_az": paz[f > 0], "seat_ax": pax[f > 0]}, out / "psd.png",
-                              title + " (Welch, 0.1 Hz)")
-    units = {**fq.METRIC_UNITS, **ACTIVE_UNITS}
-    doc = {"command": "ride", "metrics": metrics, "units": {k: units[k] for k in metrics},
-           "inputs": cli._inputs_record(args, params, duration=args.duration, step=args.step, settle=args.settle,
-                                        controller={"law": args.controller, "parameters": cp,
-                                                    "coupling": "jacobi"}),
-           "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
-                     "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
-    cli._atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2))
-    if args.json:
-        print(json.dumps(doc))
-        return 0
-    cli._print_table({k: metrics[k] for k in (*fq.METRIC_KEYS, "az_vdv")})
+    return {"law": args.controller, "parameters": cp, "coupling": "jacobi"}
+
+
+def print_actuator_table(metrics: Dict[str, float], control: dict, step: float) -> None:
+    """The actuator lines of `truckcab ride --controller` after the ride table."""
     for k in ACTIVE_KEYS:
         print(f"{k:<24} {metrics[k]:9.1f}  {ACTIVE_UNITS[k]:<3} {ACTIVE_DESCRIPTIONS[k]}")
-    print(f"controller: {args.controller} ({law_summary(args.controller, cparams)}); jacobi coupling, "
-          f"step {args.step:g} s")
-    print(f"wrote {out}/: ride.csv, time_history.png, psd.png, metrics.json")
-    return 0
+    print(f"controller: {control['law']} ({law_summary(control['law'], control['parameters'])}); "
+          f"jacobi coupling, step {step:g} s")

@@ -145,14 +145,15 @@ def _inputs_record(args, params, **more):
 
 
 def cmd_ride(args) -> int:
-    if args.controller or any(item.startswith("controller.") for item in args.set):
-        from harness import active      # CabController.fmu in the loop (harness/cosim.py)
-        return active.cli_ride(args)
     from harness import frequency, iso2631 as iso, plots
     from harness.road import road_from_spec
     from harness.simulate import RIDE_OUTPUTS, check_run_size, ensure_fmu, simulate
 
     # everything is checked before the run: options, road, size, output folder, FMU
+    control = None
+    if args.controller or any(item.startswith("controller.") for item in args.set):
+        from harness import active      # CabController.fmu in the loop (harness/cosim.py)
+        control = active.ride_controller(args)     # takes the controller.* items out of args.set
     params = _params(args)
     speed = params["speed"]
     road = road_from_spec(args.road, speed, seed=args.seed)
@@ -164,9 +165,14 @@ def cmd_ride(args) -> int:
         fmu = ensure_fmu(args.fmu)
         for w in warnings:
             print(w, file=sys.stderr)
-        res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                       outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
-        metrics = frequency.time_metrics(res, args.step, settle=settle)
+        if control is None:
+            res = simulate(road, speed, args.duration, args.step, params, args.suspension,
+                           outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
+            metrics = frequency.time_metrics(res, args.step, settle=settle)
+        else:
+            res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
+                                  control["law"], control["parameters"], fmu=fmu, progress=not args.json)
+            metrics = active.time_metrics(res, args.step, settle=settle)
         fs = 1.0 / args.step
         i0 = int(round(settle * fs))
         aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
@@ -175,7 +181,8 @@ def cmd_ride(args) -> int:
                   "az_crest_factor": iso.crest_factor(aw_z)}
         del aw_z
         write_csv(folder / "ride.csv", res)
-        title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h"
+        title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
+            f", road {args.road}, {args.speed_kmh:g} km/h"
         interrupts.check()
         plots.time_history(res[res["time"] <= min(args.duration, settle + 20.0)], folder / "time_history.png",
                            title)
@@ -187,10 +194,13 @@ def cmd_ride(args) -> int:
         plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, folder / "psd.png",
                                   title + " (Welch, 0.1 Hz)")
         out = folder.path
+        units = {**frequency.METRIC_UNITS, **({} if control is None else active.ACTIVE_UNITS)}
+        more = {} if control is None else {"controller": control}
         doc = {"command": "ride", "metrics": metrics, "extra": extras,
-               "units": {**{k: frequency.METRIC_UNITS[k] for k in metrics},
+               "units": {**{k: units[k] for k in metrics},
                          "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
-               "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=settle),
+               "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=settle,
+                                        **more),
                "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
                          "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
         atomic_write_text(folder / "metrics.json", strict_json(doc, indent=2))
@@ -198,10 +208,12 @@ def cmd_ride(args) -> int:
     if args.json:
         print(strict_json(doc))
     else:
-        print_table(metrics, {
+        print_table({k: v for k, v in metrics.items() if control is None or k not in active.ACTIVE_KEYS}, {
             "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {iso.comfort_reaction(a_v)} "
                                                             "(ISO 2631-1 Annex C)",
             "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
+        if control is not None:
+            active.print_actuator_table(metrics, control, args.step)
         print(f"wrote {out}/: ride.csv, time_history.png, psd.png, metrics.json")
     return 0
 
