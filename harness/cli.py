@@ -50,8 +50,18 @@ def _parse_set(items: List[str]) -> Dict[str, float]:
     return out
 
 
+def _add_reading(p: argparse.ArgumentParser) -> None:
+    """--reading, the one way every subcommand takes it (harness/readings.py)."""
+    from harness.readings import DEFAULT_READING, READINGS
+    p.add_argument("--reading", default=DEFAULT_READING, choices=READINGS,
+                   help="reading of the paper: stated (as printed, the default) or paper (calibrated to "
+                        "Tables 3-5: paper road at half level, seat 0.5 m above the cab CG); "
+                        "see docs/paper-reading.md")
+
+
 def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
     from harness.road import ROAD_SPEC_HELP
+    _add_reading(p)
     if road:
         p.add_argument("--road", default="paper", help=f"road: {ROAD_SPEC_HELP} (default paper)")
     p.add_argument("--speed-kmh", type=float, default=80.0, help="vehicle speed, km/h (default 80)")
@@ -70,7 +80,8 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
 def _params(args) -> Dict[str, float]:
     if not (args.speed_kmh > 0 and math.isfinite(args.speed_kmh)):
         raise CLIError(f"--speed-kmh {args.speed_kmh}: must be > 0")
-    params = _parse_set(args.set)
+    from harness import readings
+    params = readings.params(args.reading, _parse_set(args.set))   # --set on top of the reading
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
@@ -110,7 +121,7 @@ def _print_table(metrics: Dict[str, float], extra: Optional[Dict[str, str]] = No
 
 
 def _inputs_record(args, params, **more):
-    rec = {"road": getattr(args, "road", None), "speed_kmh": args.speed_kmh, "seed": args.seed,
+    rec = {"road": getattr(args, "road", None), "reading": args.reading, "speed_kmh": args.speed_kmh, "seed": args.seed,
            "suspension": args.suspension, "parameters": {k: v for k, v in params.items() if k != "speed"}}
     rec.update(more)
     return rec
@@ -123,13 +134,13 @@ def _inputs_record(args, params, **more):
 
 def cmd_ride(args) -> int:
     from harness import frequency, iso2631 as iso, plots
-    from harness.road import road_from_spec
+    from harness import readings
     from harness.simulate import RIDE_OUTPUTS, simulate
 
     from harness.road import RandomRoad
     params = _params(args)
     speed = params["speed"]
-    road = road_from_spec(args.road, speed, seed=args.seed)
+    road = readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
     if args.settle is None:      # a random road starts with a transient; an event is the whole point
         args.settle = 5.0 if isinstance(road, RandomRoad) else 0.0
     if args.settle < 0 or args.settle >= args.duration:
@@ -171,11 +182,11 @@ def cmd_ride(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from harness import frequency, plots
-    from harness.road import RandomRoad, road_from_spec
+    from harness import frequency, plots, readings
+    from harness.road import RandomRoad
 
     params = _params(args)
-    road = road_from_spec(args.road, params["speed"], seed=args.seed)
+    road = readings.road_from_spec(args.reading, args.road, params["speed"], seed=args.seed)
     if not isinstance(road, RandomRoad):
         raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
     model = tm.build_model(params, args.suspension)
@@ -284,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=float, default=0.001, help="communication step, s (default 0.001)")
     p.add_argument("--seed", type=int, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    _add_reading(p)
     p.set_defaults(func=cmd_nonlinear)
 
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")

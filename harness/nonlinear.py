@@ -25,6 +25,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
+from harness.road import paper_psd
 
 N_SIGMA = 3.0
 ALPHAS = (0.0, 0.25, 0.5, 0.75)
@@ -45,20 +46,21 @@ PAPER_TABLE5 = (0.148, 0.092, 0.713, 0.621, 6.1, 3.3)   # square-law damper: az,
 OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
 
 
-def peaks(base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+def peaks(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, float]:
     """3-sigma deflection (m) and rate (m/s) of each mount of the linear baseline."""
     m = tm.build_model(base)
     names = ("cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
-    sp = fq.output_spectra(m, outputs=names)
+    sp = fq.output_spectra(m, spatial_psd, outputs=names)
     s = {n: N_SIGMA * np.sqrt(np.trapezoid(sp.psd[n], sp.f)) for n in names}
     return {"y5": s["cab_defl_front"], "y6": s["cab_defl_rear"],
             "v5": s["cab_defl_rate_front"], "v6": s["cab_defl_rate_rear"]}
 
 
-def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = None,
+                  spatial_psd=paper_psd) -> Dict[str, float]:
     """Mount parameters of a law with linear part alpha k_op, sized to the optimum's peak force."""
     p = {**tm.DEFAULTS, **(base or {})}
-    pk = peaks(base)
+    pk = peaks(base, spatial_psd)
     out = {}
     for j in ("5", "6"):
         k_op = p[f"k{j}"]
@@ -74,10 +76,10 @@ def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = 
     return {**(base or {}), **out}
 
 
-def damper_params(base: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+def damper_params(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, float]:
     """Square-law dampers c_n = c_op / v_p in place of the viscous ones."""
     p = {**tm.DEFAULTS, **(base or {})}
-    pk = peaks(base)
+    pk = peaks(base, spatial_psd)
     return {**(base or {}), "c5": 0.0, "c6": 0.0, "cn5": p["c5"] / pk["v5"], "cn6": p["c6"] / pk["v6"]}
 
 
@@ -94,21 +96,24 @@ def _equivalents(res: np.ndarray, params: Mapping[str, float], settle_idx: int) 
     return out
 
 
-def cases() -> List[Dict]:
-    rows = [{"law": "linear", "alpha": 1.0, "params": spring_params("linear", 1.0)}]
+def cases(reading: str = "stated") -> List[Dict]:
+    """The Table 4-5 cases under a reading (harness/readings.py): sized on its road."""
+    from harness import readings
+    base, psd = readings.setup(reading)
+    rows = [{"law": "linear", "alpha": 1.0, "params": spring_params("linear", 1.0, base, psd)}]
     for law in ("linear-square", "linear-cube"):
-        rows += [{"law": law, "alpha": a, "params": spring_params(law, a)} for a in ALPHAS]
-    rows.append({"law": "square-law damper", "alpha": 1.0, "params": damper_params()})
+        rows += [{"law": law, "alpha": a, "params": spring_params(law, a, base, psd)} for a in ALPHAS]
+    rows.append({"law": "square-law damper", "alpha": 1.0, "params": damper_params(base, psd)})
     return rows
 
 
 def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
-              settle: float = 5.0, processes: Optional[int] = None, fmu=None) -> List[Dict]:
-    """Run each case through the FMU on the paper road (in parallel processes)."""
-    from harness.road import road_from_spec
+              settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated") -> List[Dict]:
+    """Run each case through the FMU on the paper road (as the reading defines it; in parallel processes)."""
+    from harness.readings import road_from_spec
     from harness.simulate import run_many
     speed = tm.DEFAULTS["speed"]
-    road = road_from_spec("paper", speed, seed=seed)
+    road = road_from_spec(reading, "paper", speed, seed=seed)
     jobs = [dict(road=road, speed=speed, duration=duration, step=step, params=r["params"], outputs=OUTPUTS)
             for r in rows]
     results = run_many(jobs, fmu=fmu, processes=processes)
@@ -148,13 +153,16 @@ def format_tables(rows: List[Dict]) -> str:
 
 
 def cli(args) -> int:
-    rows = run_cases(cases(), args.duration, args.step, args.seed)
+    from harness import readings
+    reading = getattr(args, "reading", "stated")
+    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading)
+    base, psd = readings.setup(reading)
     if args.json:
-        print(json.dumps({"command": "nonlinear", "peaks": peaks(),
+        print(json.dumps({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),
                           "cases": [{k: v for k, v in r.items()} for r in rows]}))
     else:
-        pk = peaks()
-        print(f"peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/{pk['y6'] * 1e3:.2f} mm, "
+        pk = peaks(base, psd)
+        print(f"reading {reading}; peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/{pk['y6'] * 1e3:.2f} mm, "
               f"v = {pk['v5']:.3f}/{pk['v6']:.3f} m/s (front/rear); {args.duration:g} s of the paper road, "
               f"seed {args.seed}")
         print(format_tables(rows))

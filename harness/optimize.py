@@ -215,9 +215,10 @@ def neighbours_not_better(opt: Optimum, rel: float = 0.01, base=None, spatial_ps
 # ---------------------------------------------------------------------------
 
 
-def _psd_from(spec: str):
-    """The spatial PSD of a random-road spec (the same specs as --road)."""
-    road = road_from_spec(spec, tm.DEFAULTS["speed"])
+def _psd_from(spec: str, reading: str = "stated"):
+    """The spatial PSD of a random-road spec (the same specs as --road) under a reading."""
+    from harness import readings
+    road = readings.road_from_spec(reading, spec, tm.DEFAULTS["speed"])
     if not isinstance(road, RandomRoad):
         raise ValueError(f"--road-psd {spec!r}: use paper or iso8608:A..H")
     return road.psd
@@ -259,7 +260,7 @@ def format_table3(results: Sequence[Optimum]) -> str:
 
 
 def cli(args, params: Dict[str, float]) -> int:
-    psd = _psd_from(args.road_psd)
+    psd = _psd_from(args.road_psd, getattr(args, "reading", "stated"))
     base = {k: v for k, v in params.items() if k not in design_variables(args.suspension)}
     if args.rho < 0:
         raise ValueError(f"--rho {args.rho}: must be >= 0")

@@ -91,7 +91,7 @@ def cli(args, params: Dict[str, float]) -> int:
         raise ValueError(f"--ratios {args.ratios!r}: use comma-separated numbers, e.g. 2,5,10") from None
     if not ratios or min(ratios) <= 0:
         raise ValueError("--ratios: stiffness ratios must be > 0")
-    res = curves(zetas, ratios, params, _psd_from(args.road_psd))
+    res = curves(zetas, ratios, params, _psd_from(args.road_psd, getattr(args, "reading", "stated")))
     out = _out_dir(args, "tradeoff")
     fn = 2 * math.pi
     title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
