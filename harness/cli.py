@@ -190,6 +190,13 @@ def cmd_analyze(args) -> int:
     if not isinstance(road, RandomRoad):
         raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
     model = tm.build_model(params, args.suspension)
+    equivalent = None
+    if model.nonlinear:          # nonlinear mounts: equivalent linearization (harness/linearize.py)
+        from harness.linearize import linearize
+        lz = linearize(params, args.suspension, road.psd)
+        model = tm.build_model(lz.params, args.suspension)
+        equivalent = {"k_eq_front": lz.k_eq[0], "k_eq_rear": lz.k_eq[1], "c_eq_front": lz.c_eq[0],
+                      "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
     sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
     metrics = frequency.metrics_from_spectra(sp)
     out = _out_dir(args, "analyze")
@@ -203,10 +210,15 @@ def cmd_analyze(args) -> int:
            "inputs": _inputs_record(args, params, band_hz=list(frequency.ROAD_BAND),
                                     paper_band_hz=list(frequency.PAPER_BAND)),
            "files": {"psd": str(out / "psd.png"), "spectra": str(out / "spectra.csv")}}
+    if equivalent:
+        doc["equivalent_linearization"] = equivalent
     if args.json:
         print(json.dumps(doc))
     else:
-        _print_table(metrics)
+        _print_table(metrics, equivalent and {
+            "equivalent linearization (Gaussian)": f"k_eq = {equivalent['k_eq_front'] / 1e3:.2f} / "
+            f"{equivalent['k_eq_rear'] / 1e3:.2f} kN/m, c_eq = {equivalent['c_eq_front'] / 1e3:.3f} / "
+            f"{equivalent['c_eq_rear'] / 1e3:.3f} kN.s/m (front / rear), {equivalent['iterations']} iterations"})
         print(f"wrote {out}/: psd.png, spectra.csv")
     return 0
 
