@@ -5,6 +5,7 @@
     truckcab tradeoff   ride/deflection trade-off curves (the paper's Figs 3-4)
     truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
     truckcab nonlinear  nonlinear springs and square-law dampers by FMU runs (Tables 4-5)
+    truckcab reproduce  every table and figure of the paper beside the paper's (both readings)
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab build      build dist/TruckCab.fmu
 """
@@ -260,6 +261,11 @@ def cmd_optimize(args) -> int:
     return optimize.cli(args, _params(args))
 
 
+def cmd_reproduce(args) -> int:
+    from harness import reproduce
+    return reproduce.cli(args)
+
+
 def cmd_nonlinear(args) -> int:
     from harness import nonlinear
     if not (args.duration > 10):
@@ -309,6 +315,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     _add_reading(p)
     p.set_defaults(func=cmd_nonlinear)
+
+    p = sub.add_parser("reproduce", help="every table and figure of the paper, beside the paper's, both readings")
+    p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
+    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (< 1 min)")
+    p.add_argument("--seeds", type=int, default=3, help="road seeds of the FMU runs (default 3)")
+    p.add_argument("--duration", type=float, default=120.0, help="FMU run per case and seed, s (default 120)")
+    p.add_argument("--json", action="store_true", help="print the tables as one JSON object")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
     _vehicle_options(p, road=False, duration=False)

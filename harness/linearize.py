@@ -121,23 +121,37 @@ def linearize(params: Optional[Mapping[str, float]] = None, suspension: str = "c
         sy, sv = mount_rms(params, suspension, spatial_psd, band, n_per_hz)
         m = fq.analyze(params, suspension, spatial_psd, band, n_per_hz)
         return Linearization(params, np.array([p["k5"], p["k6"]]), np.array([p["c5"], p["c6"]]), sy, sv, m, 0, True)
-    # start: 10 mm and 0.1 m/s (a typical cab mount), then damped fixed-point iteration in log
-    sy, sv = np.full(2, 0.01), np.full(2, 0.1)
-    history = []
-    converged = False
-    it = 0
-    for it in range(1, max_iter + 1):
-        lin = equivalent_mounts(params, sy, sv)
+    # start: 10 mm and 0.1 m/s (a typical cab mount).  Unknowns z = log(sigma) (4,), residual
+    # g(z) = log(sigma of the model linearized at z) - z.  g is decreasing (stiffer -> smaller
+    # sigma), so plain iteration oscillates: the first step halves it, then a componentwise
+    # secant step (superlinear), falling back to the halved step when the secant is unsafe.
+    def residual(z):
+        lin = equivalent_mounts(params, np.exp(z[:2]), np.exp(z[2:]))
         ny, nv = mount_rms(lin, suspension, spatial_psd, band, n_per_hz)
-        err = float(max(np.max(np.abs(np.log(ny / sy))), np.max(np.abs(np.log(nv / sv)))))
-        history.append(err)
-        # geometric mean of old and new: the map is decreasing (stiffer -> smaller sigma), so
-        # the plain iteration oscillates; halving the log step makes it contract
-        sy, sv = np.sqrt(sy * ny), np.sqrt(sv * nv)
-        if err < tol:
-            converged = True
-            sy, sv = ny, nv
-            break
+        return np.log(np.concatenate([ny, nv])) - z
+
+    z = np.log([0.01, 0.01, 0.1, 0.1])
+    g = residual(z)
+    z_prev, g_prev = None, None
+    history = [float(np.max(np.abs(g)))]
+    converged = history[-1] < tol
+    it = 0
+    while not converged and it < max_iter:
+        it += 1
+        step = 0.5 * g
+        if z_prev is not None:
+            dg = g - g_prev
+            ok = np.abs(dg) > 1e-14
+            slope = np.where(ok, dg / np.where(ok, z - z_prev, 1.0), -2.0)   # dg/dz, about -1..-2
+            secant = -g / np.where(slope < -1e-3, slope, -2.0)
+            step = np.where((slope < -1e-3) & (np.abs(secant) <= 2 * np.abs(g) + 1e-12), secant, step)
+        z_prev, g_prev = z, g
+        z = z + step
+        g = residual(z)
+        history.append(float(np.max(np.abs(g))))
+        converged = history[-1] < tol
+    z = z + g                                   # sigma of the last linearization (the fixed point)
+    sy, sv = np.exp(z[:2]), np.exp(z[2:])
     lin = equivalent_mounts(params, sy, sv)
     m = fq.analyze(lin, suspension, spatial_psd, band, n_per_hz)
     return Linearization(lin, np.array([lin["k5"], lin["k6"]]), np.array([lin["c5"], lin["c6"]]),

@@ -93,6 +93,8 @@ def _equivalents(res: np.ndarray, params: Mapping[str, float], settle_idx: int) 
         fd = p[f"c{j}"] * v + p[f"cn{j}"] * v * np.abs(v)
         out[f"k_eq_{m}"] = float(np.mean(fs * y) / np.mean(y * y))
         out[f"c_eq_{m}"] = float(np.mean(fd * v) / np.mean(v * v))
+        yc = y - y.mean()          # 3 for a Gaussian: how far the equivalent linearization's premise holds
+        out[f"kurtosis_{m}"] = float(np.mean(yc ** 4) / np.mean(yc ** 2) ** 2)
     return out
 
 
