@@ -140,10 +140,16 @@ def evaluate(analyze: Callable[[Mapping[str, float], str], Mapping[str, float]],
     return out
 
 
+def table_of(row: Row, key: str) -> int:
+    """The table that prints ``key`` of ``row``: Table 3's rho = 1e6 conventional row gets its
+    longitudinal acceleration from Table 4's linear row."""
+    return 4 if (row.table == 3 and key == "ax_w85_rms") else row.table
+
+
 def score(results: Sequence[Dict]) -> Dict[str, float]:
     """rms of log(ours/paper): overall (all printed numbers), per table, per metric, the
     worst deviation (largest |ratio - 1|, signed) and where it is."""
-    logs = [(e["row"].table, k, math.log(q), e["row"].key) for e in results for k, q in e["ratio"].items()]
+    logs = [(table_of(e["row"], k), k, math.log(q), e["row"].key) for e in results for k, q in e["ratio"].items()]
 
     def rms(sel):
         v = [x[2] for x in sel]
