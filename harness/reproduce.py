@@ -348,7 +348,12 @@ def markdown(doc: Dict) -> str:
             L.append(f"| {c['suspension']}, rho = {c['rho']:.0e} | " + " | ".join(cells)
                      + f" | {c['best']['units']} | {c['best']['rms_log10']:.2f} ({c['best']['n_positive']}/"
                        f"{c['best']['n']} positive) |")
-        L.append("")
+        by = {(c["suspension"], c["rho"]): c["implied"] for c in doc["stationarity"][r]}
+        L += ["", "Unit-free check: whatever the units of eq. (6), the rho a variable implies at the printed "
+              "rho = 1e6 optimum must be 100 times the one at the printed rho = 1e4 optimum. Here (damper "
+              "variables, the only ones with a positive rho): " + "; ".join(
+                  f"{s} {k}: {by[(s, 1e6)][k]['rho_si'] / by[(s, 1e4)][k]['rho_si']:.2f}"
+                  for s in tm.SUSPENSION_TYPES for k in ("c5", "c6")) + ".", ""]
     # Tables 4-5
     L += ["## Tables 4-5: paper, equivalent linearization (EL), FMU time domain", "",
           "Nonlinear laws sized to the rho = 1e6 optimum's peak (3 sigma) force under each reading "
