@@ -19,7 +19,6 @@ tables as data.  Under both readings (harness/readings.py):
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
