@@ -71,3 +71,16 @@ def test_weakly_nonlinear_linearization_agrees_with_the_fmu(session):
     for j, m in enumerate(("front", "rear")):
         assert lin.k_eq[j] == pytest.approx(eq[f"k_eq_{m}"], rel=0.05)
         assert lin.k_eq[j] > 1.15 * tm.DEFAULTS[f"k{5 + j}"]
+
+
+def test_analyze_command_linearizes_nonlinear_mounts(tmp_path, capsys):
+    import json
+    from harness.cli import main
+    assert main(["analyze", "--json", "--set", "k5=0", "--set", "kq5=3e6", "--set", "cn6=2e4",
+                 "--set", "c6=0", "--out", str(tmp_path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    lin = lz.linearize({"k5": 0.0, "kq5": 3e6, "cn6": 2e4, "c6": 0.0, "speed": tm.DEFAULTS["speed"]})
+    eq = doc["equivalent_linearization"]
+    assert eq["k_eq_front"] == lin.k_eq[0] and eq["c_eq_rear"] == lin.c_eq[1] and eq["converged"]
+    assert doc["metrics"]["az_w85_rms"] == pytest.approx(lin.metrics["az_w85_rms"], rel=1e-12)
+    assert eq["k_eq_front"] == pytest.approx(lz.SQRT_8_OVER_PI * 3e6 * lin.sigma_y[0], rel=1e-6)
