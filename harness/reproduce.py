@@ -364,7 +364,9 @@ def markdown(doc: Dict) -> str:
     for r in R:
         rows = doc["nonlinear"][r]
         has_fmu = rows[0]["fmu"] is not None
-        L += [f"Reading {r}{'' if has_fmu else ' (FMU runs left out of the quick run)'}:", "",
+        fmu_note = (f" (FMU: seeds {', '.join(str(x) for x in rows[0]['fmu']['seeds'])}, "
+                    f"{rows[0]['fmu']['duration']:g} s each)") if has_fmu else " (FMU runs left out of the quick run)"
+        L += [f"Reading {r}{fmu_note}:", "",
               "| law | k_l/k_op | result | paper | EL | " + ("FMU | EL - FMU | " if has_fmu else "") ,
               "|---|---|---|---|---|" + ("---|---|" if has_fmu else "")]
         L[-2] = L[-2].rstrip(" |") + " |"
