@@ -5,6 +5,7 @@
     truckcab tradeoff   ride/deflection trade-off curves (the paper's Figs 3-4)
     truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
     truckcab nonlinear  nonlinear springs and square-law dampers by FMU runs (Tables 4-5)
+    truckcab reproduce  every table and figure of the paper beside the paper's (both readings)
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
     truckcab build      build dist/TruckCab.fmu
@@ -106,8 +107,18 @@ def _settle(args, road) -> float:
     return args.settle
 
 
+def _add_reading(p: argparse.ArgumentParser) -> None:
+    """--reading, the one way every subcommand takes it (harness/readings.py)."""
+    from harness.readings import DEFAULT_READING, READINGS
+    p.add_argument("--reading", default=DEFAULT_READING, choices=READINGS,
+                   help="reading of the paper: stated (as printed, the default) or paper (calibrated to "
+                        "Tables 3-5: paper road at half level, seat 0.5 m above the cab CG); "
+                        "see docs/paper-reading.md")
+
+
 def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
     from harness.road import ROAD_SPEC_HELP
+    _add_reading(p)
     if road:
         p.add_argument("--road", default="paper", help=f"road: {ROAD_SPEC_HELP} (default paper)")
     p.add_argument("--speed-kmh", type=SPEED_KMH, default=80.0, help="vehicle speed, km/h (default 80)")
@@ -124,7 +135,8 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
 
 
 def _params(args) -> Dict[str, float]:
-    params = _parse_set(args.set)
+    from harness import readings
+    params = readings.params(args.reading, _parse_set(args.set))   # --set on top of the reading
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
@@ -133,7 +145,7 @@ def _params(args) -> Dict[str, float]:
 
 
 def _inputs_record(args, params, **more):
-    rec = {"road": getattr(args, "road", None), "speed_kmh": args.speed_kmh, "seed": args.seed,
+    rec = {"road": getattr(args, "road", None), "reading": args.reading, "speed_kmh": args.speed_kmh, "seed": args.seed,
            "suspension": args.suspension, "parameters": {k: v for k, v in params.items() if k != "speed"}}
     rec.update(more)
     return rec
@@ -146,7 +158,7 @@ def _inputs_record(args, params, **more):
 
 def cmd_ride(args) -> int:
     from harness import frequency, iso2631 as iso, plots
-    from harness.road import road_from_spec
+    from harness import readings
     from harness.simulate import RIDE_OUTPUTS, check_run_size, ensure_fmu, simulate
 
     # everything is checked before the run: options, road, size, output folder, FMU
@@ -156,7 +168,7 @@ def cmd_ride(args) -> int:
         control = active.ride_controller(args)     # takes the controller.* items out of args.set
     params = _params(args)
     speed = params["speed"]
-    road = road_from_spec(args.road, speed, seed=args.seed)
+    road = readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
     settle = _settle(args, road)
     warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
     rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS))
@@ -219,16 +231,23 @@ def cmd_ride(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from harness import frequency, plots
-    from harness.road import RandomRoad, road_from_spec
+    from harness import frequency, plots, readings
+    from harness.road import RandomRoad
 
     params = _params(args)
-    road = road_from_spec(args.road, params["speed"], seed=args.seed)
+    road = readings.road_from_spec(args.reading, args.road, params["speed"], seed=args.seed)
     if not isinstance(road, RandomRoad):
         raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
     folder = run_folder(args.out, "analyze", 5e6)
     with folder:
         model = tm.build_model(params, args.suspension)
+        equivalent = None
+        if model.nonlinear:          # nonlinear mounts: equivalent linearization (harness/linearize.py)
+            from harness.linearize import linearize
+            lz = linearize(params, args.suspension, road.psd)
+            model = tm.build_model(lz.params, args.suspension)
+            equivalent = {"k_eq_front": lz.k_eq[0], "k_eq_rear": lz.k_eq[1], "c_eq_front": lz.c_eq[0],
+                          "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
         sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
         metrics = frequency.metrics_from_spectra(sp)
         title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
@@ -243,10 +262,15 @@ def cmd_analyze(args) -> int:
            "inputs": _inputs_record(args, params, band_hz=list(frequency.ROAD_BAND),
                                     paper_band_hz=list(frequency.PAPER_BAND)),
            "files": {"psd": str(out / "psd.png"), "spectra": str(out / "spectra.csv")}}
+    if equivalent:
+        doc["equivalent_linearization"] = equivalent
     if args.json:
         print(strict_json(doc))
     else:
-        print_table(metrics)
+        print_table(metrics, equivalent and {
+            "equivalent linearization (Gaussian)": f"k_eq = {equivalent['k_eq_front'] / 1e3:.2f} / "
+            f"{equivalent['k_eq_rear'] / 1e3:.2f} kN/m, c_eq = {equivalent['c_eq_front'] / 1e3:.3f} / "
+            f"{equivalent['c_eq_rear'] / 1e3:.3f} kN.s/m (front / rear), {equivalent['iterations']} iterations"})
         print(f"wrote {out}/: psd.png, spectra.csv")
     return 0
 
@@ -291,6 +315,11 @@ def cmd_optimize(args) -> int:
 def cmd_sweep(args) -> int:
     from harness import sweep
     return sweep.cli(args)
+
+
+def cmd_reproduce(args) -> int:
+    from harness import reproduce
+    return reproduce.cli(args)
 
 
 def cmd_nonlinear(args) -> int:
@@ -343,7 +372,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="communication step, s (default 0.001)")
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    _add_reading(p)
     p.set_defaults(func=cmd_nonlinear)
+
+    p = sub.add_parser("reproduce", help="every table and figure of the paper, beside the paper's, both readings")
+    p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
+    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (< 1 min)")
+    p.add_argument("--seeds", type=number(1, 100, integer=True), default=3,
+                   help="road seeds of the FMU runs (default 3)")
+    p.add_argument("--duration", type=number(10.0, 1e5, lo_open=True), default=120.0,
+                   help="FMU run per case and seed, s (default 120)")
+    p.add_argument("--json", action="store_true", help="print the tables as one JSON object")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
     _vehicle_options(p, road=False, duration=False)

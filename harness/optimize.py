@@ -22,7 +22,7 @@ import numpy as np
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
 from harness.output import print_table, strict_json
-from harness.road import paper_psd, psd_from_spec
+from harness.road import paper_psd
 
 OPT_N_PER_HZ = None         # quadrature for J: the modal Gauss-Legendre rule (frequency.modal_rule), ~4e-9 relative
 # search box (project choice): springs 20-2000 kN/m (softer than 20 kN/m per mount lets the
@@ -267,7 +267,8 @@ def split_set(params: Mapping[str, float], suspension: str, table3: bool = False
 
 
 def cli(args, params: Dict[str, float]) -> int:
-    psd = psd_from_spec(args.road_psd)
+    from harness import readings
+    psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
     base, x0 = split_set(params, args.suspension, args.table3)
     if args.table3:
         results = table3(base, psd, args.method, x0)

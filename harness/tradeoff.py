@@ -100,10 +100,10 @@ def _parse_ratios(text: str):
 def cli(args, params: Dict[str, float]) -> int:
     from harness import plots
     from harness.output import atomic_write_text, run_folder, strict_json
-    from harness.road import psd_from_spec
+    from harness import readings
     zetas = _parse_zeta(args.zeta)
     ratios = _parse_ratios(args.ratios)
-    psd = psd_from_spec(args.road_psd)
+    psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
     folder = run_folder(args.out, "tradeoff", 5e6)
     with folder:
         res = curves(zetas, ratios, params, psd)
