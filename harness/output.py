@@ -280,7 +280,14 @@ class RunFolder:
                         # a folder with subfolders, or the working directory: never swap it away;
                         # each file is replaced atomically, under the lock (commits do not interleave)
                         for name in sorted(written):
-                            os.replace(self.tmp / name, self.path / name)
+                            src, dst = self.tmp / name, self.path / name
+                            if src.is_dir() and dst.is_dir() and not _exchange(src, dst):
+                                # a subfolder of the run (reproduce's figures/): the old one goes
+                                # into the temporary folder, which is removed below
+                                os.rename(dst, self.tmp / f".old-{name}")
+                                os.rename(src, dst)
+                            elif not src.is_dir() or not dst.exists():
+                                os.replace(src, dst)
                     elif self.path.is_dir():
                         for entry in os.scandir(self.path):      # keep what this run does not write
                             if entry.name not in written and entry.is_file(follow_symlinks=False):

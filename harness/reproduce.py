@@ -428,14 +428,14 @@ def _jsonable(x):
 
 
 def cli(args) -> int:
-    out = Path(args.out or Path("truckcab_out") / "reproduce")
-    if args.seeds < 1:
-        raise ValueError(f"--seeds {args.seeds}: must be >= 1")
-    if not args.duration > 10:
-        raise ValueError(f"--duration {args.duration}: must be > 10 s")
-    doc = run(out, quick=args.quick, seeds=args.seeds, duration=args.duration)
+    from harness.output import run_folder, strict_json
+    folder = run_folder(args.out, "reproduce", 20e6)
+    with folder:
+        doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration)
+        folder.commit()
+    out = folder.path
     if args.json:
-        print(json.dumps(_jsonable(doc)))
+        print(strict_json(_jsonable(doc)))
         return 0
     for r in readings.READINGS:
         s = doc["fit"][r]["score"]
