@@ -51,6 +51,10 @@ def paper_psd(n, s0: float = S0_PAPER, n0: float = N0_PAPER, w1: float = 2.0, w2
     return s0 * (n0 / n) ** np.where(n <= n0, w1, w2)
 
 
+# spatial frequencies (c/m) where a spectrum's slope changes: quadrature rules split there
+paper_psd.kinks = (N0_PAPER,)
+
+
 def iso8608_psd(n, road_class: str = "C", waviness: float = 2.0):
     """ISO 8608 displacement PSD Gd(n), m^3, of class A..H at n (c/m, > 0)."""
     cls = str(road_class).upper()

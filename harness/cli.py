@@ -248,8 +248,10 @@ def cmd_analyze(args) -> int:
             model = tm.build_model(lz.params, args.suspension)
             equivalent = {"k_eq_front": lz.k_eq[0], "k_eq_rear": lz.k_eq[1], "c_eq_front": lz.c_eq[0],
                           "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
+        # the metrics by analyze's quadrature (the same numbers as harness.frequency.analyze);
+        # the spectra, for the figure and the CSV, on a uniform grid
+        metrics = frequency.analyze(model.params, args.suspension, road.psd, frequency.ROAD_BAND)
         sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
-        metrics = frequency.metrics_from_spectra(sp)
         title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
         plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
                                   folder / "psd.png", title)

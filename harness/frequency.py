@@ -25,7 +25,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import iso2631 as iso
-from harness.road import N0_PAPER, paper_psd, temporal_psd
+from harness.road import paper_psd, temporal_psd
 
 # the ride metrics shared by `truckcab ride` (time domain) and `truckcab analyze`
 METRIC_KEYS = ("az_wk_rms", "ax_wd_rms", "az_w85_rms", "ax_w85_rms", "defl_front_rms", "defl_rear_rms")
@@ -132,8 +132,8 @@ def modal_rule(model: tm.TruckModel, spatial_psd: Callable = paper_psd,
     width = min(GL_PANEL_HZ, GL_DELAY_CYCLES / max(float(tm.axle_delays(model.params)[-1]), 1e-9))
     cuts = [np.linspace(lo, hi, int(math.ceil((hi - lo) / width)) + 1),
             [paper_band[0], paper_band[1], 2.0, 4.0, 8.0]]
-    if spatial_psd is paper_psd:
-        cuts.append([N0_PAPER * speed])
+    # a spectrum's kinks (the paper road's n0, also when scaled by a reading)
+    cuts.append(np.asarray(getattr(spatial_psd, "kinks", ()), dtype=float) * speed)
     lam = tm.modal_decomposition(model).lam
     fp, gam = np.abs(lam.imag) / (2 * math.pi), np.abs(lam.real) / (2 * math.pi)
     sharp = (gam < width) & (fp > lo - width) & (fp < hi + width) & (lam.imag >= 0)

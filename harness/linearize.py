@@ -107,18 +107,20 @@ class Linearization:
 
 
 def linearize(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
-              spatial_psd: Callable = paper_psd, band: Tuple[float, float] = fq.ROAD_BAND, n_per_hz: int = 200,
-              tol: float = 1e-9, max_iter: int = 200) -> Linearization:
+              spatial_psd: Callable = paper_psd, band: Tuple[float, float] = fq.ROAD_BAND,
+              n_per_hz: Optional[int] = None, tol: float = 1e-9, max_iter: int = 200) -> Linearization:
     """Equivalent linearization of the nonlinear mounts of ``params`` on the random road
     ``spatial_psd``, iterated to a fixed point of (k_eq, c_eq) <-> (sigma_y, sigma_v).
 
     With all nonlinear coefficients 0 the equivalent model *is* the model: the metrics are
-    frequency.analyze's exactly (no iteration)."""
+    frequency.analyze's exactly (no iteration).  n_per_hz: None, the metrics by analyze's
+    default quadrature and the mount rms on the 200-per-Hz grid; an integer, both on that grid."""
+    grid = n_per_hz or 200
     params = dict(params or {})
     p = {**tm.DEFAULTS, **params}
     tm.check_parameters(params, suspension)
     if not any(p[k] for k in NL_KEYS):
-        sy, sv = mount_rms(params, suspension, spatial_psd, band, n_per_hz)
+        sy, sv = mount_rms(params, suspension, spatial_psd, band, grid)
         m = fq.analyze(params, suspension, spatial_psd, band, n_per_hz)
         return Linearization(params, np.array([p["k5"], p["k6"]]), np.array([p["c5"], p["c6"]]), sy, sv, m, 0, True)
     # start: 10 mm and 0.1 m/s (a typical cab mount).  Unknowns z = log(sigma) (4,), residual
@@ -127,7 +129,7 @@ def linearize(params: Optional[Mapping[str, float]] = None, suspension: str = "c
     # secant step (superlinear), falling back to the halved step when the secant is unsafe.
     def residual(z):
         lin = equivalent_mounts(params, np.exp(z[:2]), np.exp(z[2:]))
-        ny, nv = mount_rms(lin, suspension, spatial_psd, band, n_per_hz)
+        ny, nv = mount_rms(lin, suspension, spatial_psd, band, grid)
         return np.log(np.concatenate([ny, nv])) - z
 
     z = np.log([0.01, 0.01, 0.1, 0.1])

@@ -35,6 +35,10 @@ class ScaledPSD:
 
     scale: float = 1.0
 
+    @property
+    def kinks(self):
+        return paper_psd.kinks
+
     def __call__(self, n):
         return self.scale * paper_psd(n)
 

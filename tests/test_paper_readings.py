@@ -47,8 +47,13 @@ def test_stated_reading_reproduces_todays_numbers():
     assert base == {} and psd is paper_psd
     m = fq.analyze(base, spatial_psd=psd)
     assert m == fq.analyze()
-    assert m["az_w85_rms"] == pytest.approx(2.044545433776217, rel=1e-9)
-    assert m["defl_rear_rms"] == pytest.approx(0.007546011399104118, rel=1e-9)
+    # the numbers printed before readings existed came from the uniform 200-per-Hz grid, which
+    # analyze still gives on request; the default quadrature is within its error (~1e-7)
+    old = fq.analyze(base, spatial_psd=psd, n_per_hz=200)
+    assert old["az_w85_rms"] == pytest.approx(2.044545433776217, rel=1e-12)
+    assert old["defl_rear_rms"] == pytest.approx(0.007546011399104118, rel=1e-12)
+    for k in m:
+        assert m[k] == pytest.approx(old[k], rel=1e-6), k
     s = paper.score(paper.evaluate(_analyze("stated")))
     assert s["rms_log"] == pytest.approx(0.380, abs=0.002)
 
