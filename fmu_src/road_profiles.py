@@ -303,18 +303,6 @@ def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
     turn = np.exp(2j * np.pi * ((m0 * k) % nt) / nt)           # the bins start at m0
     return conv[..., M - 1:M - 1 + nt] * (chirp(k) * turn)
 
-    def check_run(self, speed, duration, step, positions):
-        f_max = self.n_max * speed
-        if step >= 0.5 / f_max:
-            raise ValueError(f"road {self.name}: its band reaches {f_max:g} Hz, above the Nyquist frequency "
-                             f"{0.5 / step:g} Hz of --step {step:g} s: use --step {_round_down(0.5 / f_max)} "
-                             "or smaller")
-        length = speed * step * (int(round(duration / step)) + 1)
-        if math.floor(self.n_max * length + 1e-9) < max(1, math.ceil(self.n_min * length - 1e-9)):
-            raise ValueError(f"road {self.name}: --duration {duration:g} s is too short for its band "
-                             f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
-        return []
-
 
 def _cos_sum(x, n, a, p, derivative):
     out = np.zeros(x.shape)
