@@ -471,21 +471,36 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
     return out
 
 
+_in_job = False        # a pool worker is running a job (else it waits for one)
+
+
 def _worker_init():
-    """Pool workers: SIGTERM (the pool's terminate) is acted on between steps, so the
-    worker's FMU extraction folder is removed; SIGINT is left to the parent."""
+    """Pool workers: SIGTERM (the pool's terminate) during a job is acted on between steps,
+    so the worker's FMU extraction folder is removed; an idle worker just leaves (the pool
+    terminates its idle workers at every normal end, too); SIGINT is left to the parent."""
     import signal
     interrupts.install()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
+    def on_term(signum, frame):
+        if _in_job:
+            interrupts._handler(signum, frame)
+        else:
+            os._exit(128 + signum)
+    signal.signal(signal.SIGTERM, on_term)
+
 
 def _worker(job):
+    global _in_job
     kwargs, fmu = job
+    _in_job = True
     try:
         with FMUSession(fmu, rebuild="never") as s:
             return simulate(session=s, **kwargs)
     except interrupts.Interrupted as exc:     # cleaned up above; leave without a traceback
         os._exit(exc.exit_status)
+    finally:
+        _in_job = False
 
 
 def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None,
