@@ -1,12 +1,6 @@
-"""Figures (matplotlib, Agg backend: files only, no display needed).
-
-``Background`` draws figures in a forked child process, so that matplotlib's import and the
-rendering run beside the caller's own work (the FMU run, the metrics, the CSV file) instead
-of after it.
-"""
+"""Figures (matplotlib, Agg backend: files only, no display needed)."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Dict, Mapping, Sequence
 
@@ -20,73 +14,6 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
-
-
-class Background:
-    """Run figure functions of this module in a child process.
-
-    >>> bg = Background()                 # fork now: the child imports matplotlib meanwhile
-    >>> bg.submit("time_history", res, path, title)
-    >>> bg.join()                         # every figure written (RuntimeError if one failed)
-
-    Where ``fork`` is not available the figures are drawn at ``submit``, in this process.
-    The child is a daemon and is stopped if this object is dropped before ``join``."""
-
-    def __init__(self):
-        import multiprocessing as mp
-        self._proc = None
-        self._pending = 0
-        if "fork" in mp.get_all_start_methods():
-            ctx = mp.get_context("fork")
-            self._jobs, self._done = ctx.SimpleQueue(), ctx.SimpleQueue()
-            proc = ctx.Process(target=_serve, args=(self._jobs, self._done), daemon=True)
-            try:
-                proc.start()
-                self._proc = proc
-            except OSError:                  # no process to spare: draw inline
-                self._proc = None
-
-    def submit(self, name: str, *args, **kwargs) -> None:
-        if self._proc is None:
-            getattr(sys.modules[__name__], name)(*args, **kwargs)
-            return
-        self._jobs.put((name, args, kwargs))
-        self._pending += 1
-
-    def join(self, timeout: float = 300.0) -> None:
-        if self._proc is None:
-            return
-        errors = [self._done.get() for _ in range(self._pending)]
-        self._pending = 0
-        self._jobs.put(None)
-        self._proc.join(timeout)
-        self._proc = None
-        failed = [e for e in errors if e]
-        if failed:
-            raise RuntimeError(f"drawing a figure failed: {failed[0]}")
-
-    def __del__(self):
-        proc = getattr(self, "_proc", None)
-        if proc is not None and proc.is_alive():
-            proc.terminate()
-
-
-def _serve(jobs, done) -> None:
-    """The child's loop: draw each (name, args, kwargs) until None; report '' or the error."""
-    try:
-        _plt()                             # the import overlaps the parent's work
-    except Exception:
-        pass                               # reported with the first figure
-    while True:
-        job = jobs.get()
-        if job is None:
-            return
-        name, args, kwargs = job
-        try:
-            globals()[name](*args, **kwargs)
-            done.put("")
-        except Exception as exc:
-            done.put(f"{name}: {type(exc).__name__}: {exc}")
 
 
 def _save(plt, fig, path: Path, title: str) -> Path:
