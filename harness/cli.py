@@ -180,25 +180,24 @@ def cmd_ride(args) -> int:
         if control is None:
             res = simulate(road, speed, args.duration, args.step, params, args.suspension,
                            outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
-            metrics = frequency.time_metrics(res, args.step, settle=settle)
         else:
             res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
                                   control["law"], control["parameters"], fmu=fmu, progress=not args.json)
-            metrics = active.time_metrics(res, args.step, settle=settle)
         fs = 1.0 / args.step
         i0 = int(round(settle * fs))
-        aw_z = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
+        aw_full = iso.weight_signal(res["seat_az"], fs, "Wk")     # once: the metrics, MTVV, crest factor
+        metrics = (frequency.time_metrics if control is None else active.time_metrics)(
+            res, args.step, settle=settle, az_wk=aw_full)
+        aw_z = aw_full[i0:]
         a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
         extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs),
                   "az_crest_factor": iso.crest_factor(aw_z)}
-        del aw_z
+        del aw_z, aw_full
         write_csv(folder / "ride.csv", res)
         title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
             f", road {args.road}, {args.speed_kmh:g} km/h"
-        interrupts.check()
         plots.time_history(res[res["time"] <= min(args.duration, settle + 20.0)], folder / "time_history.png",
                            title)
-        interrupts.check()
         sl = slice(i0, None)
         f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
         _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)

@@ -251,15 +251,17 @@ def performance_index(metrics: Mapping[str, float], rho: float) -> float:
     return metrics["az_w85_rms"] ** 2 + rho * 0.5 * (metrics["defl_front_rms"] ** 2 + metrics["defl_rear_rms"] ** 2)
 
 
-def time_metrics(res: np.ndarray, step: float, settle: float = 10.0) -> Dict[str, float]:
+def time_metrics(res: np.ndarray, step: float, settle: float = 10.0,
+                 az_wk: Optional[np.ndarray] = None) -> Dict[str, float]:
     """The same metrics from a time-domain run (structured array with seat_az,
     seat_ax, cab_defl_front, cab_defl_rear), skipping the first ``settle`` s.
-    Adds az_vdv (Wk, over the analysed part)."""
+    Adds az_vdv (Wk, over the analysed part).  az_wk: the whole record's seat_az
+    already Wk-weighted (iso.weight_signal), when the caller needs it too."""
     fs = 1.0 / step
     i0 = int(round(settle * fs))
     if res.size - i0 < 2:
         raise ValueError(f"the run is not longer than the settling time {settle} s")
-    az_w = iso.weight_signal(res["seat_az"], fs, "Wk")[i0:]
+    az_w = (iso.weight_signal(res["seat_az"], fs, "Wk") if az_wk is None else az_wk)[i0:]
     ax_w = iso.weight_signal(res["seat_ax"], fs, "Wd")[i0:]
     az = res["seat_az"][i0:]
     ax = res["seat_ax"][i0:]
