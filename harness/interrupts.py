@@ -64,10 +64,6 @@ def restore(previous) -> None:
         signal.signal(sig, handler)
 
 
-def pending() -> Optional[int]:
-    return _pending
-
-
 def check() -> None:
     """Raise Interrupted if a signal arrived (call between steps, chunks, files)."""
     global _raised

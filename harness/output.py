@@ -201,16 +201,19 @@ def check_folder(path) -> Path:
         path = path.resolve()          # swap the folder it names, not the link
     if path.exists() and not path.is_dir():
         raise OutputError(path, "it is a file, not a folder")
-    probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
+    probe = _existing_ancestor(path)
     if not probe.is_dir():
         raise OutputError(path, f"{probe} is a file, not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(path, f"{probe} is not writable"
                           + (" (read-only file system)" if _read_only(probe) else ""))
+    return path
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """``path`` itself if it exists, else its nearest existing ancestor (the root at last)."""
+    while not path.exists() and path.parent != path:
+        path = path.parent
     return path
 
 
@@ -224,9 +227,7 @@ def _read_only(path: Path) -> bool:
 def check_room(path, need_bytes: int) -> None:
     """Raise OutputError if the file system of ``path`` (or its first existing ancestor)
     has less than ``need_bytes`` free."""
-    probe = Path(path).absolute()
-    while not probe.exists() and probe.parent != probe:
-        probe = probe.parent
+    probe = _existing_ancestor(Path(path).absolute())
     free = shutil.disk_usage(probe).free
     if need_bytes > free:
         raise OutputError(path, f"not enough room: the run's files need about {_size(need_bytes)}, "
@@ -264,10 +265,6 @@ class RunFolder:
 
     def __truediv__(self, name: str) -> Path:
         return self.tmp / name
-
-    def final(self, name: str) -> Path:
-        """Where ``name`` will be after the commit."""
-        return self.path / name
 
     def commit(self) -> None:
         """Move the run's files into place as one step (the last interruptible point is before it)."""

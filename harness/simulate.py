@@ -91,7 +91,7 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
         with _build_lock(path):
             if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
                 build_fmu.build(path, quiet=quiet)
-    elif not path.exists() and not path.is_dir():
+    elif not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
     elif default and build_fmu.is_stale(path):
         print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
@@ -335,9 +335,7 @@ class FMUSession:
                 step_loop(f, in_vr, first_in[:1], out_vr, buf, start_time, dt)   # outputs at t0
                 for j, o in enumerate(outputs):
                     out[o][0] = buf[0, j]
-                pending = first_in
-                for chunk in itertools.chain([None], it):
-                    inputs = pending if chunk is None else batch(*chunk)
+                for inputs in itertools.chain([first_in], (batch(*c) for c in it)):
                     rows = min(len(inputs), n - 1 - row)   # the last row's inputs start no step
                     if rows <= 0:
                         break
