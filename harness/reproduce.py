@@ -18,7 +18,6 @@ tables as data.  Under both readings (harness/readings.py):
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
@@ -31,6 +30,7 @@ from harness import iso2631 as iso
 from harness import linearize as lz
 from harness import nonlinear as nl
 from harness import paper, readings, stationarity, tradeoff
+from harness.output import atomic_write_text, run_folder, strict_json
 
 G = paper.G
 QUICK_N_PER_HZ = 50
@@ -70,9 +70,7 @@ def nonlinear_tables(reading: str, n_per_hz: int, fmu_seeds: Sequence[int] = (),
     for i, c in enumerate(cases):
         p = printed[(c["law"], c["alpha"])]
         lin = lz.linearize(c["params"], "conventional", psd, n_per_hz=n_per_hz)
-        pe = {k: v for k, v in p.printed.items()}
-        if c["law"] == "linear":
-            pe["ax_w85_rms"] = paper.T4_LINEAR_AX_G * G
+        pe = dict(p.printed)        # the linear row's ax is Table 4's, in paper.rows() already
         pe.update({"k_eq_front": p.params["k5"], "k_eq_rear": p.params["k6"],
                    "c_eq_front": p.params["c5"], "c_eq_rear": p.params["c6"]})
         el = {**{k: lin.metrics[k] for k in paper.RESULT_KEYS},
@@ -105,8 +103,7 @@ def spectra(reading: str, n_per_hz: int) -> Dict:
 
 def modes() -> Dict:
     m = tm.build_model()
-    und = tm.undamped_modes(tm.build_model({k: 0.0 for k in ("c1", "c2", "c3", "c4", "ct1", "ct2", "ct3", "ct4",
-                                                               "c5", "c6")}))
+    und = tm.undamped_modes(m)         # K and M only: the dampers do not enter
     return {"damped": [x.__dict__ for x in tm.damped_modes(m)], "undamped": [x.__dict__ for x in und]}
 
 
@@ -263,9 +260,7 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "reproduction.md.part"
-        tmp.write_text(markdown(doc))
-        tmp.replace(out / "reproduction.md")
+        atomic_write_text(out / "reproduction.md", markdown(doc))
     return doc
 
 
@@ -413,29 +408,14 @@ def markdown(doc: Dict) -> str:
     return "\n".join(L) + "\n"
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
-
-
 def cli(args) -> int:
-    from harness.output import run_folder, strict_json
     folder = run_folder(args.out, "reproduce", 20e6)
     with folder:
         doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration)
         folder.commit()
     out = folder.path
     if args.json:
-        print(strict_json(_jsonable(doc)))
+        print(strict_json(doc))
         return 0
     for r in readings.READINGS:
         s = doc["fit"][r]["score"]
