@@ -117,7 +117,8 @@ class RoadProfile(GuardedSlave):
         except ValueError as exc:
             raise InputError(str(exc)) from None
         if isinstance(prof, rp.RandomRoad):
-            prof.with_length(self.p["profile_length"])
+            # its components (frequency grid, PSD, random phases) once, not at every step
+            prof = rp.SumOfSines(*prof.components(self.p["profile_length"]), name=prof.name)
         self._profile = prof
         self.t = self.start_time
         self._evaluate()
