@@ -624,7 +624,7 @@ def validate_state(s) -> None:
     _finite_number(s, "t")
     _finite_number(s, "s_out", 0.0)
     if s["x"] is not None:
-        _finite_vector(s, "x", tm.build_model(params, s["suspension"]).n_states)
+        _finite_vector(s, "x", tm.state_count(s["suspension"]))
     h = s["history"]
     if not isinstance(h, dict) or not all(k in h for k in ("t", "z", "v", "z_flat")):
         raise InputError("FMU state: history must have t, z, v and z_flat")

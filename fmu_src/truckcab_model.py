@@ -452,6 +452,12 @@ STATE_OUTPUTS = ("cab_z", "cab_pitch", "tractor_z", "tractor_pitch", "trailer_pi
                  "axle_vz_1", "axle_vz_2", "axle_vz_3", "axle_vz_4")
 
 
+def state_count(suspension: str) -> int:
+    """Length of the state vector: q and q' (2 N_Q), plus one internal state per mount
+    for EIC and ECD (the series spring's end)."""
+    return 2 * N_Q + (0 if suspension == "conventional" else 2)
+
+
 def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
                 check: bool = True) -> TruckModel:
     """Assemble the model for parameter overrides ``params`` (SI) and a cab suspension type."""
@@ -473,8 +479,8 @@ def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = 
     k = np.array([p["k5"], p["k6"]])
     c = np.array([p["c5"], p["c6"]])
     ks = np.array([p["k55"], p["k66"]])
-    nw = 0 if suspension == "conventional" else 2
-    n = 2 * N_Q + nw
+    n = state_count(suspension)
+    nw = n - 2 * N_Q
     iq, iv, iw = slice(0, N_Q), slice(N_Q, 2 * N_Q), slice(2 * N_Q, n)
 
     # mount force F_j = Fx[j] @ x; internal states w_j' = Wx[j] @ x
