@@ -124,7 +124,7 @@ class System:
         """Copy connected outputs to inputs (all destinations, or one).  With
         detect, only changed inputs are set and the return says if any was."""
         changed = False
-        links = [lk for lk in self._links if dst is None or lk[0] == dst]
+        links = self._links if dst is None else [lk for lk in self._links if lk[0] == dst]
         if not detect:                      # jacobi: all outputs read, then all inputs set
             values = [ss.fmu.getReal(svr) for _, ss, svr, _, _ in links]
             for (_, _, _, ds, dvr), vals in zip(links, values):
