@@ -148,7 +148,6 @@ class LinearLaw:
     Kw: np.ndarray      # (2, n_w)
     Aw: np.ndarray      # (n_w, n_w)
     Bw: np.ndarray      # (n_w, 1)
-    K_lqr: Optional[np.ndarray] = None   # the design's full gain (2, 18 + 2 + n_w)
     A_design: Optional[np.ndarray] = None
 
 
@@ -190,7 +189,7 @@ def lqr_design(p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) 
     K = np.linalg.solve(R, B.T @ P)
     Ky = np.zeros((2, len(INPUTS)))
     Ky[:, I_STATE] = -K[:, :n]
-    return LinearLaw(Ky=Ky, Kf=-K[:, n:n + 2], Kw=-K[:, n + 2:], Aw=Aw, Bw=Bw, K_lqr=K, A_design=A - B @ K)
+    return LinearLaw(Ky=Ky, Kf=-K[:, n:n + 2], Kw=-K[:, n + 2:], Aw=Aw, Bw=Bw, A_design=A - B @ K)
 
 
 def linear_law(law: str, p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) -> LinearLaw:

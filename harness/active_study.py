@@ -39,9 +39,6 @@ LAWS = {
 }
 ROADS = {"paper": paper_psd, "iso8608:B": lambda n: iso8608_psd(n, "B"), "iso8608:C": lambda n: iso8608_psd(n, "C"),
          "iso8608:D": lambda n: iso8608_psd(n, "D")}
-TABLE_KEYS = ("az_wk_rms", "az_w85_rms", "az_vdv", "defl_front_rms", "defl_rear_rms", "act_force_front_rms",
-              "act_force_rear_rms", "act_force_front_peak", "act_force_rear_peak", "act_power_mean",
-              "act_power_positive_mean")
 
 
 def _save_json(path: Path, obj) -> None:

@@ -94,8 +94,6 @@ def evaluate(base: Optional[Mapping[str, float]] = None, psd_scale: float = 1.0,
             "ecd_az_ratio": float(np.mean(ecd))}
 
 
-PAPER_INDICATORS = {"rear_defl_linear_over_cube0": 0.462 / 0.556, "az_t5_over_linear": 0.148 / 0.146,
-                    "tractor_pitch_zeta": float("nan"), "ecd_az_ratio": 1.0}
 
 # (group, label, kwargs of evaluate)
 CANDIDATES = [

@@ -34,8 +34,6 @@ PAPER_UNITS = {"az_w85_rms": ("g", G), "ax_w85_rms": ("g", G),
                "defl_front_rms": ("cm", CM), "defl_rear_rms": ("cm", CM)}
 RESULT_KEYS = ("az_w85_rms", "ax_w85_rms", "defl_front_rms", "defl_rear_rms")
 
-C5_OPT, C6_OPT = 9.63 * KN, 5.8 * KN       # the rho = 1e6 conventional optimum's dampers
-K5_OPT, K6_OPT = 116 * KN, 69.6 * KN       # and springs
 
 
 @dataclass(frozen=True)
