@@ -61,7 +61,7 @@ def output_spectra(model: tm.TruckModel, spatial_psd: Callable = paper_psd,
                    f: Optional[np.ndarray] = None) -> Spectra:
     """PSD of each output for the road ``spatial_psd`` at the model's speed."""
     if f is None:
-        f = np.linspace(band[0], band[1], int((band[1] - band[0]) * n_per_hz) + 1)
+        f = _grid(band, n_per_hz)
     H = tm.frequency_response(model, f, outputs)
     sq = temporal_psd(spatial_psd, f, model.params["speed"])
     return Spectra(f, {o: np.abs(H[i]) ** 2 * sq for i, o in enumerate(outputs)}, sq)

@@ -58,10 +58,11 @@ def peaks(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> 
 
 
 def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = None,
-                  spatial_psd=paper_psd) -> Dict[str, float]:
-    """Mount parameters of a law with linear part alpha k_op, sized to the optimum's peak force."""
+                  spatial_psd=paper_psd, pk: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+    """Mount parameters of a law with linear part alpha k_op, sized to the optimum's peak force
+    (pk: ``peaks(base, spatial_psd)`` when the caller has it)."""
     p = {**tm.DEFAULTS, **(base or {})}
-    pk = peaks(base, spatial_psd)
+    pk = pk or peaks(base, spatial_psd)
     out = {}
     for j in ("5", "6"):
         k_op = p[f"k{j}"]
@@ -77,10 +78,11 @@ def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = 
     return {**(base or {}), **out}
 
 
-def damper_params(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, float]:
+def damper_params(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd,
+                  pk: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
     """Square-law dampers c_n = c_op / v_p in place of the viscous ones."""
     p = {**tm.DEFAULTS, **(base or {})}
-    pk = peaks(base, spatial_psd)
+    pk = pk or peaks(base, spatial_psd)
     return {**(base or {}), "c5": 0.0, "c6": 0.0, "cn5": p["c5"] / pk["v5"], "cn6": p["c6"] / pk["v6"]}
 
 
@@ -103,10 +105,11 @@ def cases(reading: str = "stated") -> List[Dict]:
     """The Table 4-5 cases under a reading (harness/readings.py): sized on its road."""
     from harness import readings
     base, psd = readings.setup(reading)
-    rows = [{"law": "linear", "alpha": 1.0, "params": spring_params("linear", 1.0, base, psd)}]
+    pk = peaks(base, psd)             # one baseline solution sizes every case
+    rows = [{"law": "linear", "alpha": 1.0, "params": spring_params("linear", 1.0, base, psd, pk)}]
     for law in ("linear-square", "linear-cube"):
-        rows += [{"law": law, "alpha": a, "params": spring_params(law, a, base, psd)} for a in ALPHAS]
-    rows.append({"law": "square-law damper", "alpha": 1.0, "params": damper_params(base, psd)})
+        rows += [{"law": law, "alpha": a, "params": spring_params(law, a, base, psd, pk)} for a in ALPHAS]
+    rows.append({"law": "square-law damper", "alpha": 1.0, "params": damper_params(base, psd, pk)})
     return rows
 
 
