@@ -145,6 +145,7 @@ typedef struct {
     double last_time;                /* for fmi2GetRealStatus(fmi2LastSuccessfulTime) */
     PyObject *cls, *kwargs, *obj;    /* slave class, its constructor keywords, the instance */
     PyObject *m[N_METHODS];          /* bound methods of obj */
+    PyObject *log_queue;             /* obj's log list (pythonfmu creates it once per instance) */
     char **strings;                  /* fmi2GetString results, valid until the next call */
     size_t n_strings;
     PyObject *ser_state, *ser_bytes; /* fmi2SerializedFMUstateSize result, for fmi2SerializeFMUstate */
@@ -584,11 +585,10 @@ static PyObject *call(PyObject *f, PyObject *a, PyObject *b2, PyObject *c) {
 
 /* Forward the messages the slave queued (pythonfmu's log queue) and empty it. */
 static void drain_log(Bridge *b) {
-    if (!b->m[M_LOG_QUEUE]) return;
-    PyObject *q = call(b->m[M_LOG_QUEUE], NULL, NULL, NULL);
-    if (!q) { python_failed(b, "reading the slave's log queue"); return; }
+    PyObject *q = b->log_queue;        /* the list itself: no Python call per FMI call */
+    if (!q) return;
     Py_ssize_t n = py.List_Size(q);
-    if (n < 0) { py.Err_Clear(); py.DecRef(q); return; }
+    if (n <= 0) { if (n < 0) py.Err_Clear(); return; }
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *item = py.List_GetItem(q, i);               /* borrowed */
         PyObject *msg = item ? py.Object_GetAttrString(item, "msg") : NULL;
@@ -608,7 +608,6 @@ static void drain_log(Bridge *b) {
         if (st) py.DecRef(st);
     }
     if (py.List_SetSlice(q, 0, n, NULL) < 0) py.Err_Clear();
-    py.DecRef(q);
 }
 
 static int bind_methods(Bridge *b) {
@@ -619,11 +618,22 @@ static int bind_methods(Bridge *b) {
             return 0;
         }
     }
+    /* pythonfmu's Fmi2Slave makes log_queue once and only appends to it; the bridge
+       empties it in place, so the list fetched here stays the one to read */
+    b->log_queue = call(b->m[M_LOG_QUEUE], NULL, NULL, NULL);
+    if (!b->log_queue) { python_failed(b, "reading the slave's log queue"); return 0; }
+    if (py.List_Size(b->log_queue) < 0) {
+        py.Err_Clear();
+        xdecref(&b->log_queue);
+        report(b, fmi2Error, "logStatusError", "the slave's log queue is not a list");
+        return 0;
+    }
     return 1;
 }
 
 static void drop_instance(Bridge *b) {
     for (int i = 0; i < N_METHODS; i++) xdecref(&b->m[i]);
+    xdecref(&b->log_queue);
     xdecref(&b->ser_state);
     xdecref(&b->ser_bytes);
     xdecref(&b->obj);
