@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
+from harness.output import atomic_write_text
 from harness.study import ALL_METRICS, Case, Study
 
 INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
@@ -336,7 +337,7 @@ def _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, prog
                          "or choose another folder")
     parts.mkdir(parents=True, exist_ok=True)
     import json
-    _atomic(out / "study.json", lambda tmp: tmp.write_text(json.dumps(study.to_dict(), indent=2)))
+    atomic_write_text(out / "study.json", json.dumps(study.to_dict(), indent=2))
     todo = [c for c in cases if c.case_id not in done]
     t0 = time.perf_counter()
     computed = 0
