@@ -42,14 +42,10 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-if __package__:                      # the harness: fmu_src.cab_control
-    from harness import iso2631 as iso
-    from . import truckcab_model as tm
-else:                                # inside the FMU: resources/ is on sys.path
-    try:
-        import iso2631 as iso
-    except ImportError:              # building the FMU: fmu_src/ on sys.path, not harness/
-        from harness import iso2631 as iso
+try:                                 # the harness imports this file as fmu_src.cab_control
+    from . import iso_weighting, truckcab_model as tm
+except ImportError:                  # CabController.fmu: flat in resources/, siblings by bare name
+    import iso_weighting
     import truckcab_model as tm
 
 LAWS = ("passive", "skyhook", "groundhook", "semi-active", "lqr")
@@ -129,7 +125,7 @@ def check_parameters(law: str, params: Mapping[str, float]) -> Dict[str, float]:
 
 def weighting_ss() -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """ISO 2631-1 Wk as a balanced state space (Aw, Bw, Cw, Dw); input m/s2, output m/s2."""
-    z, p, k = iso.weighting_zpk("Wk")
+    z, p, k = iso_weighting.weighting_zpk("Wk")
     A, B, C, D = scipy.signal.zpk2ss(z, p, k)
     A, B, C = np.real(A), np.real(B), np.real(C)
     # scale the states (the companion form spans many decades)

@@ -9,12 +9,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
 import cab_control as cc
 import truckcab_model as tm
-from fmi_plumbing import GuardedSlave, InputError
+from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
@@ -25,12 +24,8 @@ _TRUCK_OUT = {name: (unit, desc) for name, unit, desc in tm.OUTPUTS}
 class CabController(GuardedSlave):
     """Active / semi-active cab suspension controller for TruckCab."""
 
-    author = "TruckCab developers"
     description = ("Cab suspension controller for TruckCab: passive, skyhook, groundhook, semi-active "
                    "(skyhook-clipped damper) and LQR state feedback, with force saturation and actuator lag")
-    version = "0.1.0"
-    license = "MIT"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -40,17 +35,19 @@ class CabController(GuardedSlave):
         self.ctrl = None
         for i, name in enumerate(cc.INPUTS):
             unit, desc = _TRUCK_OUT[name]
-            self.add_real(name, self._get_y(i), self._set_y(i), causality=IN, unit=unit, start=0.0,
+            self.add_real(name, item_getter(self, "y", i, float), item_setter(self, "y", i), causality=IN,
+                          unit=unit, start=0.0,
                           description=f"Measurement: TruckCab output {name} ({desc})")
         for j, (name, mount) in enumerate(zip(cc.FORCES, tm.MOUNTS)):
             self.add_real(name, self._force(j), causality=OUT, unit="N",
                           depends_on=[f"cab_defl_rate_{mount}"],
                           description=f"Actuator force at the {mount} cab mount, + pushes cab and frame apart "
                           "(connect to TruckCab's input of the same name)")
-        self.add_string("law", lambda: self.law, self._set_law,
+        self.add_string("law", lambda: self.law, attr_setter(self, "law"),
                         description="Control law: " + " | ".join(cc.LAWS))
         for p in cc.PARAMS:
-            self.add_real(p.name, self._get_p(p.name), self._set_p(p.name), causality=PAR,
+            self.add_real(p.name, item_getter(self, "params", p.name), item_setter(self, "params", p.name),
+                          causality=PAR,
                           variability=Fmi2Variability.fixed, unit=p.unit, start=p.default,
                           min=p.lower, max=p.upper, description=p.description)
 
@@ -67,26 +64,6 @@ class CabController(GuardedSlave):
                 self.y[pos] = vals
                 return
         super().set_real(vrs, values)
-
-    # -- variables ---------------------------------------------------------
-    def _get_y(self, i):
-        return lambda: float(self.y[i])
-
-    def _set_y(self, i):
-        def set_(value):
-            self.y[i] = value
-        return set_
-
-    def _get_p(self, name):
-        return lambda: self.params[name]
-
-    def _set_p(self, name):
-        def set_(value):
-            self.params[name] = value
-        return set_
-
-    def _set_law(self, value):
-        self.law = value
 
     def _force(self, j):
         def get():

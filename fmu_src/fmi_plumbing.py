@@ -23,6 +23,7 @@ from typing import Any, Callable, Dict, Optional, Sequence
 
 import numpy as np
 from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -51,6 +52,32 @@ class VarSpec:
     depends_on: Optional[Sequence[str]] = None   # outputs: inputs with direct feedthrough
 
 
+def item_getter(owner, attr: str, key, conv: Optional[Callable] = None) -> Callable[[], Any]:
+    """Getter of ``owner.<attr>[key]`` (the container looked up at each call: a state
+    load may replace it), converted by ``conv`` if given."""
+    if conv is None:
+        return lambda: getattr(owner, attr)[key]
+    return lambda: conv(getattr(owner, attr)[key])
+
+
+def item_setter(owner, attr: str, key, then: Optional[Callable[[], None]] = None) -> Callable[[Any], None]:
+    """Setter of ``owner.<attr>[key]``; ``then()`` runs after it (to drop what the value invalidates)."""
+    def set_(value):
+        getattr(owner, attr)[key] = value
+        if then is not None:
+            then()
+    return set_
+
+
+def attr_setter(owner, attr: str, then: Optional[Callable[[], None]] = None) -> Callable[[Any], None]:
+    """Setter of ``owner.<attr>``; ``then()`` runs after it."""
+    def set_(value):
+        setattr(owner, attr, value)
+        if then is not None:
+            then()
+    return set_
+
+
 class GuardedSlave(Fmi2Slave):
     """Fmi2Slave whose calls never raise and whose model description is complete.
 
@@ -58,6 +85,12 @@ class GuardedSlave(Fmi2Slave):
     implement ``validate_set(name, value)`` (raise InputError to reject a value),
     ``step(t, h)``, ``initialize()`` and ``state_dict()``/``load_state_dict()``.
     """
+
+    # the same for every TruckCab FMU (each sets its own description)
+    author = "TruckCab developers"
+    version = "0.1.0"
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
 import road_profiles as rp
-from fmi_plumbing import GuardedSlave, InputError
+from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 
 OUT = Fmi2Causality.output
 PAR = Fmi2Causality.parameter
@@ -24,11 +23,7 @@ PAR = Fmi2Causality.parameter
 class RoadProfile(GuardedSlave):
     """Road elevation and rate under the four axles of TruckCab."""
 
-    author = "TruckCab developers"
     description = "Road profile source for TruckCab: paper PSD, ISO 8608 classes A-H and discrete events"
-    version = "0.1.0"
-    license = "MIT"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -39,9 +34,9 @@ class RoadProfile(GuardedSlave):
         self.t = 0.0
         self._profile = None
         self._y = np.zeros(8)
-        self.add_string("road", lambda: self.road, self._attr_setter("road"),
+        self.add_string("road", lambda: self.road, attr_setter(self, "road"),
                         description=f"Road: {rp.ROAD_SPEC_HELP}")
-        self.add_integer("seed", lambda: self.seed, self._attr_setter("seed"), start=0,
+        self.add_integer("seed", lambda: self.seed, attr_setter(self, "seed"), start=0,
                          description="Random road seed (random phases)")
         units = {"speed": "m/s", "x2": "m", "x3": "m", "x4": "m", "profile_length": "m", "f_min": "Hz", "f_max": "Hz"}
         desc = {"speed": "Vehicle speed", "x2": "Tractor rear axle behind the front axle",
@@ -51,7 +46,7 @@ class RoadProfile(GuardedSlave):
         bounds = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
                   "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
         for name in self.p:
-            self.add_real(name, self._pget(name), self._pset(name), causality=PAR, variability=Fmi2Variability.fixed,
+            self.add_real(name, item_getter(self, "p", name), item_setter(self, "p", name), causality=PAR, variability=Fmi2Variability.fixed,
                           unit=units[name], description=desc[name],
                           start=self.p[name], min=bounds[name][0], max=bounds[name][1])
         for i in range(4):
@@ -60,17 +55,6 @@ class RoadProfile(GuardedSlave):
         for i in range(4):
             self.add_real(f"road_v_{i + 1}", self._out(4 + i), causality=OUT, unit="m/s",
                           description=f"Road vertical rate under axle {i + 1}")
-
-    def _attr_setter(self, name):
-        return lambda v: setattr(self, name, v)
-
-    def _pget(self, name):
-        return lambda: self.p[name]
-
-    def _pset(self, name):
-        def set_(v):
-            self.p[name] = v
-        return set_
 
     def _out(self, k):
         def get():

@@ -11,11 +11,10 @@ import math
 from collections import OrderedDict
 
 import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 
 import truckcab_model as tm
-from fmi_plumbing import GuardedSlave, InputError
+from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 from pythonfmu.variables import Real
 from road_input import FrontHistory, pieces
 
@@ -73,12 +72,8 @@ def _law(p):
 class TruckCab(GuardedSlave):
     """Tractor-semitrailer with a suspended cab (9 DOF, planar)."""
 
-    author = "TruckCab developers"
     description = ("Planar ride model of a tractor-semitrailer with a suspended cab: 9 DOF, "
                    "conventional/EIC/ECD cab mounts, nonlinear springs and square-law dampers")
-    version = "0.1.0"
-    license = "MIT"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.002)
 
     # The hot calls (set the 10 inputs, step, get outputs) run through precomputed
     # fast paths; False runs the plain generic ones instead (the tests compare both).
@@ -113,18 +108,23 @@ class TruckCab(GuardedSlave):
 
     # -- variables ---------------------------------------------------------
     def _register(self):
-        def inp(slot, *args, **kw):
-            self._in_slot[self.add_real(*args, **kw).value_reference] = slot
+        def inp(slot, name, arr, i, **kw):      # an input: self.<arr>[i], a new value drops the outputs
+            var = self.add_real(name, item_getter(self, arr, i, float), item_setter(self, arr, i, self._inputs_changed),
+                                **kw)
+            self._in_slot[var.value_reference] = slot
+
+        def fixed(attr):                       # a setting: a new value drops the cached step matrices
+            return attr_setter(self, attr, self._fastc.clear)
 
         for i in range(4):
-            inp(i, ROAD_Z[i], self._getter(self.u, i), self._setter(self.u, i), causality=IN, unit="m",
+            inp(i, ROAD_Z[i], "u", i, causality=IN, unit="m",
                 start=0.0, description=f"Road elevation under the {AXLE_NAMES[i]} (from static equilibrium)")
         for i in range(4):
-            inp(4 + i, ROAD_V[i], self._getter(self.v, i), self._setter(self.v, i), causality=IN, unit="m/s",
+            inp(4 + i, ROAD_V[i], "v", i, causality=IN, unit="m/s",
                 start=0.0, description=f"Road vertical rate under the {AXLE_NAMES[i]}; the road is "
                 f"taken as {ROAD_Z[i]} + {ROAD_V[i]} * (time since the step began) over each step")
         for i, m in enumerate(tm.MOUNTS):
-            inp(8 + i, ACTUATORS[i], self._getter(self.f, i), self._setter(self.f, i), causality=IN, unit="N",
+            inp(8 + i, ACTUATORS[i], "f", i, causality=IN, unit="N",
                 start=0.0, description=f"Actuator force between cab and frame at the {m} mount "
                 "(+ pushes them apart), held over a step")
         deps = _output_dependencies()
@@ -132,45 +132,25 @@ class TruckCab(GuardedSlave):
             var = self.add_real(name, self._output(k), causality=OUT, unit=unit, description=desc,
                                 depends_on=deps[name])
             self._out_row[var.value_reference] = k
-        self.add_string("suspension", lambda: self.suspension, self._set_attr("suspension"),
+        self.add_string("suspension", lambda: self.suspension, fixed("suspension"),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
-        self.add_boolean("road_front_only", lambda: self.road_front_only, self._set_attr("road_front_only"),
+        self.add_boolean("road_front_only", lambda: self.road_front_only, fixed("road_front_only"),
                          description="If true only road_z_1/road_v_1 are read; the other axles get them "
                          "delayed by distance/speed (eq. 3)")
-        self.add_real("max_substep", lambda: self.max_substep, self._set_attr("max_substep"), causality=PAR,
+        self.add_real("max_substep", lambda: self.max_substep, fixed("max_substep"), causality=PAR,
                       unit="s", min=1e-6, max=0.01, variability=Fmi2Variability.fixed,
                       description="Largest RK4 substep for nonlinear cab mounts (linear mounts are integrated "
                       "exactly and ignore it)")
         for p in tm.PARAMS:
-            self.add_real(p.name, self._param_getter(p.name), self._param_setter(p.name), causality=PAR,
+            self.add_real(p.name, item_getter(self, "params", p.name),
+                          item_setter(self, "params", p.name, self._forget_model), causality=PAR,
                           unit=p.unit, description=p.description, start=p.default,
                           min=p.lower, max=p.upper)
 
-    def _getter(self, arr, i):
-        return lambda: float(arr[i])
-
-    def _setter(self, arr, i):
-        def set_(value):
-            arr[i] = value
-            self.s_out = 0.0
-            self._y = None
-        return set_
-
-    def _set_attr(self, name):
-        def set_(value):
-            setattr(self, name, value)
-            self._fastc.clear()
-        return set_
-
-    def _param_getter(self, name):
-        return lambda: self.params[name]
-
-    def _param_setter(self, name):
-        def set_(value):
-            self.params[name] = value
-            self._forget_model()
-        return set_
+    def _inputs_changed(self):
+        self.s_out = 0.0
+        self._y = None
 
     def _forget_model(self):
         self._f_at_x = None
