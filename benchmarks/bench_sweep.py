@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness.study import Study
+from harness.sweep.study import Study
 from harness.sweep import run_sweep
 
 

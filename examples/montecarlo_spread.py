@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from harness.sweep_plots import spread_by_duration, spread_plot
+from harness.sweep.plots import spread_by_duration, spread_plot
 
 
 def main():

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from harness.sweep_plots import metric_vs_parameter, tradeoff_scatter
+from harness.sweep.plots import metric_vs_parameter, tradeoff_scatter
 
 
 def main():

@@ -77,19 +77,11 @@ RHO = number(0.0, 1e12)
 
 
 def _parse_set(items: List[str]) -> Dict[str, float]:
-    out = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep:
-            raise CLIError(f"--set {item!r}: use NAME=VALUE, e.g. --set k5=120e3")
-        if name not in tm.PARAM_BY_NAME:
-            raise CLIError(f"--set {name}: unknown parameter; known: {', '.join(tm.PARAM_BY_NAME)}")
-        try:
-            out[name] = float(value)
-        except ValueError:
-            raise CLIError(f"--set {name}={value!r}: not a number") from None
-    return out
+    from harness.options import parse_sets
+    try:
+        return parse_sets(items, tm.PARAM_BY_NAME)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def _settle(args, road) -> float:
@@ -164,7 +156,7 @@ def cmd_ride(args) -> int:
     # everything is checked before the run: options, road, size, output folder, FMU
     control = None
     if args.controller or any(item.startswith("controller.") for item in args.set):
-        from harness import active      # CabController.fmu in the loop (harness/cosim.py)
+        from harness import active      # CabController.fmu in the loop (harness/active/cosim.py)
         control = active.ride_controller(args)     # takes the controller.* items out of args.set
     params = _params(args)
     speed = params["speed"]
@@ -319,12 +311,12 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from harness import reproduce
+    from harness.paper import reproduce
     return reproduce.cli(args)
 
 
 def cmd_nonlinear(args) -> int:
-    from harness import nonlinear
+    from harness.paper import nonlinear
     return nonlinear.cli(args)
 
 

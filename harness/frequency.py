@@ -223,32 +223,42 @@ def _metric_weights(band, paper_band, n_per_hz, spatial_psd, speed):
     return tuple(out)
 
 
+METRIC_SIGNALS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+
+
+def metric_weights(f: np.ndarray) -> Dict[str, Tuple[int, object]]:
+    """Each of the six metrics at the frequencies f (Hz) as (row in METRIC_SIGNALS, weight):
+    Wk and Wd (ISO 2631-1:1997), the older weighting inside the paper's band, 1 for the
+    deflections.  The weight multiplies the output's response at f."""
+    in_paper = (f >= PAPER_BAND[0]) & (f <= PAPER_BAND[1])
+    return {"az_wk_rms": (0, iso.weighting("Wk", f)), "ax_wd_rms": (1, iso.weighting("Wd", f)),
+            "az_w85_rms": (0, iso.weighting_1985(f, "z") * in_paper),
+            "ax_w85_rms": (1, iso.weighting_1985(f, "x") * in_paper),
+            "defl_front_rms": (2, 1.0), "defl_rear_rms": (3, 1.0)}
+
+
 def sines_metrics(model: tm.TruckModel, n: np.ndarray, amplitude: np.ndarray) -> Dict[str, float]:
     """Metrics of the steady response to the road sum_i A_i cos(2 pi n_i x + phi_i),
     at the temporal frequencies f_i = n_i v: mean squares add over frequencies
     (phases do not matter over whole periods)."""
     f = np.asarray(n) * model.params["speed"]
     a2 = 0.5 * np.asarray(amplitude) ** 2
-    H = tm.frequency_response(model, f, ["seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear"])
-    in_paper = (f >= PAPER_BAND[0]) & (f <= PAPER_BAND[1])
+    H = tm.frequency_response(model, f, list(METRIC_SIGNALS))
+    return {key: float(np.sqrt(np.sum(np.abs(H[i] * w) ** 2 * a2))) for key, (i, w) in metric_weights(f).items()}
 
-    def ms(h, w=1.0, mask=True):
-        return float(np.sqrt(np.sum(np.abs(h * w) ** 2 * a2 * mask)))
 
-    return {
-        "az_wk_rms": ms(H[0], iso.weighting("Wk", f)),
-        "ax_wd_rms": ms(H[1], iso.weighting("Wd", f)),
-        "az_w85_rms": ms(H[0], iso.weighting_1985(f, "z"), in_paper),
-        "ax_w85_rms": ms(H[1], iso.weighting_1985(f, "x"), in_paper),
-        "defl_front_rms": ms(H[2]),
-        "defl_rear_rms": ms(H[3]),
-    }
+def index_terms(metrics: Mapping[str, float]) -> Tuple[float, float]:
+    """The two terms of eq. (6): sigma_aw^2 ((m/s2)^2; the paper-weighted vertical seat rms)
+    and the mean square deflection (sigma_yf^2 + sigma_yr^2)/2 (m^2)."""
+    return (metrics["az_w85_rms"] ** 2,
+            0.5 * (metrics["defl_front_rms"] ** 2 + metrics["defl_rear_rms"] ** 2))
 
 
 def performance_index(metrics: Mapping[str, float], rho: float) -> float:
-    """J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (eq. (6) as read in MODEL.md):
+    """J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (eq. (6) as docs/model.md reads it):
     sigma_aw the paper-weighted vertical seat rms in m/s2, deflections in m, J in (m/s2)^2."""
-    return metrics["az_w85_rms"] ** 2 + rho * 0.5 * (metrics["defl_front_rms"] ** 2 + metrics["defl_rear_rms"] ** 2)
+    accel, defl = index_terms(metrics)
+    return accel + rho * defl
 
 
 def time_metrics(res: np.ndarray, step: float, settle: float = 10.0,

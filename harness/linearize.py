@@ -19,7 +19,7 @@ frequency-domain solution (harness.frequency): a fixed point, found by iteration
 Where it breaks down: the response is assumed Gaussian.  A stiffening spring with a small
 linear part (k_l = 0) makes the deflection platykurtic (fewer large excursions), and the
 linearization then misses the higher-order spectral content the nonlinear force creates
-(harmonics, intermodulation).  The time-domain FMU is the truth; harness.reproduce puts both
+(harmonics, intermodulation).  The time-domain FMU is the truth; harness.paper.reproduce puts both
 side by side with the kurtosis of the deflection measured on the run.
 """
 from __future__ import annotations

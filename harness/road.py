@@ -1,10 +1,12 @@
-"""Road spectra, profiles and axle inputs: see fmu_src/road_profiles.py.
+"""Road spectra, profiles and axle inputs (the paper's PSD, ISO 8608, events, CSV).
 
-The implementation lives beside the FMU sources because RoadProfile.fmu
-ships it; this module is the harness's name for it.
+One home: fmu_src/road_profiles.py, beside the FMU sources, because
+RoadProfile.fmu ships it.  ``harness.road`` is not a copy or a re-export list
+but the same module object, so ``harness.road.X is fmu_src.road_profiles.X``
+for every name, and user scripts keep the path the README shows.
 """
-from fmu_src.road_profiles import *  # noqa: F401,F403
-from fmu_src.road_profiles import (ISO8608_GD0, N0_ISO, N0_PAPER, ROAD_SPEC_HELP, S0_PAPER, Bump,  # noqa: F401
-                                   ISO8608PSD, MeasuredRoad, RandomRoad, Road, SineSweep, Step, SumOfSines, band_for,
-                                   iso8608_psd, paper_psd, road_from_spec, temporal_psd)
+import sys
 
+from fmu_src import road_profiles
+
+sys.modules[__name__] = road_profiles

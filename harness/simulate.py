@@ -84,8 +84,12 @@ def _build_lock(fmu: Path):
 def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool = True) -> Path:
     """Path of a built FMU.  rebuild: 'auto' builds when missing or when the
     sources changed since it was built, 'never' only checks, 'always' builds.
-    Builds take a lock beside the FMU, so concurrent runs build it once."""
+    Builds take a lock beside the FMU, so concurrent runs build it once.  A command
+    resolves its FMU once: a later call for the same, unchanged file returns at once."""
     path = Path(path) if path else build_fmu.default_fmu_path()
+    state = _file_state(path)
+    if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
+        return path
     default = path == build_fmu.default_fmu_path()
     if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
         with _build_lock(path):
@@ -95,7 +99,20 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
     elif default and build_fmu.is_stale(path):
         print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
-    return check_fmu_file(path)
+    check_fmu_file(path)
+    _RESOLVED[str(path.absolute())] = _file_state(path)
+    return path
+
+
+_RESOLVED: Dict[str, tuple] = {}       # FMU path -> its file's state when ensure_fmu last checked it
+
+
+def _file_state(path: Path):
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_size, st.st_mtime_ns)
 
 
 # memory of a run, per communication step (bytes): the result (time and 4 road columns, 40)
@@ -253,6 +270,31 @@ class FMUSession:
             errors = [m for s, _, m in self.messages[n0:] if s >= 3]
             raise FMUError("; ".join(errors) or str(exc)) from None
 
+    def begin(self, start_time: float = 0.0) -> None:
+        """Start a run: fmi2Reset (unless the instance is new), fmi2SetupExperiment from
+        start_time (s), fmi2EnterInitializationMode.  Start values go in next, then
+        fmi2ExitInitializationMode; ``run`` and ``cosim.System.run`` both start here."""
+        if not self._fresh:
+            self._call(self.fmu.reset)
+        self._fresh = False
+        self._call(self.fmu.setupExperiment, None, start_time)
+        self._call(self.fmu.enterInitializationMode)
+
+    def set(self, names: Sequence[str], values: Sequence) -> None:
+        """Set variables of any FMI type by name, one call per type (Real, Integer,
+        Boolean, String, Enumeration), each value converted to its variable's type."""
+        groups: Dict[str, List[int]] = {}
+        for i, n in enumerate(names):
+            if n not in self.vars:
+                raise ValueError(f"{self.path.name} has no variable {n!r}")
+            groups.setdefault(self.vars[n].type, []).append(i)
+        f = self.fmu
+        fns = {"Real": (f.setReal, float), "Integer": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
+               "String": (f.setString, str), "Enumeration": (f.setInteger, int)}
+        for t, idx in groups.items():
+            fn, conv = fns[t]
+            self._call(fn, [self.vr[names[i]] for i in idx], [conv(values[i]) for i in idx])
+
     # -- one run -------------------------------------------------------------
     def run(self, z: np.ndarray, v: np.ndarray, dt: float, params: Optional[Mapping[str, float]] = None,
             suspension: str = "conventional", outputs: Sequence[str] = RIDE_OUTPUTS,
@@ -305,11 +347,7 @@ class FMUSession:
             it = iter(chunks)
             first = next(it)
             f = self.fmu
-            if not self._fresh:
-                self._call(f.reset)
-            self._fresh = False
-            self._call(f.setupExperiment, None, start_time)
-            self._call(f.enterInitializationMode)
+            self.begin(start_time)
             self._call(f.setString, [self.vr["suspension"]], [suspension])
             self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
             if params:

@@ -12,7 +12,8 @@ import pytest
 
 from fmu_src import cab_control as cc
 from fmu_src import truckcab_model as tm
-from harness import active, frequency as fq, hosts, ssp
+from harness import active, frequency as fq, hosts
+from harness.active import ssp
 from harness.road import road_from_spec
 from test_hosts import _ecospy, _libcosimpy, _read_ecos_csv
 

@@ -65,7 +65,7 @@ def test_random_road_beyond_17000_s_uses_the_fft_and_bounded_memory(tmp_path):
     code = textwrap.dedent("""
         import numpy as np
         from fmu_src import truckcab_model as tm
-        from fmu_src.road_profiles import _cos_sum
+        from harness.road import _cos_sum
         from harness.road import road_from_spec
         v, dt, n = 80 / 3.6, 0.012, 1_666_668          # 20000 s
         road = road_from_spec("paper", v, seed=3)

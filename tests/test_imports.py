@@ -1,7 +1,11 @@
-"""No import circle among the project's modules.
+"""No import circle among the project's modules, and imports point one way.
 
 Every import statement counts, also the ones inside functions (a lazy import
-hides a circle from the interpreter, not from the design).
+hides a circle from the interpreter, not from the design).  The direction is
+docs/architecture.md's: fmu_src (what ships inside the FMUs) imports nothing
+of harness; harness's core (its top-level modules) imports none of its
+subpackages, except the command line, which dispatches to all of them; the
+subpackages do not import one another.
 """
 import ast
 from pathlib import Path
@@ -13,8 +17,9 @@ PACKAGES = ("harness", "fmu_src")
 def project_modules():
     mods = {"build_fmu": ROOT / "build_fmu.py"}
     for pkg in PACKAGES:
-        for f in sorted((ROOT / pkg).glob("*.py")):
-            mods[pkg if f.stem == "__init__" else f"{pkg}.{f.stem}"] = f
+        for f in sorted((ROOT / pkg).rglob("*.py")):
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
     return mods
 
 
@@ -23,7 +28,7 @@ def import_graph():
     mods = project_modules()
     graph = {}
     for name, path in mods.items():
-        pkg = name.rpartition(".")[0]
+        pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
         targets = set()
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
@@ -83,9 +88,61 @@ def test_the_walker_sees_a_circle():
     assert cycles(g) == [["a", "b", "c"]]
     real = import_graph()
     assert "harness.simulate" in real["harness.sweep"] and "build_fmu" in real["harness.simulate"]
+    assert "harness.sweep.study" in real["harness.sweep"]                # a package's own submodule
     assert "fmu_src.truckcab_model" in real["fmu_src.truckcab_fmu"]      # a bare sibling import
 
 
 def test_no_import_circle():
     g = import_graph()
     assert cycles(g) == []
+
+
+# modules that keep a path users scripted against: each is the moved module itself (sys.modules)
+ALIASES = {"harness.road": "fmu_src.road_profiles", "harness.study": "harness.sweep.study",
+           "harness.sweep_plots": "harness.sweep.plots", "harness.ssp": "harness.active.ssp"}
+# the top of the graph: it dispatches to every part
+TOP = {"harness.cli", "build_fmu"}
+
+
+def subpackage(module):
+    """The harness subpackage a module belongs to (harness.paper, ...), or None for the core."""
+    parts = module.split(".")
+    if parts[0] != "harness" or len(parts) < 2:
+        return None
+    sub = ".".join(parts[:2])
+    return sub if (ROOT / "harness" / parts[1]).is_dir() else None
+
+
+def test_fmu_src_imports_nothing_of_harness():
+    g = import_graph()
+    offenders = {m: sorted(t for t in ts if not t.startswith("fmu_src")) for m, ts in g.items()
+                 if m.startswith("fmu_src")}
+    assert {m: t for m, t in offenders.items() if t} == {}
+
+
+def test_core_imports_no_subpackage_and_subpackages_not_each_other():
+    g = import_graph()
+    bad = []
+    for m, ts in g.items():
+        if m in TOP or m in ALIASES:
+            continue
+        home = subpackage(m)
+        for t in ts:
+            there = subpackage(t)
+            if there is not None and there != home:
+                bad.append(f"{m} -> {t}")
+    assert bad == []
+
+
+def test_the_direction_check_sees_a_wrong_arrow():
+    assert subpackage("harness.paper.nonlinear") == "harness.paper"
+    assert subpackage("harness.frequency") is None and subpackage("fmu_src.truckcab_model") is None
+    g = import_graph()
+    assert "harness.active.cosim" in g["harness.active"]          # an arrow inside a subpackage
+    assert "harness.paper.reproduce" in g["harness.cli"]          # the command line reaches every part
+
+
+def test_aliases_are_the_moved_modules():
+    import importlib
+    for old, new in ALIASES.items():
+        assert importlib.import_module(old) is importlib.import_module(new)

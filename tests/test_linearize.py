@@ -55,7 +55,7 @@ def test_weakly_nonlinear_linearization_agrees_with_the_fmu(session):
     """Cubic terms that stiffen each mount by ~20 % at its rms deflection: the equivalent
     linearization and the FMU (RK4, 60 s of the paper road) agree within 5 % on the metrics
     and on the equivalent stiffness, which itself differs from the linear part by > 15 %."""
-    from harness.nonlinear import _equivalents
+    from harness.paper.nonlinear import _equivalents
     from harness.road import road_from_spec
     from harness.simulate import simulate
     p = {"kc5": 0.2 * 116e3 / (3 * 0.0085 ** 2), "kc6": 0.2 * 69.6e3 / (3 * 0.0075 ** 2)}

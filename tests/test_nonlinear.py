@@ -2,7 +2,7 @@
 import pytest
 
 from fmu_src import truckcab_model as tm
-from harness import nonlinear as nl
+from harness.paper import nonlinear as nl
 
 
 def test_sizing_gives_the_optimum_force_at_the_peak():

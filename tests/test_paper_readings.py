@@ -1,11 +1,12 @@
-"""The paper's printed numbers, the score, and the readings (harness/paper.py, readings.py)."""
+"""The paper's printed numbers, the score, and the readings (harness/paper/__init__.py, readings.py)."""
 import math
 
 import numpy as np
 import pytest
 
 from harness import frequency as fq
-from harness import paper, readings, stationarity
+from harness import paper, readings
+from harness.paper import stationarity
 from harness.road import paper_psd
 
 

@@ -6,8 +6,10 @@ import pytest
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
 from harness import linearize as lz
-from harness import nonlinear as nl
-from harness import paper, readings, reproduce, stationarity  # noqa: F401
+from harness.paper import nonlinear as nl
+from harness import paper, readings
+from harness.paper import reproduce
+from harness.paper import stationarity  # noqa: F401
 from harness.cli import main
 
 

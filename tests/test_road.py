@@ -146,7 +146,7 @@ def test_bad_arguments(tmp_path):
 def test_sparse_idft_equals_numpy_ifft():
     """The road synthesis' batched chirp-z inverse DFT over the occupied bins equals
     np.fft.ifft of the full spectrum (times its length), prime lengths included."""
-    from fmu_src.road_profiles import sparse_idft
+    from harness.road import sparse_idft
     rng = np.random.default_rng(2)
     for nt, m0, M in [(180001, 7, 3000), (4001, 0, 1500), (1024, 3, 40), (97, 1, 47)]:
         c = rng.normal(size=(2, M)) + 1j * rng.normal(size=(2, M))

@@ -15,8 +15,8 @@ pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is not installed")
 
 from harness import frequency as fq  # noqa: E402
 from harness import sweep, tradeoff  # noqa: E402
-from harness.study import Case, Study, StudyError, load_study  # noqa: E402
-from harness.sweep_plots import (metric_vs_parameter, pareto_front, spread_by_duration, spread_plot,  # noqa: E402
+from harness.sweep.study import Case, Study, StudyError, load_study  # noqa: E402
+from harness.sweep.plots import (metric_vs_parameter, pareto_front, spread_by_duration, spread_plot,  # noqa: E402
                                  tradeoff_scatter)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,7 +76,7 @@ def test_a_bad_study_is_one_line_naming_the_key(tmp_path, text, message):
 
 def test_the_shipped_studies_and_the_documented_one_are_valid(tmp_path):
     import textwrap
-    import harness.study as st
+    import harness.sweep.study as st
     assert len(load_study(ROOT / "examples" / "damping_sweep.toml").cases()) == 8 + 2 * 8 * 4
     mc = load_study(ROOT / "examples" / "montecarlo_seeds.toml").cases()
     assert len(mc) == 12 * 4 + 1 and sum(c.method == "frequency" for c in mc) == 1

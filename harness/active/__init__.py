@@ -11,7 +11,7 @@ saturation off: states X = [x, f, x_w],
 It is a TruckModel again (A, Bz, Bv, Cy, Dz, Dv replaced; outputs: TruckCab's
 plus the two actuator forces), so truckcab_model.frequency_response and
 harness.frequency work on it unchanged.  Continuous time: no coupling delay,
-no sampling; the co-simulation (harness/cosim.py) converges to it as the step
+no sampling; the co-simulation (harness/active/cosim.py) converges to it as the step
 shrinks.
 """
 from __future__ import annotations
@@ -172,7 +172,7 @@ def system(law: str = "passive", cparams=None, params=None, suspension: str = "c
            road_params=None, fmu: Optional[Path] = None):
     """A cosim.System of truck + controller (+ road when road_params is given:
     RoadProfile.fmu's start values, e.g. {"road": "paper", "seed": 0, "speed": v})."""
-    from harness.cosim import Component, System
+    from harness.active.cosim import Component, System
     cparams = cc.check_parameters(law, dict(cparams or {}))
     p = {**(params or {})}
     tm.check_parameters(p, suspension)
@@ -232,16 +232,10 @@ def steady_state_metrics(model: tm.TruckModel, road, t: np.ndarray, settle: floa
     nt = t.size
     m = np.rint(n * road._profile_length()).astype(int)
     f = n * model.params["speed"]
-    names = ["seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear"]
-    H = tm.frequency_response(model, f, names)
-    in_paper = (f >= fq.PAPER_BAND[0]) & (f <= fq.PAPER_BAND[1])
-    weights = {"az_wk_rms": (0, iso.weighting("Wk", f)), "ax_wd_rms": (1, iso.weighting("Wd", f)),
-               "az_w85_rms": (0, iso.weighting_1985(f, "z") * in_paper),
-               "ax_w85_rms": (1, iso.weighting_1985(f, "x") * in_paper),
-               "defl_front_rms": (2, 1.0), "defl_rear_rms": (3, 1.0)}
+    H = tm.frequency_response(model, f, list(fq.METRIC_SIGNALS))
     keep = t >= settle - 1e-12
     out = {}
-    for key, (i, w) in weights.items():
+    for key, (i, w) in fq.metric_weights(f).items():
         spec = np.zeros(nt, dtype=complex)
         spec[m] = amp * H[i] * w * np.exp(1j * (phase + 2 * np.pi * f * t[0]))
         sig = (np.fft.ifft(spec) * nt).real[keep]
@@ -256,23 +250,9 @@ def steady_state_metrics(model: tm.TruckModel, road, t: np.ndarray, settle: floa
 
 def split_controller_sets(items: Sequence[str]):
     """--set items: (controller parameters {name: float}, the truck's items)."""
-    ctrl, rest = {}, []
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        if not name.strip().startswith("controller."):
-            rest.append(item)
-            continue
-        key = name.strip()[len("controller."):]
-        if not sep:
-            raise ValueError(f"--set {item!r}: use controller.NAME=VALUE, e.g. --set controller.c_sky=10e3")
-        if key not in cc.PARAM_BY_NAME:
-            raise ValueError(f"--set controller.{key}: unknown controller parameter; known: "
-                           f"{', '.join(cc.PARAM_BY_NAME)}")
-        try:
-            ctrl[key] = float(value)
-        except ValueError:
-            raise ValueError(f"--set controller.{key}={value!r}: not a number") from None
-    return ctrl, rest
+    from harness.options import parse_sets, split_sets
+    mine, rest = split_sets(items, "controller.")
+    return parse_sets(mine, cc.PARAM_BY_NAME, "controller.", "controller parameter", "c_sky=10e3"), rest
 
 
 def ride_controller(args) -> dict:

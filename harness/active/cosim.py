@@ -51,24 +51,6 @@ class Component:
 Connection = Tuple[str, str, str, str]      # (source component, output, destination component, input)
 
 
-def _setter(session: FMUSession, names: Sequence[str]):
-    """Group variables by FMI type: [(setter, getter, value refs, positions in names)]."""
-    groups: Dict[str, List[int]] = {}
-    for i, n in enumerate(names):
-        if n not in session.vars:
-            raise ValueError(f"{session.path.name} has no variable {n!r}")
-        groups.setdefault(session.vars[n].type, []).append(i)
-    f = session.fmu
-    fns = {"Real": (f.setReal, float), "Integer": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
-           "String": (f.setString, str), "Enumeration": (f.setInteger, int)}
-    return [(fns[t][0], fns[t][1], [session.vr[names[i]] for i in idx], idx) for t, idx in groups.items()]
-
-
-def _set(session: FMUSession, names: Sequence[str], values: Sequence[Any]) -> None:
-    for fn, conv, vrs, idx in _setter(session, names):
-        session._call(fn, vrs, [conv(values[i]) for i in idx])
-
-
 class System:
     """Components and connections, instantiated once and reusable (fmi2Reset between runs)."""
 
@@ -173,14 +155,10 @@ class System:
         # -- initialization ---------------------------------------------------
         for c in self.components:
             s = self.sessions[c.name]
-            if not s._fresh:
-                s._call(s.fmu.reset)
-            s._fresh = False
-            s._call(s.fmu.setupExperiment, None, start_time)
-            s._call(s.fmu.enterInitializationMode)
+            s.begin(start_time)
             start = {**c.params, **(params or {}).get(c.name, {})}
             if start:
-                _set(s, list(start), list(start.values()))
+                s.set(list(start), list(start.values()))
             if c.name in ext:
                 vrs, arr = ext[c.name]
                 s._call(s.fmu.setReal, vrs, arr[0].tolist())

@@ -116,7 +116,7 @@ def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], 
 def study_cases(road: str = "paper", seed: int = 0, speed: float = 80 / 3.6) -> Dict[str, Dict[str, Dict[str, Any]]]:
     """One parameter set per law at docs/active.md's settings (the semi-active damper
     replaces the passive dampers there)."""
-    from harness.active_study import LAWS
+    from harness.active.study import LAWS
     return {name: case(law, cp, tp, road=road, seed=seed, speed=speed) for name, (law, cp, tp) in LAWS.items()}
 
 

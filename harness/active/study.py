@@ -1,4 +1,4 @@
-"""The active-cab study of docs/active.md: `python -m harness.active_study PART [--out DIR]`.
+"""The active-cab study of docs/active.md: `python -m harness.active.study PART [--out DIR]`.
 
 PART (each writes its figure under --out and prints its table as markdown,
 and saves the numbers as JSON beside the figure):

@@ -91,6 +91,18 @@ T4_LINEAR_AX_G = 0.078            # Table 4's linear row: the one number Table 3
 T5 = (0.148, 0.092, 0.713, 0.621, 6.1, 3.3)
 
 
+
+def _table4() -> Dict[tuple, tuple]:
+    t = {(law, a): tuple(rest) for law, a, *rest in _T4}
+    _, _, az, yf, yr, m = next(r for r in _T3 if r[0] == "conventional" and r[1] == 1e6)
+    t[("linear", 1.0)] = (az, T4_LINEAR_AX_G, yf, yr, float(m[0]), m[1])       # the row Table 4 repeats
+    return t
+
+
+# Table 4 by (spring law, k_l / k_op): az g, ax g, defl front cm, defl rear cm, k_eq front, rear kN/m
+TABLE4 = _table4()
+
+
 def rows() -> List[Row]:
     """The 15 printed parameter sets, Table 3 first (55 printed numbers)."""
     out = []

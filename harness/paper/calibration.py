@@ -1,8 +1,8 @@
 """The calibration study behind the `paper` reading (docs/paper-reading.md), measured.
 
 Each candidate reading of an ambiguous place of the paper is scored against the 55 printed
-numbers (harness/paper.py) in the frequency domain, with four structural indicators the
-score alone hides.  ``python -m harness.calibration`` prints the table the study quotes.
+numbers (harness/paper/__init__.py) in the frequency domain, with four structural indicators the
+score alone hides.  ``python -m harness.paper.calibration`` prints the table the study quotes.
 
 Candidates change parameters, the road PSD's level or the older ISO weighting's definition
 below 1 Hz.  One candidate (the tractor free fore-aft) changes the kinematics; it is measured

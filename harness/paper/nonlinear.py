@@ -25,36 +25,20 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
+from harness import paper
+from harness.linearize import mount_rms
 from harness.output import strict_json
 from harness.road import paper_psd
 
 N_SIGMA = 3.0
 ALPHAS = (0.0, 0.25, 0.5, 0.75)
-G = 9.80665
-# the paper's Table 4 (accelerations in g, deflections in cm, stiffness kN/m) and Table 5
-PAPER_TABLE4 = {
-    ("linear-square", 0.0): (0.130, 0.069, 0.596, 0.536, 68.5, 42.7),
-    ("linear-square", 0.25): (0.134, 0.071, 0.572, 0.511, 79.2, 48.5),
-    ("linear-square", 0.5): (0.138, 0.073, 0.568, 0.504, 90.8, 54.8),
-    ("linear-square", 0.75): (0.141, 0.075, 0.552, 0.486, 108.0, 62.2),
-    ("linear", 1.0): (0.146, 0.078, 0.537, 0.462, 116.0, 69.6),
-    ("linear-cube", 0.0): (0.125, 0.065, 0.615, 0.556, 50.6, 33.1),
-    ("linear-cube", 0.25): (0.129, 0.068, 0.599, 0.534, 65.2, 41.2),
-    ("linear-cube", 0.5): (0.134, 0.071, 0.581, 0.519, 80.8, 49.4),
-    ("linear-cube", 0.75): (0.140, 0.074, 0.560, 0.493, 97.5, 58.7),
-}
-PAPER_TABLE5 = (0.148, 0.092, 0.713, 0.621, 6.1, 3.3)   # square-law damper: az, ax g; defl cm; c_eq kNs/m
 OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
 
 
 def peaks(base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, float]:
     """3-sigma deflection (m) and rate (m/s) of each mount of the linear baseline."""
-    m = tm.build_model(base)
-    names = ("cab_defl_front", "cab_defl_rear", "cab_defl_rate_front", "cab_defl_rate_rear")
-    sp = fq.output_spectra(m, spatial_psd, outputs=names)
-    s = {n: N_SIGMA * np.sqrt(np.trapezoid(sp.psd[n], sp.f)) for n in names}
-    return {"y5": s["cab_defl_front"], "y6": s["cab_defl_rear"],
-            "v5": s["cab_defl_rate_front"], "v6": s["cab_defl_rate_rear"]}
+    y, v = mount_rms({**(base or {})}, "conventional", spatial_psd)
+    return {"y5": N_SIGMA * y[0], "y6": N_SIGMA * y[1], "v5": N_SIGMA * v[0], "v6": N_SIGMA * v[1]}
 
 
 def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = None,
@@ -137,9 +121,9 @@ def format_tables(rows: List[Dict]) -> str:
     for r in rows:
         if r["law"] == "square-law damper":
             continue
-        p = PAPER_TABLE4.get((r["law"], r["alpha"]))
+        p = paper.TABLE4.get((r["law"], r["alpha"]))
         m = r["metrics"]
-        ours = (m["az_w85_rms"] / G, m["ax_w85_rms"] / G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
                 r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
         paper = p if p else (None,) * 6
         scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
@@ -151,10 +135,10 @@ def format_tables(rows: List[Dict]) -> str:
         lines += ["", "Table 5 (ours, the paper's in brackets): square-law dampers sized to the optimum's peak force",
                   "| az w85, g | ax w85, g | defl front, mm | defl rear, mm | c_eq front, kNs/m | c_eq rear, kNs/m |",
                   "|---|---|---|---|---|---|"]
-        ours = (m["az_w85_rms"] / G, m["ax_w85_rms"] / G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
                 r["c_eq_front"] / 1e3, r["c_eq_rear"] / 1e3)
         scale = (1, 1, 10, 10, 1, 1)
-        lines.append("| " + " | ".join(f"{o:.3f} ({pp * s:.3f})" for o, pp, s in zip(ours, PAPER_TABLE5, scale)) + " |")
+        lines.append("| " + " | ".join(f"{o:.3f} ({pp * s:.3f})" for o, pp, s in zip(ours, paper.T5, scale)) + " |")
     return "\n".join(lines)
 
 

@@ -25,10 +25,6 @@ UNITS = {"m/s2, m": (1.0, 1.0), "m/s2, cm": (1.0, 0.01), "m/s2, mm": (1.0, 0.001
          "g, m": (9.80665, 1.0), "g, cm": (9.80665, 0.01), "g, mm": (9.80665, 0.001)}
 
 
-def _terms(m: Mapping[str, float]):
-    return m["az_w85_rms"] ** 2, 0.5 * (m["defl_front_rms"] ** 2 + m["defl_rear_rms"] ** 2)
-
-
 def implied_rho(params: Mapping[str, float], suspension: str, spatial_psd: Callable = paper_psd,
                 base: Optional[Mapping[str, float]] = None, rel: float = 1e-3, n_per_hz: int = 100) -> Dict[str, Dict]:
     """For each design variable p: d(sigma_a^2)/dln p ((m/s2)^2), d(sigma_y^2)/dln p (m^2) and
@@ -39,7 +35,7 @@ def implied_rho(params: Mapping[str, float], suspension: str, spatial_psd: Calla
     for k in design_variables(suspension):
         a, y = [], []
         for s in (1 + rel, 1 - rel):
-            A, Y = _terms(fq.analyze({**full, k: full[k] * s}, suspension, spatial_psd, n_per_hz=n_per_hz))
+            A, Y = fq.index_terms(fq.analyze({**full, k: full[k] * s}, suspension, spatial_psd, n_per_hz=n_per_hz))
             a.append(A)
             y.append(Y)
         da = (a[0] - a[1]) / (2 * rel)

@@ -1,4 +1,4 @@
-"""Run a design study (``harness.study``) on a dask.distributed cluster, resumably.
+"""Run a design study (``harness.sweep.study``) on a dask.distributed cluster, resumably.
 
     truckcab sweep STUDY.toml --out RESULTS [--workers N | --scheduler ADDRESS] [--resume]
 
@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 from harness.output import atomic_write_text
-from harness.study import ALL_METRICS, Case, Study
+from harness.sweep.study import ALL_METRICS, Case, Study
 
 INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
 STATUS_COLUMNS = ("status", "error", "elapsed_s")
@@ -407,7 +407,7 @@ def _lost(case: Case, exc: BaseException) -> Dict[str, Any]:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("study", help="study file (TOML), see harness/study.py")
+    p.add_argument("study", help="study file (TOML), see harness/sweep/study.py")
     p.add_argument("--out", default=None, help="results folder (default truckcab_out/sweep/<study name>)")
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per CPU); not with --scheduler")
@@ -419,7 +419,7 @@ def add_arguments(p) -> None:
 
 
 def cli(args) -> int:
-    from harness.study import load_study
+    from harness.sweep.study import load_study
     study = load_study(args.study)
     out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
     try:

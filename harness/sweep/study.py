@@ -41,6 +41,7 @@ range fails that case only.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -378,7 +379,16 @@ class Study:
         return pts
 
     def cases(self) -> List[Case]:
-        """Every case, in a fixed order, without duplicates."""
+        """Every case, in a fixed order, without duplicates.  Built once (the check, the
+        sweep and its results table share it) and again only if a field has changed."""
+        key = repr([getattr(self, f.name) for f in dataclasses.fields(self)])
+        memo = self.__dict__.get("_cases_memo")
+        if memo is None or memo[0] != key:
+            memo = (key, self._build_cases())
+            self.__dict__["_cases_memo"] = memo
+        return list(memo[1])
+
+    def _build_cases(self) -> List[Case]:
         from harness.road import RandomRoad, road_from_spec
         grids = [[(k, v) for v in vals] for k, vals in self.parameters.items()]
         points = [dict(combo) for combo in itertools.product(*grids)]
