@@ -146,3 +146,19 @@ def test_aliases_are_the_moved_modules():
     import importlib
     for old, new in ALIASES.items():
         assert importlib.import_module(old) is importlib.import_module(new)
+
+
+def test_every_package_is_installed():
+    """A wheel (not only an editable install) carries every subpackage: pyproject's find
+    patterns match each folder with an __init__.py."""
+    import sys
+    from setuptools import find_packages
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:                                   # pragma: no cover
+        import tomli as tomllib
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]
+    found = set(find_packages(str(ROOT), include=cfg["include"]))
+    packages = {".".join(p.parent.relative_to(ROOT).parts) for pkg in PACKAGES
+                for p in (ROOT / pkg).rglob("__init__.py")}
+    assert packages and packages <= found
