@@ -34,10 +34,10 @@ NX_MAX = 2 * tm.N_Q + 2                   # largest state (EIC/ECD)
 @functools.lru_cache(maxsize=None)
 def _output_dependencies():
     """Inputs with direct feedthrough to each output, from the model's own
-    D matrices (union over the suspension types)."""
+    D matrices (union over the suspension types and the cab's fore-aft structures)."""
     deps = {name: set() for name in tm.OUTPUT_NAMES}
-    for sus in tm.SUSPENSION_TYPES:
-        m = tm.build_model(suspension=sus)
+    for sus, fore_aft in ((s, c) for s in tm.SUSPENSION_TYPES for c in tm.STRUCTURES["cab_fore_aft"]):
+        m = tm.build_model({"cab_fore_aft": fore_aft}, suspension=sus)
         for i, name in enumerate(tm.OUTPUT_NAMES):
             for j in range(4):
                 if abs(m.Dz[i, j]) > 0 or abs(m.Dv[i, j]) > 0:
@@ -83,6 +83,7 @@ class TruckCab(GuardedSlave):
         super().__init__(**kwargs)
         self.params = dict(tm.DEFAULTS)
         self.suspension = "conventional"
+        self.cab_fore_aft = tm.STRUCTURE_DEFAULTS["cab_fore_aft"]
         self.road_front_only = False
         self.max_substep = MAX_SUBSTEP_DEFAULT
         # one vector [u (4), v (4), f (2), x (n), nonlinear mount forces (2)], so that a step
@@ -135,6 +136,8 @@ class TruckCab(GuardedSlave):
         self.add_string("suspension", lambda: self.suspension, fixed("suspension"),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
+        self.add_string("cab_fore_aft", lambda: self.cab_fore_aft, attr_setter(self, "cab_fore_aft", self._forget_model),
+                        description=tm.STRUCTURE_DESCRIPTIONS["cab_fore_aft"])
         self.add_boolean("road_front_only", lambda: self.road_front_only, fixed("road_front_only"),
                          description="If true only road_z_1/road_v_1 are read; the other axles get them "
                          "delayed by distance/speed (eq. 3)")
@@ -397,6 +400,11 @@ class TruckCab(GuardedSlave):
                     tm.check_combination({**self.params, name: value}, self.suspension)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
+        elif name in tm.STRUCTURES:
+            try:
+                tm.check_structure(name, value)
+            except tm.ParameterError as exc:
+                raise InputError(str(exc)) from None
         elif name == "suspension":
             if value not in tm.SUSPENSION_TYPES:
                 raise InputError(f"suspension = {value!r} is not allowed: use one of "
@@ -412,7 +420,7 @@ class TruckCab(GuardedSlave):
     def model(self) -> tm.TruckModel:
         if self._model is None:
             try:
-                self._model = tm.build_model(self.params, self.suspension)
+                self._model = tm.build_model({**self.params, "cab_fore_aft": self.cab_fore_aft}, self.suspension)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
         return self._model
@@ -526,7 +534,7 @@ class TruckCab(GuardedSlave):
 
     # -- FMU state -------------------------------------------------------
     def state_dict(self):
-        return {"params": dict(self.params), "suspension": self.suspension,
+        return {"params": dict(self.params), "suspension": self.suspension, "cab_fore_aft": self.cab_fore_aft,
                 "road_front_only": self.road_front_only, "max_substep": self.max_substep,
                 "u": self.u.copy(), "v": self.v.copy(), "f": self.f.copy(), "t": self.t,
                 "x": None if self.x is None else self.x.copy(), "s_out": self.s_out,
@@ -534,9 +542,11 @@ class TruckCab(GuardedSlave):
 
     def load_state_dict(self, s):
         validate_state(s)          # as strictly as fmi2Set*: nothing changes unless all of it is valid
-        rebuild = s["params"] != self.params or s["suspension"] != self.suspension
+        fore_aft = s.get("cab_fore_aft", tm.STRUCTURE_DEFAULTS["cab_fore_aft"])   # absent in older states
+        rebuild = s["params"] != self.params or s["suspension"] != self.suspension or fore_aft != self.cab_fore_aft
         self.params = dict(s["params"])
         self.suspension = s["suspension"]
+        self.cab_fore_aft = fore_aft
         self.road_front_only = bool(s["road_front_only"])
         self.max_substep = float(s["max_substep"])
         # in place: the input variables' getters/setters hold these arrays
@@ -553,6 +563,8 @@ class TruckCab(GuardedSlave):
 
 STATE_KEYS = ("params", "suspension", "road_front_only", "max_substep", "u", "v", "f", "t", "x", "s_out",
               "history")
+# keys a state may lack (states saved before they existed): the default is taken
+OPTIONAL_STATE_KEYS = ("cab_fore_aft",)
 
 
 def _finite_vector(s, key, n):
@@ -585,6 +597,9 @@ def validate_state(s) -> None:
     params = s["params"]
     if not isinstance(params, dict) or set(params) != set(tm.DEFAULTS):
         raise InputError("FMU state: params must give every model parameter, and only those")
+    if "cab_fore_aft" in s and s["cab_fore_aft"] not in tm.STRUCTURES["cab_fore_aft"]:
+        raise InputError(f"FMU state: cab_fore_aft = {s['cab_fore_aft']!r} is not allowed: use one of "
+                         f"{', '.join(tm.STRUCTURES['cab_fore_aft'])}")
     if s["suspension"] not in tm.SUSPENSION_TYPES:
         raise InputError(f"FMU state: suspension = {s['suspension']!r} is not allowed: use one of "
                          f"{', '.join(tm.SUSPENSION_TYPES)}")

@@ -146,6 +146,31 @@ DEFAULTS: Dict[str, float] = {p.name: p.default for p in PARAMS}
 
 SUSPENSION_TYPES = ("conventional", "eic", "ecd")
 
+# Structural choices: string-valued parameters that change the kinematics (not numbers,
+# so not in PARAMS/DEFAULTS).  A params dict may carry them; absent means the default.
+# cab_fore_aft, how the cab is held fore-aft (docs/model.md, "Two structures"):
+#   mount_plane: the cab's mount plane moves fore-aft with the frame at that plane,
+#                x_c = x_t - h_mount th_t - h3 th_c (the cab swings on the frame's pitch);
+#   tractor_cg:  the cab's CG moves fore-aft with the tractor's CG, x_c = x_t, no lever
+#                through the mount plane.
+STRUCTURES: Dict[str, Tuple[str, ...]] = {"cab_fore_aft": ("mount_plane", "tractor_cg")}
+STRUCTURE_DEFAULTS: Dict[str, str] = {"cab_fore_aft": "mount_plane"}
+STRUCTURE_DESCRIPTIONS: Dict[str, str] = {
+    "cab_fore_aft": "How the cab is held fore-aft: mount_plane (the mount plane moves with the frame at "
+                    "that plane, x_c = -h_mount th_t - h3 th_c) | tractor_cg (the cab CG moves with the "
+                    "tractor CG, x_c = x_t)"}
+
+
+def structure(params: Mapping, name: str = "cab_fore_aft") -> str:
+    """The structural choice ``name`` in ``params`` (its default when absent)."""
+    return params.get(name, STRUCTURE_DEFAULTS[name])
+
+
+def check_structure(name: str, value) -> None:
+    """Raise ParameterError unless ``value`` is one of the structural choice's values."""
+    if value not in STRUCTURES[name]:
+        raise ParameterError(f"{name} = {value!r} is not allowed: use one of {', '.join(STRUCTURES[name])}")
+
 COORDINATES = ("z_c", "th_c", "z_t", "th_t", "th_s", "z_1", "z_2", "z_3", "z_4")
 COORDINATE_LABELS = {
     "z_c": "cab bounce", "th_c": "cab pitch", "z_t": "tractor bounce",
@@ -165,6 +190,9 @@ class ParameterError(ValueError):
 def check_ranges(params: Mapping[str, float]) -> None:
     """Raise ParameterError naming the first parameter outside its own range."""
     for name, value in params.items():
+        if name in STRUCTURES:
+            check_structure(name, value)
+            continue
         spec = PARAM_BY_NAME.get(name)
         if spec is None:
             raise ParameterError(f"unknown parameter {name!r}")
@@ -257,10 +285,15 @@ def build_bodies(p: Mapping[str, float]) -> Dict[str, Body]:
     fw_x = tractor.point_x(p["h1"])
     trailer = Body("semitrailer", p["m_s"], p["I_s"],
                    z=fw_z - p["b4"] * th_s, x=fw_x + (-p["h2"]) * th_s, th=th_s)
-    # the cab's mount plane (h3 below the cab CG) follows the frame fore-aft
     th_c = _e("th_c")
-    frame_x = tractor.point_x(p["h_mount"])
-    cab = Body("cab", p["m_c"], p["I_c"], z=_e("z_c"), x=frame_x + (-p["h3"]) * th_c, th=th_c)
+    if structure(p) == "tractor_cg":
+        # the cab's CG follows the tractor's CG fore-aft (x_c = x_t = 0): the cab carries no
+        # fore-aft kinetic energy, and its seat's fore-aft motion is -seat_z th_c alone
+        cab_x = tractor.x.copy()
+    else:
+        # the cab's mount plane (h3 below the cab CG) follows the frame fore-aft
+        cab_x = tractor.point_x(p["h_mount"]) + (-p["h3"]) * th_c
+    cab = Body("cab", p["m_c"], p["I_c"], z=_e("z_c"), x=cab_x, th=th_c)
     bodies = {"cab": cab, "tractor": tractor, "semitrailer": trailer}
     for i in range(1, 5):
         bodies[f"axle{i}"] = Body(f"axle{i}", p[f"m{i}"], 0.0, _e(f"z_{i}"), zero.copy(), zero.copy())
@@ -442,6 +475,11 @@ OUTPUTS = (
     ("axle_vz_2", "m/s", "Tractor rear axle vertical velocity"),
     ("axle_vz_3", "m/s", "Semitrailer first axle vertical velocity"),
     ("axle_vz_4", "m/s", "Semitrailer second axle vertical velocity"),
+    # the stroke: the mount deflection without the series spring's share (y - F_s/k_s)
+    ("cab_stroke_front", "m", "Front cab mount stroke: EIC the conventional spring-damper pair's deflection, "
+     "ECD the damper's stroke, conventional = cab_defl_front"),
+    ("cab_stroke_rear", "m", "Rear cab mount stroke: EIC the conventional spring-damper pair's deflection, "
+     "ECD the damper's stroke, conventional = cab_defl_rear"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 # the outputs equal to q and dq/dt, in COORDINATES order: the full state of a
@@ -542,6 +580,10 @@ def build_model(params: Optional[Mapping[str, float]] = None, suspension: str = 
     for j, m in enumerate(MOUNTS):
         disp(f"cab_defl_{m}", D[j])
         rate(f"cab_defl_rate_{m}", D[j])
+        if suspension == "conventional":
+            disp(f"cab_stroke_{m}", D[j])
+        else:                                      # the internal state w = y - F_s/k_s
+            Cy[idx[f"cab_stroke_{m}"], 2 * N_Q + j] = 1.0
         Cy[idx[f"mount_force_{m}"]] = Fx[j]
         Hy[idx[f"mount_force_{m}"], j] = 1.0
     for j, m in enumerate(MOUNTS):

@@ -103,9 +103,10 @@ def _add_reading(p: argparse.ArgumentParser) -> None:
     """--reading, the one way every subcommand takes it (harness/readings.py)."""
     from harness.readings import DEFAULT_READING, READINGS
     p.add_argument("--reading", default=DEFAULT_READING, choices=READINGS,
-                   help="reading of the paper: stated (as printed, the default) or paper (calibrated to "
-                        "Tables 3-5: paper road at half level, seat 0.5 m above the cab CG); "
-                        "see docs/paper-reading.md")
+                   help="reading of the paper: stated (as printed, the default), paper (best supported by "
+                        "Tables 3-5: cab CG held fore-aft with the tractor CG, b5 = 1.5 m, EIC deflection = "
+                        "stroke, seat point fitted) or mount-plane (the mount-plane structure calibrated: paper "
+                        "road at half level, seat 0.5 m above the cab CG); see docs/paper-reading.md")
 
 
 def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
@@ -120,6 +121,10 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--suspension", default="conventional", choices=tm.SUSPENSION_TYPES,
                    help="cab suspension type (default conventional)")
+    p.add_argument("--cab-fore-aft", default=None, choices=tm.STRUCTURES["cab_fore_aft"],
+                   help="how the cab is held fore-aft: mount_plane (the mount plane moves with the frame) or "
+                        "tractor_cg (the cab CG moves with the tractor CG); default: the reading's "
+                        "(stated: mount_plane, paper: tractor_cg); see docs/model.md")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
     p.add_argument("--out", default=None, help="output folder")
@@ -132,13 +137,16 @@ def _params(args) -> Dict[str, float]:
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
+    if getattr(args, "cab_fore_aft", None):                       # over the reading's structure
+        params["cab_fore_aft"] = args.cab_fore_aft
     tm.check_parameters(params, args.suspension)
     return params
 
 
 def _inputs_record(args, params, **more):
     rec = {"road": getattr(args, "road", None), "reading": args.reading, "speed_kmh": args.speed_kmh, "seed": args.seed,
-           "suspension": args.suspension, "parameters": {k: v for k, v in params.items() if k != "speed"}}
+           "suspension": args.suspension, "cab_fore_aft": tm.structure(params),
+           "parameters": {k: v for k, v in params.items() if k != "speed"}}
     rec.update(more)
     return rec
 
@@ -171,7 +179,7 @@ def cmd_ride(args) -> int:
             print(w, file=sys.stderr)
         if control is None:
             res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                           outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
+                           outputs=RIDE_OUTPUTS + frequency.STROKE_OUTPUTS, fmu=fmu, progress=not args.json)
         else:
             res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
                                   control["law"], control["parameters"], fmu=fmu, progress=not args.json)
@@ -180,6 +188,9 @@ def cmd_ride(args) -> int:
         aw_full = iso.weight_signal(res["seat_az"], fs, "Wk")     # once: the metrics, MTVV, crest factor
         metrics = (frequency.time_metrics if control is None else active.time_metrics)(
             res, args.step, settle=settle, az_wk=aw_full)
+        deflection = None
+        if control is None:          # defl_*_rms as the reading takes the paper's deflection
+            metrics, deflection = readings.paper_deflection(args.reading, metrics, args.suspension)
         aw_z = aw_full[i0:]
         a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
         extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs),
@@ -198,7 +209,7 @@ def cmd_ride(args) -> int:
                                   title + " (Welch, 0.1 Hz)")
         out = folder.path
         units = {**frequency.METRIC_UNITS, **({} if control is None else active.ACTIVE_UNITS)}
-        more = {} if control is None else {"controller": control}
+        more = {"deflection": deflection} if control is None else {"controller": control}
         doc = {"command": "ride", "metrics": metrics, "extra": extras,
                "units": {**{k: units[k] for k in metrics},
                          "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
@@ -241,7 +252,9 @@ def cmd_analyze(args) -> int:
                           "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
         # the metrics by analyze's quadrature (the same numbers as harness.frequency.analyze);
         # the spectra, for the figure and the CSV, on a uniform grid
-        metrics = frequency.analyze(model.params, args.suspension, road.psd, frequency.ROAD_BAND)
+        metrics = frequency.analyze(model.params, args.suspension, road.psd, frequency.ROAD_BAND, strokes=True)
+        # defl_*_rms as the reading takes the paper's deflection (the stroke or the total)
+        metrics, deflection = readings.paper_deflection(args.reading, metrics, args.suspension)
         sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
         title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
         plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
@@ -253,7 +266,7 @@ def cmd_analyze(args) -> int:
     doc = {"command": "analyze", "metrics": metrics,
            "units": {k: frequency.METRIC_UNITS[k] for k in metrics},
            "inputs": _inputs_record(args, params, band_hz=list(frequency.ROAD_BAND),
-                                    paper_band_hz=list(frequency.PAPER_BAND)),
+                                    paper_band_hz=list(frequency.PAPER_BAND), deflection=deflection),
            "files": {"psd": str(out / "psd.png"), "spectra": str(out / "spectra.csv")}}
     if equivalent:
         doc["equivalent_linearization"] = equivalent

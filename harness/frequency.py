@@ -29,8 +29,14 @@ from harness.road import paper_psd, temporal_psd
 
 # the ride metrics shared by `truckcab ride` (time domain) and `truckcab analyze`
 METRIC_KEYS = ("az_wk_rms", "ax_wd_rms", "az_w85_rms", "ax_w85_rms", "defl_front_rms", "defl_rear_rms")
+# the strokes (EIC/ECD: the mount deflection without the series spring's share; conventional:
+# the deflection), beside the six; `analyze(strokes=True)`, `ride` and `analyze --json` give them
+STROKE_KEYS = ("stroke_front_rms", "stroke_rear_rms")
+STROKE_OUTPUTS = ("cab_stroke_front", "cab_stroke_rear")
 METRIC_UNITS = {"az_wk_rms": "m/s2", "ax_wd_rms": "m/s2", "az_w85_rms": "m/s2", "ax_w85_rms": "m/s2",
-                "defl_front_rms": "m", "defl_rear_rms": "m", "az_vdv": "m/s1.75"}
+                "defl_front_rms": "m", "defl_rear_rms": "m", "az_vdv": "m/s1.75",
+                "stroke_front_rms": "m", "stroke_rear_rms": "m",
+                "defl_total_front_rms": "m", "defl_total_rear_rms": "m"}
 METRIC_DESCRIPTIONS = {
     "az_wk_rms": "seat vertical, ISO 2631-1:1997 Wk weighted rms",
     "ax_wd_rms": "seat longitudinal, ISO 2631-1:1997 Wd weighted rms",
@@ -39,6 +45,12 @@ METRIC_DESCRIPTIONS = {
     "defl_front_rms": "front cab mount dynamic deflection rms",
     "defl_rear_rms": "rear cab mount dynamic deflection rms",
     "az_vdv": "seat vertical vibration dose value (Wk)",
+    "stroke_front_rms": "front cab mount stroke rms (EIC: the conventional pair's deflection, ECD: the damper's)",
+    "stroke_rear_rms": "rear cab mount stroke rms (EIC: the conventional pair's deflection, ECD: the damper's)",
+    "defl_total_front_rms": "front cab mount total dynamic deflection rms (when a reading takes the stroke "
+                            "as defl_front_rms)",
+    "defl_total_rear_rms": "rear cab mount total dynamic deflection rms (when a reading takes the stroke "
+                           "as defl_rear_rms)",
 }
 # frequency bands: the paper integrates 0.1-30 Hz with its weighting; the
 # 1997 weightings and deflections use the whole band the road excites
@@ -75,8 +87,9 @@ def cross_spectrum(model: tm.TruckModel, a: str, b: str, f: np.ndarray, spatial_
 
 def metrics_from_spectra(sp: Spectra, band: Tuple[float, float] = ROAD_BAND,
                          paper_band: Tuple[float, float] = PAPER_BAND) -> Dict[str, float]:
+    """The six metrics (and STROKE_KEYS when the spectra have the stroke outputs)."""
     f, p = sp.f, sp.psd
-    return {
+    out = {
         "az_wk_rms": iso.weighted_rms_from_psd(f, p["seat_az"], "Wk", *band),
         "ax_wd_rms": iso.weighted_rms_from_psd(f, p["seat_ax"], "Wd", *band),
         "az_w85_rms": iso.weighted_rms_1985_from_psd(f, p["seat_az"], "z", *paper_band),
@@ -84,12 +97,17 @@ def metrics_from_spectra(sp: Spectra, band: Tuple[float, float] = ROAD_BAND,
         "defl_front_rms": iso.band_rms_from_psd(f, p["cab_defl_front"], *band),
         "defl_rear_rms": iso.band_rms_from_psd(f, p["cab_defl_rear"], *band),
     }
+    for key, name in zip(STROKE_KEYS, STROKE_OUTPUTS):
+        if name in p:
+            out[key] = iso.band_rms_from_psd(f, p[name], *band)
+    return out
 
 
 def analyze(params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
             spatial_psd: Callable = paper_psd, band: Tuple[float, float] = ROAD_BAND,
-            n_per_hz: Optional[int] = None) -> Dict[str, float]:
-    """The six ride metrics (METRIC_KEYS, SI) of the linear model on a random road, exactly.
+            n_per_hz: Optional[int] = None, strokes: bool = False) -> Dict[str, float]:
+    """The six ride metrics (METRIC_KEYS, SI) of the linear model on a random road, exactly
+    (and the two STROKE_KEYS after them with ``strokes``).
 
     n_per_hz None (default): Gauss-Legendre panels fitted to the model's poles (modal_rule);
     an integer: the uniform grid of n_per_hz points per Hz with the trapezoid rule, the same
@@ -105,9 +123,12 @@ def analyze(params: Optional[Mapping[str, float]] = None, suspension: str = "con
             q = _metric_weights(band, PAPER_BAND, n_per_hz, spatial_psd, speed)
         except TypeError:                   # an unhashable spectrum: no cache
             q = _metric_weights.__wrapped__(band, PAPER_BAND, n_per_hz, spatial_psd, speed)
-    H = tm.frequency_response(model, f, RIDE_SPECTRA)                      # (4, nf)
+    keys = METRIC_KEYS
+    if strokes:        # the strokes with the deflections' weights, as rows 4 and 5
+        keys, q = keys + STROKE_KEYS, tuple(q) + ((4, q[4][1]), (5, q[5][1]))
+    H = tm.frequency_response(model, f, RIDE_SPECTRA + (STROKE_OUTPUTS if strokes else ()))   # (4 or 6, nf)
     H2 = H.real ** 2 + H.imag ** 2
-    return {k: float(np.sqrt(max(H2[row] @ w, 0.0))) for k, (row, w) in zip(METRIC_KEYS, q)}
+    return {k: float(np.sqrt(max(H2[row] @ w, 0.0))) for k, (row, w) in zip(keys, q)}
 
 
 # Gauss-Legendre panels for analyze: nodes per panel, widest panel (Hz), and at most
@@ -275,7 +296,7 @@ def time_metrics(res: np.ndarray, step: float, settle: float = 10.0,
     ax_w = iso.weight_signal(res["seat_ax"], fs, "Wd")[i0:]
     az = res["seat_az"][i0:]
     ax = res["seat_ax"][i0:]
-    return {
+    out = {
         "az_wk_rms": iso.rms(az_w),
         "ax_wd_rms": iso.rms(ax_w),
         "az_w85_rms": iso.rms(iso.weight_signal_1985(az - az.mean(), fs, "z", *PAPER_BAND)),
@@ -284,3 +305,7 @@ def time_metrics(res: np.ndarray, step: float, settle: float = 10.0,
         "defl_rear_rms": iso.rms(res["cab_defl_rear"][i0:] - res["cab_defl_rear"][i0:].mean()),
         "az_vdv": iso.vdv(az_w, fs),
     }
+    for key, name in zip(STROKE_KEYS, STROKE_OUTPUTS):     # when the run recorded the strokes
+        if res.dtype.names and name in res.dtype.names:
+            out[key] = iso.rms(res[name][i0:] - res[name][i0:].mean())
+    return out

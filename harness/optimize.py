@@ -287,7 +287,8 @@ def cli(args, params: Dict[str, float]) -> int:
     print(f"{o.method} on J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2, rho = {o.rho:g} "
           f"(sigma_aw older-ISO weighted, m/s2; y in m), {o.suspension} mount")
     print("start: " + ", ".join(f"{k} = {v:.5g}" for k, v in start.items())
-          + (f"; fixed: " + ", ".join(f"{k} = {v:.5g}" for k, v in base.items() if k != "speed") if len(base) > 1 else ""))
+          + (f"; fixed: " + ", ".join(f"{k} = {v:.5g}" if not isinstance(v, str) else f"{k} = {v}"
+                                   for k, v in base.items() if k != "speed") if len(base) > 1 else ""))
     for it, J, step in o.log[:: max(1, len(o.log) // 12)] + o.log[-1:]:
         print(f"  iteration {it:4d}  J = {J:.6g}  largest log-step {step:.2g}")
     print("optimum:")

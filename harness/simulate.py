@@ -351,7 +351,13 @@ class FMUSession:
             self._call(f.setString, [self.vr["suspension"]], [suspension])
             self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
             if params:
-                self._call(f.setReal, [self.vr[k] for k in params], [float(x) for x in params.values()])
+                # structural choices (tm.STRUCTURES, e.g. cab_fore_aft) are String variables
+                strings = {k: v for k, v in params.items() if k in tm.STRUCTURES}
+                reals = {k: v for k, v in params.items() if k not in tm.STRUCTURES}
+                if strings:
+                    self._call(f.setString, [self.vr[k] for k in strings], [str(x) for x in strings.values()])
+                if reals:
+                    self._call(f.setReal, [self.vr[k] for k in reals], [float(x) for x in reals.values()])
             in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
             if first[2] is not None:              # one batch of inputs per step
                 in_vr += [self.vr["cab_force_front"], self.vr["cab_force_rear"]]

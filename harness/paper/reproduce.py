@@ -1,7 +1,8 @@
 """`truckcab reproduce`: every table and figure of the paper, regenerated, beside the paper's.
 
 Writes DIR/reproduction.md (figures under DIR/figures/) and, with --json, prints the same
-tables as data.  Under both readings (harness/readings.py):
+tables as data.  Under the readings stated and paper (harness/readings.py; the fit also
+under every other reading):
 
 * the fit: the 55 printed numbers of Tables 3-5 (harness/paper/__init__.py) against ours, with ratios
   and the rms-log score;
@@ -47,7 +48,9 @@ METRIC_SHORT = {"az_w85_rms": "az", "ax_w85_rms": "ax", "defl_front_rms": "y fro
 def fit(reading: str, n_per_hz: int = QUICK_N_PER_HZ) -> Dict:
     """The 55 printed numbers against ours under a reading: rows and score."""
     base, psd = readings.setup(reading)
-    res = paper.evaluate(lambda p, s: fq.analyze(p, s, psd, n_per_hz=n_per_hz), base)
+    # the deflections the reading takes as the paper's (the stroke or the total mount deflection)
+    res = paper.evaluate(lambda p, s: readings.paper_deflection(
+        reading, fq.analyze(p, s, psd, n_per_hz=n_per_hz, strokes=True), s)[0], base)
     rows = [{"key": e["row"].key, "table": e["row"].table, "label": e["row"].label,
              "suspension": e["row"].suspension, "params": e["row"].params,
              "values": {k: {"paper": v, "ours": e["ours"][k], "ratio": e["ratio"][k]}
@@ -102,8 +105,10 @@ def spectra(reading: str, n_per_hz: int) -> Dict:
     return out
 
 
-def modes() -> Dict:
-    m = tm.build_model()
+def modes(reading: str = "stated") -> Dict:
+    """Damped and undamped modes of the baseline (conventional mount) under a reading (its
+    structure and geometry; the road level and the seat point do not enter)."""
+    m = tm.build_model(readings.params(reading))
     und = tm.undamped_modes(m)         # K and M only: the dampers do not enter
     return {"damped": [x.__dict__ for x in tm.damped_modes(m)], "undamped": [x.__dict__ for x in und]}
 
@@ -214,20 +219,22 @@ def findings(reading: str, fitd: Dict, curves: Dict, sp: Dict, nonlin: List[Dict
 
 def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duration: float = 120.0,
         processes: Optional[int] = None, figures: bool = True) -> Dict:
-    """Everything, under both readings.  Returns the data (JSON-able); writes
+    """Everything, under the report's readings (the fit under all).  Returns the data (JSON-able); writes
     DIR/reproduction.md and DIR/figures/*.png when ``out`` is given."""
     t0 = time.perf_counter()
     n_per_hz = QUICK_N_PER_HZ if quick else FULL_N_PER_HZ
     doc: Dict = {"command": "reproduce", "quick": quick, "n_per_hz": n_per_hz,
                  "readings": {r: {"description": readings.get(r).description, "params": readings.get(r).params,
-                                  "psd_scale": readings.get(r).psd_scale, "meaning": readings.get(r).meaning}
+                                  "psd_scale": readings.get(r).psd_scale, "meaning": readings.get(r).meaning,
+                                  "stroke": list(readings.get(r).stroke)}
                               for r in readings.READINGS},
                  "fit": {}, "table3_optimized": {}, "stationarity": {}, "nonlinear": {}, "tradeoff": {},
                  "spectra": {}, "findings": {}, "figures": {}}
     spectra_by = {}
     for rd in readings.READINGS:
-        base, psd = readings.setup(rd)
         doc["fit"][rd] = fit(rd, n_per_hz)
+    for rd in readings.REPORT_READINGS:
+        base, psd = readings.setup(rd)
         opt = None
         if not quick:
             from harness import optimize as op
@@ -257,6 +264,7 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
                                       fig / f"spectra_{rd}.png", f"Figs 5-6, reading {rd}: printed rho = 1e6 optima")
             doc["figures"][rd] = {"tradeoff": f"figures/tradeoff_{rd}.png", "spectra": f"figures/spectra_{rd}.png"}
     doc["modes"] = modes()
+    doc["modes_by_reading"] = {rd: modes(rd) for rd in readings.REPORT_READINGS}
     doc["wall_time_s"] = time.perf_counter() - t0
     if out is not None:
         out = Path(out)
@@ -311,6 +319,7 @@ def markdown(doc: Dict) -> str:
             cells = [f"{_fmt(k, doc['fit'][r]['rows'][i]['values'][k]['ours'])} "
                      f"({doc['fit'][r]['rows'][i]['values'][k]['ratio']:.2f})" for r in R]
             L.append(f"| {row['label']} | {METRIC_SHORT[k]} | {_fmt(k, v['paper'])} | " + " | ".join(cells) + " |")
+    R = readings.REPORT_READINGS          # the rest of the report: the readings run in full
     # Table 3 optimizer
     L += ["", "## Table 3: our optimum of J", ""]
     if doc["table3_optimized"][R[0]] is None:
@@ -392,11 +401,13 @@ def markdown(doc: Dict) -> str:
                   f"![Figs 3-4, {r}]({doc['figures'][r]['tradeoff']})", "",
                   f"![Figs 5-6, {r}]({doc['figures'][r]['spectra']})", ""]
     # modes
-    L += ["## Modes (baseline, conventional mount; the same under both readings)", "",
-          "| f_n, Hz | zeta | dominant motion | share |", "|---|---|---|---|"]
-    for m in doc["modes"]["damped"]:
-        L.append(f"| {m['frequency_hz']:.3f} | {m['damping_ratio']:.3f} | {m['label']} | {m['energy_share']:.0%} |")
-    L += ["", "Undamped: " + ", ".join(f"{m['frequency_hz']:.3f} Hz {m['label']}" for m in doc["modes"]["undamped"]), ""]
+    for r in R:
+        md = doc["modes_by_reading"][r]
+        L += [f"## Modes, reading {r} (baseline, conventional mount; its structure and geometry)", "",
+              "| f_n, Hz | zeta | dominant motion | share |", "|---|---|---|---|"]
+        for m in md["damped"]:
+            L.append(f"| {m['frequency_hz']:.3f} | {m['damping_ratio']:.3f} | {m['label']} | {m['energy_share']:.0%} |")
+        L += ["", "Undamped: " + ", ".join(f"{m['frequency_hz']:.3f} Hz {m['label']}" for m in md["undamped"]), ""]
     # findings
     L += ["## The paper's six findings, checked on this run", ""]
     for r in R:
@@ -420,9 +431,11 @@ def cli(args) -> int:
         return 0
     for r in readings.READINGS:
         s = doc["fit"][r]["score"]
-        print(f"reading {r:<7} rms log(ours/paper) {s['rms_log']:.3f} over {s['n']} numbers (Table 3 "
+        print(f"reading {r:<11} rms log(ours/paper) {s['rms_log']:.3f} over {s['n']} numbers (Table 3 "
               f"{s['rms_log_table3']:.3f}, 4 {s['rms_log_table4']:.3f}, 5 {s['rms_log_table5']:.3f}); worst "
               f"{s['worst']:+.0%} at {s['worst_at']}")
+        if r not in doc["findings"]:
+            continue
         print("  findings: " + ", ".join(f"{f['n']}{('/' + f['source']) if 'source' in f else ''} "
                                          f"{f['verdict']}" for f in doc["findings"][r]))
     print(f"wrote {out}/reproduction.md in {doc['wall_time_s']:.0f} s")
