@@ -129,8 +129,14 @@ def design_variables(suspension: str) -> List[str]:
 
 
 def objective(params: Mapping[str, float], suspension: str, rho: float, spatial_psd=paper_psd,
-              n_per_hz: Optional[int] = OPT_N_PER_HZ) -> Tuple[float, Dict[str, float]]:
-    m = fq.analyze(params, suspension, spatial_psd, n_per_hz=n_per_hz)
+              n_per_hz: Optional[int] = OPT_N_PER_HZ, stroke: Sequence[str] = ()) -> Tuple[float, Dict[str, float]]:
+    """J and the metrics; ``stroke``: the suspension types whose deflection in J (and in the
+    metrics' defl_*_rms) is the stroke, as a reading takes the paper's deflection."""
+    as_stroke = suspension in stroke and suspension != "conventional"
+    m = fq.analyze(params, suspension, spatial_psd, n_per_hz=n_per_hz, strokes=as_stroke)
+    if as_stroke:
+        m = {**{k: m[k] for k in fq.METRIC_KEYS}, "defl_front_rms": m["stroke_front_rms"],
+             "defl_rear_rms": m["stroke_rear_rms"]}
     return fq.performance_index(m, rho), m
 
 
@@ -152,7 +158,7 @@ class Optimum:
 
 def optimize(suspension: str = "conventional", rho: float = 1e6, base: Optional[Mapping[str, float]] = None,
              spatial_psd=paper_psd, method: str = "hooke-jeeves", tol: float = 1e-4,
-             x0: Optional[Mapping[str, float]] = None) -> Optimum:
+             x0: Optional[Mapping[str, float]] = None, stroke: Sequence[str] = ()) -> Optimum:
     """Minimise J over the cab springs and dampers (and k55/k66 for EIC/ECD).
 
     Search in log space from ``x0`` (default: the model defaults), within BOUNDS.
@@ -168,7 +174,7 @@ def optimize(suspension: str = "conventional", rho: float = 1e6, base: Optional[
 
     def fun(z):
         p = {**base, **dict(zip(names, np.exp(z)))}
-        return objective(p, suspension, rho, spatial_psd)[0]
+        return objective(p, suspension, rho, spatial_psd, stroke=stroke)[0]
 
     t0 = time.perf_counter()
     if method == "hooke-jeeves":
@@ -181,7 +187,7 @@ def optimize(suspension: str = "conventional", rho: float = 1e6, base: Optional[
         raise ValueError(f"method {method!r} is unknown: use hooke-jeeves or scipy")
     seconds = time.perf_counter() - t0
     best = {**base, **dict(zip(names, np.exp(z)))}
-    J, metrics = objective(best, suspension, rho, spatial_psd)
+    J, metrics = objective(best, suspension, rho, spatial_psd, stroke=stroke)
     at_bound = [k for k, zi, a, b in zip(names, z, lo, hi) if min(zi - a, b - zi) < 1e-3]
     return Optimum(suspension, rho, {k: best[k] for k in names}, J, metrics, evals, its, conv, seconds,
                    at_bound, log, method)
@@ -222,9 +228,9 @@ def _row(o: Optimum) -> Dict:
             "seconds": o.seconds, "at_bound": o.at_bound, "method": o.method}
 
 
-def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves", x0=None) -> List[Optimum]:
+def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves", x0=None, stroke=()) -> List[Optimum]:
     return [optimize(s, rho, base, spatial_psd, method, x0={k: v for k, v in (x0 or {}).items()
-                                                            if k in design_variables(s)})
+                                                            if k in design_variables(s)}, stroke=stroke)
             for s in tm.SUSPENSION_TYPES for rho in (1e4, 1e6)]
 
 
@@ -270,15 +276,16 @@ def cli(args, params: Dict[str, float]) -> int:
     from harness import readings
     psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
     base, x0 = split_set(params, args.suspension, args.table3)
+    stroke = readings.get(getattr(args, "reading", "stated")).stroke     # the reading's deflection in J
     if args.table3:
-        results = table3(base, psd, args.method, x0)
+        results = table3(base, psd, args.method, x0, stroke)
         if args.json:
             print(strict_json({"command": "optimize", "table3": [_row(o) for o in results]}))
         else:
             print("Table 3: TruckCab optimum (the paper's value in brackets); J with sigma_aw in m/s2, y in m")
             print(format_table3(results))
         return 0
-    o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0)
+    o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0, stroke=stroke)
     start = {k: float({**tm.DEFAULTS, **base, **x0}[k]) for k in o.params}
     if args.json:
         print(strict_json({"command": "optimize", "optimum": _row(o), "start": start, "fixed": base,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.frequency import METRIC_KEYS
+from harness.frequency import METRIC_KEYS, STROKE_KEYS
 
 
 def run(capsys, *argv):
@@ -19,7 +19,7 @@ def test_ride_json_table_and_files(capsys, tmp_path, fmu_path):
                          "--fmu", str(fmu_path))
     assert code == 0
     doc = json.loads(out)
-    assert set(METRIC_KEYS) | {"az_vdv"} == set(doc["metrics"])
+    assert set(METRIC_KEYS) | set(STROKE_KEYS) | {"az_vdv"} == set(doc["metrics"])
     assert all(np.isfinite(v) and v > 0 for v in doc["metrics"].values())
     assert doc["inputs"]["speed_kmh"] == 80.0 and doc["inputs"]["road"] == "paper"
     for key in ("csv", "time_history", "psd", "json"):
@@ -63,7 +63,7 @@ def test_analyze_json_has_the_ride_keys(capsys, tmp_path):
     code, out, _ = run(capsys, "analyze", "--json", "--out", str(tmp_path))
     assert code == 0
     doc = json.loads(out)
-    assert set(doc["metrics"]) == set(METRIC_KEYS)
+    assert set(doc["metrics"]) == set(METRIC_KEYS) | set(STROKE_KEYS)
     assert (tmp_path / "psd.png").exists() and (tmp_path / "spectra.csv").exists()
 
 

@@ -38,7 +38,8 @@ def test_score_of_a_uniform_ratio():
 
 def _analyze(reading):
     base, psd = readings.setup(reading)
-    return lambda p, s: fq.analyze({**base, **p}, s, psd, n_per_hz=50)
+    return lambda p, s: readings.paper_deflection(
+        reading, fq.analyze({**base, **p}, s, psd, n_per_hz=50, strokes=True), s)[0]
 
 
 def test_stated_reading_reproduces_todays_numbers():
@@ -59,37 +60,37 @@ def test_stated_reading_reproduces_todays_numbers():
     assert s["rms_log"] == pytest.approx(0.380, abs=0.002)
 
 
-def test_paper_reading_road_level_halves_the_mean_squares():
+def test_mount_plane_reading_road_level_halves_the_mean_squares():
     """Fitted value 1: the two-sided reading of s(n0) halves the PSD, so every rms that does not
     depend on the seat point falls by exactly 1/sqrt(2), and az comes within 4 % of the paper on
     12 of the 15 rows (the study's measurement)."""
-    st, pa = fq.analyze(), fq.analyze(*readings.setup("paper")[:1], spatial_psd=readings.spatial_psd("paper"))
+    st, pa = fq.analyze(), fq.analyze(*readings.setup("mount-plane")[:1], spatial_psd=readings.spatial_psd("mount-plane"))
     for k in ("az_w85_rms", "az_wk_rms", "defl_front_rms", "defl_rear_rms"):
         assert pa[k] / st[k] == pytest.approx(math.sqrt(0.5), rel=1e-12)
-    res = paper.evaluate(_analyze("paper"))
+    res = paper.evaluate(_analyze("mount-plane"))
     az = [e["ratio"]["az_w85_rms"] for e in res]
     assert sum(abs(r - 1) <= 0.04 for r in az) == 12
     assert np.sqrt(np.mean(np.log(az) ** 2)) < 0.06
 
 
-def test_paper_reading_seat_height_restores_the_longitudinal_acceleration():
+def test_mount_plane_reading_seat_height_restores_the_longitudinal_acceleration():
     """Fitted value 2: the seat point 0.5 m above the cab CG moves only ax; with the half road
     it brings ax of Table 4's linear row to the paper's 0.078 g (within 1 %), where at the CG it
     would be 27 % low."""
-    psd = readings.spatial_psd("paper")
+    psd = readings.spatial_psd("mount-plane")
     at_cg = fq.analyze({}, spatial_psd=psd)
-    seat = fq.analyze(readings.params("paper"), spatial_psd=psd)
+    seat = fq.analyze(readings.params("mount-plane"), spatial_psd=psd)
     assert seat["az_w85_rms"] == at_cg["az_w85_rms"] and seat["defl_rear_rms"] == at_cg["defl_rear_rms"]
     assert seat["ax_w85_rms"] / 9.80665 == pytest.approx(0.078, rel=0.01)
     assert at_cg["ax_w85_rms"] / 9.80665 < 0.75 * 0.078
-    s = paper.score(paper.evaluate(_analyze("paper")))
+    s = paper.score(paper.evaluate(_analyze("mount-plane")))
     assert s["rms_log"] == pytest.approx(0.165, abs=0.002) and s["rms_log_ax_w85_rms"] < 0.14
 
 
 def test_reading_road_only_changes_the_paper_road():
-    r = readings.road_from_spec("paper", "paper", 22.2, seed=3)
+    r = readings.road_from_spec("mount-plane", "paper", 22.2, seed=3)
     assert r.psd(0.1) == pytest.approx(0.5 * paper_psd(0.1)) and r.seed == 3
-    iso = readings.road_from_spec("paper", "iso8608:C", 22.2)
+    iso = readings.road_from_spec("mount-plane", "iso8608:C", 22.2)
     assert iso.psd(0.1) == readings.road_from_spec("stated", "iso8608:C", 22.2).psd(0.1)
     with pytest.raises(ValueError, match="reading 'x' is unknown"):
         readings.get("x")

@@ -29,7 +29,8 @@ def test_fit_numbers_are_the_frequency_domain_numbers(report):
     assert doc["quick"] and doc["n_per_hz"] == reproduce.QUICK_N_PER_HZ
     for rd in readings.READINGS:
         base, psd = readings.setup(rd)
-        res = paper.evaluate(lambda p, s: fq.analyze(p, s, psd, n_per_hz=doc["n_per_hz"]), base)
+        res = paper.evaluate(lambda p, s: readings.paper_deflection(
+            rd, fq.analyze(p, s, psd, n_per_hz=doc["n_per_hz"], strokes=True), s)[0], base)
         for mine, row in zip(res, doc["fit"][rd]["rows"]):
             assert row["key"] == mine["row"].key
             for k, v in row["values"].items():
@@ -37,12 +38,14 @@ def test_fit_numbers_are_the_frequency_domain_numbers(report):
                 assert v["paper"] == mine["row"].printed[k]
         assert doc["fit"][rd]["score"] == paper.score(res)
     assert doc["fit"]["stated"]["score"]["rms_log"] == pytest.approx(0.380, abs=0.002)
-    assert doc["fit"]["paper"]["score"]["rms_log"] == pytest.approx(0.165, abs=0.002)
+    assert doc["fit"]["mount-plane"]["score"]["rms_log"] == pytest.approx(0.165, abs=0.002)
+    assert doc["fit"]["paper"]["score"]["rms_log"] == pytest.approx(0.091, abs=0.002)
+    assert doc["fit"]["paper"]["score"]["within_25pct"] == 54
 
 
 def test_nonlinear_tables_are_the_linearization_numbers(report):
     doc, _ = report
-    for rd in readings.READINGS:
+    for rd in readings.REPORT_READINGS:
         psd = readings.spatial_psd(rd)
         cases = nl.cases(rd)
         rows = doc["nonlinear"][rd]
@@ -61,7 +64,7 @@ def test_stationarity_modes_and_the_report_file(report):
     doc, out = report
     row = paper.rows()[2]
     imp = stationarity.implied_rho(row.params, row.suspension, readings.spatial_psd("paper"),
-                                   readings.params("paper"), n_per_hz=doc["n_per_hz"])
+                                   readings.params("paper"), n_per_hz=doc["n_per_hz"], stroke=("eic",))
     got = doc["stationarity"]["paper"][2]["implied"]
     assert {k: v["rho_si"] for k, v in got.items()} == {k: v["rho_si"] for k, v in imp.items()}
     assert [m["frequency_hz"] for m in doc["modes"]["damped"]] == \
@@ -69,7 +72,7 @@ def test_stationarity_modes_and_the_report_file(report):
     text = (out / "reproduction.md").read_text()
     s = doc["fit"]["paper"]["score"]
     assert f"| paper | {s['rms_log']:.3f} | {s['rms_log_table3']:.3f} |" in text
-    for rd in readings.READINGS:
+    for rd in readings.REPORT_READINGS:
         assert (out / doc["figures"][rd]["spectra"]).stat().st_size > 10000
         assert f"![Figs 5-6, {rd}]({doc['figures'][rd]['spectra']})" in text
     assert len(doc["findings"]["paper"]) == 6 and {f["n"] for f in doc["findings"]["paper"]} == set(range(1, 7))

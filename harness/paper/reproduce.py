@@ -238,11 +238,12 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
         opt = None
         if not quick:
             from harness import optimize as op
-            opt = [op._row(o) for o in op.table3(base, psd)]
+            opt = [op._row(o) for o in op.table3(base, psd, stroke=readings.get(rd).stroke)]
             for o in opt:
                 o.pop("log", None)
         doc["table3_optimized"][rd] = opt
-        doc["stationarity"][rd] = stationarity.check_table3(paper.rows(), psd, base, n_per_hz)
+        doc["stationarity"][rd] = stationarity.check_table3(paper.rows(), psd, base, n_per_hz,
+                                                            stroke=readings.get(rd).stroke)
         doc["nonlinear"][rd] = nonlinear_tables(rd, n_per_hz, () if quick else tuple(range(seeds)), duration, processes)
         zetas = np.linspace(0.1, 0.8, 8)
         curves = tradeoff.curves(zetas, (2, 5, 10, 20), base, psd)

@@ -12,12 +12,12 @@ paper's 1e4 or 1e6.
 from __future__ import annotations
 
 import math
-from typing import Callable, Dict, List, Mapping, Optional
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
 from harness import frequency as fq
-from harness.optimize import design_variables
+from harness.optimize import design_variables, objective
 from harness.road import paper_psd
 
 # unit conventions for eq. (6): name -> (U_a in m/s2, U_y in m)
@@ -26,7 +26,8 @@ UNITS = {"m/s2, m": (1.0, 1.0), "m/s2, cm": (1.0, 0.01), "m/s2, mm": (1.0, 0.001
 
 
 def implied_rho(params: Mapping[str, float], suspension: str, spatial_psd: Callable = paper_psd,
-                base: Optional[Mapping[str, float]] = None, rel: float = 1e-3, n_per_hz: int = 100) -> Dict[str, Dict]:
+                base: Optional[Mapping[str, float]] = None, rel: float = 1e-3, n_per_hz: int = 100,
+                stroke: Sequence[str] = ()) -> Dict[str, Dict]:
     """For each design variable p: d(sigma_a^2)/dln p ((m/s2)^2), d(sigma_y^2)/dln p (m^2) and
     the rho (SI: 1/s^4) that makes dJ/dp = 0; negative when both terms move the same way
     (then no rho makes the point stationary)."""
@@ -35,7 +36,9 @@ def implied_rho(params: Mapping[str, float], suspension: str, spatial_psd: Calla
     for k in design_variables(suspension):
         a, y = [], []
         for s in (1 + rel, 1 - rel):
-            A, Y = fq.index_terms(fq.analyze({**full, k: full[k] * s}, suspension, spatial_psd, n_per_hz=n_per_hz))
+            # J as optimize.objective has it (the reading's deflection: stroke or total)
+            A, Y = fq.index_terms(objective({**full, k: full[k] * s}, suspension, 0.0, spatial_psd,
+                                            n_per_hz=n_per_hz, stroke=stroke)[1])
             a.append(A)
             y.append(Y)
         da = (a[0] - a[1]) / (2 * rel)
@@ -65,14 +68,14 @@ def best_convention(implied: Mapping[str, Dict], rho_paper: float) -> Dict:
 
 
 def check_table3(rows: List, spatial_psd: Callable = paper_psd, base: Optional[Mapping[str, float]] = None,
-                 n_per_hz: int = 100) -> List[Dict]:
+                 n_per_hz: int = 100, stroke: Sequence[str] = ()) -> List[Dict]:
     """implied_rho and best_convention at each printed Table 3 optimum (harness.paper rows)."""
     from harness.paper import rho_of
     out = []
     for r in rows:
         if r.table != 3:
             continue
-        imp = implied_rho(r.params, r.suspension, spatial_psd, base, n_per_hz=n_per_hz)
+        imp = implied_rho(r.params, r.suspension, spatial_psd, base, n_per_hz=n_per_hz, stroke=stroke)
         out.append({"key": r.key, "suspension": r.suspension, "rho": rho_of(r), "implied": imp,
                     "best": best_convention(imp, rho_of(r))})
     return out
