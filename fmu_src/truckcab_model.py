@@ -4,17 +4,20 @@ The one source of the equations: the FMU (`truckcab_fmu.py`) integrates them
 in time, the harness (`harness/frequency.py`) evaluates them in frequency
 (the paper's eq. (4)-(5)).  Pure numpy/scipy, no FMI imports.
 
-Reading of the paper (see docs/model.md and MODEL.md of the project):
+Reading of the paper (see docs/model.md):
 
 * x forward, z up, pitch positive nose-up.  A point (a, h) of a body (a ahead
   of, h above its CG) moves by dz = z + a*theta, dx = x - h*theta.
 * 9 generalized coordinates q = [z_c, th_c, z_t, th_t, th_s, z_1, z_2, z_3, z_4]
   (cab heave/pitch, tractor heave/pitch, semitrailer pitch, axle heaves).
 * The tractor CG runs at constant speed (x_t = 0).  The king pin moves with
-  the fifth wheel (vertically and fore-aft); the cab's mount plane moves
-  fore-aft with the frame.  These constraints give the semitrailer's heave
-  and fore-aft motion and the cab's fore-aft motion, which all carry kinetic
-  energy and so enter the mass matrix.
+  the fifth wheel (vertically and fore-aft).  The cab is held fore-aft by one
+  of two structures (``cab_fore_aft``): its mount plane moves with the frame
+  (mount_plane, the default) or its CG moves with the tractor's CG
+  (tractor_cg).  These constraints give the semitrailer's heave and fore-aft
+  motion and the cab's fore-aft motion, which carry kinetic energy and so
+  enter the mass matrix (build_bodies); the seat's fore-aft acceleration is
+  that of its point on the constrained cab.
 * Motions are measured from static equilibrium; gravity drops out.
 
 The model is *assembled* from bodies, points and elements by small-motion

@@ -233,12 +233,17 @@ STRUCTURE_CANDIDATES = [
     ("mount_plane", "h5 = 2.2 to the front mount (b5 1.5)", H5_FRONT_MOUNT, ()),
     ("mount_plane", "EIC deflection = stroke", {}, ("eic",)),
     ("mount_plane", "b5 1.5, EIC stroke", H5_FRONT_MOUNT, ("eic",)),
-    ("mount_plane", "b5 1.5, EIC and ECD stroke", H5_FRONT_MOUNT, ("eic", "ecd")),
+    ("mount_plane", "EIC stroke, mount plane 2.0 m above the tractor CG", {"h_mount": 2.0}, ("eic",)),
+    ("mount_plane", "EIC stroke, h5 = 2.2 as the cab CG's height above the tractor CG (h_mount 1.2)",
+     {"h_mount": 1.2}, ("eic",)),
     ("tractor_cg", "as printed (b5 2.2, total deflection)", TRACTOR_CG, ()),
     ("tractor_cg", "h5 = 2.2 to the front mount (b5 1.5)", {**TRACTOR_CG, **H5_FRONT_MOUNT}, ()),
     ("tractor_cg", "EIC deflection = stroke", TRACTOR_CG, ("eic",)),
     ("tractor_cg", "b5 1.5, EIC stroke", {**TRACTOR_CG, **H5_FRONT_MOUNT}, ("eic",)),
     ("tractor_cg", "b5 1.5, EIC and ECD stroke", {**TRACTOR_CG, **H5_FRONT_MOUNT}, ("eic", "ecd")),
+    # the whole vehicle free fore-aft (study-only kinematics, _free_fore_aft)
+    ("free vehicle + tractor_cg", "b5 1.5, EIC stroke", {**TRACTOR_CG, **H5_FRONT_MOUNT}, ("eic",), True),
+    ("free vehicle + mount_plane", "b5 1.5, EIC stroke", H5_FRONT_MOUNT, ("eic",), True),
 ]
 # how the open values are treated: (label, fitted, fixed)
 SEAT_LEVEL_VARIANTS = [
@@ -252,8 +257,9 @@ SEAT_LEVEL_VARIANTS = [
 def structure_study(candidates=None, variants=None) -> List[Dict]:
     """Every structure x reading candidate under every seat/level variant, fitted."""
     out = []
-    for structure, label, base, stroke in (candidates or STRUCTURE_CANDIDATES):
-        rr = RowResponses(base)
+    for structure, label, base, stroke, *free in (candidates or STRUCTURE_CANDIDATES):
+        with (_free_fore_aft() if free and free[0] else contextlib.nullcontext()):
+            rr = RowResponses(base)
         for vlabel, fitted, fixed in (variants or SEAT_LEVEL_VARIANTS):
             r = fit_reading(base, stroke, fitted, fixed, responses=rr)
             out.append({"structure": structure, "reading": label, "variant": vlabel, "base": dict(base),
@@ -297,22 +303,22 @@ CANDIDATES = [
     ("road", "level x 0.6", {"psd_scale": 0.6}),
     ("seat", "half road, seat at the CG (0, 0)", {"psd_scale": 0.5, "base": {}}),
     ("seat", "half road, seat 0.5 m below the CG (floor)", {"psd_scale": 0.5, "base": {"seat_z": -0.5}}),
-    ("seat", "half road, seat 0.5 m above the CG  <- paper reading", {"psd_scale": 0.5, "base": {"seat_z": 0.5}}),
+    ("seat", "half road, seat 0.5 m above the CG  <- mount-plane reading", {"psd_scale": 0.5, "base": {"seat_z": 0.5}}),
     ("seat", "half road, seat 1.0 m above the CG", {"psd_scale": 0.5, "base": {"seat_z": 1.0}}),
     ("seat", "half road, seat 0.5 m above and 0.5 m ahead", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": 0.5}}),
     ("seat", "half road, seat 0.5 m above and 0.5 m behind", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": -0.5}}),
-    ("mount plane", "paper reading, mount plane at the tractor CG (h_mount 0)", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
-    ("mount plane", "paper reading, h_mount 0.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.5}}),
-    ("mount plane", "paper reading, h_mount 1.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 1.5}}),
-    ("mount plane", "paper reading, h_mount 2.0 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 2.0}}),
-    ("Table 1", "paper reading, b1 <-> h1 (fifth wheel 0.30 m behind, 0.65 m above)",
+    ("mount plane", "mount-plane reading, mount plane at the tractor CG (h_mount 0)", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
+    ("mount plane", "mount-plane reading, h_mount 0.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.5}}),
+    ("mount plane", "mount-plane reading, h_mount 1.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 1.5}}),
+    ("mount plane", "mount-plane reading, h_mount 2.0 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 2.0}}),
+    ("Table 1", "mount-plane reading, b1 <-> h1 (fifth wheel 0.30 m behind, 0.65 m above)",
      {"psd_scale": 0.5, "base": {"seat_z": 0.5, "b1": 0.30, "h1": 0.65}}),
-    ("Table 1", "paper reading, h3 = 0.5 (cab CG 0.5 m above the mount plane)",
+    ("Table 1", "mount-plane reading, h3 = 0.5 (cab CG 0.5 m above the mount plane)",
      {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h3": 0.5}}),
-    ("fore-aft", "paper reading, whole vehicle free fore-aft (study only)",
+    ("fore-aft", "mount-plane reading, whole vehicle free fore-aft (study only)",
      {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "free_fore_aft": True}),
-    ("weighting", "paper reading, weighting held flat below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
-    ("weighting", "paper reading, weighting zero below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
+    ("weighting", "mount-plane reading, weighting held flat below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
+    ("weighting", "mount-plane reading, weighting zero below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
 ]
 
 
