@@ -5,7 +5,7 @@
     truckcab tradeoff   ride/deflection trade-off curves (the paper's Figs 3-4)
     truckcab optimize   minimise J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 (Table 3)
     truckcab nonlinear  nonlinear springs and square-law dampers by FMU runs (Tables 4-5)
-    truckcab reproduce  every table and figure of the paper beside the paper's (both readings)
+    truckcab reproduce  every table and figure of the paper beside the paper's (readings stated and paper)
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
     truckcab build      build dist/TruckCab.fmu
@@ -171,15 +171,17 @@ def cmd_ride(args) -> int:
     road = readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
     settle = _settle(args, road)
     warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
-    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS))
-    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
+    # EIC/ECD: the strokes too (for a conventional mount they are the deflections)
+    outputs = RIDE_OUTPUTS + (frequency.STROKE_OUTPUTS if args.suspension != "conventional" else ())
+    rows = check_run_size(args.duration, args.step, len(outputs))
+    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(outputs)) + 5e6)
     with folder:
         fmu = ensure_fmu(args.fmu)
         for w in warnings:
             print(w, file=sys.stderr)
         if control is None:
             res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                           outputs=RIDE_OUTPUTS + frequency.STROKE_OUTPUTS, fmu=fmu, progress=not args.json)
+                           outputs=outputs, fmu=fmu, progress=not args.json)
         else:
             res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
                                   control["law"], control["parameters"], fmu=fmu, progress=not args.json)
@@ -190,6 +192,8 @@ def cmd_ride(args) -> int:
             res, args.step, settle=settle, az_wk=aw_full)
         deflection = None
         if control is None:          # defl_*_rms as the reading takes the paper's deflection
+            if args.suspension == "conventional":      # the stroke is the deflection
+                metrics.update(stroke_front_rms=metrics["defl_front_rms"], stroke_rear_rms=metrics["defl_rear_rms"])
             metrics, deflection = readings.paper_deflection(args.reading, metrics, args.suspension)
         aw_z = aw_full[i0:]
         a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
@@ -381,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_reading(p)
     p.set_defaults(func=cmd_nonlinear)
 
-    p = sub.add_parser("reproduce", help="every table and figure of the paper, beside the paper's, both readings")
+    p = sub.add_parser("reproduce", help="every table and figure of the paper, beside the paper's, readings stated and paper (the fit under every reading)")
     p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
     p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (< 1 min)")
     p.add_argument("--seeds", type=number(1, 100, integer=True), default=3,
