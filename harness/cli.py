@@ -8,6 +8,7 @@
     truckcab reproduce  every table and figure of the paper beside the paper's (both readings)
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
+    truckcab explore    a live design page for the cab suspension (local web server)
     truckcab build      build dist/TruckCab.fmu
 """
 from __future__ import annotations
@@ -223,6 +224,7 @@ def cmd_ride(args) -> int:
 
 def cmd_analyze(args) -> int:
     from harness import frequency, plots, readings
+    from harness.design import analyze_design
     from harness.road import RandomRoad
 
     params = _params(args)
@@ -231,17 +233,10 @@ def cmd_analyze(args) -> int:
         raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
     folder = run_folder(args.out, "analyze", 5e6)
     with folder:
-        model = tm.build_model(params, args.suspension)
-        equivalent = None
-        if model.nonlinear:          # nonlinear mounts: equivalent linearization (harness/linearize.py)
-            from harness.linearize import linearize
-            lz = linearize(params, args.suspension, road.psd)
-            model = tm.build_model(lz.params, args.suspension)
-            equivalent = {"k_eq_front": lz.k_eq[0], "k_eq_rear": lz.k_eq[1], "c_eq_front": lz.c_eq[0],
-                          "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
-        # the metrics by analyze's quadrature (the same numbers as harness.frequency.analyze);
-        # the spectra, for the figure and the CSV, on a uniform grid
-        metrics = frequency.analyze(model.params, args.suspension, road.psd, frequency.ROAD_BAND)
+        # the metrics by harness.design (the function the explore page shows too; nonlinear
+        # mounts by equivalent linearization); the spectra, for the figure and the CSV, on a uniform grid
+        result = analyze_design(params, args.suspension, road.psd, frequency.ROAD_BAND)
+        model, metrics, equivalent = result.model, result.metrics, result.equivalent
         sp = frequency.output_spectra(model, road.psd, frequency.ROAD_BAND)
         title = f"{args.suspension} cab mount, road {args.road}, {args.speed_kmh:g} km/h (exact, eq. 5)"
         plots.psd_with_boundaries(sp.f, {"seat_az": sp.psd["seat_az"], "seat_ax": sp.psd["seat_ax"]},
@@ -275,9 +270,19 @@ def cmd_modes(args) -> int:
     undamped = tm.undamped_modes(tm.build_model({**params, **{k: 0.0 for k in (
         "c1", "c2", "c3", "c4", "ct1", "ct2", "ct3", "ct4", "c5", "c6")}}, "conventional")) \
         if args.suspension == "conventional" else []
+    figure = None
+    if args.plot:                    # the mode shapes as the deformed truck (harness/explore/modeshapes.py)
+        from harness.explore import modeshapes
+        folder = run_folder(args.out, "modes", 5e6)
+        with folder:
+            modeshapes.plot_strip(model, folder / "mode_shapes.png",
+                                  f"{args.suspension} cab mount, {args.speed_kmh:g} km/h: mode shapes")
+            folder.commit()
+        figure = folder.path / "mode_shapes.png"
     if args.json:
         print(strict_json({"command": "modes", "damped": [m.__dict__ for m in modes],
-                           "undamped": [m.__dict__ for m in undamped]}))
+                           "undamped": [m.__dict__ for m in undamped],
+                           **({"files": {"mode_shapes": str(figure)}} if figure else {})}))
         return 0
     print(f"{'f_n, Hz':>8} {'zeta':>6}  dominant motion (kinetic-energy share)")
     for m in modes:
@@ -286,6 +291,8 @@ def cmd_modes(args) -> int:
         print("\nundamped (all dampers removed):")
         for m in undamped:
             print(f"{m.frequency_hz:8.3f}         {m.label} ({m.energy_share:.0%})")
+    if figure:
+        print(f"wrote {figure}")
     return 0
 
 
@@ -318,6 +325,14 @@ def cmd_reproduce(args) -> int:
 def cmd_nonlinear(args) -> int:
     from harness.paper import nonlinear
     return nonlinear.cli(args)
+
+
+def cmd_explore(args) -> int:
+    from harness import explore
+    try:
+        return explore.cli(args)
+    except explore.ExploreError as exc:
+        raise CLIError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------------
@@ -380,7 +395,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
     _vehicle_options(p, road=False, duration=False)
+    p.add_argument("--plot", action="store_true",
+                   help="also draw the mode shapes as the deformed truck: mode_shapes.png under --out "
+                        "(default truckcab_out/modes)")
     p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("explore", help="a live design page for the cab suspension (local web server; "
+                                       "needs the [explore] extra)")
+    p.add_argument("--port", type=number(0, 65535, integer=True), default=8050,
+                   help="TCP port (default 8050; 0: any free port, printed)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1: this machine only)")
+    _add_reading(p)
+    p.set_defaults(func=cmd_explore)
 
     p = sub.add_parser("sweep", help="run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV")
     from harness.sweep import add_arguments

@@ -1,0 +1,42 @@
+"""One design's ride metrics in the frequency domain: what `truckcab analyze` prints.
+
+``analyze_design`` is the one function behind `truckcab analyze` and the `truckcab explore`
+page, so that the page shows the command's numbers for the same inputs (no second
+implementation).  Parameters are checked by the caller (tm.check_parameters), as the
+command line does before any work.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Dict, Mapping, Optional
+
+from fmu_src import truckcab_model as tm
+from harness import frequency
+
+
+@dataclass
+class DesignResult:
+    """metrics: the six METRIC_KEYS (SI); model: the linear model they come from (for a
+    nonlinear mount the equivalent linear one); equivalent: k_eq, c_eq of the Gaussian
+    equivalent linearization (None for linear mounts)."""
+
+    metrics: Dict[str, float]
+    model: tm.TruckModel
+    equivalent: Optional[Dict[str, float]] = None
+
+
+def analyze_design(params: Mapping[str, float], suspension: str, spatial_psd: Callable,
+                   band=frequency.ROAD_BAND) -> DesignResult:
+    """The six metrics of a design (params SI, speed included) on a random road of spatial PSD
+    ``spatial_psd``: harness.frequency.analyze on the model, after equivalent linearization
+    (harness/linearize.py) if the mounts are nonlinear."""
+    model = tm.build_model(params, suspension)
+    equivalent = None
+    if model.nonlinear:          # nonlinear mounts: equivalent linearization
+        from harness.linearize import linearize
+        lz = linearize(params, suspension, spatial_psd)
+        model = tm.build_model(lz.params, suspension)
+        equivalent = {"k_eq_front": lz.k_eq[0], "k_eq_rear": lz.k_eq[1], "c_eq_front": lz.c_eq[0],
+                      "c_eq_rear": lz.c_eq[1], "iterations": lz.iterations, "converged": lz.converged}
+    metrics = frequency.analyze(model.params, suspension, spatial_psd, band)
+    return DesignResult(metrics, model, equivalent)

@@ -1,0 +1,82 @@
+"""`truckcab explore`: a live design page for the cab suspension (a local web server).
+
+compute.py   what the page shows, as plain functions over the core (no web library)
+modeshapes.py  the mode shapes drawn as the deformed truck (also `truckcab modes --plot`)
+app.py       the Dash page (layout and callbacks)
+
+Dash is an optional extra (``pip install -e ".[explore]"``); this module imports it only
+inside ``serve``, so the rest of the project works without it.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import signal
+import sys
+import threading
+
+from harness import interrupts
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8050
+
+
+class ExploreError(ValueError):
+    """One line for the command line (it prints 'truckcab explore: error: ...', exit 2)."""
+
+
+def make_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, reading: str = "stated"):
+    """The page's WSGI server bound to (host, port) (port 0: any free port), not yet serving;
+    ExploreError if dash is missing or the address cannot be bound."""
+    try:
+        from harness.explore.app import make_app
+    except ImportError as exc:
+        raise ExploreError(f"the explore page needs {exc.name or 'dash'}: pip install -e \".[explore]\"") from None
+    from werkzeug.serving import make_server as _make_server
+    app = make_app(reading)
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said):     # werkzeug prints its own lines, then exits
+            return _make_server(host, port, app.server, threaded=True)
+    except (OSError, SystemExit) as exc:
+        why = getattr(exc, "strerror", None) or (said.getvalue().strip().splitlines() or ["cannot bind"])[0]
+        raise ExploreError(f"--host {host} --port {port}: cannot listen there ({why.rstrip('.')}); "
+                           "choose another --port (--port 0: any free one) or --host") from None
+
+
+def warm(reading: str) -> threading.Thread:
+    """Compute the default road's Pareto fronts and Table 3 points in the background, so the
+    first switch of mount type answers as fast as a design change."""
+    from harness.explore import compute as c
+
+    def run():
+        try:
+            c.table3_points("paper", reading, 80.0)
+            for sus in ("conventional", "eic", "ecd"):
+                c.pareto_front(sus, "paper", reading, 80.0)
+        except Exception:           # a cache warmer only; the page computes on demand
+            pass
+    t = threading.Thread(target=run, daemon=True, name="explore-warm")
+    t.start()
+    return t
+
+
+def _raise(signum, frame):
+    raise interrupts.Interrupted(signum)
+
+
+def cli(args) -> int:
+    server = make_server(args.host, args.port, args.reading)
+    host, port = server.server_address[:2]
+    shown = f"[{host}]" if ":" in host else host
+    print(f"truckcab explore: http://{shown}:{port}/  (reading {args.reading}; Ctrl-C stops)", flush=True)
+    warm(args.reading)
+    # the ride thread may sit in an interrupts.deferred() section: Ctrl-C stops the server anyway
+    previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        server.serve_forever()
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+        server.server_close()
+    return 0

@@ -1,0 +1,333 @@
+"""What the explore page shows, as plain functions (numpy in and out, no web library).
+
+Every number comes from the functions the commands use: the metrics from
+harness.design.analyze_design (`truckcab analyze`), the checks from tm.check_parameters and
+harness.options.parse_sets (the messages `--set` gives), the modes from tm.damped_modes
+(`truckcab modes`), the ride from harness.simulate.simulate and frequency.time_metrics
+(`truckcab ride`).  The page's units are a designer's: springs in kN/m, dampers in kN.s/m;
+they are converted to SI here and nowhere else.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import tempfile
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Mapping, Optional, Tuple
+
+import numpy as np
+
+from fmu_src import truckcab_model as tm
+from harness import frequency, iso2631 as iso, readings
+from harness.design import analyze_design
+from harness.optimize import BOUNDS, PAPER_TABLE3, design_variables
+from harness.options import parse_sets
+from harness.tradeoff import variant_params
+
+KMH = 1 / 3.6
+VARIABLES = ("k5", "k6", "c5", "c6", "k55", "k66")
+PAGE_SCALE = 1e3                       # kN/m and kN.s/m on the page, N/m and N.s/m in the model
+PAGE_UNITS = {"k5": "kN/m", "k6": "kN/m", "k55": "kN/m", "k66": "kN/m", "c5": "kN.s/m", "c6": "kN.s/m"}
+LABELS = {"k5": "front spring k5", "k6": "rear spring k6", "c5": "front damper c5", "c6": "rear damper c6",
+          "k55": "front series spring k55", "k66": "rear series spring k66"}
+# slider ranges (page units): the optimizer's search box (harness.optimize.BOUNDS); typed values
+# may go anywhere the model allows (tm.PARAMS)
+SLIDER_RANGE = {k: (lo / PAGE_SCALE, hi / PAGE_SCALE) for k, (lo, hi) in BOUNDS.items()}
+ROADS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH")
+SPEED_RANGE_KMH = (10.0, 120.0)
+PSD_BAND = (0.5, 40.0)                 # the drawn band (the metrics integrate frequency.ROAD_BAND)
+PSD_POINTS = 320
+FDP_EXPOSURES = ("8h", "1h")
+
+
+class DesignError(ValueError):
+    """A typed value the command line would refuse; str() is the command line's message."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """A point of the page: the mount type, its variables (SI), speed, road and reading."""
+
+    suspension: str = "conventional"
+    values: Tuple[Tuple[str, float], ...] = ()          # (name, SI value) of design_variables(suspension)
+    speed_kmh: float = 80.0
+    road: str = "paper"
+    reading: str = readings.DEFAULT_READING
+
+    @property
+    def overrides(self) -> Dict[str, float]:
+        return dict(self.values)
+
+    def params(self) -> Dict[str, float]:
+        """The model parameters, as `truckcab analyze --reading R --set ...` makes them."""
+        params = readings.params(self.reading, self.overrides)
+        params["speed"] = self.speed_kmh * KMH
+        return params
+
+    def set_line(self) -> str:
+        """The command that computes the same numbers."""
+        sets = " ".join(f"--set {k}={v:.6g}" for k, v in self.values)
+        return (f"truckcab analyze --suspension {self.suspension} --reading {self.reading} --road {self.road} "
+                f"--speed-kmh {self.speed_kmh:g} {sets}")
+
+    def study_toml(self) -> str:
+        """A one-case study file for `truckcab sweep` (frequency domain; parameters in SI)."""
+        extra = readings.get(self.reading).params
+        lines = ['name = "explore"', 'method = "frequency"', f'suspension = "{self.suspension}"',
+                 f'roads = ["{self.road}"]', f"speeds_kmh = [{self.speed_kmh:g}]", "", "[parameters]"]
+        lines += [f"{k} = {v!r}" for k, v in list(self.values) + sorted(extra.items())]
+        note = ("" if self.reading == readings.DEFAULT_READING else
+                f"# reading {self.reading!r}: its parameters are above; a study file has no reading, so the "
+                "paper road's level\n# is the stated one (the sweep's cases differ from the page's there)\n")
+        return f"# design from truckcab explore\n{note}" + "\n".join(lines) + "\n"
+
+
+def to_page(name: str, si: float) -> float:
+    return si / PAGE_SCALE
+
+
+def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: float, road: str,
+                 reading: str) -> Design:
+    """The design from the page's typed values (page units) or DesignError with the message the
+    command line gives for the same value (`--set k5=...` in SI, `--suspension`, `--road`)."""
+    if suspension not in tm.SUSPENSION_TYPES:
+        raise DesignError(f"--suspension {suspension!r}: use one of {', '.join(tm.SUSPENSION_TYPES)}")
+    if reading not in readings.READINGS:
+        raise DesignError(f"--reading {reading!r}: use one of {', '.join(readings.READINGS)}")
+    if road not in ROADS:
+        raise DesignError(f"--road {road!r}: use paper or iso8608:A..H")
+    values = []
+    for name in design_variables(suspension):
+        text = str(texts.get(name, "")).strip()
+        try:
+            page = parse_sets([f"{name}={text}"], tm.PARAM_BY_NAME)[name]   # '--set k5=abc: not a number'
+        except ValueError as exc:
+            raise DesignError(str(exc)) from None
+        values.append((name, page * PAGE_SCALE))
+    design = Design(suspension, tuple(values), float(speed_kmh), road, reading)
+    try:
+        tm.check_parameters(design.params(), suspension)                       # as cli._params
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    return design
+
+
+def cli_message(message: str, command: str = "analyze") -> str:
+    """The line the command line prints on stderr for this error."""
+    return f"truckcab {command}: error: {message}"
+
+
+@functools.lru_cache(maxsize=64)
+def road_psd(road: str, reading: str, speed_kmh: float):
+    """The spatial PSD of a random road as `truckcab analyze --road R --reading X` takes it."""
+    return readings.road_from_spec(reading, road, speed_kmh * KMH).psd
+
+
+def metrics(design: Design):
+    """harness.design.analyze_design for the design: (DesignResult) the numbers `analyze --json` prints."""
+    return analyze_design(design.params(), design.suspension, road_psd(design.road, design.reading,
+                                                                        design.speed_kmh))
+
+
+def mean_deflection(m: Mapping[str, float]) -> float:
+    """Mean of the two rms mount deflections, m (the trade-off plane's abscissa, as Figs 3-4)."""
+    return 0.5 * (m["defl_front_rms"] + m["defl_rear_rms"])
+
+
+def comfort(m: Mapping[str, float]) -> Tuple[float, str]:
+    """Vibration total value a_v (m/s2, seated, comfort) and the ISO 2631-1 Annex C wording, as `ride`."""
+    a_v = iso.vibration_total_value(m["ax_wd_rms"], 0.0, m["az_wk_rms"], "comfort")
+    return a_v, iso.comfort_reaction(a_v)
+
+
+def psd_frequencies() -> np.ndarray:
+    return np.geomspace(*PSD_BAND, PSD_POINTS)
+
+
+def seat_psd(design: Design, result) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    """f (n,) Hz and the seat PSDs {seat_az, seat_ax} ((m/s2)^2/Hz) by frequency.output_spectra
+    (as `analyze`'s figure), on psd_frequencies()."""
+    f = psd_frequencies()
+    sp = frequency.output_spectra(result.model, road_psd(design.road, design.reading, design.speed_kmh),
+                                  outputs=("seat_az", "seat_ax"), f=f)
+    return f, sp.psd
+
+
+@functools.lru_cache(maxsize=None)
+def fdp_curves() -> Dict[str, np.ndarray]:
+    """ISO 2631 fatigue-decreased-proficiency boundaries as PSDs on psd_frequencies():
+    {'z 8h': ..., 'z 1h': ..., 'x 8h': ..., 'x 1h': ...}."""
+    f = psd_frequencies()
+    return {f"{axis} {e}": iso.fdp_boundary_psd(f, e, axis) for axis in ("z", "x") for e in FDP_EXPOSURES}
+
+
+def table3_designs() -> Dict[str, Tuple[str, Dict[str, float]]]:
+    """The paper's Table 3 optima as designs: {label: (suspension, SI values)}."""
+    out = {}
+    for (sus, rho), row in PAPER_TABLE3.items():
+        out[f"Table 3 {sus} rho={rho:.0e}"] = (sus, {k: row[k] * PAGE_SCALE for k in design_variables(sus)})
+    return out
+
+
+def presets() -> Dict[str, Tuple[str, Dict[str, float]]]:
+    """Baseline (the model's defaults) and Table 3: {label: (suspension, SI values of all VARIABLES)}."""
+    base = {k: tm.DEFAULTS[k] for k in VARIABLES}
+    out = {"baseline (model defaults)": ("conventional", dict(base))}
+    for label, (sus, vals) in table3_designs().items():
+        out[label] = (sus, {**base, **vals})
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def table3_points(road: str, reading: str, speed_kmh: float) -> List[Tuple[str, str, float, float]]:
+    """(label, suspension, mean deflection m, az_wk_rms m/s2) of each Table 3 optimum, computed
+    in this model on the page's road (the same analyze_design)."""
+    out = []
+    for label, (sus, vals) in table3_designs().items():
+        m = metrics(Design(sus, tuple(vals.items()), speed_kmh, road, reading)).metrics
+        out.append((label, sus, mean_deflection(m), m["az_wk_rms"]))
+    return out
+
+
+FRONT_STIFFNESS = tuple(np.geomspace(0.25, 4.0, 9))       # natural frequency scale^2 on the baseline springs
+FRONT_ZETA = tuple(np.geomspace(0.05, 1.5, 12))          # Table 2 damping ratios
+FRONT_RATIOS = (2.0, 5.0, 20.0, 100.0)                  # k_s/k of EIC and ECD
+
+
+@functools.lru_cache(maxsize=32)
+def pareto_front(suspension: str, road: str, reading: str, speed_kmh: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The Pareto front (mean deflection m, az_wk_rms m/s2; sorted by deflection) of the mount
+    type over a grid: spring scale FRONT_STIFFNESS on the baseline springs x Table 2 damping
+    ratio FRONT_ZETA (x FRONT_RATIOS for EIC/ECD), each case by analyze_design.  Computed once
+    per (type, road, reading, speed)."""
+    base = readings.params(reading)
+    ratios = (None,) if suspension == "conventional" else FRONT_RATIOS
+    pts = []
+    for s in FRONT_STIFFNESS:
+        b = {**base, "k5": s * tm.DEFAULTS["k5"], "k6": s * tm.DEFAULTS["k6"]}
+        for r in ratios:
+            for z in FRONT_ZETA:
+                p = variant_params(suspension, z, r, b)
+                vals = tuple((k, p[k]) for k in design_variables(suspension))
+                m = metrics(Design(suspension, vals, speed_kmh, road, reading)).metrics
+                pts.append((mean_deflection(m), m["az_wk_rms"]))
+    pts.sort()
+    front, best = [], math.inf
+    for d, a in pts:
+        if a < best:
+            front.append((d, a))
+            best = a
+    arr = np.array(front)
+    return arr[:, 0], arr[:, 1]
+
+
+# ---------------------------------------------------------------------------
+# the time-domain ride through the FMU
+# ---------------------------------------------------------------------------
+
+RIDE_DEFAULT_ROAD = "bump:height=0.05,length=0.5,at=20"
+RIDE_DURATION_RANGE = (1.0, 120.0)
+RIDE_STEP = 0.001
+RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+
+
+class _CountingRoad:
+    """A road whose input chunks are counted as the FMU takes them (the ride's progress)."""
+
+    def __init__(self, road, on_rows, chunk: int = 1024):
+        self.road, self.on_rows, self.chunk = road, on_rows, chunk
+
+    def axle_input_chunks(self, speed, step, n, positions):
+        for z, v in self.road.axle_input_chunks(speed, step, n, positions, chunk=self.chunk):
+            yield z, v
+            self.on_rows(len(z))        # the FMU has stepped through this chunk
+
+
+@dataclass
+class RideJob:
+    """One `truckcab ride`-equivalent run in a background thread.  progress in [0, 1];
+    result (structured array), metrics and csv (text) when done; error: one line."""
+
+    design: Design
+    road_spec: str
+    duration: float
+    step: float = RIDE_STEP
+    id: str = field(default_factory=lambda: uuid.uuid4().hex[:12])
+    progress: float = 0.0
+    done: bool = False
+    error: Optional[str] = None
+    result: Optional[np.ndarray] = None
+    metrics: Optional[Dict[str, float]] = None
+    settle: float = 0.0
+    seconds: float = 0.0
+    _thread: Optional[threading.Thread] = None
+
+    def check(self):
+        """The checks `truckcab ride` makes before a run (road, duration, resolution); DesignError."""
+        from harness.road import RandomRoad
+        from harness.simulate import check_run_size
+        lo, hi = RIDE_DURATION_RANGE
+        if not (math.isfinite(self.duration) and lo <= self.duration <= hi):
+            raise DesignError(f"--duration {self.duration:g}: the page rides {lo:g} to {hi:g} s "
+                              "(use truckcab ride for longer runs)")
+        try:
+            params = self.design.params()
+            road = readings.road_from_spec(self.design.reading, self.road_spec, params["speed"])
+            self.settle = 5.0 if isinstance(road, RandomRoad) else 0.0   # as `ride` without --settle
+            if self.settle >= self.duration - 2 * self.step:
+                raise DesignError(f"--duration {self.duration:g}: a random road's first {self.settle:g} s are "
+                                  f"left out of the metrics (its transient): use --duration > "
+                                  f"{self.settle + 2 * self.step:g}")
+            road.check_run(params["speed"], self.duration, self.step, tm.axle_positions({**tm.DEFAULTS, **params}))
+            check_run_size(self.duration, self.step, len(RIDE_OUTPUTS))
+        except DesignError:
+            raise
+        except ValueError as exc:
+            raise DesignError(str(exc)) from None
+        return road, params
+
+    def start(self) -> "RideJob":
+        road, params = self.check()
+        self._thread = threading.Thread(target=self._run, args=(road, params), daemon=True,
+                                        name=f"ride-{self.id}")
+        self._thread.start()
+        return self
+
+    def _run(self, road, params):
+        from harness.simulate import run_steps, simulate
+        t0 = time.perf_counter()
+        n = run_steps(self.duration, self.step)
+        done = [0]
+
+        def rows(k):
+            done[0] += k
+            self.progress = min(1.0, done[0] / n)
+        try:
+            res = simulate(_CountingRoad(road, rows), params["speed"], self.duration, self.step, params,
+                           self.design.suspension, outputs=RIDE_OUTPUTS)
+            self.metrics = frequency.time_metrics(res, self.step, settle=self.settle)
+            self.result = res
+            self.progress = 1.0
+        except BaseException as exc:          # the server stays up whatever the run does
+            self.error = "; ".join(line.strip() for line in (str(exc) or type(exc).__name__).splitlines()
+                                   if line.strip())
+        finally:
+            self.seconds = time.perf_counter() - t0
+            self.done = True
+
+    def wait(self, timeout: Optional[float] = None) -> bool:
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.done
+
+    def csv(self) -> str:
+        """The run as `truckcab ride` writes ride.csv (harness.output.write_csv)."""
+        from harness.output import write_csv
+        with tempfile.TemporaryDirectory(prefix="truckcab-explore-") as tmp:
+            path = Path(tmp) / "ride.csv"
+            write_csv(path, self.result)
+            return path.read_text()
