@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import signal
 import sys
 import threading
@@ -34,6 +35,7 @@ def make_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, reading: str
         raise ExploreError(f"the explore page needs {exc.name or 'dash'}: pip install -e \".[explore]\"") from None
     from werkzeug.serving import make_server as _make_server
     app = make_app(reading)
+    logging.getLogger("werkzeug").setLevel(logging.WARNING)     # no line per request
     said = io.StringIO()
     try:
         with contextlib.redirect_stderr(said):     # werkzeug prints its own lines, then exits

@@ -37,7 +37,9 @@ def _fmt(v: float) -> str:
 
 def _slider_marks(lo: float, hi: float) -> Dict[float, str]:
     marks = {}
-    for m in (0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000, 50000, 100000):
+    wide = math.log10(hi / lo) > 2.5           # more than 2.5 decades: decades only, so the labels fit
+    for m in ((1, 10, 100, 1000, 10000, 100000) if wide else
+              (0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)):
         if lo <= m <= hi:
             marks[round(math.log10(m), 6)] = f"{m:g}"
     return marks
@@ -54,7 +56,7 @@ def _variable_row(name: str, value_si: float):
         ]),
         dcc.Slider(id=f"slider-{name}", min=math.log10(lo), max=math.log10(hi), step=0.005,
                    value=min(max(math.log10(page), math.log10(lo)), math.log10(hi)),
-                   marks=_slider_marks(lo, hi), updatemode="drag", included=False),
+                   marks=_slider_marks(lo, hi), updatemode="drag", included=False, allow_direct_input=False),
     ])
 
 
@@ -79,7 +81,8 @@ def layout(reading: str):
                 html.Div(style=_BOX, children=[
                     html.Label("speed, km/h", htmlFor="speed"),
                     dcc.Slider(id="speed", min=c.SPEED_RANGE_KMH[0], max=c.SPEED_RANGE_KMH[1], step=5, value=80,
-                               marks={v: str(v) for v in range(20, 121, 20)}, updatemode="drag"),
+                               marks={v: str(v) for v in range(20, 121, 20)}, updatemode="drag",
+                               allow_direct_input=False),
                     html.Div(style={"display": "flex", "gap": "10px"}, children=[
                         html.Div(style={"flex": "1"}, children=[
                             html.Label("road"),
@@ -143,8 +146,7 @@ def layout(reading: str):
                     ]),
                     html.Div(id="ride-message", role="alert", style={"color": "#b00020"}),
                     html.Div(id="ride-metrics", style={"fontSize": "12px"}),
-                    dcc.Graph(id="ride-graph", config={"displayModeBar": False}, style={"height": "380px",
-                                                                                         "display": "none"}),
+                    html.Div(id="ride-plot"),       # the graph is made when a run is done (sized then)
                 ]),
             ]),
         ]),
@@ -216,12 +218,16 @@ def _mode_figure(params, shape: modeshapes.ModeShape) -> dict:
         "xaxis": {"visible": False}, "yaxis": {"visible": False, "scaleanchor": "x"}}}
 
 
+RIDE_PLOT_POINTS = 4000      # per trace: a stride, so long runs stay light in the browser
+
+
 def _ride_figure(res) -> dict:
+    res = res[::max(1, res.size // RIDE_PLOT_POINTS)]
     t = res["time"].tolist()
     rows = ((res["road_z_1"] * 1e3, "road, front axle", "y"), (res["seat_az"], "seat_az", "y2"),
             (res["seat_ax"], "seat_ax", "y2"), (res["cab_defl_front"] * 1e3, "cab_defl_front", "y3"),
             (res["cab_defl_rear"] * 1e3, "cab_defl_rear", "y3"))
-    data = [{"x": t, "y": np.asarray(v).tolist(), "name": n, "yaxis": ya, "type": "scattergl", "mode": "lines",
+    data = [{"x": t, "y": np.asarray(v).tolist(), "name": n, "yaxis": ya, "type": "scatter", "mode": "lines",
              "line": {"width": 1}} for v, n, ya in rows]
     return {"data": data, "layout": {
         "margin": {"l": 60, "r": 10, "t": 10, "b": 40}, "xaxis": {"title": {"text": "time, s"}, "anchor": "y3"},
@@ -356,24 +362,26 @@ def make_app(reading: str = "stated") -> Dash:
         return job.id, False, "", True
 
     @app.callback([Output("ride-progress", "value"), Output("ride-status", "children"),
-                   Output("ride-graph", "figure"), Output("ride-graph", "style"), Output("ride-metrics", "children"),
+                   Output("ride-plot", "children"), Output("ride-metrics", "children"),
                    Output("ride-interval", "disabled"), Output("ride-message", "children"),
                    Output("btn-csv", "disabled")],
                   Input("ride-interval", "n_intervals"), State("ride-job", "data"), prevent_initial_call=True)
     def ride_poll(_, job_id):
         job = jobs.get(job_id)
         if job is None:
-            return "0", "", no_update, no_update, no_update, True, "", True
+            return "0", "", no_update, no_update, True, "", True
         pct = f"{100 * job.progress:.0f}"
         if not job.done:
-            return pct, f"{pct} %", no_update, no_update, no_update, False, "", True
+            return pct, f"{pct} %", no_update, no_update, False, "", True
         if job.error:
-            return pct, "failed", no_update, no_update, no_update, True, c.cli_message(job.error, "ride"), True
+            return pct, "failed", no_update, no_update, True, c.cli_message(job.error, "ride"), True
         m = job.metrics
         text = ", ".join(f"{k} {m[k] * (1e3 if k.startswith('defl') else 1):.4g}"
                          f"{' mm' if k.startswith('defl') else ''}" for k in frequency.METRIC_KEYS + ("az_vdv",))
-        return ("100", f"done in {job.seconds:.1f} s", _ride_figure(job.result),
-                {"height": "380px", "display": "block"}, f"run metrics (time domain, SI): {text}", True, "", False)
+        graph = dcc.Graph(id="ride-graph", figure=_ride_figure(job.result), config={"displayModeBar": False},
+                          style={"height": "380px"})
+        return ("100", f"done in {job.seconds:.1f} s", graph, f"run metrics (time domain, SI): {text}", True, "",
+                False)
 
     @app.callback(Output("download-csv", "data"), Input("btn-csv", "n_clicks"), State("ride-job", "data"),
                   prevent_initial_call=True)
