@@ -25,9 +25,17 @@ ENV.pop("http_proxy", None), ENV.pop("HTTP_PROXY", None)
 
 
 def cli(*args, check=True):
-    p = subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True, text=True, env=ENV,
-                       cwd=ROOT)
-    if check and p.returncode != 0:
+    """`truckcab ARGS` (harness.cli.main in this process: the command line's own code, without
+    a fresh interpreter per call); returns .returncode, .stdout, .stderr."""
+    import contextlib
+    import io
+    import types
+    from harness.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(list(args))
+    p = types.SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())
+    if check and rc != 0:
         raise AssertionError(p.stderr)
     return p
 
@@ -255,6 +263,22 @@ def _assert_matches(b, tmp_path, *args):
     want = analyze_json(tmp_path, *args)
     for key, (value, half_digit) in _shown(b).items():
         assert abs(value - want[key]) <= half_digit * 1.0001, (key, value, want[key])
+
+
+def test_server_survives_clients_that_leave(server):
+    """Clients that close mid-request (half a body, or the whole request with the answer
+    never read) do not stop the server: the next page load is answered."""
+    import socket
+    import urllib.request
+    host, port = re.match(r"http://([\d.]+):(\d+)/", server).groups()
+    body = b'{"output": "metric-az_wk_rms.children", "inputs": []}'
+    head = (f"POST /_dash-update-component HTTP/1.1\r\nHost: {host}:{port}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {len(body)}\r\n\r\n").encode()
+    for part in (body[:10], body, body):
+        with socket.create_connection((host, int(port))) as s:
+            s.sendall(head + part)
+    opener = urllib.request.build_opener(urllib.request.ProxyHandler({}))
+    assert b"TruckCab explore" in opener.open(server, timeout=30).read()
 
 
 def test_page_in_the_browser(server, browser, tmp_path):

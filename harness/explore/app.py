@@ -161,14 +161,14 @@ def layout(reading: str):
 # ---------------------------------------------------------------------------
 
 
-def _psd_figure(f, psd, fdp) -> dict:
+def _psd_figure(f, psd, fdp_f, fdp) -> dict:
     data = []
     for i, (key, axis, title) in enumerate((("seat_az", "z", "vertical"), ("seat_ax", "x", "longitudinal"))):
         xa, ya = ("x", "y") if i == 0 else ("x2", "y2")
         data.append({"x": f.tolist(), "y": psd[key].tolist(), "name": f"seat {title}", "xaxis": xa, "yaxis": ya,
                      "line": {"color": "#1f77b4" if i == 0 else "#ff7f0e"}, "type": "scatter", "mode": "lines"})
         for e, dash in zip(c.FDP_EXPOSURES, ("dash", "dot")):
-            data.append({"x": f.tolist(), "y": fdp[f"{axis} {e}"].tolist(), "name": f"ISO FDP {e}",
+            data.append({"x": fdp_f.tolist(), "y": fdp[f"{axis} {e}"].tolist(), "name": f"ISO FDP {e}",
                          "xaxis": xa, "yaxis": ya, "showlegend": i == 0, "type": "scatter", "mode": "lines",
                          "line": {"color": "black", "dash": dash, "width": 1}})
     top = [float(np.max(psd[k])) for k in ("seat_az", "seat_ax")]
@@ -311,8 +311,9 @@ def make_app(reading: str = "stated") -> Dash:
         a_v, words = c.comfort(m)
         comfort = f"vibration total value a_v = {a_v:.3f} m/s² → {words} (ISO 2631-1 Annex C)"
         f, psd = c.seat_psd(design, res)
-        shapes = modeshapes.mode_shapes(res.model)
-        modes = tm.damped_modes(res.model)
+        every = modeshapes.mode_shapes(res.model, include_internal=True)     # tm.damped_modes, with shapes
+        modes = [s.mode for s in every]
+        shapes = [s for s in every if np.any(s.shape)]
         table = [html.Tr([html.Th("f, Hz"), html.Th("ζ"), html.Th("dominant motion (energy share)")])] + [
             html.Tr([html.Td(f"{md.frequency_hz:.3f}"), html.Td(f"{md.damping_ratio:.3f}"),
                      html.Td(f"{md.label} ({md.energy_share:.0%})")]) for md in modes]
@@ -321,7 +322,7 @@ def make_app(reading: str = "stated") -> Dash:
         i = mode_i if isinstance(mode_i, int) and 0 <= mode_i < len(shapes) else 0
         store = {"suspension": design.suspension, "values": [list(v) for v in design.values],
                  "speed_kmh": design.speed_kmh, "road": design.road, "reading": design.reading}
-        return shown + [comfort, "", _psd_figure(f, psd, c.fdp_curves()), _tradeoff_figure(design, m), table,
+        return shown + [comfort, "", _psd_figure(f, psd, *c.fdp_curves()), _tradeoff_figure(design, m), table,
                         options, _mode_figure(res.model.params, shapes[i]), store, design.set_line()]
 
     def _design(store) -> c.Design:

@@ -40,7 +40,7 @@ SLIDER_RANGE = {k: (lo / PAGE_SCALE, hi / PAGE_SCALE) for k, (lo, hi) in BOUNDS.
 ROADS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH")
 SPEED_RANGE_KMH = (10.0, 120.0)
 PSD_BAND = (0.5, 40.0)                 # the drawn band (the metrics integrate frequency.ROAD_BAND)
-PSD_POINTS = 320
+PSD_POINTS = 240
 FDP_EXPOSURES = ("8h", "1h")
 
 
@@ -158,11 +158,11 @@ def seat_psd(design: Design, result) -> Tuple[np.ndarray, Dict[str, np.ndarray]]
 
 
 @functools.lru_cache(maxsize=None)
-def fdp_curves() -> Dict[str, np.ndarray]:
-    """ISO 2631 fatigue-decreased-proficiency boundaries as PSDs on psd_frequencies():
-    {'z 8h': ..., 'z 1h': ..., 'x 8h': ..., 'x 1h': ...}."""
-    f = psd_frequencies()
-    return {f"{axis} {e}": iso.fdp_boundary_psd(f, e, axis) for axis in ("z", "x") for e in FDP_EXPOSURES}
+def fdp_curves() -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    """f (Hz) and the ISO 2631 fatigue-decreased-proficiency boundaries as PSDs
+    {'z 8h': ..., 'z 1h': ..., 'x 8h': ..., 'x 1h': ...} (power laws between corners: 60 points)."""
+    f = np.geomspace(*PSD_BAND, 60)
+    return f, {f"{axis} {e}": iso.fdp_boundary_psd(f, e, axis) for axis in ("z", "x") for e in FDP_EXPOSURES}
 
 
 def table3_designs() -> Dict[str, Tuple[str, Dict[str, float]]]:

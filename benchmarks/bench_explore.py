@@ -1,0 +1,157 @@
+"""Benchmark: the explore page's update latency, and a client that disconnects mid-update.
+
+    python benchmarks/bench_explore.py [--changes 50] [--suspension conventional] [--json]
+
+Starts `truckcab explore --port 0` in its own process (as a user would), loads the page's
+callback graph (/_dash-dependencies) and sends, as the browser's Dash renderer does, one
+POST /_dash-update-component per design change: ``--changes`` changes in a row of k5 (a
+typed value, the main callback: metrics, PSD, trade-off, modes and mode shape) and as many
+slider moves (the slider-to-typed-value callback the browser calls first when a slider
+moves; a slider move costs both).  Each request's latency is the wall time from sending to
+the whole response read, on a kept-alive connection.  Target: each update < 100 ms on 2 cores.
+
+Then the disconnects: clients that send a whole update request and close before reading the
+answer, and clients that close after half of the request body; the server must still
+answer a normal update afterwards, and its process be alive.
+"""
+import argparse
+import http.client
+import json
+import os
+import re
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def start_server():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "harness.cli", "explore", "--port", "0"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    m = re.match(r"truckcab explore: http://([\d.]+):(\d+)/", p.stdout.readline())
+    if not m:
+        p.kill()
+        raise SystemExit(f"the server did not start: {p.stderr.read()}")
+    return p, m.group(1), int(m.group(2))
+
+
+def callback(deps, output_part):
+    """The dependency whose output names ``output_part``."""
+    return next(d for d in deps if output_part in d["output"])
+
+
+def outputs_of(dep):
+    """Dash's outputs list of a multi-output callback ('..a.b...c.d..')."""
+    spec = dep["output"]
+    parts = spec[2:-2].split("...") if spec.startswith("..") else [spec]
+    return [{"id": p.rsplit(".", 1)[0], "property": p.rsplit(".", 1)[1]} for p in parts]
+
+
+def request(dep, values, changed):
+    """A /_dash-update-component body: values {"id.prop": value} for the dependency's inputs."""
+    ins = [{"id": i["id"], "property": i["property"], "value": values[f"{i['id']}.{i['property']}"]}
+           for i in dep["inputs"]]
+    st = [{"id": s["id"], "property": s["property"], "value": values.get(f"{s['id']}.{s['property']}")}
+          for s in dep["state"]]
+    outs = outputs_of(dep)
+    return json.dumps({"output": dep["output"], "outputs": outs if len(outs) > 1 or dep["output"].startswith("..")
+                       else outs[0], "inputs": ins, "state": st, "changedPropIds": changed}).encode()
+
+
+def post(conn, body):
+    t0 = time.perf_counter()
+    conn.request("POST", "/_dash-update-component", body, {"Content-Type": "application/json"})
+    r = conn.getresponse()
+    data = r.read()
+    return time.perf_counter() - t0, r.status, data
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--changes", type=int, default=50)
+    ap.add_argument("--suspension", default="conventional", choices=["conventional", "eic", "ecd"])
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    proc, host, port = start_server()
+    try:
+        conn = http.client.HTTPConnection(host, port, timeout=30)
+        conn.request("GET", "/")
+        conn.getresponse().read()
+        conn.request("GET", "/_dash-dependencies")
+        deps = json.loads(conn.getresponse().read())
+        main_cb = callback(deps, "metric-az_wk_rms.children")
+        sync_cb = callback(deps, "input-k5.value")
+        from fmu_src import truckcab_model as tm
+        values = {"suspension.value": a.suspension, "speed.value": 80, "road.value": "paper",
+                  "reading.value": "stated", "mode-select.value": 0, "preset.value": None,
+                  "design-store.data": None}
+        for n in ("k5", "k6", "c5", "c6", "k55", "k66"):
+            values[f"input-{n}.value"] = f"{tm.DEFAULTS[n] / 1e3:.4g}"
+            values[f"slider-{n}.value"] = 0.0
+        # the first request computes the type's Pareto front (cached after): not timed
+        dt, status, _ = post(conn, request(main_cb, values, ["suspension.value"]))
+        first = dt
+        assert status == 200, status
+        lat_main, lat_sync = [], []
+        for i in range(a.changes):
+            k5 = 60.0 + 3.0 * i                                  # kN/m, a new value each time
+            values["slider-k5.value"] = __import__("math").log10(k5)
+            dt, status, _ = post(conn, request(sync_cb, values, ["slider-k5.value"]))
+            assert status == 200, status
+            lat_sync.append(dt)
+            values["input-k5.value"] = f"{k5:g}"
+            dt, status, body = post(conn, request(main_cb, values, ["input-k5.value"]))
+            assert status == 200 and b"metric-az_wk_rms" in body, status
+            lat_main.append(dt)
+
+        # disconnects mid-update
+        body = request(main_cb, {**values, "input-k5.value": "123"}, ["input-k5.value"])
+        head = (f"POST /_dash-update-component HTTP/1.1\r\nHost: {host}:{port}\r\n"
+                f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n").encode()
+        for _ in range(10):
+            with socket.create_connection((host, port)) as s:        # whole request, answer never read
+                s.sendall(head + body)
+            with socket.create_connection((host, port)) as s:        # half the body, then gone
+                s.sendall(head + body[:len(body) // 2])
+            with socket.create_connection((host, port)) as s:        # closed at once with a reset
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
+                s.sendall(head + body)
+        time.sleep(0.5)
+        conn2 = http.client.HTTPConnection(host, port, timeout=30)
+        dt, status, _ = post(conn2, request(main_cb, values, ["input-k5.value"]))
+        alive = status == 200 and proc.poll() is None
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+    def summary(x):
+        x = sorted(x)
+        return {"median_ms": 1e3 * statistics.median(x), "p90_ms": 1e3 * x[int(0.9 * (len(x) - 1))],
+                "max_ms": 1e3 * x[-1], "under_100ms": sum(v < 0.1 for v in x), "n": len(x)}
+    res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
+           "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
+           "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
+           "after_30_disconnects": "answers" if alive else "DEAD"}
+    if a.json:
+        print(json.dumps(res))
+        return
+    print(f"explore, {a.suspension} mount, {a.changes} design changes in a row ({os.cpu_count()} cores):")
+    print(f"  first update (computes the Pareto front): {res['first_update_ms']:.0f} ms")
+    for name in ("design_change", "slider_sync"):
+        s = res[name]
+        print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
+              f"  under 100 ms: {s['under_100ms']}/{s['n']}")
+    print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms")
+    print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
+
+
+if __name__ == "__main__":
+    main()
