@@ -202,19 +202,35 @@ def _tradeoff_figure(design: c.Design, m) -> dict:
         "yaxis": {"title": {"text": "Wk rms, m/s²"}}, "legend": {"font": {"size": 10}}}}
 
 
+MODE_FRAMES = 12         # phases of one period in the mode's animation
+
+
 def _mode_figure(params, shape: modeshapes.ModeShape) -> dict:
-    data = []
+    """The undeformed truck (grey) and the deformed one; 'play' animates one period of the
+    standing shape (frames: the shape times cos of the phase)."""
     rest = modeshapes.outline(params, np.zeros(tm.N_Q))
-    for name, (x, z) in rest.items():
-        data.append({"x": x.tolist(), "y": z.tolist(), "mode": "lines", "type": "scatter", "hoverinfo": "skip",
-                     "showlegend": False, "line": {"color": "#cccccc", "width": 1}})
-    for name, (x, z) in modeshapes.outline(params, shape.shape).items():
-        data.append({"x": x.tolist(), "y": z.tolist(), "mode": "lines", "type": "scatter", "hoverinfo": "skip",
-                     "showlegend": False, "line": {"color": "#d62728" if name == "cab" else "#1f77b4", "width": 2}})
+    line = lambda name: {"color": "#d62728" if name == "cab" else "#1f77b4", "width": 2}
+    trace = lambda x, z, ln: {"x": np.round(x, 3).tolist(), "y": np.round(z, 3).tolist(), "mode": "lines",
+                              "type": "scatter", "hoverinfo": "skip", "showlegend": False, "line": ln}
+    data = [trace(x, z, {"color": "#cccccc", "width": 1}) for x, z in rest.values()]
+    n0 = len(data)
+    moved = modeshapes.outline(params, shape.shape)
+    data += [trace(x, z, line(name)) for name, (x, z) in moved.items()]
+    frames = []
+    for k in range(MODE_FRAMES):              # the drawing is linear in the shape's amplitude
+        a = math.cos(2 * math.pi * k / MODE_FRAMES)
+        frames.append({"name": str(k), "traces": list(range(n0, len(data))),
+                       "data": [trace(x0 + a * (moved[n][0] - x0), z0 + a * (moved[n][1] - z0), line(n))
+                                for n, (x0, z0) in rest.items()]})
     m = shape.mode
-    return {"data": data, "layout": {
+    play = {"label": "play", "method": "animate",
+            "args": [None, {"frame": {"duration": 60, "redraw": False}, "transition": {"duration": 0},
+                            "fromcurrent": True, "mode": "immediate"}]}
+    return {"data": data, "frames": frames, "layout": {
         "margin": {"l": 10, "r": 10, "t": 28, "b": 10},
         "title": {"text": f"{m.frequency_hz:.2f} Hz, ζ = {m.damping_ratio:.2f}: {m.label}", "font": {"size": 13}},
+        "updatemenus": [{"type": "buttons", "showactive": False, "x": 0, "y": 1.12, "xanchor": "left",
+                         "buttons": [play]}],
         "xaxis": {"visible": False}, "yaxis": {"visible": False, "scaleanchor": "x"}}}
 
 

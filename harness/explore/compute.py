@@ -235,6 +235,9 @@ RIDE_STEP = 0.001
 RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
 
 
+_RIDE_SLOT = threading.Lock()
+
+
 class _CountingRoad:
     """A road whose input chunks are counted as the FMU takes them (the ride's progress)."""
 
@@ -292,6 +295,8 @@ class RideJob:
 
     def start(self) -> "RideJob":
         road, params = self.check()
+        if not _RIDE_SLOT.acquire(blocking=False):     # one FMU run at a time per server
+            raise DesignError("a ride is already running on this server: wait for it to finish")
         self._thread = threading.Thread(target=self._run, args=(road, params), daemon=True,
                                         name=f"ride-{self.id}")
         self._thread.start()
@@ -318,6 +323,7 @@ class RideJob:
         finally:
             self.seconds = time.perf_counter() - t0
             self.done = True
+            _RIDE_SLOT.release()
 
     def wait(self, timeout: Optional[float] = None) -> bool:
         if self._thread is not None:
