@@ -9,6 +9,8 @@ typed value, the main callback: metrics, PSD, trade-off, modes and mode shape) a
 slider moves (the slider-to-typed-value callback the browser calls first when a slider
 moves; a slider move costs both).  Each request's latency is the wall time from sending to
 the whole response read, on a kept-alive connection.  Target: each update < 100 ms on 2 cores.
+Also printed: the server's CPU time per slider move (both callbacks; /proc), which depends
+little on what else the machine runs, and the load average.
 
 Then the disconnects: clients that send a whole update request and close before reading the
 answer, and clients that close after half of the request body; the server must still
@@ -63,6 +65,12 @@ def request(dep, values, changed):
                        else outs[0], "inputs": ins, "state": st, "changedPropIds": changed}).encode()
 
 
+def server_cpu(pid):
+    """CPU seconds (user + system) the server process has used (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def post(conn, body):
     t0 = time.perf_counter()
     conn.request("POST", "/_dash-update-component", body, {"Content-Type": "application/json"})
@@ -98,6 +106,7 @@ def main():
         first = dt
         assert status == 200, status
         lat_main, lat_sync = [], []
+        cpu0 = server_cpu(proc.pid)
         for i in range(a.changes):
             k5 = 60.0 + 3.0 * i                                  # kN/m, a new value each time
             values["slider-k5.value"] = __import__("math").log10(k5)
@@ -108,6 +117,8 @@ def main():
             dt, status, body = post(conn, request(main_cb, values, ["input-k5.value"]))
             assert status == 200 and b"metric-az_wk_rms" in body, status
             lat_main.append(dt)
+
+        cpu = (server_cpu(proc.pid) - cpu0) / a.changes
 
         # disconnects mid-update
         body = request(main_cb, {**values, "input-k5.value": "123"}, ["input-k5.value"])
@@ -139,6 +150,7 @@ def main():
     res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
            "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
+           "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
            "after_30_disconnects": "answers" if alive else "DEAD"}
     if a.json:
         print(json.dumps(res))
@@ -149,7 +161,9 @@ def main():
         s = res[name]
         print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
               f"  under 100 ms: {s['under_100ms']}/{s['n']}")
-    print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms")
+    print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms; "
+          f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
+          f"{res['load_average_1min']:.1f})")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
 
 

@@ -2,7 +2,8 @@
 
 Dash (Flask + React + Plotly) is the library FMPy's own web app uses; its callbacks are plain
 Python functions of the inputs, so the page is a thin layer over compute.  Figures are built
-as plain dicts (no plotly.graph_objects validation: it costs more than the model).
+as plain dicts of numpy arrays (no plotly.graph_objects validation, and plotly's JSON encoder
+takes arrays whole, where it walks lists item by item: both cost more than the model).
 """
 from __future__ import annotations
 
@@ -165,10 +166,10 @@ def _psd_figure(f, psd, fdp_f, fdp) -> dict:
     data = []
     for i, (key, axis, title) in enumerate((("seat_az", "z", "vertical"), ("seat_ax", "x", "longitudinal"))):
         xa, ya = ("x", "y") if i == 0 else ("x2", "y2")
-        data.append({"x": f.tolist(), "y": psd[key].tolist(), "name": f"seat {title}", "xaxis": xa, "yaxis": ya,
+        data.append({"x": f, "y": psd[key], "name": f"seat {title}", "xaxis": xa, "yaxis": ya,
                      "line": {"color": "#1f77b4" if i == 0 else "#ff7f0e"}, "type": "scatter", "mode": "lines"})
         for e, dash in zip(c.FDP_EXPOSURES, ("dash", "dot")):
-            data.append({"x": fdp_f.tolist(), "y": fdp[f"{axis} {e}"].tolist(), "name": f"ISO FDP {e}",
+            data.append({"x": fdp_f, "y": fdp[f"{axis} {e}"], "name": f"ISO FDP {e}",
                          "xaxis": xa, "yaxis": ya, "showlegend": i == 0, "type": "scatter", "mode": "lines",
                          "line": {"color": "black", "dash": dash, "width": 1}})
     top = [float(np.max(psd[k])) for k in ("seat_az", "seat_ax")]
@@ -184,7 +185,7 @@ def _psd_figure(f, psd, fdp_f, fdp) -> dict:
 
 def _tradeoff_figure(design: c.Design, m) -> dict:
     fd, fa = c.pareto_front(design.suspension, design.road, design.reading, design.speed_kmh)
-    data = [{"x": (fd * 1e3).tolist(), "y": fa.tolist(), "name": f"Pareto front, {design.suspension}",
+    data = [{"x": fd * 1e3, "y": fa, "name": f"Pareto front, {design.suspension}",
              "mode": "lines+markers", "type": "scatter", "marker": {"size": 4},
              "line": {"color": TYPE_COLORS[design.suspension], "width": 1}}]
     for sus in tm.SUSPENSION_TYPES:
@@ -210,7 +211,7 @@ def _mode_figure(params, shape: modeshapes.ModeShape) -> dict:
     standing shape (frames: the shape times cos of the phase)."""
     rest = modeshapes.outline(params, np.zeros(tm.N_Q))
     line = lambda name: {"color": "#d62728" if name == "cab" else "#1f77b4", "width": 2}
-    trace = lambda x, z, ln: {"x": np.round(x, 3).tolist(), "y": np.round(z, 3).tolist(), "mode": "lines",
+    trace = lambda x, z, ln: {"x": np.round(x, 3), "y": np.round(z, 3), "mode": "lines",
                               "type": "scatter", "hoverinfo": "skip", "showlegend": False, "line": ln}
     data = [trace(x, z, {"color": "#cccccc", "width": 1}) for x, z in rest.values()]
     n0 = len(data)
@@ -239,11 +240,11 @@ RIDE_PLOT_POINTS = 4000      # per trace: a stride, so long runs stay light in t
 
 def _ride_figure(res) -> dict:
     res = res[::max(1, res.size // RIDE_PLOT_POINTS)]
-    t = res["time"].tolist()
+    t = np.ascontiguousarray(res["time"])
     rows = ((res["road_z_1"] * 1e3, "road, front axle", "y"), (res["seat_az"], "seat_az", "y2"),
             (res["seat_ax"], "seat_ax", "y2"), (res["cab_defl_front"] * 1e3, "cab_defl_front", "y3"),
             (res["cab_defl_rear"] * 1e3, "cab_defl_rear", "y3"))
-    data = [{"x": t, "y": np.asarray(v).tolist(), "name": n, "yaxis": ya, "type": "scatter", "mode": "lines",
+    data = [{"x": t, "y": np.ascontiguousarray(v), "name": n, "yaxis": ya, "type": "scatter", "mode": "lines",
              "line": {"width": 1}} for v, n, ya in rows]
     return {"data": data, "layout": {
         "margin": {"l": 60, "r": 10, "t": 10, "b": 40}, "xaxis": {"title": {"text": "time, s"}, "anchor": "y3"},
