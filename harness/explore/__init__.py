@@ -13,7 +13,6 @@ import contextlib
 import io
 import logging
 import signal
-import sys
 import threading
 
 from harness import interrupts

@@ -12,7 +12,7 @@ import threading
 from typing import Dict
 
 import numpy as np
-from dash import ALL, Dash, Input, Output, State, ctx, dcc, html, no_update
+from dash import Dash, Input, Output, State, ctx, dcc, html, no_update
 
 from fmu_src import truckcab_model as tm
 from harness import frequency
