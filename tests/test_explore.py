@@ -251,6 +251,22 @@ def _snapshot(b):
     return [b.find_element("id", f"metric-{k}").text for k in ("az_wk_rms", "defl_rear_rms")]
 
 
+def _quiet(b, still=0.6, timeout=30.0):
+    """Wait until the page has no callback in flight (Dash marks the document) and the shown
+    metrics stay the same for ``still`` s."""
+    t0 = time.monotonic()
+    last, since = None, time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        busy = b.execute_script("return !!document.querySelector('[data-dash-is-loading=\"true\"]')")
+        snap = _snapshot(b)
+        if snap != last or busy:
+            last, since = snap, time.monotonic()
+        elif time.monotonic() - since >= still:
+            return snap
+        time.sleep(0.05)
+    raise AssertionError("the page did not settle")
+
+
 def _type(b, name, text):
     from selenium.webdriver.common.keys import Keys
     el = b.find_element("id", f"input-{name}")
@@ -294,13 +310,15 @@ def test_page_in_the_browser(server, browser, tmp_path):
     handle = b.find_element("css selector", "#slider-k6 [role=slider]")
     ActionChains(b).click_and_hold(handle).move_by_offset(-60, 0).release().perform()
     _settled(b, before)
+    _quiet(b)
     k6 = b.find_element("id", "input-k6").get_attribute("value")
     assert float(k6) < 69.6
     # type a value
     before = _snapshot(b)
     _type(b, "c5", "4.5")
     _settled(b, before)
-    time.sleep(0.3)                                          # any late update in flight
+    _quiet(b)
+    assert b.find_element("id", "input-k6").get_attribute("value") == k6
     _assert_matches(b, tmp_path, "--set", f"k6={float(k6) * 1e3!r}", "--set", "c5=4500")
 
     # switch the mount type: the series springs appear, the metrics are EIC's
@@ -308,7 +326,7 @@ def test_page_in_the_browser(server, browser, tmp_path):
     b.find_element("css selector", "#suspension input[value='eic']").click()
     _settled(b, before)
     assert b.find_element("id", "row-k55").is_displayed()
-    time.sleep(0.3)
+    _quiet(b)
     _assert_matches(b, tmp_path, "--suspension", "eic", "--set", f"k6={float(k6) * 1e3!r}", "--set", "c5=4500")
     b.save_screenshot(str(tmp_path / "page_eic.png"))
 
@@ -353,7 +371,7 @@ def test_preset_sets_the_table3_design(server, browser, tmp_path):
                          if "ecd rho=1e+04" in o.text], what="the preset list")
     opt[0].click()
     _settled(b, before)
-    time.sleep(0.3)
+    _quiet(b)
     assert b.find_element("id", "input-k55").get_attribute("value") == "1420"
     _assert_matches(b, tmp_path, "--suspension", "ecd", "--set", "k5=58e3", "--set", "k6=80.4e3", "--set",
                     "c5=7.14e3", "--set", "c6=7.1e3", "--set", "k55=1420e3", "--set", "k66=852e3")
