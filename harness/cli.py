@@ -13,18 +13,58 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import sys
 from pathlib import Path
 from typing import Dict, List, Optional
 
-import numpy as np
-
-from fmu_src import truckcab_model as tm
 from harness import interrupts
-from harness.output import OutputError, atomic_write_text, csv_size, print_table, run_folder, strict_json, write_csv
+
+
+class _Module:
+    """A module imported on first use: `truckcab --help` imports neither numpy nor scipy
+    (a command imports what it needs when it runs)."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr):
+        return getattr(importlib.import_module(self._name), attr)
+
+
+np = _Module("numpy")
+tm = _Module("fmu_src.truckcab_model")
+_output = _Module("harness.output")
+
+
+def atomic_write_text(*a, **k):
+    return _output.atomic_write_text(*a, **k)
+
+
+def csv_size(*a, **k):
+    return _output.csv_size(*a, **k)
+
+
+def print_table(*a, **k):
+    return _output.print_table(*a, **k)
+
+
+def run_folder(*a, **k):
+    return _output.run_folder(*a, **k)
+
+
+def strict_json(*a, **k):
+    return _output.strict_json(*a, **k)
+
+
+def write_csv(*a, **k):
+    return _output.write_csv(*a, **k)
+
 
 KMH = 1 / 3.6
+SUSPENSION_TYPES = ("conventional", "eic", "ecd")       # tm.SUSPENSION_TYPES (tests/test_newcomer.py checks)
+READINGS = ("stated", "paper")                         # harness.readings.READINGS (checked there too)
 
 
 class CLIError(Exception):
@@ -68,7 +108,12 @@ def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, i
     return parse
 
 
-SPEED_KMH = number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)
+def SPEED_KMH(text: str):
+    """argparse type of --speed-kmh: the FMU's speed range, in km/h (the model is imported only here)."""
+    return number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)(text)
+
+
+SPEED_KMH.__name__ = "number"
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
 SEED = number(0, 2 ** 32 - 1, integer=True)
@@ -101,29 +146,27 @@ def _settle(args, road) -> float:
 
 def _add_reading(p: argparse.ArgumentParser) -> None:
     """--reading, the one way every subcommand takes it (harness/readings.py)."""
-    from harness.readings import DEFAULT_READING, READINGS
-    p.add_argument("--reading", default=DEFAULT_READING, choices=READINGS,
+    p.add_argument("--reading", default="stated", choices=READINGS,
                    help="reading of the paper: stated (as printed, the default) or paper (calibrated to "
                         "Tables 3-5: paper road at half level, seat 0.5 m above the cab CG); "
                         "see docs/paper-reading.md")
 
 
 def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
-    from harness.road import ROAD_SPEC_HELP
     _add_reading(p)
     if road:
-        p.add_argument("--road", default="paper", help=f"road: {ROAD_SPEC_HELP} (default paper)")
+        p.add_argument("--road", default="paper", help=ROAD_HELP)
     p.add_argument("--speed-kmh", type=SPEED_KMH, default=80.0, help="vehicle speed, km/h (default 80)")
     if duration:
         p.add_argument("--duration", type=DURATION, default=180.0, help="simulated time, s (default 180)")
         p.add_argument("--step", type=STEP, default=0.001, help="communication step, s (default 0.001)")
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
-    p.add_argument("--suspension", default="conventional", choices=tm.SUSPENSION_TYPES,
+    p.add_argument("--suspension", default="conventional", choices=SUSPENSION_TYPES,
                    help="cab suspension type (default conventional)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
-    p.add_argument("--out", default=None, help="output folder")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--out", default=None, help="output folder (default truckcab_out/COMMAND)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the table")
 
 
 def _params(args) -> Dict[str, float]:
@@ -164,7 +207,9 @@ def cmd_ride(args) -> int:
     settle = _settle(args, road)
     warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
     rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS))
-    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
+    # a controller run has its own default folder: it must not replace the passive run's files
+    folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
+                        csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
     with folder:
         fmu = ensure_fmu(args.fmu)
         for w in warnings:
@@ -269,6 +314,11 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_modes(args) -> int:
+    for opt, value in (("--speed-kmh", args.speed_kmh), ("--seed", args.seed), ("--out", args.out)):
+        if value is not None:
+            raise CLIError(f"{opt} {value}: modes does not take it (the modes depend on the parameters and the "
+                           "mount only, and nothing is written); options: --reading, --suspension, --set, --json")
+    args.speed_kmh = 80.0           # the speed enters the road input only, never M, K, C
     params = _params(args)
     model = tm.build_model(params, args.suspension)
     modes = tm.damped_modes(model)
@@ -323,42 +373,137 @@ def cmd_nonlinear(args) -> int:
 # ---------------------------------------------------------------------------
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="truckcab", description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    sub = ap.add_subparsers(dest="command", required=True)
+ROAD_HELP = ("road: paper (the paper's random road) | iso8608:A..H (ISO 8608 class) | csv:PATH (a measured "
+             "profile: rows 'distance_m, elevation_m') | bump:height=0.05,length=0.5,at=20 | "
+             "pothole:depth=0.05,length=0.5,at=20 | step:height=0.02,at=20 | "
+             "sweep:amplitude=0.005,f0=0.5,f1=20,length=1000,at=0. Units: height, depth, amplitude in m; "
+             "length and at in m along the road (at: where the event starts, the front axle starts at 0); "
+             "f0, f1 in Hz at the run's speed (default paper)")
 
-    p = sub.add_parser("ride", help="drive the FMU over a road and report ISO 2631 ride metrics")
+DESCRIPTION = ("TruckCab: ride dynamics of a tractor-semitrailer with a suspended cab, as an FMI 2.0 "
+               "co-simulation FMU (dist/TruckCab.fmu) and this harness on FMPy: ISO 2631-1 ride metrics, the "
+               "paper's frequency-domain solution, trade-offs, optimization, design studies.")
+
+EPILOG = """`truckcab COMMAND --help` gives a command's options. Progress lines go to stderr (a live
+line on a terminal, a line every few seconds in a log); --quiet silences them. Results go to
+stdout (--json: one JSON object). Documentation: README.md, docs/."""
+
+STUDY_HELP = """\
+A study file (TOML) says what to vary; every key is checked before anything runs:
+
+  name = "damping"                       # the default --out is truckcab_out/sweep/<name>
+  method = "frequency"                   # "frequency" (exact, linear) | "time" (the FMU) | a list of both
+  suspension = ["conventional", "eic", "ecd"]
+  roads = ["paper"]                      # road specs as `truckcab ride --road`
+  speeds_kmh = [80]
+  reading = "stated"                     # stated | paper (--reading overrides it)
+  seeds = [0, 1, 2]                      # or { range = [0, 20] }; time cases only
+  duration = [60.0]                      # s, time cases only
+  step = 0.001                           # s, communication step of time cases
+  settle = 5.0                           # s left out of the metrics (default 5 on random roads, 0 on events)
+  metrics = ["az_w85_rms", "defl_front_rms", "defl_rear_rms"]
+
+  [parameters]                           # model parameters (SI) or the design variables zeta, ks_ratio
+  zeta = { grid = [0.1, 0.8, 8] }        # lo, hi, count; scale = "log" for a geometric grid
+  ks_ratio = [2, 5, 10, 20]              # a list; a single value fixes a parameter
+
+  [sample]                               # jointly sampled points (scipy.stats.qmc), crossed with the rest
+  method = "lhs"                         # lhs | random
+  n = 16
+  seed = 1
+  bounds = { k5 = [5e4, 2e5], c5 = { lo = 1e3, hi = 1e5, scale = "log" } }
+
+Examples: examples/damping_sweep.toml, examples/montecarlo_seeds.toml; the README's "Design
+studies" section says what the results folder holds (results.parquet, results.csv, study.json,
+parts/ for --resume)."""
+
+# name: (one-line help, description)
+COMMANDS = {
+    "ride": ("drive the FMU over a road and report ISO 2631 ride metrics",
+             "Drive dist/TruckCab.fmu (built on first use) over a road at constant speed and report the\n"
+             "seat's ISO 2631-1 weighted rms accelerations, the cab mount deflections, VDV, MTVV and the\n"
+             "comfort reaction. Writes OUT/ride.csv (time histories), time_history.png, psd.png (seat\n"
+             "acceleration spectra against the ISO 2631 fatigue-decreased-proficiency boundaries) and\n"
+             "metrics.json; default OUT is truckcab_out/ride (truckcab_out/ride-LAW with --controller).\n"
+             "With --controller, CabController.fmu is co-simulated in the loop (docs/active.md)."),
+    "analyze": ("the ride metrics exactly, in the frequency domain",
+                "The same six metrics as ride, exactly, from the model's frequency response and the road\n"
+                "spectrum (the paper's eq. (4)-(5)): no time record, so no --duration, --step, --settle,\n"
+                "--fmu or --controller (the FMU is not run; the active cab's exact check: docs/active.md).\n"
+                "Random roads only (paper, iso8608:A..H). Nonlinear mounts (--set kq5=... kc6=... cn5=...)\n"
+                "by equivalent linearization, printing k_eq and c_eq. --seed is accepted for a ride's\n"
+                "options and has no effect (a spectrum has no seed). Writes OUT/psd.png and spectra.csv\n"
+                "(default OUT truckcab_out/analyze)."),
+    "tradeoff": ("ride/deflection trade-off curves (Figs 3-4)",
+                 "Weighted rms acceleration against the mean rms cab deflection as the damping ratio varies,\n"
+                 "for the conventional mount and EIC/ECD at several stiffness ratios k_s/k (the paper's\n"
+                 "Figs 3-4, Table 2's definitions), in the frequency domain. Writes OUT/tradeoff.png and\n"
+                 "tradeoff.csv (default OUT truckcab_out/tradeoff)."),
+    "optimize": ("minimise the performance index J (Table 3)",
+                 "Hooke-Jeeves pattern search (as the paper) or scipy's Powell on\n"
+                 "J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 in the frequency domain, over the mount's\n"
+                 "springs and dampers in a stated box. --set of a design variable sets the start point, any\n"
+                 "other --set is held fixed. --table3 runs all six optimizations of the paper's Table 3."),
+    "nonlinear": ("nonlinear springs and square-law dampers by FMU runs (Tables 4-5)",
+                  "Each nonlinear law of the paper's Tables 4-5, sized to the rho = 1e6 optimum, run through\n"
+                  "the FMU (RK4) on the paper road in parallel processes; prints the tables beside the paper's\n"
+                  "numbers with the equivalent stiffness and damping. About 45 s with the defaults on 2 cores."),
+    "reproduce": ("every table and figure of the paper, beside the paper's, both readings",
+                  "Tables 3-5, the trade-off curves, the spectra, the modes and the paper's six findings under\n"
+                  "both readings, with the optimizer and FMU runs over several road seeds; writes\n"
+                  "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
+                  "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s."),
+    "modes": ("natural frequencies, damping ratios and mode labels",
+              "The damped modes of the linear model (frequency, damping ratio, dominant motion by kinetic\n"
+              "energy share) and, for the conventional mount, the undamped ones. The modes depend on the\n"
+              "parameters and the mount only: not on the speed, the road or a seed, and nothing is written."),
+    "sweep": ("run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV",
+              STUDY_HELP),
+    "build": ("build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
+              "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
+              "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
+              "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
+              "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute."),
+}
+
+
+def _quiet_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                   help="no progress lines on stderr (errors and warnings are still printed)")
+
+
+def _ride_options(p):
     _vehicle_options(p)
     p.add_argument("--settle", type=SETTLE, default=None,
                    help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
     p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
     p.add_argument("--controller", default=None, metavar="LAW",
                    help="co-simulate with CabController.fmu: passive | skyhook | groundhook | semi-active | lqr; "
-                        "its parameters by --set controller.NAME=VALUE (docs/active.md)")
-    p.set_defaults(func=cmd_ride)
+                        "its parameters by --set controller.NAME=VALUE (docs/active.md); default --out "
+                        "truckcab_out/ride-LAW")
 
-    p = sub.add_parser("analyze", help="the ride metrics exactly, in the frequency domain")
+
+def _analyze_options(p):
     _vehicle_options(p, duration=False)
-    p.set_defaults(func=cmd_analyze)
 
-    p = sub.add_parser("tradeoff", help="ride/deflection trade-off curves (Figs 3-4)")
+
+def _tradeoff_options(p):
     _vehicle_options(p, road=False, duration=False)
     p.add_argument("--zeta", default="0.1:0.8:8", help="damping ratios lo:hi:count (default 0.1:0.8:8)")
     p.add_argument("--ratios", default="2,5,10,20", help="stiffness ratios k_s/k for EIC and ECD (default 2,5,10,20)")
-    p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
-    p.set_defaults(func=cmd_tradeoff)
+    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
 
-    p = sub.add_parser("optimize", help="minimise the performance index J (Table 3)")
+
+def _optimize_options(p):
     _vehicle_options(p, road=False, duration=False)
     p.add_argument("--rho", type=RHO, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
     p.add_argument("--method", default="hooke-jeeves", choices=["hooke-jeeves", "scipy"],
                    help="pattern search as the paper, or scipy's Powell for comparison")
-    p.add_argument("--road-psd", default="paper", help="paper | iso8608:A..H (default paper)")
+    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
     p.add_argument("--table3", action="store_true", help="reproduce all of Table 3 beside the paper's numbers")
-    p.set_defaults(func=cmd_optimize)
 
-    p = sub.add_parser("nonlinear", help="nonlinear springs and square-law dampers by FMU runs (Tables 4-5)")
+
+def _nonlinear_options(p):
     p.add_argument("--duration", type=number(10.0, 1e6, lo_open=True), default=120.0,
                    help="road per case, s (default 120)")
     p.add_argument("--step", type=number(0.0, 0.0125, lo_open=True), default=0.001,
@@ -366,36 +511,92 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     _add_reading(p)
-    p.set_defaults(func=cmd_nonlinear)
 
-    p = sub.add_parser("reproduce", help="every table and figure of the paper, beside the paper's, both readings")
+
+def _reproduce_options(p):
     p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
-    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (< 1 min)")
+    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (about 5 s)")
     p.add_argument("--seeds", type=number(1, 100, integer=True), default=3,
                    help="road seeds of the FMU runs (default 3)")
     p.add_argument("--duration", type=number(10.0, 1e5, lo_open=True), default=120.0,
                    help="FMU run per case and seed, s (default 120)")
     p.add_argument("--json", action="store_true", help="print the tables as one JSON object")
-    p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("modes", help="natural frequencies, damping ratios and mode labels")
-    _vehicle_options(p, road=False, duration=False)
-    p.set_defaults(func=cmd_modes)
 
-    p = sub.add_parser("sweep", help="run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV")
+def _modes_options(p):
+    _add_reading(p)
+    p.add_argument("--suspension", default="conventional", choices=SUSPENSION_TYPES,
+                   help="cab suspension type (default conventional)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    for opt in ("--speed-kmh", "--seed", "--out"):     # refused with the reason (cmd_modes), not ignored
+        p.add_argument(opt, default=None, help=argparse.SUPPRESS)
+
+
+def _sweep_options(p):
     from harness.sweep import add_arguments
     add_arguments(p)
-    p.set_defaults(func=cmd_sweep)
+    p.add_argument("--reading", default=None, choices=READINGS,
+                   help="reading of the paper for every case: stated | paper (default: the study's "
+                        "`reading` key, else stated); see docs/paper-reading.md")
 
-    p = sub.add_parser("build", help="build the FMU")
+
+def _build_options(p):
     p.add_argument("--dest", default=None, help="output .fmu path or folder (default dist/TruckCab.fmu)")
-    p.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
-    p.set_defaults(func=cmd_build)
+    p.add_argument("--no-reference", action="store_true",
+                   help="skip the cross-check reference results (TruckCab_in.csv, TruckCab_ref.csv, "
+                        "TruckCab_ref.opt beside the FMU; a few seconds)")
+
+
+_OPTIONS = {"ride": _ride_options, "analyze": _analyze_options, "tradeoff": _tradeoff_options,
+            "optimize": _optimize_options, "nonlinear": _nonlinear_options, "reproduce": _reproduce_options,
+            "modes": _modes_options, "sweep": _sweep_options, "build": _build_options}
+
+
+def build_parser(only: Optional[str] = "") -> argparse.ArgumentParser:
+    """The argument parser.  ``only``: "" (the default) gives every command its options; a
+    command name gives only that one its options (what ``main`` does: a command's options may
+    import what they need, and `truckcab --help` then imports nothing heavy); None gives none."""
+    ap = _Parser(prog="truckcab", description=DESCRIPTION,
+                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
+    _quiet_option(ap)
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    funcs = {"ride": cmd_ride, "analyze": cmd_analyze, "tradeoff": cmd_tradeoff, "optimize": cmd_optimize,
+             "nonlinear": cmd_nonlinear, "reproduce": cmd_reproduce, "modes": cmd_modes, "sweep": cmd_sweep,
+             "build": cmd_build}
+    for name, (short, description) in COMMANDS.items():
+        p = sub.add_parser(name, help=short, description=description,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        if only == "" or only == name:
+            _OPTIONS[name](p)
+            _quiet_option(p)
+        p.set_defaults(func=funcs[name])
     return ap
 
 
+def _command_of(argv: List[str]) -> Optional[str]:
+    """The command named in argv (the first word that is not an option), if any."""
+    for a in argv:
+        if not a.startswith("-"):
+            return a if a in COMMANDS else None
+    return None
+
+
+def _parse(argv: List[str]):
+    """Parse like argparse, but an unknown option is reported by its command's parser
+    ('truckcab ride: error: unrecognized arguments: ...')."""
+    cmd = _command_of(argv)
+    ap = build_parser(cmd)
+    args, extra = ap.parse_known_args(argv)
+    if extra:
+        sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and not isinstance(exc, OutputError) and exc.filename and exc.strerror:
+    if isinstance(exc, OSError) and not isinstance(exc, _output.OutputError) and exc.filename and exc.strerror:
         text = f"{exc.filename}: {exc.strerror}"
     elif isinstance(exc, MemoryError):
         text = "out of memory: shorten --duration or use a larger --step"
@@ -407,13 +608,15 @@ def _one_line(exc: BaseException) -> str:
 def main(argv=None) -> int:
     """Run a command.  Errors: one line on stderr, exit 2.  SIGINT/SIGTERM: the line
     "interrupted", exit 130/143, outputs and temporary files as before the run."""
-    from harness.simulate import FMUError
     previous = interrupts.install()
     try:
         try:
-            args = build_parser().parse_args(argv)
+            args = _parse(sys.argv[1:] if argv is None else list(argv))
         except SystemExit as exc:          # --help, or a one-line usage error (exit 2)
             return exc.code if isinstance(exc.code, int) else 2
+        from harness import progress
+        progress.set_quiet(getattr(args, "quiet", False))
+        from harness.simulate import FMUError      # after parsing: --help needs none of it
         try:
             return args.func(args)
         except (CLIError, ValueError, FMUError, OSError, MemoryError) as exc:

@@ -222,10 +222,17 @@ def _row(o: Optimum) -> Dict:
             "seconds": o.seconds, "at_bound": o.at_bound, "method": o.method}
 
 
-def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves", x0=None) -> List[Optimum]:
-    return [optimize(s, rho, base, spatial_psd, method, x0={k: v for k, v in (x0 or {}).items()
-                                                            if k in design_variables(s)})
-            for s in tm.SUSPENSION_TYPES for rho in (1e4, 1e6)]
+def table3(base=None, spatial_psd=paper_psd, method="hooke-jeeves", x0=None, progress: bool = False) -> List[Optimum]:
+    """The six optimizations of Table 3 (progress: a line on stderr, harness.progress)."""
+    from harness.progress import Progress
+    cases = [(s, rho) for s in tm.SUSPENSION_TYPES for rho in (1e4, 1e6)]
+    out = []
+    with Progress(len(cases), "Table 3", unit="optimizations", enabled=progress) as bar:
+        for s, rho in cases:
+            out.append(optimize(s, rho, base, spatial_psd, method,
+                                x0={k: v for k, v in (x0 or {}).items() if k in design_variables(s)}))
+            bar.update(len(out))
+    return out
 
 
 def format_table3(results: Sequence[Optimum]) -> str:
@@ -270,15 +277,17 @@ def cli(args, params: Dict[str, float]) -> int:
     from harness import readings
     psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
     base, x0 = split_set(params, args.suspension, args.table3)
+    from harness.progress import Progress
     if args.table3:
-        results = table3(base, psd, args.method, x0)
+        results = table3(base, psd, args.method, x0, progress=True)
         if args.json:
             print(strict_json({"command": "optimize", "table3": [_row(o) for o in results]}))
         else:
             print("Table 3: TruckCab optimum (the paper's value in brackets); J with sigma_aw in m/s2, y in m")
             print(format_table3(results))
         return 0
-    o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0)
+    with Progress(None, f"optimizing the {args.suspension} mount ({args.method})"):
+        o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0)
     start = {k: float({**tm.DEFAULTS, **base, **x0}[k]) for k in o.params}
     if args.json:
         print(strict_json({"command": "optimize", "optimum": _row(o), "start": start, "fixed": base,
@@ -288,7 +297,8 @@ def cli(args, params: Dict[str, float]) -> int:
           f"(sigma_aw older-ISO weighted, m/s2; y in m), {o.suspension} mount")
     print("start: " + ", ".join(f"{k} = {v:.5g}" for k, v in start.items())
           + (f"; fixed: " + ", ".join(f"{k} = {v:.5g}" for k, v in base.items() if k != "speed") if len(base) > 1 else ""))
-    for it, J, step in o.log[:: max(1, len(o.log) // 12)] + o.log[-1:]:
+    shown = sorted(set(range(0, len(o.log), max(1, len(o.log) // 12))) | {len(o.log) - 1}) if o.log else []
+    for it, J, step in (o.log[i] for i in shown):      # about 12 iterations and the last, each once
         print(f"  iteration {it:4d}  J = {J:.6g}  largest log-step {step:.2g}")
     print("optimum:")
     for k, v in o.params.items():

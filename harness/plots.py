@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, Mapping, Sequence
+from typing import Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
 from harness import iso2631 as iso
+
 
 
 def _plt():
@@ -16,32 +17,62 @@ def _plt():
     return plt
 
 
-def _save(plt, fig, path: Path, title: str) -> Path:
+def _save(plt, fig, path: Path, title: str, margins: Optional[Mapping[str, float]] = None) -> Path:
+    """Title, layout, PNG.  margins: fixed subplots_adjust values (fast) instead of tight_layout,
+    which draws the figure once more to measure it."""
     fig.suptitle(title)
-    fig.tight_layout()
+    if margins:
+        fig.subplots_adjust(**margins)
+    else:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = 2000):
+    """(t, y) thinned for drawing: the minimum and maximum of each of ``buckets`` runs of
+    samples, in time order.  A line of it looks the same as the full one at a figure's
+    resolution (a few hundred pixels wide), at a fraction of the drawing time."""
+    n = len(y)
+    if n <= 2 * buckets:
+        return t, y
+    k = n // buckets
+    m = (n // k) * k
+    yb = y[:m].reshape(-1, k)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    idx = np.arange(0, m, k)[:, None] + np.sort(np.stack([lo, hi], axis=1), axis=1)
+    idx = np.concatenate([idx.ravel(), np.arange(m, n)])
+    return t[idx], y[idx]
+
+
 def time_history(res: np.ndarray, path: Path, title: str = "") -> Path:
-    """Seat accelerations and cab mount deflections against time."""
+    """Road, seat accelerations and cab mount deflections against time; with a controller in
+    the loop (fields cab_force_front/rear, N) the actuator forces as a fourth panel."""
     plt = _plt()
-    fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    forces = [k for k in ("cab_force_front", "cab_force_rear") if k in (res.dtype.names or ())]
+    fig, ax = plt.subplots(3 + bool(forces), 1, figsize=(9, 7 + 2 * bool(forces)), sharex=True)
     t = res["time"]
-    ax[0].plot(t, res["road_z_1"] * 1e3, lw=0.6, label="road under front axle")
+
+    def line(a, key, scale, label, lw=0.5):
+        a.plot(*envelope(t, res[key] * scale), lw=lw, label=label)
+    line(ax[0], "road_z_1", 1e3, "road under front axle", 0.6)
     ax[0].set_ylabel("road, mm")
-    ax[1].plot(t, res["seat_az"], lw=0.5, label="seat_az (vertical)")
-    ax[1].plot(t, res["seat_ax"], lw=0.5, label="seat_ax (longitudinal)")
+    line(ax[1], "seat_az", 1.0, "seat_az (vertical)")
+    line(ax[1], "seat_ax", 1.0, "seat_ax (longitudinal)")
     ax[1].set_ylabel("acceleration, m/s$^2$")
-    ax[2].plot(t, res["cab_defl_front"] * 1e3, lw=0.5, label="cab_defl_front")
-    ax[2].plot(t, res["cab_defl_rear"] * 1e3, lw=0.5, label="cab_defl_rear")
+    line(ax[2], "cab_defl_front", 1e3, "cab_defl_front")
+    line(ax[2], "cab_defl_rear", 1e3, "cab_defl_rear")
     ax[2].set_ylabel("deflection, mm")
-    ax[2].set_xlabel("time, s")
+    for k in forces:
+        line(ax[3], k, 1e-3, f"{k} (actuator)")
+    if forces:
+        ax[3].set_ylabel("actuator force, kN")
+    ax[-1].set_xlabel("time, s")
     for a in ax:
         a.grid(True, alpha=0.3)
         a.legend(loc="upper right", fontsize=8)
-    return _save(plt, fig, path, title)
+    return _save(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.07, top=0.93, hspace=0.12))
 
 
 def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path, title: str = "",
@@ -56,18 +87,27 @@ def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path
         for name, curve in psd.items():
             if name.startswith(key):
                 ax.loglog(f, curve, lw=1.0, label=name.replace(key, label).strip())
-        for e, ls in zip(exposures, ["--", ":"]):
-            ax.loglog(fb, iso.fdp_boundary_psd(fb, e, axis), "k" + ls, lw=1.0, label=f"ISO 2631 FDP {e}")
-        ax.set_xlim(0.5, 40)
         band = (f >= 0.5) & (f <= 30)
         top = max(float(np.max(c[band])) for n, c in psd.items() if n.startswith(key))
-        ax.set_ylim(top * 1e-5, top * 30)     # the road band ends at 40 Hz: keep its edge off the scale
+        lo, hi = top * 1e-5, top * 30          # the road band ends at 40 Hz: keep its edge off the scale
+        above = []
+        for e, ls in zip(exposures, ["--", ":"]):
+            b = iso.fdp_boundary_psd(fb, e, axis)
+            if np.min(b) <= hi:                 # drawn (and in the legend) only where it is on the scale
+                ax.loglog(fb, b, "k" + ls, lw=1.0, label=f"ISO 2631 FDP {e}")
+            else:
+                above.append(e)
+        if above:                               # e.g. a bump road: the boundaries are far above its spectrum
+            ax.text(0.02, 0.98, f"ISO 2631 FDP {', '.join(above)} boundaries above the scale",
+                    transform=ax.transAxes, fontsize=7, va="top")
+        ax.set_xlim(0.5, 40)
+        ax.set_ylim(lo, hi)
         ax.set_xlabel("frequency, Hz")
         ax.set_ylabel("PSD, (m/s$^2$)$^2$/Hz")
         ax.set_title(f"seat {label} acceleration")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    return _save(plt, fig, path, title)
+        ax.legend(loc="lower left", fontsize=8)      # a fixed place: "best" searches every point (slow)
+    return _save(plt, fig, path, title, dict(left=0.08, right=0.98, bottom=0.12, top=0.85, wspace=0.25))
 
 
 def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = "") -> Path:
@@ -80,8 +120,9 @@ def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = 
         axes[0].plot(d, c["az_w85_rms"], "o-", ms=3, label=name)
         axes[1].plot(d, c["ax_w85_rms"], "o-", ms=3, label=name)
     for ax, lab in zip(axes, ["vertical", "longitudinal"]):
+        ax.set_title(f"seat {lab}", fontsize=10)
         ax.set_xlabel("mean rms cab deflection, mm")
-        ax.set_ylabel(f"weighted rms {lab} acceleration, m/s$^2$ (older ISO)")
+        ax.set_ylabel("weighted rms acceleration,\nm/s$^2$ (older ISO weighting)")   # two lines: clear of the title
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    return _save(plt, fig, path, title)
+    return _save(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.12, top=0.85, wspace=0.28))

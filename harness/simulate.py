@@ -24,7 +24,6 @@ import time
 import zipfile
 from contextlib import contextmanager
 from ctypes import byref
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Iterable, List, Mapping, Optional, Sequence
 
@@ -33,6 +32,7 @@ import numpy as np
 import build_fmu
 from fmu_src import truckcab_model as tm
 from harness import interrupts
+from harness.progress import Progress      # the one progress mechanism (harness.active.cosim uses it from here)
 from harness.road import Road
 
 RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
@@ -94,7 +94,8 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
         with _build_lock(path):
             if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
-                build_fmu.build(path, quiet=quiet)
+                with Progress(None, f"building {path} (sources changed or first run, about 10 s)"):
+                    build_fmu.build(path, quiet=quiet)
     elif not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
     elif default and build_fmu.is_stale(path):
@@ -172,42 +173,15 @@ def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPU
     return rows
 
 
-@dataclass
-class Progress:
-    """A terminal progress bar on stderr, shown only for runs expected to take
-    longer than ``min_seconds``."""
 
-    total: int
-    label: str = "simulating"
-    min_seconds: float = 2.0
-    enabled: bool = True
-    _t0: float = field(default_factory=time.perf_counter)
-    _shown: bool = False
-    _last: float = 0.0
+class _Report:
+    """Progress's interface over a plain callable(done)."""
 
-    def __post_init__(self):
-        self.enabled = self.enabled and sys.stderr.isatty()     # logs and pipes get no bar
+    def __init__(self, fn):
+        self.update = fn
 
-    def update(self, done: int) -> None:
-        if not self.enabled or done == 0:
-            return
-        now = time.perf_counter()
-        elapsed = now - self._t0
-        if not self._shown and (elapsed < 0.5 or elapsed * self.total / done < self.min_seconds):
-            return
-        if now - self._last < 0.2 and done < self.total:
-            return
-        self._shown, self._last = True, now
-        frac = done / self.total
-        bar = "#" * int(30 * frac)
-        eta = elapsed * (1 - frac) / frac
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  {eta:5.1f} s left ")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self._shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+    def close(self, ok: bool = True) -> None:
+        pass
 
 
 class FMUSession:
@@ -366,7 +340,9 @@ class FMUSession:
             self._call(f.setReal, in_vr, first_in[0].tolist())
             self._call(f.exitInitializationMode)
             out_vr = [self.vr[o] for o in outputs]
-            bar = Progress(n - 1, enabled=progress)
+            # progress: True (a line on stderr) or a callable(steps done) (run_many's workers report so)
+            bar = _Report(progress) if callable(progress) else \
+                Progress(n - 1, "simulating", unit="steps", enabled=progress)
             row = 0                                   # input row of the next step
             try:
                 buf = np.empty((1, len(outputs)))
@@ -386,6 +362,7 @@ class FMUSession:
                         out[o][row + 1:row + 1 + rows] = buf[1:, j]
                     row += rows
                     interrupts.check()
+                    bar.update(row)
             except FMUError as exc:
                 errors = [m for s, _, m in self.messages if s >= 3]
                 raise FMUError(errors[-1] if errors else str(exc)) from None
@@ -510,11 +487,16 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
 _in_job = False        # a pool worker is running a job (else it waits for one)
 
 
-def _worker_init():
+_steps_done = None      # a pool worker's shared step counter (run_many's progress)
+
+
+def _worker_init(counter=None):
     """Pool workers: SIGTERM (the pool's terminate) during a job is acted on between steps,
     so the worker's FMU extraction folder is removed; an idle worker just leaves (the pool
     terminates its idle workers at every normal end, too); SIGINT is left to the parent."""
     import signal
+    global _steps_done
+    _steps_done = counter
     interrupts.install()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -531,8 +513,16 @@ def _worker(job):
     kwargs, fmu = job
     _in_job = True
     try:
+        report = None
+        if _steps_done is not None:
+            last = [0]
+
+            def report(done):
+                with _steps_done.get_lock():
+                    _steps_done.value += done - last[0]
+                last[0] = done
         with FMUSession(fmu, rebuild="never") as s:
-            return simulate(session=s, **kwargs)
+            return simulate(session=s, progress=report or False, **kwargs)
     except interrupts.Interrupted as exc:     # cleaned up above; leave without a traceback
         os._exit(exc.exit_status)
     finally:
@@ -540,7 +530,7 @@ def _worker(job):
 
 
 def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None,
-             client=None) -> List[np.ndarray]:
+             client=None, progress: bool = False, label: str = "FMU runs") -> List[np.ndarray]:
     """Run ``simulate(**job)`` for each job dict, in parallel, order preserved.
 
     Locally: a pool of ``processes`` separate processes (every pythonfmu instance in a
@@ -548,6 +538,7 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
     Past one machine: pass a ``dask.distributed.Client``; each job runs in a worker
     process, which must see the FMU at the same path (shared file system) or have
     its own build (``TRUCKCAB_FMU``).
+    progress: a progress line (harness.progress) over the steps of all local jobs.
     """
     path = ensure_fmu(fmu)
     jobs = [(dict(j), path) for j in jobs]
@@ -556,5 +547,14 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
         return client.gather(futures)
     import multiprocessing as mp
     ctx = mp.get_context("spawn")
-    with ctx.Pool(processes or os.cpu_count(), initializer=_worker_init) as pool:
-        return pool.map(_worker, jobs)
+    counter = ctx.Value("q", 0)
+    total = sum(run_steps(j["duration"], j.get("step", 0.001)) - 1 for j, _ in jobs)
+    with Progress(total, label, unit="steps", enabled=progress) as bar, \
+            ctx.Pool(processes or os.cpu_count(), initializer=_worker_init, initargs=(counter,)) as pool:
+        pending = pool.map_async(_worker, jobs)
+        while not pending.ready():
+            pending.wait(0.2)
+            bar.update(counter.value)
+        results = pending.get()
+        bar.update(counter.value)
+        return results

@@ -109,7 +109,8 @@ def cli(args, params: Dict[str, float]) -> int:
         res = curves(zetas, ratios, params, psd)
         fn = 2 * math.pi
         title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
-                 f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, {args.speed_kmh:g} km/h")
+                 f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, road {args.road_psd}, "
+                 f"{args.speed_kmh:g} km/h")
         plots.tradeoff(res, folder / "tradeoff.png", title)
         lines = ["curve,zeta," + ",".join(fq.METRIC_KEYS)]
         for name, c in res.items():

@@ -280,13 +280,15 @@ def test_killed_sweep_resumes_without_losing_or_recomputing(tmp_path, fmu_path):
 
 def test_progress_plain_text_when_not_a_terminal():
     buf = io.StringIO()
-    bar = sweep.SweepProgress(20, stream=buf)
+    bar = sweep.SweepProgress(20, stream=buf, log_every=0.0)     # a line at every case
     for i in range(20):
         bar.update(ok=i % 5 != 0)
     bar.close()
     lines = buf.getvalue().splitlines()
-    assert "\r" not in buf.getvalue() and len(lines) == 11     # the first case, then one line per tenth
-    assert lines[-1].startswith("sweep [") and "20/20 done, 4 failed" in lines[-1] and "left" in lines[-1]
+    assert "\r" not in buf.getvalue() and len(lines) == 21     # one line per case, then the closing line
+    assert "19/20 cases, 4 failed (95 %)" in lines[-3] and "left" in lines[-3] and "cases/s" in lines[-3]
+    assert "20/20 cases, 4 failed (100 %)" in lines[-2]
+    assert lines[-1].startswith("sweep: 20/20 cases, done in ")
 
 
 def test_pareto_front():
@@ -318,11 +320,18 @@ def test_plots_from_a_results_table(tmp_path):
 def test_one_sweep_at_a_time_in_a_folder(tmp_path):
     fcntl = pytest.importorskip("fcntl")
     s = Study(method="frequency")
-    with open(tmp_path / ".lock", "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
+    import os
+    fd = os.open(tmp_path, os.O_RDONLY)          # the sweep locks the folder itself (no lock file)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
         with pytest.raises(ValueError, match="another sweep is running in this folder"):
             sweep.run_sweep(s, tmp_path, progress=False)
+    finally:
+        os.close(fd)
     assert not (tmp_path / "parts").exists()
+    sweep.run_sweep(s, tmp_path / "done", progress=False)
+    assert sorted(p.name for p in (tmp_path / "done").iterdir()) == ["parts", "results.csv", "results.parquet",
+                                                                    "study.json"]
     with pytest.raises(ValueError, match="--workers 0: must be >= 1"):
         sweep.run_sweep(s, tmp_path / "new", workers=0, progress=False)
     assert not (tmp_path / "new").exists()

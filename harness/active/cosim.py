@@ -186,7 +186,7 @@ class System:
                     return
             raise FMUError("the connections did not become consistent: an algebraic loop")
 
-        bar = Progress(n_steps, enabled=progress)
+        bar = Progress(n_steps, "co-simulating", unit="steps", enabled=progress)
         t = start_time
         try:
             if not late:
@@ -207,6 +207,7 @@ class System:
                 set_external(n_steps)
                 couple()
                 read(n_steps)
+            bar.update(n_steps)
         except FMUError:
             raise
         except Exception as exc:

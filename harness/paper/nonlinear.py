@@ -98,7 +98,8 @@ def cases(reading: str = "stated") -> List[Dict]:
 
 
 def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
-              settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated") -> List[Dict]:
+              settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated",
+              progress: bool = False) -> List[Dict]:
     """Run each case through the FMU on the paper road (as the reading defines it; in parallel processes)."""
     from harness.readings import road_from_spec
     from harness.simulate import run_many
@@ -106,7 +107,8 @@ def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, se
     road = road_from_spec(reading, "paper", speed, seed=seed)
     jobs = [dict(road=road, speed=speed, duration=duration, step=step, params=r["params"], outputs=OUTPUTS)
             for r in rows]
-    results = run_many(jobs, fmu=fmu, processes=processes)
+    results = run_many(jobs, fmu=fmu, processes=processes, progress=progress,
+                       label=f"nonlinear mounts, {len(jobs)} FMU runs of {duration:g} s")
     out = []
     for r, res in zip(rows, results):
         met = fq.time_metrics(res, step, settle)
@@ -145,7 +147,7 @@ def format_tables(rows: List[Dict]) -> str:
 def cli(args) -> int:
     from harness import readings
     reading = getattr(args, "reading", "stated")
-    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading)
+    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading, progress=True)
     base, psd = readings.setup(reading)
     if args.json:
         print(strict_json({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),

@@ -18,6 +18,7 @@ tables as data.  Under both readings (harness/readings.py):
 """
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
@@ -57,7 +58,7 @@ def fit(reading: str, n_per_hz: int = QUICK_N_PER_HZ) -> Dict:
 
 
 def nonlinear_tables(reading: str, n_per_hz: int, fmu_seeds: Sequence[int] = (), duration: float = 120.0,
-                     processes: Optional[int] = None) -> List[Dict]:
+                     processes: Optional[int] = None, progress: bool = False) -> List[Dict]:
     """Tables 4-5 under a reading: the paper's row, equivalent linearization and (if seeds
     are given) the FMU's time-domain mean and standard deviation over the seeds."""
     base, psd = readings.setup(reading)
@@ -66,7 +67,8 @@ def nonlinear_tables(reading: str, n_per_hz: int, fmu_seeds: Sequence[int] = (),
     printed[("linear", 1.0)] = next(r for r in paper.rows() if r.key == "t3-conventional-1e+06")
     runs = []
     for seed in fmu_seeds:
-        runs.append(nl.run_cases(cases, duration, seed=seed, processes=processes, reading=reading))
+        runs.append(nl.run_cases(cases, duration, seed=seed, processes=processes, reading=reading,
+                                 progress=progress))
     out = []
     for i, c in enumerate(cases):
         p = printed[(c["law"], c["alpha"])]
@@ -213,10 +215,20 @@ def findings(reading: str, fitd: Dict, curves: Dict, sp: Dict, nonlin: List[Dict
 
 
 def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duration: float = 120.0,
-        processes: Optional[int] = None, figures: bool = True) -> Dict:
+        processes: Optional[int] = None, figures: bool = True, progress: bool = False) -> Dict:
     """Everything, under both readings.  Returns the data (JSON-able); writes
-    DIR/reproduction.md and DIR/figures/*.png when ``out`` is given."""
+    DIR/reproduction.md and DIR/figures/*.png when ``out`` is given.
+    progress: a line on stderr per stage (harness.progress), and one over the FMU runs."""
+    from harness.progress import Progress
     t0 = time.perf_counter()
+    stages = Progress(6 * len(readings.READINGS), "reproduce", unit="stages", enabled=progress)
+
+    done = [0]
+
+    def stage(rd, what):         # the stage that starts now; the count is of the stages finished
+        stages.label = f"reproduce (reading {rd}: {what})"
+        stages.update(done[0])
+        done[0] += 1
     n_per_hz = QUICK_N_PER_HZ if quick else FULL_N_PER_HZ
     doc: Dict = {"command": "reproduce", "quick": quick, "n_per_hz": n_per_hz,
                  "readings": {r: {"description": readings.get(r).description, "params": readings.get(r).params,
@@ -227,19 +239,26 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
     spectra_by = {}
     for rd in readings.READINGS:
         base, psd = readings.setup(rd)
+        stage(rd, "fit to Tables 3-5")
         doc["fit"][rd] = fit(rd, n_per_hz)
         opt = None
+        stage(rd, "Table 3 optimizer")
         if not quick:
             from harness import optimize as op
             opt = [op._row(o) for o in op.table3(base, psd)]
             for o in opt:
                 o.pop("log", None)
         doc["table3_optimized"][rd] = opt
+        stage(rd, "stationarity of the printed optima")
         doc["stationarity"][rd] = stationarity.check_table3(paper.rows(), psd, base, n_per_hz)
-        doc["nonlinear"][rd] = nonlinear_tables(rd, n_per_hz, () if quick else tuple(range(seeds)), duration, processes)
+        stage(rd, "Tables 4-5" if quick else f"Tables 4-5, FMU runs over {seeds} seed(s)")
+        doc["nonlinear"][rd] = nonlinear_tables(rd, n_per_hz, () if quick else tuple(range(seeds)), duration, processes,
+                                                progress)
+        stage(rd, "trade-off curves")
         zetas = np.linspace(0.1, 0.8, 8)
         curves = tradeoff.curves(zetas, (2, 5, 10, 20), base, psd)
         doc["tradeoff"][rd] = {n: {k: np.asarray(v).tolist() for k, v in c.items()} for n, c in curves.items()}
+        stage(rd, "spectra, findings, figures")
         sp = spectra(rd, n_per_hz)
         spectra_by[rd] = sp
         sf = _spectral_findings(sp)
@@ -256,12 +275,14 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
             plots.psd_with_boundaries(any_sp.f, {f"{o} {s}": v.psd[o] for s, v in sp.items() for o in ("seat_az", "seat_ax")},
                                       fig / f"spectra_{rd}.png", f"Figs 5-6, reading {rd}: printed rho = 1e6 optima")
             doc["figures"][rd] = {"tradeoff": f"figures/tradeoff_{rd}.png", "spectra": f"figures/spectra_{rd}.png"}
+    stages.update(done[0])
+    stages.close()
     doc["modes"] = modes()
     doc["wall_time_s"] = time.perf_counter() - t0
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "reproduction.md", markdown(doc))
+        atomic_write_text(out / "reproduction.md", markdown(doc, out))
     return doc
 
 
@@ -280,13 +301,21 @@ def _fmt(key: str, v: Optional[float]) -> str:
     return f"{v / G:.4f}"
 
 
-def markdown(doc: Dict) -> str:
+def _doc_link(name: str, out: Optional[Path]) -> str:
+    """Relative link from the report's folder ``out`` to the project's docs/NAME (the committed
+    report lives in docs/reproduction/, a user's run in truckcab_out/reproduce/ or anywhere)."""
+    target = Path(__file__).resolve().parents[2] / "docs" / name
+    base = Path(out).resolve() if out is not None else target.parent / "reproduction"
+    return Path(os.path.relpath(target, base)).as_posix()
+
+
+def markdown(doc: Dict, out: Optional[Path] = None) -> str:
     R = readings.READINGS
     L = ["# TruckCab: the paper reproduced", "",
          f"Generated by `truckcab reproduce{' --quick' if doc['quick'] else ''}` in {doc['wall_time_s']:.0f} s "
          f"(frequency grid {doc['n_per_hz']} points/Hz). Every number below is computed by this run; the "
          "paper's printed numbers are data in `harness/paper/__init__.py`. How the readings were chosen: "
-         "[docs/paper-reading.md](../paper-reading.md).", "",
+         f"[docs/paper-reading.md]({_doc_link('paper-reading.md', out)}).", "",
          "Units: accelerations in g (older-ISO weighted rms, 0.1-30 Hz), deflections in mm, stiffness kN/m, "
          "damping kN.s/m; ratio = ours / paper.", "", "## Readings", ""]
     for r in R:
@@ -412,7 +441,7 @@ def markdown(doc: Dict) -> str:
 def cli(args) -> int:
     folder = run_folder(args.out, "reproduce", 20e6)
     with folder:
-        doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration)
+        doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration, progress=True)
         folder.commit()
     out = folder.path
     if args.json:

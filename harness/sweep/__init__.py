@@ -37,9 +37,10 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 from harness.output import atomic_write_text
+from harness.progress import Progress
 from harness.sweep.study import ALL_METRICS, Case, Study
 
-INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
+INPUT_COLUMNS = ("method", "suspension", "road", "reading", "speed_kmh", "seed", "duration", "step", "settle")
 STATUS_COLUMNS = ("status", "error", "elapsed_s")
 NONLINEAR = ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6")
 
@@ -54,10 +55,10 @@ def evaluate(case: Case, session=None) -> Dict[str, float]:
     session: an FMUSession for time cases (reset and reused)."""
     from fmu_src import truckcab_model as tm
     from harness import frequency as fq
-    from harness.road import road_from_spec
-    params = case.model_params()
+    from harness import readings
+    params = readings.params(case.reading, case.model_params())     # the study's values on top of the reading
     tm.check_parameters(params, case.suspension)
-    road = road_from_spec(case.road, params["speed"], seed=case.seed or 0)
+    road = readings.road_from_spec(case.reading, case.road, params["speed"], seed=case.seed or 0)
     if case.method == "frequency":
         nl = [k for k in NONLINEAR if params.get(k)]
         if nl:
@@ -146,7 +147,7 @@ def _drop_session(digest: str, exc: BaseException) -> None:
 def _schema(param_names: Sequence[str], metrics: Sequence[str] = ALL_METRICS, with_index: bool = False):
     import pyarrow as pa
     cols = [("case_id", pa.string())] + ([("index", pa.int64())] if with_index else [])
-    cols += [("method", pa.string()), ("suspension", pa.string()), ("road", pa.string()),
+    cols += [("method", pa.string()), ("suspension", pa.string()), ("road", pa.string()), ("reading", pa.string()),
              ("speed_kmh", pa.float64()), ("seed", pa.int64()), ("duration", pa.float64()),
              ("step", pa.float64()), ("settle", pa.float64())]
     cols += [(p, pa.float64()) for p in param_names] + [(m, pa.float64()) for m in metrics]
@@ -194,7 +195,7 @@ def gather(study: Study, out: Path):
     for i, case in enumerate(study.cases()):
         part = out / "parts" / f"{case.case_id}.parquet"
         if part.exists():
-            rows.append({**pq.read_table(part).to_pylist()[0], "index": i})
+            rows.append({"reading": case.reading, **pq.read_table(part).to_pylist()[0], "index": i})
     return pa.Table.from_pylist(rows, schema=_schema(study.parameter_names(), study.metrics, with_index=True))
 
 
@@ -210,50 +211,21 @@ def write_results(table, out: Path) -> None:
 # ---------------------------------------------------------------------------
 
 
-@dataclass
-class SweepProgress:
-    """Cases done, failed and time left on stderr: one updated line on a terminal,
-    a plain line every 10 % (or 30 s) otherwise."""
+class SweepProgress(Progress):
+    """Cases done, failed, rate and time left on stderr (harness.progress: one updated line on
+    a terminal, a plain line every few seconds and a closing line otherwise)."""
 
-    total: int
-    stream: Any = None
-    enabled: bool = True
+    def __init__(self, total: int, stream: Any = None, enabled: bool = True, log_every: float = 5.0):
+        super().__init__(total, "sweep", unit="cases", enabled=enabled, min_seconds=0.0, log_every=log_every,
+                         stream=stream)
+        self.failed = 0
 
-    def __post_init__(self):
-        self.stream = self.stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = time.perf_counter()
-        self.done = self.failed = 0
-        self._last, self._last_decile = 0.0, -1
-
-    def update(self, ok: bool) -> None:
-        self.done += 1
+    def update(self, ok: bool) -> None:       # one case finished
         self.failed += not ok
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        decile = 10 * self.done // max(self.total, 1)
-        if self.tty:
-            if now - self._last < 0.2 and self.done < self.total:
-                return
-        elif decile == self._last_decile and now - self._last < 30 and self.done < self.total:
-            return
-        self._last, self._last_decile = now, decile
-        self.stream.write(("\r" if self.tty else "") + self.line(now) + ("" if self.tty else "\n"))
-        self.stream.flush()
+        super().update(self.done + 1)
 
     def line(self, now: Optional[float] = None) -> str:
-        el = (now or time.perf_counter()) - self.t0
-        frac = self.done / max(self.total, 1)
-        left = el * (1 - frac) / frac if self.done else math.nan
-        bar = "#" * int(24 * frac)
-        return (f"sweep [{bar:<24}] {self.done}/{self.total} done, {self.failed} failed, "
-                f"{_duration(el)} elapsed, ~{_duration(left)} left ")
-
-    def close(self) -> None:
-        if self.enabled and self.tty and self.done:
-            self.stream.write("\n")
-            self.stream.flush()
+        return super().line(now).replace(f" {self.unit} (", f" {self.unit}, {self.failed} failed (", 1)
 
 
 def _duration(s: float) -> str:
@@ -286,7 +258,7 @@ class SweepResult:
             lines += [f"  failed {c}: {e}" for c, e in shown[:5]]
             if len(shown) > 5:
                 lines.append(f"  ... {len(shown) - 5} more (status column of results.csv)")
-        lines.append(f"wrote {self.out}/: results.parquet, results.csv, parts/")
+        lines.append(f"wrote {self.out}/: results.parquet, results.csv, study.json, parts/")
         return "\n".join(lines)
 
 
@@ -316,18 +288,22 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
 
 @contextlib.contextmanager
 def _exclusive(out: Path):
-    """One sweep at a time in a folder (an advisory lock the system drops when the process dies)."""
+    """One sweep at a time in a folder (an advisory lock the system drops when the process dies).
+    The lock is on the folder itself, so the sweep leaves no lock file behind."""
     try:
         import fcntl
     except ImportError:                      # pragma: no cover - not on POSIX
         yield
         return
-    with open(out / ".lock", "w") as fh:
+    fd = os.open(out, os.O_RDONLY)
+    try:
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise ValueError(f"--out {out}: another sweep is running in this folder") from None
         yield
+    finally:
+        os.close(fd)
 
 
 def _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, progress) -> SweepResult:
@@ -362,8 +338,11 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
                 except (OSError, ValueError, TypeError) as exc:
                     raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
             else:
+                # no dashboard, and the scheduler's HTTP server on a free port: with dashboard_address=None
+                # it still takes 8787 and warns "Port 8787 is already in use" when another cluster runs
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+                                       processes=True, dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                                       silence_logs=logging.ERROR)
                 client = own_client = Client(cluster)
         if progress:
             where = f"the cluster at {scheduler}" if scheduler else \
@@ -407,7 +386,7 @@ def _lost(case: Case, exc: BaseException) -> Dict[str, Any]:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("study", help="study file (TOML), see harness/sweep/study.py")
+    p.add_argument("study", help="study file (TOML): its format is below")
     p.add_argument("--out", default=None, help="results folder (default truckcab_out/sweep/<study name>)")
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per CPU); not with --scheduler")
@@ -421,6 +400,8 @@ def add_arguments(p) -> None:
 def cli(args) -> int:
     from harness.sweep.study import load_study
     study = load_study(args.study)
+    if getattr(args, "reading", None):        # --reading overrides the study's `reading` key
+        study.reading = args.reading
     out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
     try:
         res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,

@@ -64,7 +64,10 @@ def metric_vs_parameter(table, metric: str, parameter: str, path, by: Sequence[s
         o = idx[np.argsort(x[idx], kind="stable")]
         ax.plot(x[o], y[o] * scale, "o-", ms=3, lw=1, label=label)
     ax.set_xlabel(parameter)
-    ax.set_ylabel(metric + (", mm" if scale != 1 else ""))
+    from harness.frequency import METRIC_UNITS
+    unit = "mm" if scale != 1 else METRIC_UNITS.get(metric, "").replace("m/s2", "m/s$^2$").replace(
+        "m/s1.75", "m/s$^{1.75}$")
+    ax.set_ylabel(metric + (f", {unit}" if unit else ""))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     return _save(plt, fig, Path(path), title)

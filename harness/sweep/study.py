@@ -14,6 +14,7 @@ seeds, durations), of its parameter grids and lists, and of its sampled points
     step = 0.002                          # s, communication step of time cases
     settle = 5.0                          # s left out of the metrics (default 5 on random roads, 0 on events)
     metrics = ["az_w85_rms", "defl_front_rms", "defl_rear_rms"]
+    reading = "stated"                    # or "paper" (docs/paper-reading.md); `--reading` overrides it
 
     [parameters]                          # model parameters (SI) or design variables
     zeta = { grid = [0.1, 0.8, 8] }       # lo, hi, count (scale = "log" for geometric)
@@ -63,7 +64,8 @@ DESIGN_VARIABLES = {"zeta": "cab damping ratio at the baseline natural frequency
 SAMPLERS = ("lhs", "random")
 SCALES = ("linear", "log")
 STUDY_KEYS = ("name", "method", "suspension", "roads", "speeds_kmh", "seeds", "duration", "step", "settle",
-              "metrics", "parameters", "sample")
+              "metrics", "parameters", "sample", "reading")
+READINGS = ("stated", "paper")       # harness.readings.READINGS (checked by tests/test_newcomer.py)
 SAMPLE_KEYS = ("method", "n", "seed", "bounds")
 KMH = 1 / 3.6
 
@@ -91,12 +93,15 @@ class Case:
     step: Optional[float]
     settle: Optional[float]
     params: Tuple[Tuple[str, float], ...] = ()
+    reading: str = "stated"          # harness/readings.py: what the paper road and the parameters mean
 
     def inputs(self) -> Dict[str, Any]:
         """Flat, JSON-able inputs (the parameters under their own names)."""
         d = {k: getattr(self, k) for k in ("method", "suspension", "road", "speed_kmh", "seed", "duration",
                                             "step", "settle")}
         d["params"] = dict(self.params)
+        if self.reading != "stated":     # only when set: the case ids of earlier studies stay the same
+            d["reading"] = self.reading
         return d
 
     @property
@@ -108,7 +113,8 @@ class Case:
     @classmethod
     def from_inputs(cls, d: Mapping[str, Any]) -> "Case":
         return cls(d["method"], d["suspension"], d["road"], d["speed_kmh"], d["seed"], d["duration"], d["step"],
-                   d["settle"], tuple(sorted((k, float(v)) for k, v in d["params"].items())))
+                   d["settle"], tuple(sorted((k, float(v)) for k, v in d["params"].items())),
+                   d.get("reading", "stated"))
 
     def model_params(self) -> Dict[str, float]:
         """The FMU/model parameters of this case (SI, with ``speed``): design
@@ -246,10 +252,13 @@ class Study:
     metrics: Any = METRIC_KEYS
     parameters: Mapping[str, Any] = field(default_factory=dict)
     sample: Optional[Mapping[str, Any]] = None
+    reading: str = "stated"              # stated | paper, as `--reading` (which overrides it)
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.strip()):
             raise _err("name", f"{self.name!r}: give a non-empty string")
+        if self.reading not in READINGS:
+            raise _err("reading", f"{self.reading!r} is not allowed; use {' | '.join(READINGS)}")
         self.method = _as_list("method", self.method, "str", METHODS)
         self.suspension = _as_list("suspension", self.suspension, "str", tm.SUSPENSION_TYPES)
         self.roads = _as_list("roads", self.roads, "str")
@@ -408,7 +417,7 @@ class Study:
                                          f"duration = {duration} s: set settle")
                 c = Case(method, sus, road, float(speed), seed if timed else None, duration if timed else None,
                          self.step if timed else None, settle if timed else None,
-                         tuple(sorted((k, float(v)) for k, v in p.items())))
+                         tuple(sorted((k, float(v)) for k, v in p.items())), self.reading)
                 if c.case_id not in seen:
                     seen.add(c.case_id)
                     out.append(c)
