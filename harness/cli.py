@@ -191,9 +191,40 @@ def _inputs_record(args, params, **more):
 # ---------------------------------------------------------------------------
 
 
-def cmd_ride(args) -> int:
+def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: str, th_end: float, psd_path: str,
+               title: str):
+    """The end of a ride after the FMU loop: (metrics, extras, units, comfort reaction) and the two
+    figures.  Runs in the helper process (harness/background.py) while the main process writes
+    the CSV, so that the main process never imports scipy.signal or matplotlib."""
     from harness import frequency, iso2631 as iso, plots
+    fs = 1.0 / step
+    i0 = int(round(settle * fs))
+    aw_full = iso.weight_signal(res["seat_az"], fs, "Wk")     # once: the metrics, MTVV, crest factor
+    if controlled:
+        from harness import active
+        metrics = active.time_metrics(res, step, settle=settle, az_wk=aw_full)
+    else:
+        metrics = frequency.time_metrics(res, step, settle=settle, az_wk=aw_full)
+    aw_z = aw_full[i0:]
+    a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
+    extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
+    del aw_z, aw_full
+    plots.time_history(res[res["time"] <= th_end], th_path, title)
+    sl = slice(i0, None)
+    f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
+    _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
+    keep = f > 0
+    plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, psd_path,
+                              title + " (Welch, 0.1 Hz)")
+    units = dict(frequency.METRIC_UNITS)
+    if controlled:
+        units.update(active.ACTIVE_UNITS)
+    return metrics, extras, units, iso.comfort_reaction(a_v)
+
+
+def cmd_ride(args) -> int:
     from harness import readings
+    from harness.background import Helper
     from harness.simulate import RIDE_OUTPUTS, check_run_size, ensure_fmu, simulate
 
     # everything is checked before the run: options, road, size, output folder, FMU
@@ -210,39 +241,27 @@ def cmd_ride(args) -> int:
     # a controller run has its own default folder: it must not replace the passive run's files
     folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
                         csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
-    with folder:
+    # the second core: imports what the end of the run needs while the FMU steps, then
+    # computes the metrics and draws the figures while this process writes the CSV
+    with folder, Helper(["scipy.signal", "matplotlib.pyplot", "harness.plots", "harness.frequency"]) as helper:
         fmu = ensure_fmu(args.fmu)
         for w in warnings:
             print(w, file=sys.stderr)
         if control is None:
             res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                           outputs=RIDE_OUTPUTS, fmu=fmu, progress=not args.json)
+                           outputs=RIDE_OUTPUTS, fmu=fmu, progress=True)
         else:
             res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
-                                  control["law"], control["parameters"], fmu=fmu, progress=not args.json)
-        fs = 1.0 / args.step
-        i0 = int(round(settle * fs))
-        aw_full = iso.weight_signal(res["seat_az"], fs, "Wk")     # once: the metrics, MTVV, crest factor
-        metrics = (frequency.time_metrics if control is None else active.time_metrics)(
-            res, args.step, settle=settle, az_wk=aw_full)
-        aw_z = aw_full[i0:]
-        a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
-        extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs),
-                  "az_crest_factor": iso.crest_factor(aw_z)}
-        del aw_z, aw_full
-        write_csv(folder / "ride.csv", res)
+                                  control["law"], control["parameters"], fmu=fmu, progress=True)
         title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
             f", road {args.road}, {args.speed_kmh:g} km/h"
-        plots.time_history(res[res["time"] <= min(args.duration, settle + 20.0)], folder / "time_history.png",
-                           title)
-        sl = slice(i0, None)
-        f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
-        _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
-        keep = f > 0
-        plots.psd_with_boundaries(f[keep], {"seat_az": paz[keep], "seat_ax": pax[keep]}, folder / "psd.png",
-                                  title + " (Welch, 0.1 Hz)")
+        tail = helper.submit(_ride_tail, res, args.step, settle, control is not None,
+                             str(folder / "time_history.png"), min(args.duration, settle + 20.0),
+                             str(folder / "psd.png"), title)
+        write_csv(folder / "ride.csv", res)
+        metrics, extras, units, comfort = tail.result()
+        a_v = extras["vibration_total_value"]
         out = folder.path
-        units = {**frequency.METRIC_UNITS, **({} if control is None else active.ACTIVE_UNITS)}
         more = {} if control is None else {"controller": control}
         doc = {"command": "ride", "metrics": metrics, "extra": extras,
                "units": {**{k: units[k] for k in metrics},
@@ -257,7 +276,7 @@ def cmd_ride(args) -> int:
         print(strict_json(doc))
     else:
         print_table({k: v for k, v in metrics.items() if control is None or k not in active.ACTIVE_KEYS}, {
-            "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {iso.comfort_reaction(a_v)} "
+            "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {comfort} "
                                                             "(ISO 2631-1 Annex C)",
             "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
         if control is not None:

@@ -104,7 +104,11 @@ def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path
         ax.set_ylim(lo, hi)
         ax.set_xlabel("frequency, Hz")
         ax.set_ylabel("PSD, (m/s$^2$)$^2$/Hz")
-        ax.set_title(f"seat {label} acceleration")
+        # a text, not set_title: a title makes matplotlib lay out every tick once more to place it
+        ax.text(0.5, 1.02, f"seat {label} acceleration", transform=ax.transAxes, ha="center", va="bottom",
+                fontsize=12)
+        from matplotlib.ticker import NullLocator
+        ax.yaxis.set_minor_locator(NullLocator())    # decades only on the 6-decade PSD axis (fewer ticks)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="lower left", fontsize=8)      # a fixed place: "best" searches every point (slow)
     return _save(plt, fig, path, title, dict(left=0.08, right=0.98, bottom=0.12, top=0.85, wspace=0.25))

@@ -1,0 +1,179 @@
+"""A helper process beside a command's main work, to use a second core.
+
+``truckcab ride`` spends most of its wall time outside the FMU loop on Python imports
+(scipy.signal, matplotlib: about 1.5 s of CPU) and on the end of the run (metrics,
+figures, the CSV file).  The FMU loop itself runs on one core.  ``Helper`` forks a
+process before the loop that imports those modules (and draws one tiny figure, so
+the font cache is loaded) while the loop runs; after the loop, ``submit`` hands it
+the result and a module-level function, which it runs while the main process writes
+the CSV file.
+
+    helper = Helper(["scipy.signal", "matplotlib.pyplot"])
+    ...                                    # the FMU loop
+    job = helper.submit(module_function, res, ...)
+    ...                                    # other work
+    value = job.result()                   # the function's return value, or its exception
+    helper.close()
+
+Where fork is not available or there is one core, ``submit`` runs the function at once in
+this process (same results, no parallelism).  The helper ignores SIGINT (the parent acts on
+it and ends the helper; a signal sent to the helper alone is passed on to the parent) and
+leaves when the parent closes its end of the pipe; ``close`` ends it and waits for it, so
+no process is left behind.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import signal
+import sys
+import traceback
+from typing import Any, Callable, Optional, Sequence
+
+
+def _warm_matplotlib() -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = plt.figure(figsize=(1, 1))
+    fig.text(0.5, 0.5, "0.1 m/s$^2$")
+    fig.canvas.draw()               # loads the font cache and the mathtext parser
+    plt.close(fig)
+
+
+def _forward(signum, frame) -> None:
+    # a signal sent to the helper alone interrupts the command: the parent acts on it (a
+    # terminal's Ctrl-C reaches both; the parent then counts one interrupt) and ends the helper
+    try:
+        os.kill(os.getppid(), signum)
+    except OSError:
+        pass
+
+
+def _serve(conn, preload: Sequence[str]) -> None:
+    signal.signal(signal.SIGINT, _forward)
+    signal.signal(signal.SIGTERM, _forward)
+    try:
+        for name in preload:
+            if name == "matplotlib.pyplot":
+                _warm_matplotlib()
+            else:
+                importlib.import_module(name)
+    except Exception:                # the task will import again and report the problem
+        pass
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        fn, args, kwargs = task
+        try:
+            reply = ("ok", fn(*args, **kwargs))
+        except BaseException as exc:          # returned to the parent, raised there
+            reply = ("error", exc, traceback.format_exc())
+        try:
+            conn.send(reply)
+        except Exception as exc:              # e.g. an unpicklable result
+            conn.send(("error", RuntimeError(f"the helper's result cannot be sent: {exc}"), ""))
+
+
+class _Done:
+    def __init__(self, value=None, error: Optional[BaseException] = None):
+        self._value, self._error = value, error
+
+    def result(self):
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+class _Pending:
+    def __init__(self, helper: "Helper", fn, args, kwargs):
+        self._helper, self._task = helper, (fn, args, kwargs)
+        self._done: Optional[_Done] = None
+
+    def result(self):
+        if self._done is None:
+            self._done = self._helper._receive(self._task)
+        return self._done.result()
+
+
+class Helper:
+    """One forked helper process (see the module docstring).  enabled=False: no process,
+    ``submit`` runs in this process."""
+
+    def __init__(self, preload: Sequence[str] = (), enabled: bool = True):
+        self._proc = self._conn = None
+        self._busy = False
+        if not enabled or not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
+            return
+        import multiprocessing as mp
+        try:
+            ctx = mp.get_context("fork")
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_serve, args=(child, tuple(preload)), name="truckcab-helper", daemon=True)
+            sys.stderr.flush()
+            sys.stdout.flush()
+            proc.start()
+            child.close()
+        except (OSError, ValueError):          # no fork here: work in this process
+            return
+        self._proc, self._conn = proc, parent
+
+    def submit(self, fn: Callable, *args, **kwargs):
+        """Run ``fn(*args, **kwargs)`` in the helper (fn: a module-level function; args
+        picklable).  Returns an object whose ``result()`` gives the value or raises."""
+        if self._proc is None or self._busy:
+            try:
+                return _Done(fn(*args, **kwargs))
+            except Exception as exc:
+                return _Done(error=exc)
+        try:
+            self._conn.send((fn, args, kwargs))
+        except (OSError, EOFError):
+            self.close()
+            return self.submit(fn, *args, **kwargs)
+        self._busy = True
+        return _Pending(self, fn, args, kwargs)
+
+    def _receive(self, task) -> _Done:
+        try:
+            reply = self._conn.recv()
+        except (EOFError, OSError):           # the helper died: do the work here
+            self.close()
+            fn, args, kwargs = task
+            try:
+                return _Done(fn(*args, **kwargs))
+            except Exception as exc:
+                return _Done(error=exc)
+        finally:
+            self._busy = False
+        if reply[0] == "ok":
+            return _Done(reply[1])
+        return _Done(error=reply[1])
+
+    def close(self) -> None:
+        """End the helper and wait for it."""
+        proc, conn = self._proc, self._conn
+        self._proc = self._conn = None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except (OSError, EOFError, ValueError):
+                pass
+            conn.close()
+        if proc is not None:
+            proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.kill()                   # SIGKILL: its SIGTERM handler forwards, it does not end
+                proc.join()
+
+    def __enter__(self) -> "Helper":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is not None and self._proc is not None:
+            self._proc.kill()                 # interrupted or failed: do not wait for its task
+        self.close()
