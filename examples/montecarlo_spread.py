@@ -1,7 +1,7 @@
 """Spread of the time-domain rms over road seeds around the exact frequency-domain
 value, against the length of the run (the Monte Carlo study montecarlo_seeds.toml).
 
-    python examples/montecarlo_spread.py RESULTS [--metric az_w85_rms]
+    python examples/montecarlo_spread.py truckcab_out/sweep/montecarlo [--metric az_w85_rms]
 
 Prints, per duration, the mean and standard deviation over the seeds of
 (time-domain / frequency-domain - 1) and the largest deviation, and draws them

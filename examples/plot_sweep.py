@@ -1,7 +1,7 @@
 """Figures of a finished sweep: a metric against a parameter, and the trade-off
 scatter of weighted acceleration against deflection with its Pareto front.
 
-    python examples/plot_sweep.py RESULTS --x zeta [--y az_w85_rms] [--by suspension,ks_ratio]
+    python examples/plot_sweep.py truckcab_out/sweep/damping --x zeta [--y az_w85_rms] [--by suspension,ks_ratio]
 """
 import argparse
 from pathlib import Path
@@ -23,8 +23,9 @@ def main():
     by = [b for b in args.by.split(",") if b]
     a = metric_vs_parameter(table, args.y, args.x, out / f"{args.y}_vs_{args.x}.png", by=by,
                             title=f"{args.y} against {args.x}")
+    roads = ", ".join(sorted({str(r) for r in table.column("road").to_pylist()}))
     b, front = tradeoff_scatter(table, out / "tradeoff.png", args.y, by=by[:1],
-                                title="trade-off and its Pareto front")
+                                title=f"trade-off and its Pareto front, road {roads}")
     print(f"wrote {a} and {b} ({int(front.sum())} of {front.size} cases on the Pareto front)")
 
 

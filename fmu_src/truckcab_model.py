@@ -4,7 +4,7 @@ The one source of the equations: the FMU (`truckcab_fmu.py`) integrates them
 in time, the harness (`harness/frequency.py`) evaluates them in frequency
 (the paper's eq. (4)-(5)).  Pure numpy/scipy, no FMI imports.
 
-Reading of the paper (see docs/model.md and MODEL.md of the project):
+Reading of the paper (see docs/model.md):
 
 * x forward, z up, pitch positive nose-up.  A point (a, h) of a body (a ahead
   of, h above its CG) moves by dz = z + a*theta, dx = x - h*theta.

@@ -24,6 +24,7 @@ import time
 from typing import Optional, TextIO
 
 _QUIET = False
+LOG_EVERY = 5.0          # s between two lines in a log (tests set it to 0: a line at every update)
 
 
 def set_quiet(quiet: bool = True) -> None:
@@ -63,7 +64,7 @@ class Progress:
     """
 
     def __init__(self, total: Optional[int], label: str = "working", unit: str = "steps", enabled: bool = True,
-                 min_seconds: float = 2.0, log_every: float = 5.0, stream: Optional[TextIO] = None):
+                 min_seconds: float = 2.0, log_every: Optional[float] = None, stream: Optional[TextIO] = None):
         self.total = total
         self.label = label
         self.unit = unit
@@ -74,7 +75,7 @@ class Progress:
         except (AttributeError, ValueError):
             self.tty = False
         self.min_seconds = min_seconds
-        self.log_every = log_every
+        self.log_every = LOG_EVERY if log_every is None else log_every
         self.t0 = time.perf_counter()
         self.done = 0
         self._shown = False
@@ -90,16 +91,19 @@ class Progress:
     # -- reporting ---------------------------------------------------------------------------
 
     def _tick(self) -> None:
-        while not self._stop.wait(0.2 if self.tty else 1.0):
-            self._report(time.perf_counter(), final=False)
+        while not self._stop.wait(0.2 if self.tty else min(1.0, self.log_every)):
+            self._maybe(time.perf_counter())
+
+    def _maybe(self, now: float) -> None:
+        # a terminal: at most 5 lines a second; a log: one line every log_every seconds
+        if now - self._last >= (0.2 if self.tty else self.log_every) or not self._shown and self.tty:
+            self._report(now, final=False)
 
     def update(self, done: int) -> None:
         """``done`` of ``total`` units finished (cheap when nothing is printed)."""
         self.done = done
         if self.enabled:
-            now = time.perf_counter()
-            if now - self._last >= (0.2 if self.tty else self.log_every) or not self._shown and self.tty:
-                self._report(now, final=False)
+            self._maybe(time.perf_counter())
 
     def line(self, now: Optional[float] = None) -> str:
         now = time.perf_counter() if now is None else now

@@ -4,7 +4,7 @@ The paper leaves places open (its road PSD convention, the seat point, ...); a *
 fixes them.  A reading changes only parameters and the road's definition, never the
 equations: the FMU is the same model under every reading.  See docs/paper-reading.md.
 
-* ``stated`` (the default): the paper as printed and read in docs/model.md / MODEL.md:
+* ``stated`` (the default): the paper as printed and read in docs/model.md:
   s(n0) = 100e-6 m^3/cycle taken as a one-sided PSD, seat point at the cab CG.  It is the
   default because it is the paper's text taken literally; every number the project printed
   before readings existed is this reading's.

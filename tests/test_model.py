@@ -9,7 +9,7 @@ from fmu_src import truckcab_model as tm
 
 DAMPERS = ["c1", "c2", "c3", "c4", "ct1", "ct2", "ct3", "ct4", "c5", "c6"]
 UNDAMPED = {k: 0.0 for k in DAMPERS}
-# MODEL.md "Check values": undamped natural frequencies of the default conventional mount, Hz
+# docs/model.md, "Modes of the baseline" (the check values): undamped natural frequencies of the default conventional mount, Hz
 CHECK_HZ = [1.142, 1.326, 1.742, 2.272, 3.594, 8.800, 8.921, 9.180, 9.248]
 
 

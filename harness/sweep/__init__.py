@@ -215,7 +215,7 @@ class SweepProgress(Progress):
     """Cases done, failed, rate and time left on stderr (harness.progress: one updated line on
     a terminal, a plain line every few seconds and a closing line otherwise)."""
 
-    def __init__(self, total: int, stream: Any = None, enabled: bool = True, log_every: float = 5.0):
+    def __init__(self, total: int, stream: Any = None, enabled: bool = True, log_every: Optional[float] = None):
         super().__init__(total, "sweep", unit="cases", enabled=enabled, min_seconds=0.0, log_every=log_every,
                          stream=stream)
         self.failed = 0
