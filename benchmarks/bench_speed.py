@@ -1,6 +1,7 @@
 """Benchmark: how fast the FMU, the ride harness and the frequency domain are, measured in one run.
 
     python benchmarks/bench_speed.py [--json] [--steps 20000] [--chunk 300] [--rounds 60] [--quick]
+                                     [--ride-repeat 3] [--only step,ride,help,analyze,table3]
 
 Prints (``--json``: the same numbers as one JSON object)
 
@@ -11,8 +12,10 @@ Prints (``--json``: the same numbers as one JSON object)
 * the limit: the same discretized recursion as a numpy loop (scipy.signal.dlsim on the exact
   step matrices; tm.rk4_step for the nonlinear mounts) over the same inputs, and the FMU's
   agreement with it;
-* `truckcab ride` (180 s of the paper road) in a fresh process: wall time, real-time factor,
-  the time inside the FMU loop and the share outside it;
+* `truckcab ride` (180 s of the paper road) in a fresh process, three times: wall time,
+  real-time factor, the time inside the FMU loop, and the ratio ride / FMU loop of each run
+  (robust to other load on the machine; the target is 180 s of road in <= 3 s);
+* `truckcab --help` against a bare `python -c pass` (the target: under 0.5 s);
 * `harness.frequency.analyze` (all six metrics) as a ratio to one eig of the model's A, and its
   agreement with the dense uniform grid (200 points/Hz, batched solve) it replaced;
 * Table 3 (six Hooke-Jeeves optimizations) wall time;
@@ -329,7 +332,32 @@ def ride(fmu: Path, duration: float) -> dict:
     probe = json.loads(line[-1][len("RIDE_PROBE "):])
     return {"duration_s": duration, "wall_s": wall, "cpu_s": cpu, "real_time_factor": duration / wall,
             "fmu_loop_s": probe["loop_s"], "outside_loop_share": 1.0 - probe["loop_s"] / wall,
+            "ride_over_loop": wall / probe["loop_s"],
             "loop_us_per_step": probe["loop_s"] / (duration / DT) * 1e6}
+
+
+def rides(fmu: Path, duration: float, repeat: int) -> dict:
+    """``repeat`` rides; each ratio (ride wall / its own FMU loop) from one run, robust to load."""
+    runs = [ride(fmu, duration) for _ in range(repeat)]
+    best = min(runs, key=lambda r: r["wall_s"])
+    return {**best, "runs": runs, "ride_over_loop_range": [min(r["ride_over_loop"] for r in runs),
+                                                           max(r["ride_over_loop"] for r in runs)]}
+
+
+def help_time(repeat: int = 7) -> dict:
+    """`truckcab --help` (as python -m harness.cli --help) against a bare `python -c pass`, min wall."""
+    env = {**os.environ, "PYTHONPATH": str(HERE.parent) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+    def best(cmd):
+        t = math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, env=env, check=True)
+            t = min(t, time.perf_counter() - t0)
+        return t
+    h = best([sys.executable, "-m", "harness.cli", "--help"])
+    bare = best([sys.executable, "-c", "pass"])
+    return {"help_s": h, "python_start_s": bare, "help_over_start": h / bare}
 
 
 def _best(fn, repeat, number=1):
@@ -405,18 +433,26 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=60, help="interleaved timed rounds; the minimum is kept (default 60)")
     ap.add_argument("--ride-seconds", type=float, default=180.0)
     ap.add_argument("--quick", action="store_true", help="skip Table 3 and the scaling runs")
+    ap.add_argument("--ride-repeat", type=int, default=3, help="rides measured (default 3)")
+    ap.add_argument("--only", default=None, help="comma-separated parts: step,ride,help,analyze (default all)")
     ap.add_argument("--fmu", default=None, help="TruckCab FMU (default dist/TruckCab.fmu, built if missing)")
     args = ap.parse_args(argv)
 
     fmu = ensure_fmu(Path(args.fmu) if args.fmu else None)
     out = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
                        "load_average": list(os.getloadavg())}}
-    with tempfile.TemporaryDirectory() as tmp:
-        trivial = build_trivial(Path(tmp))
-        out["step"] = fmu_steps(fmu, trivial, args.steps, args.rounds, args.chunk)
-    out["ride"] = ride(fmu, args.ride_seconds)
-    out["analyze"] = frequency_domain(args.rounds)
-    if not args.quick:
+    parts = set((args.only or "step,ride,help,analyze,table3").split(","))
+    if "step" in parts:
+        with tempfile.TemporaryDirectory() as tmp:
+            trivial = build_trivial(Path(tmp))
+            out["step"] = fmu_steps(fmu, trivial, args.steps, args.rounds, args.chunk)
+    if "ride" in parts:
+        out["ride"] = rides(fmu, args.ride_seconds, args.ride_repeat)
+    if "help" in parts:
+        out["help"] = help_time()
+    if "analyze" in parts:
+        out["analyze"] = frequency_domain(args.rounds)
+    if not args.quick and "table3" in parts:
         out["table3"] = table3()
         out["scaling"] = scaling(fmu, 3)
     out["machine"]["load_average_end"] = list(os.getloadavg())
@@ -424,10 +460,25 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    s, r, a = out["step"], out["ride"], out["analyze"]
     print(f"machine: {out['machine']['cpus']} CPUs, Python {out['machine']['python']}, load average "
           f"{out['machine']['load_average'][0]:.1f} -> {out['machine']['load_average_end'][0]:.1f} "
           "(minimum over interleaved rounds)")
+    if "ride" in out:
+        r = out["ride"]
+        lo, hi = r["ride_over_loop_range"]
+        print(f"truckcab ride, {r['duration_s']:g} s road, fastest of {len(r['runs'])}: {r['wall_s']:.2f} s wall "
+              f"({r['cpu_s']:.2f} s CPU, both processes), real-time factor {r['real_time_factor']:.1f}; FMU loop "
+              f"{r['fmu_loop_s']:.2f} s ({r['loop_us_per_step']:.1f} us/step); ride / FMU loop "
+              f"{r['ride_over_loop']:.2f} (over the runs {lo:.2f}-{hi:.2f}; target: 180 s of road in <= 3 s)")
+        print("  runs: " + "; ".join(f"{x['wall_s']:.2f} s wall, loop {x['fmu_loop_s']:.2f} s, "
+                                     f"ratio {x['ride_over_loop']:.2f}" for x in r["runs"]))
+    if "help" in out:
+        h = out["help"]
+        print(f"truckcab --help: {h['help_s']:.3f} s wall (min of 7); `python -c pass` {h['python_start_s']:.3f} s "
+              f"(target < 0.5 s)")
+    if "step" not in out:
+        return 0
+    s, a = out["step"], out.get("analyze")
     print("one communication step (set 10 inputs, doStep, get 4 outputs), FMPy FMU2Slave, lean loop:")
     print(f"  trivial pythonfmu FMU          {s['trivial_us']:8.1f} us")
     print(f"  TruckCab, linear mounts        {s['linear_us']:8.1f} us   {s['linear_ratio']:5.2f} x trivial")
@@ -441,10 +492,8 @@ def main(argv=None) -> int:
     print(f"  inside the FMU, the Python side alone (set/step/get called directly): trivial "
           f"{s['python_side_trivial_us']:.2f} us, TruckCab linear {s['python_side_linear_us']:.2f} us, "
           f"RK4 {s['python_side_nonlinear_us']:.2f} us; the rest of a step is the FMI binary and FMPy")
-    print(f"truckcab ride, {r['duration_s']:g} s road: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} s CPU, "
-          "both processes), real-time factor "
-          f"{r['real_time_factor']:.1f}; FMU loop {r['fmu_loop_s']:.2f} s ({r['loop_us_per_step']:.1f} us/step), "
-          f"outside it {100 * r['outside_loop_share']:.0f} % (Python start, imports, FMU load, road, metrics, CSV, plots)")
+    if a is None:
+        return 0
     print(f"analyze (six metrics): {a['analyze_ms']:.2f} ms = {a['analyze_over_eig']:.1f} x one eig of A "
           f"({a['eig_us']:.0f} us); {a['analyze_nodes']} frequency nodes; within {a['analyze_vs_dense_rel']:.1e} "
           f"of the dense grid ({a['dense_grid_ms']:.0f} ms = {a['dense_over_eig']:.0f} x eig)")

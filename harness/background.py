@@ -31,6 +31,9 @@ import traceback
 from typing import Any, Callable, Optional, Sequence
 
 
+ENABLED = True          # False: every Helper works in this process (tests that look inside a run)
+
+
 def _warm_matplotlib() -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -104,9 +107,10 @@ class Helper:
     """One forked helper process (see the module docstring).  enabled=False: no process,
     ``submit`` runs in this process."""
 
-    def __init__(self, preload: Sequence[str] = (), enabled: bool = True):
+    def __init__(self, preload: Sequence[str] = (), enabled: Optional[bool] = None):
         self._proc = self._conn = None
         self._busy = False
+        enabled = ENABLED if enabled is None else enabled
         if not enabled or not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
             return
         import multiprocessing as mp

@@ -634,13 +634,16 @@ def main(argv=None) -> int:
         except SystemExit as exc:          # --help, or a one-line usage error (exit 2)
             return exc.code if isinstance(exc.code, int) else 2
         from harness import progress
-        progress.set_quiet(getattr(args, "quiet", False))
+        was_quiet = progress.quiet()
+        progress.set_quiet(was_quiet or getattr(args, "quiet", False))
         from harness.simulate import FMUError      # after parsing: --help needs none of it
         try:
             return args.func(args)
         except (CLIError, ValueError, FMUError, OSError, MemoryError) as exc:
             print(f"truckcab {args.command}: error: {_one_line(exc)}", file=sys.stderr)
             return 2
+        finally:
+            progress.set_quiet(was_quiet)         # main() called again in one process starts afresh
     except interrupts.Interrupted as exc:
         print("truckcab: interrupted", file=sys.stderr)
         return exc.exit_status
