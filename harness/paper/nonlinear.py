@@ -127,9 +127,9 @@ def format_tables(rows: List[Dict]) -> str:
         m = r["metrics"]
         ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
                 r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
-        paper = p if p else (None,) * 6
+        printed = p if p else (None,) * 6     # not `paper`: that is the module (Table 5 below needs it)
         scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
-        cells = [f"{o:.3f} ({pp * s:.3f})" if pp is not None else f"{o:.3f}" for o, pp, s in zip(ours, paper, scale)]
+        cells = [f"{o:.3f} ({pp * s:.3f})" if pp is not None else f"{o:.3f}" for o, pp, s in zip(ours, printed, scale)]
         lines.append(f"| {r['law']} | {r['alpha']:.2f} | " + " | ".join(cells) + " |")
     d = [r for r in rows if r["law"] == "square-law damper"]
     if d:
