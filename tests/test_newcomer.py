@@ -464,8 +464,8 @@ def test_following_the_readme_leaves_the_checkout_clean(tmp_path, fmu_path):
     subprocess.run(git + ["init", "-q"], cwd=work, check=True)
     subprocess.run(git + ["add", "-A"], cwd=work, check=True)
     subprocess.run(git + ["commit", "-qm", "copy"], cwd=work, check=True)
-    (work / "dist").mkdir()
-    shutil.copy2(fmu_path, work / "dist" / "TruckCab.fmu")      # built from the same sources: not stale
+    # the first `truckcab ride` of a fresh clone builds dist/: the session's build of the same sources
+    shutil.copytree(Path(fmu_path).parent, work / "dist")
     # the Monte Carlo study, shortened (2 seeds x 15 s), under its own name: the same output folder
     mc = tmp_path / "montecarlo_seeds.toml"
     text = (ROOT / "examples" / "montecarlo_seeds.toml").read_text()
