@@ -31,7 +31,8 @@ def rate(workers: int, cases: int, duration: float, step: float, fmu):
     """(cases per second, busy fraction) of the timed sweep on ``workers`` processes."""
     from distributed import Client, LocalCluster
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, \
-            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                         scheduler_kwargs={"dashboard": False}) as cl, \
             Client(cl) as client:
         warm = study("warm", (10_000, 10_000 + workers), duration, step)
         run_sweep(warm, Path(tmp) / "warm", client=client, fmu=fmu, progress=False)

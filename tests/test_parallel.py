@@ -23,7 +23,8 @@ def test_process_pool_equals_serial(session, fmu_path):
 
 def test_dask_distributed_equals_serial(session, fmu_path):
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                  scheduler_kwargs={"dashboard": False}) as cl, \
             distributed.Client(cl) as client:
         par = run_many(_jobs(), fmu=fmu_path, client=client)
     for job, res in zip(_jobs(), par):
