@@ -404,8 +404,9 @@ def cli(args) -> int:
         study.reading = args.reading
     out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
     try:
+        from harness import progress
         res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        fmu=args.fmu)
+                        fmu=args.fmu, progress=not progress.quiet())      # --quiet: no header, no progress
     except KeyboardInterrupt:
         n = len(finished_ids(out / "parts"))
         print(f"truckcab sweep: interrupted; {n} finished cases are kept in {out}/parts: "
