@@ -126,7 +126,9 @@ def test_study_toml_loads(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(d.study_toml())
     study = load_study(path)
-    assert study.suspension == ["ecd"] and study.speeds_kmh == [70.0]
+    assert study.suspension == ["ecd"] and study.speeds_kmh == [70.0] and study.reading == "paper"
+    (case,) = study.cases()
+    assert dict(case.params) == pytest.approx(dict(d.values), rel=1e-15)
 
 
 def test_ride_job_is_truckcab_ride(tmp_path):

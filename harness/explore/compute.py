@@ -75,15 +75,13 @@ class Design:
                 f"--speed-kmh {self.speed_kmh:g} {sets}")
 
     def study_toml(self) -> str:
-        """A one-case study file for `truckcab sweep` (frequency domain; parameters in SI)."""
-        extra = {k: v for k, v in readings.get(self.reading).params.items() if not isinstance(v, str)}
+        """A one-case study file for `truckcab sweep` (frequency domain; parameters in SI; the
+        reading as the study's `reading` key, so the sweep's case is the page's)."""
         lines = ['name = "explore"', 'method = "frequency"', f'suspension = "{self.suspension}"',
-                 f'roads = ["{self.road}"]', f"speeds_kmh = [{self.speed_kmh:g}]", "", "[parameters]"]
-        lines += [f"{k} = {v!r}" for k, v in list(self.values) + sorted(extra.items())]
-        note = ("" if self.reading == readings.DEFAULT_READING else
-                f"# reading {self.reading!r}: its parameters are above; a study file has no reading, so the "
-                "paper road's level\n# is the stated one (the sweep's cases differ from the page's there)\n")
-        return f"# design from truckcab explore\n{note}" + "\n".join(lines) + "\n"
+                 f'reading = "{self.reading}"', f'roads = ["{self.road}"]', f"speeds_kmh = [{self.speed_kmh:g}]",
+                 "", "[parameters]"]
+        lines += [f"{k} = {v!r}" for k, v in self.values]
+        return "# design from truckcab explore\n" + "\n".join(lines) + "\n"
 
 
 def to_page(name: str, si: float) -> float:

@@ -98,7 +98,8 @@ def cases(reading: str = "stated") -> List[Dict]:
 
 
 def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
-              settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated") -> List[Dict]:
+              settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated",
+              progress: bool = False) -> List[Dict]:
     """Run each case through the FMU on the paper road (as the reading defines it; in parallel processes)."""
     from harness.readings import road_from_spec
     from harness.simulate import run_many
@@ -106,7 +107,8 @@ def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, se
     road = road_from_spec(reading, "paper", speed, seed=seed)
     jobs = [dict(road=road, speed=speed, duration=duration, step=step, params=r["params"], outputs=OUTPUTS)
             for r in rows]
-    results = run_many(jobs, fmu=fmu, processes=processes)
+    results = run_many(jobs, fmu=fmu, processes=processes, progress=progress,
+                       label=f"nonlinear mounts, {len(jobs)} FMU runs of {duration:g} s")
     out = []
     for r, res in zip(rows, results):
         met = fq.time_metrics(res, step, settle)
@@ -125,9 +127,9 @@ def format_tables(rows: List[Dict]) -> str:
         m = r["metrics"]
         ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
                 r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
-        paper = p if p else (None,) * 6
+        printed = p if p else (None,) * 6     # not `paper`: that is the module (Table 5 below needs it)
         scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
-        cells = [f"{o:.3f} ({pp * s:.3f})" if pp is not None else f"{o:.3f}" for o, pp, s in zip(ours, paper, scale)]
+        cells = [f"{o:.3f} ({pp * s:.3f})" if pp is not None else f"{o:.3f}" for o, pp, s in zip(ours, printed, scale)]
         lines.append(f"| {r['law']} | {r['alpha']:.2f} | " + " | ".join(cells) + " |")
     d = [r for r in rows if r["law"] == "square-law damper"]
     if d:
@@ -145,7 +147,7 @@ def format_tables(rows: List[Dict]) -> str:
 def cli(args) -> int:
     from harness import readings
     reading = getattr(args, "reading", "stated")
-    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading)
+    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading, progress=True)
     base, psd = readings.setup(reading)
     if args.json:
         print(strict_json({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),
