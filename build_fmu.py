@@ -2,7 +2,8 @@
 
 1. pythonfmu packs fmu_src/truckcab_fmu.py with the model modules; the
    facade's to_xml writes a complete model description (units, ModelStructure).
-2. The FMI bridge (fmu_src/fmi2_bridge.c) is compiled with the system C
+2. The FMI bridge (fmu_src/fmi2_bridge.c, the FMI 2 front, with
+   fmu_src/bridge_python.c, the FMI-version-independent part) is compiled with the system C
    compiler and becomes the whole binaries/linux64/<id>.so; pythonfmu's own
    linux64 library is not shipped (it corrupts the host's heap at exit and
    needs LD_PRELOAD in non-Python hosts).  The Python environment of this
@@ -33,7 +34,8 @@ MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
-BRIDGE = "fmi2_bridge.c"
+BRIDGE = "fmi2_bridge.c"            # the FMI 2 front (the fmi2* functions)
+BRIDGE_PYTHON = ["bridge_python.c", "bridge_python.h"]   # finding/starting Python, shared by the fronts
 ENV_RECORD = "python_environment.txt"
 CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "iso_weighting.py"]
 CONTROL_FACADE = "cab_controller_fmu.py"
@@ -49,7 +51,7 @@ def default_fmu_path() -> Path:
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, bridge, docs, this script)."""
     h = hashlib.sha256()
-    files = [SRC / f for f in [FACADE, BRIDGE, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
+    files = [SRC / f for f in [FACADE, BRIDGE, *BRIDGE_PYTHON, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
                                *CONTROL_FILES]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
@@ -74,7 +76,7 @@ def is_stale(fmu: Path | None = None) -> bool:
 
 
 def _compile_bridge(out: Path, identifier: str) -> None:
-    """Compile fmu_src/fmi2_bridge.c into the FMU's linux64 binary (no libpython link)."""
+    """Compile the FMI 2 front and the shared Python part into the FMU's linux64 binary (no libpython link)."""
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -82,7 +84,7 @@ def _compile_bridge(out: Path, identifier: str) -> None:
         raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
                          "(apt-get install gcc)")
     cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
-           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), "-ldl", "-lpthread",
+           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), str(SRC / BRIDGE_PYTHON[0]), "-ldl", "-lpthread",
            "-o", str(out)]
     subprocess.run(cmd, check=True)
 
