@@ -7,12 +7,18 @@
  *   fmi_host --fmu DIR --id MODEL_IDENTIFIER --guid GUID [--steps N] [--dt H]
  *            [--param VR=VALUE]... [--input VR]... [--inputs FILE]
  *            [--output VR]... [--out FILE] [--fmu2 DIR] [--no-free] [--no-dlclose]
+ *            [--raw-uri] [--timing]
  *
  * DIR is an unzipped FMU.  --inputs: one row of values (one per --input, in
  * order) per step.  --out: per step "time out1 out2 ..." with 17 digits.
  * --fmu2: a second unzip folder of the same FMU, loaded as a second library
  * and stepped alongside the first (its outputs follow the first's).
  * --no-free: never call fmi2FreeInstance; --no-dlclose: never dlclose.
+ * The resource location is a file URI with the path percent-encoded (RFC 3986:
+ * all but unreserved characters and '/'), as FMI asks; --raw-uri passes
+ * "file://" + the path unencoded, as some hosts do.  --timing prints
+ * "fmi_host: timing instantiate_s=... first_step_s=..." (first instance only)
+ * to stderr.
  * Exit status: 0 all calls OK, 3 an FMI call failed, 4 fmi2Instantiate
  * returned NULL, 2 usage or loading error.
  */
@@ -21,6 +27,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 typedef void *fmi2Component;
 typedef unsigned int fmi2ValueReference;
@@ -102,17 +109,39 @@ static void load(Fmu *f, const char *dir, const char *id) {
 
 #define MAXV 64
 
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* file:// + the absolute path, percent-encoded except unreserved characters and '/' */
+static void file_uri(const char *path, int raw, char *out, size_t n) {
+    static const char hex[] = "0123456789ABCDEF";
+    size_t k = (size_t)snprintf(out, n, "file://");
+    for (const unsigned char *p = (const unsigned char *)path; *p && k + 4 < n; p++) {
+        int keep = raw || (*p >= 'A' && *p <= 'Z') || (*p >= 'a' && *p <= 'z') || (*p >= '0' && *p <= '9') ||
+                   *p == '-' || *p == '.' || *p == '_' || *p == '~' || *p == '/';
+        if (keep) out[k++] = (char)*p;
+        else { out[k++] = '%'; out[k++] = hex[*p >> 4]; out[k++] = hex[*p & 15]; }
+    }
+    out[k] = 0;
+}
+
 int main(int argc, char **argv) {
     const char *dir = NULL, *dir2 = NULL, *id = NULL, *guid = "", *inputs = NULL, *out = NULL;
     long steps = 100;
     double dt = 0.002;
-    int no_free = 0, no_dlclose = 0, n_par = 0, n_in = 0, n_out = 0;
+    int no_free = 0, no_dlclose = 0, raw_uri = 0, timing = 0, n_par = 0, n_in = 0, n_out = 0;
+    double t_inst = 0.0, t_step = 0.0;
     fmi2ValueReference par_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
     double par_val[MAXV];
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--no-free")) { no_free = 1; continue; }
         if (!strcmp(a, "--no-dlclose")) { no_dlclose = 1; continue; }
+        if (!strcmp(a, "--raw-uri")) { raw_uri = 1; continue; }
+        if (!strcmp(a, "--timing")) { timing = 1; continue; }
         if (!v) { fprintf(stderr, "fmi_host: %s needs a value\n", a); return 2; }
         i++;
         if (!strcmp(a, "--fmu")) dir = v;
@@ -145,10 +174,13 @@ int main(int argc, char **argv) {
     int ok = 1;
     for (int k = 0; k < n_fmu; k++) {
         const char *d = k ? dir2 : dir;
-        char uri[4200];
+        char res[4200], uri[3 * 4200 + 16];
         load(&fmu[k], d, id);
-        snprintf(uri, sizeof uri, "file://%s/resources", d);
+        snprintf(res, sizeof res, "%s/resources", d);
+        file_uri(res, raw_uri, uri, sizeof uri);
+        double t0 = now();
         fmu[k].c = fmu[k].instantiate(k ? "second" : "first", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 0);
+        if (!k) t_inst = now() - t0;
         if (!fmu[k].c) {
             fprintf(stderr, "fmi_host: fmi2Instantiate returned NULL\n");
             return 4;
@@ -171,9 +203,11 @@ int main(int argc, char **argv) {
         if (fout) fprintf(fout, "%.17g", t + dt);
         for (int k = 0; ok && k < n_fmu; k++) {
             Fmu *f = &fmu[k];
+            double t0 = now();
             ok = (n_in == 0 || check(f->set_real(f->c, in_vr, (size_t)n_in, u), "fmi2SetReal(inputs)"))
                  && check(f->do_step(f->c, t, dt, 1), "fmi2DoStep")
                  && (n_out == 0 || check(f->get_real(f->c, out_vr, (size_t)n_out, y), "fmi2GetReal"));
+            if (s == 0 && k == 0) t_step = now() - t0;
             for (int j = 0; ok && fout && j < n_out; j++) fprintf(fout, " %.17g", y[j]);
         }
         if (fout) fputc('\n', fout);
@@ -185,5 +219,6 @@ int main(int argc, char **argv) {
     }
     if (fin) fclose(fin);
     if (fout) fclose(fout);
+    if (timing) fprintf(stderr, "fmi_host: timing instantiate_s=%.6f first_step_s=%.6f\n", t_inst, t_step);
     return ok ? 0 : 3;
 }
