@@ -75,23 +75,86 @@ def is_stale(fmu: Path | None = None) -> bool:
     return not fmu.exists() or fmu_source_hash(fmu) != source_hash()
 
 
+GLIBC_BASELINE = (2, 17)       # manylinux2014: RHEL/CentOS 7, Ubuntu 14.04, Debian 8, SLES 12 and newer
+ALLOWED_NEEDED = {"libc.so.6", "libdl.so.2", "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1"}
+
+
 def _compile_bridge(out: Path, identifier: str) -> None:
-    """Compile the FMI 2 front and the shared Python part into the FMU's linux64 binary (no libpython link)."""
+    """Compile the FMI 2 front and the shared Python part into the FMU's linux64 binary
+    (no libpython link; glibc 2.17 baseline, checked after linking)."""
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
         raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
                          "(apt-get install gcc)")
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
-           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), str(SRC / BRIDGE_PYTHON[0]), "-ldl", "-lpthread",
-           "-o", str(out)]
+    # libdl.so.2 by its soname: glibc >= 2.34 has no libdl.so for -ldl (dlopen is in libc), but an
+    # older glibc has dlopen@GLIBC_2.2.5 only there; --no-as-needed keeps it NEEDED
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall",
+           "-Wno-format-truncation", f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE),
+           str(SRC / BRIDGE_PYTHON[0]), "-Wl,--no-as-needed", "-l:libdl.so.2", "-o", str(out)]
     subprocess.run(cmd, check=True)
+    problems = binary_problems(out)
+    if problems:
+        out.unlink()
+        raise SystemExit(f"build_fmu: {out.name} would not load on glibc {GLIBC_BASELINE[0]}.{GLIBC_BASELINE[1]}: "
+                         + "; ".join(problems))
 
 
-def python_environment() -> str:
+def elf_glibc_versions(lib: Path) -> dict:
+    """{symbol: (major, minor[, patch])} of the GLIBC-versioned dynamic symbols lib references
+    or defines (`objdump -T`); {} without objdump (binutils)."""
+    objdump = shutil.which("objdump")
+    if not objdump:
+        return {}
+    text = subprocess.run([objdump, "-T", str(lib)], capture_output=True, text=True, check=True).stdout
+    out = {}
+    for line in text.splitlines():
+        parts = line.split()
+        for i, p in enumerate(parts):
+            ver = p.strip("()")
+            if ver.startswith("GLIBC_") and ver[6:7].isdigit() and i + 1 < len(parts):
+                out[parts[-1]] = tuple(int(x) for x in ver[6:].split("."))
+    return out
+
+
+def elf_needed(lib: Path) -> list:
+    """The NEEDED shared libraries of lib (`readelf -d`); [] without readelf."""
+    readelf = shutil.which("readelf")
+    if not readelf:
+        return []
+    text = subprocess.run([readelf, "-d", str(lib)], capture_output=True, text=True, check=True).stdout
+    return [line.split("[", 1)[1].rstrip("]") for line in text.splitlines() if "(NEEDED)" in line]
+
+
+def binary_problems(lib: Path) -> list:
+    """What keeps lib from loading on the glibc baseline: newer symbol versions, other libraries."""
+    newer = {s: v for s, v in elf_glibc_versions(lib).items() if v > GLIBC_BASELINE}
+    problems = [f"{s} needs GLIBC_{'.'.join(map(str, v))}" for s, v in sorted(newer.items())]
+    problems += [f"it needs {n}" for n in elf_needed(lib) if n not in ALLOWED_NEEDED]
+    return problems
+
+
+def required_modules(files) -> list:
+    """The top-level modules the FMU's Python files import that neither the standard
+    library, the FMU itself nor pythonfmu (packed into resources/) provide: what the
+    receiving machine's interpreter must have (numpy, scipy)."""
+    import ast
+    own = {Path(f).stem for f in files} | {"pythonfmu"}
+    std = set(getattr(sys, "stdlib_module_names", ())) | set(sys.builtin_module_names) | {"__future__"}
+    found = set()
+    for f in files:
+        for node in ast.walk(ast.parse(Path(f).read_text())):
+            if isinstance(node, ast.Import):
+                found.update(a.name.split(".")[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found.add(node.module.split(".")[0])
+    return sorted(found - own - std)
+
+
+def python_environment(requires=("numpy", "scipy")) -> str:
     """resources/python_environment.txt: the interpreter that built the FMU, which the
-    bridge starts in a host without Python (TRUCKCAB_PYTHON overrides it)."""
+    bridge starts in a host without Python, and the modules the model needs."""
     import site
     import sysconfig
     from harness.hosts import libpython
@@ -101,10 +164,10 @@ def python_environment() -> str:
         lib = ""            # the bridge then says that this Python cannot be embedded
     sites = [p for p in site.getsitepackages() if Path(p).is_dir()]
     lines = ["# Python environment recorded when this FMU was built; read by binaries/linux64/*.so",
-             "# in hosts that have no Python of their own.  TRUCKCAB_PYTHON (an executable) and",
-             "# TRUCKCAB_LIBPYTHON (its shared library) override it.",
+             "# in hosts that have no Python of their own.  The bridge tries TRUCKCAB_PYTHON (an",
+             "# executable), then this interpreter, then python3 on PATH; each must import `requires`.",
              f"executable={sys.executable}", f"libpython={lib}", f"prefix={sys.prefix}",
-             f"version={sysconfig.get_python_version()}"]
+             f"version={sysconfig.get_python_version()}", f"requires={','.join(requires)}"]
     lines += [f"site={p}" for p in sites]
     return "\n".join(lines) + "\n"
 
@@ -157,7 +220,8 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs:
                 continue                       # pythonfmu's library: replaced, not shipped
             zout.writestr(item, zin.read(item))
         zout.write(bridge, linux)
-        zout.writestr(f"resources/{ENV_RECORD}", python_environment())
+        zout.writestr(f"resources/{ENV_RECORD}",
+                      python_environment(required_modules([SRC / facade, *(SRC / f for f in files)])))
         zout.writestr("resources/source_hash.txt", source_hash())
 
 

@@ -11,18 +11,37 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <errno.h>
-#include <glob.h>
+#include <fcntl.h>
 #include <limits.h>
+#include <poll.h>
 #include <pthread.h>
+#include <signal.h>
+#include <spawn.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/types.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "bridge_python.h"
+
+/* glibc baseline 2.17 (manylinux2014): bind the dl functions to their first
+   versions.  glibc 2.34 moved them from libdl.so.2 into libc.so.6 under new
+   versions; the old ones stay in libc for binaries like this one, and on an
+   older glibc they are found in libdl.so.2, which build_fmu.py links (every
+   glibc ships it: from 2.34 on as an empty stub). */
+#if defined(__GLIBC__) && defined(__x86_64__)
+__asm__(".symver dlopen,dlopen@GLIBC_2.2.5");
+__asm__(".symver dlsym,dlsym@GLIBC_2.2.5");
+__asm__(".symver dlerror,dlerror@GLIBC_2.2.5");
+#elif defined(__GLIBC__) && defined(__aarch64__)
+__asm__(".symver dlopen,dlopen@GLIBC_2.17");
+__asm__(".symver dlsym,dlsym@GLIBC_2.17");
+__asm__(".symver dlerror,dlerror@GLIBC_2.17");
+#endif
 
 #define ENV_RECORD "python_environment.txt"
 #define OVERRIDE_PYTHON "TRUCKCAB_PYTHON"
@@ -65,6 +84,7 @@ static int bind_python(void *h, char *err, size_t errlen) {
     BIND_FROM(h, List_GetItem, "PyList_GetItem", 1);
     BIND_FROM(h, List_Size, "PyList_Size", 1);
     BIND_FROM(h, List_SetSlice, "PyList_SetSlice", 1);
+    BIND_FROM(h, List_Append, "PyList_Append", 1);
     BIND_FROM(h, Tuple_GetItem, "PyTuple_GetItem", 1);
     BIND_FROM(h, Tuple_New, "PyTuple_New", 1);
     BIND_FROM(h, Sequence_Size, "PySequence_Size", 1);
@@ -76,6 +96,7 @@ static int bind_python(void *h, char *err, size_t errlen) {
     BIND_FROM(h, Bool_FromLong, "PyBool_FromLong", 1);
     BIND_FROM(h, Unicode_DecodeUTF8, "PyUnicode_DecodeUTF8", 1);
     BIND_FROM(h, Unicode_FromString, "PyUnicode_FromString", 1);
+    BIND_FROM(h, Unicode_DecodeFSDefault, "PyUnicode_DecodeFSDefault", 1);
     BIND_FROM(h, Unicode_AsUTF8String, "PyUnicode_AsUTF8String", 1);
     BIND_FROM(h, Bytes_AsString, "PyBytes_AsString", 1);
     BIND_FROM(h, Bytes_Size, "PyBytes_Size", 1);
@@ -90,6 +111,8 @@ static int bind_python(void *h, char *err, size_t errlen) {
     BIND_FROM(h, Err_NormalizeException, "PyErr_NormalizeException", 1);
     BIND_FROM(h, Err_Clear, "PyErr_Clear", 1);
     BIND_FROM(h, None, "_Py_NoneStruct", 1);
+    BIND_FROM(h, PreConfig_InitIsolatedConfig, "PyPreConfig_InitIsolatedConfig", 0);
+    BIND_FROM(h, PreInitialize, "Py_PreInitialize", 0);
     BIND_FROM(h, Config_InitIsolatedConfig, "PyConfig_InitIsolatedConfig", 0);
     BIND_FROM(h, Config_SetBytesArgv, "PyConfig_SetBytesArgv", 0);
     BIND_FROM(h, InitializeFromConfig, "Py_InitializeFromConfig", 0);
@@ -104,6 +127,7 @@ typedef struct {
     char version[32];
     char sites[8][PATH_MAX];
     int n_sites;
+    char requires[512];              /* "numpy,scipy": what the slave imports beyond the standard library */
 } Record;
 
 static void chomp(char *s) {
@@ -115,6 +139,7 @@ static void chomp(char *s) {
 static int read_record(const char *resources, Record *r) {
     char path[PATH_MAX + 64], line[PATH_MAX + 32];
     memset(r, 0, sizeof *r);
+    snprintf(r->requires, sizeof r->requires, "numpy,scipy");       /* a record without the line */
     snprintf(path, sizeof path, "%s/%s", resources, ENV_RECORD);
     FILE *f = fopen(path, "r");
     if (!f) return 0;
@@ -128,80 +153,226 @@ static int read_record(const char *resources, Record *r) {
         else if (!strcmp(k, "libpython")) snprintf(r->libpython, sizeof r->libpython, "%s", v);
         else if (!strcmp(k, "prefix")) snprintf(r->prefix, sizeof r->prefix, "%s", v);
         else if (!strcmp(k, "version")) snprintf(r->version, sizeof r->version, "%s", v);
+        else if (!strcmp(k, "requires")) snprintf(r->requires, sizeof r->requires, "%s", v);
         else if (!strcmp(k, "site") && r->n_sites < 8) snprintf(r->sites[r->n_sites++], PATH_MAX, "%s", v);
     }
     fclose(f);
     return 1;
 }
 
-static void dirname_of(const char *path, char *out, size_t n) {
-    snprintf(out, n, "%s", path);
-    char *slash = strrchr(out, '/');
-    if (slash && slash != out) *slash = 0;
-    else if (slash) slash[1] = 0;
+static void append(char *buf, size_t n, const char *fmt, ...);
+
+/* ---- candidates: TRUCKCAB_PYTHON, the recorded interpreter, python3 on PATH ---- */
+typedef struct {
+    const char *label;               /* how the message names where it came from */
+    const char *sep;                 /* between label and exe: "=" or ", " */
+    char exe[PATH_MAX];
+    char lib[PATH_MAX];              /* its shared libpython, from the probe (or TRUCKCAB_LIBPYTHON) */
+    char version[32];
+    int recorded;                    /* the build's interpreter: add the recorded site folders */
+} Candidate;
+
+/* Run in the candidate itself (python -E -s -c PROBE requires site...): its version,
+   its shared libpython and which of the required modules it cannot find.  Runs
+   under Python 2 far enough to print the version.  Paths are written as the
+   file system's bytes. */
+static const char PROBE_SRC[] =
+    "import sys\n"
+    "sys.stdout.write('truckcab-probe version=%d.%d.%d\\n' % tuple(sys.version_info[:3]))\n"
+    "if sys.version_info >= (3, 8):\n"
+    "    import importlib.util, os, site, sysconfig\n"
+    "    sys.path[:] = [p for p in sys.path if p]\n"
+    "    for d in sys.argv[2:]:\n"
+    "        if os.path.isdir(d) and d not in sys.path:\n"
+    "            site.addsitedir(d)\n"
+    "    g = sysconfig.get_config_var\n"
+    "    v = '%d.%d' % sys.version_info[:2]\n"
+    "    names = [g('INSTSONAME'), g('LDLIBRARY'), 'libpython' + v + '.so.1.0', 'libpython' + v + '.so']\n"
+    "    libdir = g('LIBDIR') or ''\n"
+    "    dirs = [libdir, os.path.join(libdir, g('MULTIARCH') or ''), os.path.join(sys.base_prefix, 'lib')]\n"
+    "    found = [os.path.join(d, n) for d in dirs for n in names if d and n and not n.endswith('.a')\n"
+    "             and os.path.isfile(os.path.join(d, n))]\n"
+    "    missing = []\n"
+    "    for m in sys.argv[1].split(','):\n"
+    "        try:\n"
+    "            ok = not m or importlib.util.find_spec(m) is not None\n"
+    "        except Exception:\n"
+    "            ok = False\n"
+    "        if not ok:\n"
+    "            missing.append(m)\n"
+    "    out = sys.stdout.buffer\n"
+    "    out.write(b'truckcab-probe libpython=' + os.fsencode(found[0] if found else '') + b'\\n')\n"
+    "    out.write(b'truckcab-probe missing=' + ','.join(missing).encode() + b'\\n')\n"
+    "    out.flush()\n";
+
+/* Run argv (argv[0] an absolute path) with the host's environment, stdin from
+   /dev/null, stdout and stderr into out (NUL-terminated, truncated to n).
+   Returns the exit status, or -1 with out set to the reason. */
+static int run_capture(char *const argv[], char *out, size_t n) {
+    int fd[2];
+    if (pipe(fd) != 0) { snprintf(out, n, "pipe: %s", strerror(errno)); return -1; }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 2);
+    posix_spawn_file_actions_addclose(&fa, fd[0]);
+    posix_spawn_file_actions_addclose(&fa, fd[1]);
+    pid_t pid;
+    int rc = posix_spawn(&pid, argv[0], &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(fd[1]);
+    if (rc != 0) {
+        close(fd[0]);
+        snprintf(out, n, "%s", strerror(rc));
+        return -1;
+    }
+    size_t k = 0;
+    int timed_out = 0;
+    for (;;) {
+        struct pollfd p = {fd[0], POLLIN, 0};
+        int r = poll(&p, 1, 60000);                  /* a hung interpreter is given up after 60 s */
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) { timed_out = 1; kill(pid, SIGKILL); break; }
+        char buf[4096];
+        ssize_t got = read(fd[0], buf, sizeof buf);
+        if (got < 0 && errno == EINTR) continue;
+        if (got <= 0) break;
+        for (ssize_t i = 0; i < got && k + 1 < n; i++) out[k++] = buf[i];
+    }
+    out[k] = 0;
+    close(fd[0]);
+    int status = 0;
+    pid_t w;
+    do { w = waitpid(pid, &status, 0); } while (w < 0 && errno == EINTR);
+    if (timed_out) { snprintf(out, n, "it did not answer within 60 s"); return -1; }
+    if (w < 0) return 0;                              /* SIGCHLD ignored by the host: judge by the output */
+    if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-/* The shared libpython that belongs to a python executable chosen with
-   TRUCKCAB_PYTHON: <base>/lib/libpython3.*.so*, base from a venv's
-   pyvenv.cfg ("home = <base>/bin") or the executable's grandparent. */
-static int libpython_for(const char *exe, char *out, size_t n) {
-    char bin[PATH_MAX], base[PATH_MAX], cfg[PATH_MAX + 16], line[PATH_MAX + 16];
-    dirname_of(exe, bin, sizeof bin);
-    dirname_of(bin, base, sizeof base);
-    const char *dirs[2] = {bin, base};
-    for (int i = 0; i < 2; i++) {
-        snprintf(cfg, sizeof cfg, "%s/pyvenv.cfg", dirs[i]);
-        FILE *f = fopen(cfg, "r");
-        if (!f) continue;
-        while (fgets(line, sizeof line, f)) {
-            chomp(line);
-            if (strncmp(line, "home", 4)) continue;
-            char *v = strchr(line, '=');
-            if (!v) continue;
-            for (v++; *v == ' '; v++) {}
-            dirname_of(v, base, sizeof base);
-        }
-        fclose(f);
-        break;
+static const char *probe_value(const char *text, const char *key, char *out, size_t n) {
+    char tag[64];
+    snprintf(tag, sizeof tag, "truckcab-probe %s=", key);
+    const char *p = strstr(text, tag);
+    out[0] = 0;
+    if (!p) return NULL;
+    p += strlen(tag);
+    size_t k = 0;
+    while (*p && *p != '\n' && k + 1 < n) out[k++] = *p++;
+    out[k] = 0;
+    return out;
+}
+
+/* The last non-empty line of text (what a failing interpreter printed last). */
+static void last_line(const char *text, char *out, size_t n) {
+    const char *end = text + strlen(text);
+    while (end > text && (end[-1] == '\n' || end[-1] == '\r' || end[-1] == ' ')) end--;
+    const char *start = end;
+    while (start > text && start[-1] != '\n') start--;
+    snprintf(out, n, "%.*s", (int)(end - start), start);
+}
+
+/* Can this candidate run the model?  1, or 0 with why. */
+static int probe(Candidate *c, const Record *rec, int lib_given, char *why, size_t n) {
+    if (access(c->exe, X_OK) != 0) { snprintf(why, n, "%s", strerror(errno)); return 0; }
+    char *argv[4 + 8 + 2] = {c->exe, "-E", "-s", "-c", (char *)PROBE_SRC, (char *)rec->requires};
+    int argc = 6;
+    for (int i = 0; c->recorded && i < rec->n_sites; i++) argv[argc++] = (char *)rec->sites[i];
+    argv[argc] = NULL;
+    static char text[16384];                          /* under py_lock */
+    int rc = run_capture(argv, text, sizeof text);
+    char line[512], missing[512], lib[PATH_MAX];
+    if (rc < 0) { snprintf(why, n, "running it failed: %s", text); return 0; }
+    if (!probe_value(text, "version", c->version, sizeof c->version)) {
+        last_line(text, line, sizeof line);
+        snprintf(why, n, "running it failed (exit status %d)%s%s", rc, line[0] ? ": " : "", line);
+        return 0;
     }
-    /* prefer the library of the executable's own version (python3.11 -> libpython3.11) */
-    char real[PATH_MAX], want[32] = "libpython3.";
-    const char *name = realpath(exe, real) ? strrchr(real, '/') : NULL;
-    if (name && !strncmp(name + 1, "python3.", 8)) snprintf(want, sizeof want, "lib%s", name + 1);
-    const char *subdirs[3] = {"lib", "lib/*-linux-gnu", "lib64"};   /* Debian puts it in lib/<triplet> */
-    int found = 0;
-    for (int pass = 0; pass < 2 && !found; pass++) {
-        for (int d = 0; d < 3 && !found; d++) {
-            char pattern[PATH_MAX + 64];
-            snprintf(pattern, sizeof pattern, "%s/%s/libpython3.*.so*", base, subdirs[d]);
-            glob_t g;
-            if (glob(pattern, 0, NULL, &g) != 0) continue;
-            for (size_t i = 0; i < g.gl_pathc && !found; i++) {
-                const char *file = strrchr(g.gl_pathv[i], '/') + 1;
-                if (pass == 0 && strncmp(file, want, strlen(want))) continue;
-                snprintf(out, n, "%s", g.gl_pathv[i]);
-                found = 1;
-            }
-            globfree(&g);
+    int major = 0, minor = 0;
+    sscanf(c->version, "%d.%d", &major, &minor);
+    if (major != 3 || minor < 8) {
+        snprintf(why, n, "Python %s; the FMU needs Python 3.8 or newer", c->version);
+        return 0;
+    }
+    if (!probe_value(text, "missing", missing, sizeof missing)) {
+        last_line(text, line, sizeof line);
+        snprintf(why, n, "Python %s; running it failed (exit status %d)%s%s", c->version, rc, line[0] ? ": " : "",
+                 line);
+        return 0;
+    }
+    if (missing[0]) {
+        char names[512] = "", pkgs[512] = "", distro[768] = "";
+        char *save = NULL;
+        for (char *m = strtok_r(missing, ",", &save); m; m = strtok_r(NULL, ",", &save)) {
+            append(names, sizeof names, "%s%s", names[0] ? ", " : "", m);
+            append(pkgs, sizeof pkgs, "%s%s", pkgs[0] ? " " : "", m);
+            append(distro, sizeof distro, "%spython3-%s", distro[0] ? " " : "", m);
+        }
+        /* a distribution's own python3 takes its packages (pip refuses: PEP 668) */
+        int system = !strncmp(c->exe, "/usr/bin/", 9);
+        snprintf(why, n, "Python %s without %s (install: %s -m pip install %s%s%s)", c->version, names, c->exe,
+                 pkgs, system ? ", or the distribution's packages, e.g. apt-get install " : "", system ? distro : "");
+        return 0;
+    }
+    probe_value(text, "libpython", lib, sizeof lib);
+    if (!lib_given) {
+        if (lib[0]) snprintf(c->lib, sizeof c->lib, "%s", lib);
+        else if (c->recorded && rec->libpython[0] && access(rec->libpython, R_OK) == 0)
+            snprintf(c->lib, sizeof c->lib, "%s", rec->libpython);
+        else {
+            snprintf(why, n, "Python %s without a shared libpython%s.so (built without --enable-shared: it cannot "
+                     "be embedded; " OVERRIDE_LIBPYTHON " names the library if it is elsewhere)", c->version, c->version);
+            return 0;
         }
     }
-    return found;
+    return 1;
+}
+
+/* The first executable python3 in PATH; 0 if none (why says so). */
+static int python3_on_path(char *out, size_t n, char *why, size_t wn) {
+    const char *path = getenv("PATH");
+    if (!path || !*path) { snprintf(why, wn, "PATH is not set"); return 0; }
+    const char *p = path;
+    while (*p) {
+        const char *end = strchr(p, ':');
+        size_t len = end ? (size_t)(end - p) : strlen(p);
+        if (len > 0 && p[0] == '/') {                 /* relative PATH entries are not used */
+            snprintf(out, n, "%.*s/python3", (int)len, p);
+            if (access(out, X_OK) == 0) return 1;
+        }
+        p += len;
+        if (*p == ':') p++;
+    }
+    snprintf(why, wn, "none in PATH=%s", path);
+    return 0;
 }
 
 static int start_interpreter(const char *exe, char *err, size_t errlen) {
-    if (!py.Config_InitIsolatedConfig || !py.Config_SetBytesArgv || !py.InitializeFromConfig) {
+    if (!py.Config_InitIsolatedConfig || !py.Config_SetBytesArgv || !py.InitializeFromConfig ||
+        !py.PreConfig_InitIsolatedConfig || !py.PreInitialize) {
         snprintf(err, errlen, "the Python library is older than 3.8 (no PyConfig API)");
         return 0;
     }
+    /* UTF-8 mode: C hosts never call setlocale, and in the "C" locale an isolated
+       interpreter would decode file names as ASCII.  PyPreConfig is ten ints on
+       Linux in every version since 3.8 (utf8_mode the eighth); the buffer is larger. */
+    static _Alignas(16) int pre[64];
+    memset(pre, 0, sizeof pre);
+    py.PreConfig_InitIsolatedConfig(pre);
+    pre[7] = 1;                                  /* PyPreConfig.utf8_mode */
+    PyStatus st = py.PreInitialize(pre);
     /* PyConfig's size depends on the Python version: its functions fill it, and
        this buffer is larger than any version's struct (about 500 bytes). */
     static _Alignas(16) unsigned char config[16384];
-    memset(config, 0, sizeof config);
-    py.Config_InitIsolatedConfig(config);       /* no env vars, no signal handlers */
-    char *argv[1] = {(char *)exe};             /* program name -> sys.prefix, site-packages */
-    PyStatus st = py.Config_SetBytesArgv(config, 1, argv);
-    if (st.type == 0) st = py.InitializeFromConfig(config);
-    if (py.Config_Clear) py.Config_Clear(config);
+    if (st.type == 0) {
+        memset(config, 0, sizeof config);
+        py.Config_InitIsolatedConfig(config);       /* no env vars, no signal handlers */
+        char *argv[1] = {(char *)exe};             /* program name -> sys.prefix, site-packages */
+        st = py.Config_SetBytesArgv(config, 1, argv);
+        if (st.type == 0) st = py.InitializeFromConfig(config);
+        if (py.Config_Clear) py.Config_Clear(config);
+    }
     if (st.type != 0) {
         snprintf(err, errlen, "starting the Python interpreter %s failed: %s%s%s", exe,
                  st.func ? st.func : "", st.func ? ": " : "", st.err_msg ? st.err_msg : "unknown error");
@@ -221,7 +392,17 @@ static const char BOOT_SRC[] =
     "    if resources not in sys.path:\n"
     "        sys.path.insert(0, resources)\n"
     "    import importlib, inspect\n"
-    "    mod = importlib.import_module(module)\n"
+    "    try:\n"
+    "        mod = importlib.import_module(module)\n"
+    "    except ModuleNotFoundError as e:\n"
+    "        top = (e.name or '').split('.')[0]\n"
+    "        if not top or os.path.exists(os.path.join(resources, top)) \\\n"
+    "                or os.path.exists(os.path.join(resources, top + '.py')):\n"
+    "            raise\n"
+    "        exe, ver = sys.executable or '(unknown)', sys.version.split()[0]\n"
+    "        raise ModuleNotFoundError(f'the Python interpreter {exe} (Python {ver}) running this FMU has no '\n"
+    "                                  f'module {top}: install it with {exe} -m pip install {top}',\n"
+    "                                  name=e.name) from None\n"
     "    found = [c for c in vars(mod).values() if inspect.isclass(c) and not inspect.isabstract(c)\n"
     "             and any(b.__name__ == base for b in c.__mro__[1:])]\n"
     "    own = [c for c in found if c.__module__ == mod.__name__] or found\n"
@@ -249,10 +430,9 @@ static const char BOOT_SRC[] =
     "        return f'value reference {vr}'\n";
 
 /* After starting our own interpreter: unbuffered standard streams (the
-   interpreter is never finalized, so buffered output would be lost at exit)
-   and the site folders recorded at build time. */
+   interpreter is never finalized, so buffered output would be lost at exit). */
 static const char EMBED_SRC[] =
-    "import io, site, sys\n"
+    "import io, sys\n"
     "for _n, _fd in (('stdout', 1), ('stderr', 2)):\n"
     "    try:\n"
     "        setattr(sys, _n, io.TextIOWrapper(io.FileIO(_fd, 'w', closefd=False), write_through=True,\n"
@@ -264,10 +444,145 @@ int bp_python_alive(void) {
     return py.IsInitialized && py.IsInitialized() && !(py.IsFinalizing && py.IsFinalizing());
 }
 
-/* Make Python usable (once per process and copy of this library); on failure
-   writes one message saying what was looked for and how to fix it. */
+/* After starting our own interpreter: the site folders recorded at build time
+   (the recorded interpreter only), as str from the file system's bytes. */
+static void add_sites(const Record *rec) {
+    PyObject *nsd = py.Dict_New();
+    if (!nsd) { py.Err_Clear(); return; }
+    py.Dict_SetItemString(nsd, "__builtins__", py.Eval_GetBuiltins());
+    PyObject *r = py.Run_StringFlags(
+        "def add(dirs):\n"
+        "    import os, site, sys\n"
+        "    for d in dirs:\n"
+        "        if os.path.isdir(d) and d not in sys.path:\n"
+        "            site.addsitedir(d)\n", PY_FILE_INPUT, nsd, nsd, NULL);
+    if (r) py.DecRef(r);
+    PyObject *fn = py.Dict_GetItemString(nsd, "add");            /* borrowed */
+    PyObject *dirs = py.List_New(0);
+    for (int i = 0; fn && dirs && i < rec->n_sites; i++) {
+        PyObject *d = bp_path_object(rec->sites[i]);
+        if (d) { py.List_Append(dirs, d); py.DecRef(d); }
+    }
+    r = fn && dirs ? py.Object_CallFunctionObjArgs(fn, dirs, NULL) : NULL;
+    if (r) py.DecRef(r);
+    if (dirs) py.DecRef(dirs);
+    if (py.Err_Occurred()) py.Err_Clear();
+    py.DecRef(nsd);
+}
+
+static void append(char *buf, size_t n, const char *fmt, ...) {
+    size_t k = strlen(buf);
+    if (k + 1 >= n) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf + k, n - k, fmt, ap);
+    va_end(ap);
+}
+
+#define FIX_TEXT                                                                                     \
+    " Fix: install the missing packages into one of these, or set " OVERRIDE_PYTHON " to a Python 3.8 " \
+    "or newer with them and a shared libpython (python.org, a distribution's python3 with libpython3.X, " \
+    "pyenv with --enable-shared, or a venv of one), or rebuild the FMU (python build_fmu.py) with the "  \
+    "Python that should run it."
+
+/* Find a Python for a host that has none and start it: the candidates in order,
+   each probed before it is used; on failure why lists every one and the fix.
+   Returns 1 started, 0 not (fatal set when the process cannot try again). */
+static int start_own_python(const char *resources, int preloaded, bp_report_fn report, void *ctx, char *why,
+                            size_t wn, int *fatal) {
+    static Record rec;                   /* large: not on a host thread's stack */
+    static Candidate cand[3];
+    static char reasons[3][1024];
+    int have_rec = read_record(resources, &rec);
+    const char *over = getenv(OVERRIDE_PYTHON);
+    const char *over_lib = getenv(OVERRIDE_LIBPYTHON);
+    int has_over = over && *over, has_lib = over_lib && *over_lib;
+    if (has_lib && !has_over) {
+        snprintf(why, wn,
+                 OVERRIDE_LIBPYTHON " is set (%s) but " OVERRIDE_PYTHON " is not: " OVERRIDE_LIBPYTHON
+                 " only names the shared library of the interpreter " OVERRIDE_PYTHON " names, for one whose "
+                 "library is not found beside it. Fix: set " OVERRIDE_PYTHON " to that python executable too, "
+                 "or unset " OVERRIDE_LIBPYTHON ".", over_lib);
+        return 0;
+    }
+    int nc = 0;
+    memset(cand, 0, sizeof cand);
+    if (has_over) {
+        cand[nc].label = OVERRIDE_PYTHON;
+        cand[nc].sep = "=";
+        snprintf(cand[nc].exe, PATH_MAX, "%s", over);
+        if (has_lib) snprintf(cand[nc].lib, PATH_MAX, "%s", over_lib);
+        nc++;
+    }
+    cand[nc].label = "the interpreter recorded when the FMU was built";
+    cand[nc].sep = ", ";
+    cand[nc].recorded = 1;
+    snprintf(cand[nc].exe, PATH_MAX, "%s", have_rec ? rec.executable : "");
+    nc++;
+    cand[nc].label = "python3 on PATH";
+    cand[nc].sep = ", ";
+    nc++;
+    int chosen = -1;
+    for (int i = 0; i < nc && chosen < 0; i++) {
+        Candidate *c = &cand[i];
+        char *r = reasons[i];
+        r[0] = 0;
+        if (c->recorded && !have_rec) { snprintf(r, sizeof reasons[i], "resources/" ENV_RECORD " is missing"); continue; }
+        if (c->recorded && !c->exe[0]) { snprintf(r, sizeof reasons[i], "the record names none"); continue; }
+        if (i == nc - 1 && !python3_on_path(c->exe, PATH_MAX, r, sizeof reasons[i])) continue;
+        if (!probe(c, &rec, i == 0 && has_over && has_lib, r, sizeof reasons[i])) continue;
+        if (!preloaded) {
+            /* RTLD_GLOBAL: numpy's and scipy's extension modules need libpython's symbols */
+            void *h = dlopen(c->lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
+            if (!h) {
+                const char *e = dlerror();
+                snprintf(r, sizeof reasons[i], "Python %s; cannot load its library %s: %s%s", c->version, c->lib,
+                         e ? e : "unknown reason", i == 0 && has_lib ? " (set by " OVERRIDE_LIBPYTHON ")" : "");
+                continue;
+            }
+            if (!bind_python(h, r, sizeof reasons[i])) { *fatal = 1; chosen = i; break; }
+        } else if (!bind_python(RTLD_DEFAULT, r, sizeof reasons[i])) {
+            *fatal = 1; chosen = i; break;
+        }
+        chosen = i;
+    }
+    /* what was tried, for the failure message or the log */
+    char tried[3072] = "";
+    for (int i = 0; i < nc && i <= (chosen < 0 ? nc - 1 : chosen); i++) {
+        if (i == chosen && !*fatal) continue;
+        append(tried, sizeof tried, "%s(%d) %s%s%s: %s", tried[0] ? "; " : "", i + 1, cand[i].label,
+               cand[i].exe[0] ? cand[i].sep : "", cand[i].exe, reasons[i]);
+    }
+    if (chosen < 0 || *fatal) {
+        snprintf(why, wn, "no usable Python interpreter; tried, in this order: %s.%s", tried, FIX_TEXT);
+        return 0;
+    }
+    Candidate *c = &cand[chosen];
+    if (py.IsInitialized()) return 1;        /* another copy of this library started it */
+    if (!start_interpreter(c->exe, why, wn)) { *fatal = 1; return 0; }
+    PyGILState_STATE g = py.GILState_Ensure();
+    PyObject *nsd = py.Dict_New();
+    if (nsd) {
+        py.Dict_SetItemString(nsd, "__builtins__", py.Eval_GetBuiltins());
+        PyObject *r = py.Run_StringFlags(EMBED_SRC, PY_FILE_INPUT, nsd, nsd, NULL);
+        if (r) py.DecRef(r); else py.Err_Clear();
+        py.DecRef(nsd);
+    }
+    if (c->recorded) add_sites(&rec);
+    py.GILState_Release(g);
+    /* keep no thread holding the GIL: host threads call in */
+    py.Eval_SaveThread();
+    if (report) {
+        char msg[4096];
+        snprintf(msg, sizeof msg, "Python %s started for this process: %s%s%s%s%s", c->version, c->label, c->sep,
+                 c->exe, tried[0] ? "; not used: " : "", tried);
+        /* TRUCKCAB_PYTHON set but not usable is worth a warning; the other fallbacks are normal */
+        report(ctx, has_over && chosen > 0 ? BP_WARNING : BP_OK, NULL, msg);
+    }
+    return 1;
+}
+
 int bp_ensure_python(const char *resources, bp_report_fn report, void *ctx, char *err, size_t errlen) {
-    (void)report; (void)ctx;          /* for warnings about rejected candidates */
     pthread_mutex_lock(&py_lock);
     if (py_state == 1) { pthread_mutex_unlock(&py_lock); return 1; }
     if (py_state == -1) {
@@ -276,92 +591,19 @@ int bp_ensure_python(const char *resources, bp_report_fn report, void *ctx, char
         return 0;
     }
     int ok = 0, fatal = 0;
-    char why[2048] = "";
+    static char why[4096];               /* under py_lock */
+    why[0] = 0;
     void *self = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int (*is_init)(void) = (int (*)(void))self;
     if (is_init && is_init()) {
-        /* a Python host (FMPy, libcosimpy, ecospy): use its interpreter */
+        /* a Python host (FMPy, libcosimpy, ecospy), or another copy of this library
+           started it: use that interpreter */
         ok = bind_python(RTLD_DEFAULT, why, sizeof why) && bp_python_alive();
         if (!ok && !why[0]) snprintf(why, sizeof why, "the host's Python interpreter is shutting down");
     } else {
-        static Record rec;               /* large: not on a host thread's stack */
-        int have_rec = read_record(resources, &rec);
-        const char *over = getenv(OVERRIDE_PYTHON);
-        const char *over_lib = getenv(OVERRIDE_LIBPYTHON);
-        const char *exe = over && *over ? over : rec.executable;
-        char lib[PATH_MAX] = "";
-        if (over_lib && *over_lib) snprintf(lib, sizeof lib, "%s", over_lib);
-        if (!*exe || access(exe, X_OK) != 0) {
-            snprintf(why, sizeof why,
-                     "no Python interpreter: looked for %s%s%s (the interpreter recorded when the FMU was built%s%s; "
-                     "%s overrides it%s%s)",
-                     *exe ? exe : "(none)", *exe ? ": " : "", *exe ? strerror(errno) : "",
-                     have_rec ? " is " : ", but resources/" ENV_RECORD " is missing",
-                     have_rec ? (*rec.executable ? rec.executable : "(none)") : "",
-                     OVERRIDE_PYTHON, over && *over ? ", set to " : "", over && *over ? over : "");
-        } else {
-            if (!*lib) {
-                if (!(over && *over) || (have_rec && strcmp(exe, rec.executable) == 0))
-                    snprintf(lib, sizeof lib, "%s", rec.libpython);
-                else if (!libpython_for(exe, lib, sizeof lib))
-                    snprintf(why, sizeof why,
-                             "no shared libpython3.*.so found beside the interpreter %s (%s); set %s to it "
-                             "(a Python built without --enable-shared cannot be embedded)",
-                             exe, OVERRIDE_PYTHON, OVERRIDE_LIBPYTHON);
-            }
-            void *h = NULL;
-            int loaded = 0;
-            if (!why[0] && is_init) {
-                /* a libpython that is loaded but not started (e.g. an LD_PRELOAD) is used as is:
-                   two Python runtimes in one process would not work */
-                h = RTLD_DEFAULT;
-                loaded = 1;
-            } else if (!why[0]) {
-                h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
-                loaded = h != NULL;
-                if (!h) {
-                    const char *e = dlerror();
-                    snprintf(why, sizeof why, "cannot load the Python library %s: %s%s", lib,
-                             e ? e : "unknown reason", over_lib && *over_lib ? " (set by " OVERRIDE_LIBPYTHON ")" : "");
-                }
-            }
-            if (loaded && bind_python(h, why, sizeof why)) {
-                if (py.IsInitialized()) {
-                    ok = 1;                        /* another copy of this library started it */
-                } else if (start_interpreter(exe, why, sizeof why)) {
-                    PyGILState_STATE g = py.GILState_Ensure();
-                    PyObject *nsd = py.Dict_New();
-                    if (nsd) {
-                        py.Dict_SetItemString(nsd, "__builtins__", py.Eval_GetBuiltins());
-                        PyObject *r = py.Run_StringFlags(EMBED_SRC, PY_FILE_INPUT, nsd, nsd, NULL);
-                        if (r) py.DecRef(r); else py.Err_Clear();
-                        for (int i = 0; have_rec && !(over && *over && strcmp(exe, rec.executable)) && i < rec.n_sites; i++) {
-                            char code[PATH_MAX + 160];
-                            snprintf(code, sizeof code,
-                                     "import os, site, sys\n_d = r'''%s'''\nif os.path.isdir(_d) and _d not in sys.path:\n"
-                                     "    site.addsitedir(_d)\n", rec.sites[i]);
-                            r = py.Run_StringFlags(code, PY_FILE_INPUT, nsd, nsd, NULL);
-                            if (r) py.DecRef(r); else py.Err_Clear();
-                        }
-                        py.DecRef(nsd);
-                    }
-                    py.GILState_Release(g);
-                    /* keep no thread holding the GIL: host threads call in */
-                    py.Eval_SaveThread();
-                    ok = 1;
-                } else {
-                    fatal = 1;   /* a failed start cannot be retried in this process */
-                }
-            }
-        }
-        if (!ok) {
-            char fix[512];
-            snprintf(fix, sizeof fix,
-                     " Fix: set %s to a Python 3 executable with numpy and scipy (built with a shared libpython), "
-                     "or rebuild the FMU (python build_fmu.py) with the Python that should run it.", OVERRIDE_PYTHON);
-            size_t n = strlen(why);
-            snprintf(why + n, sizeof why - n, ".%s", fix);
-        }
+        /* a libpython that is loaded but not started (e.g. an LD_PRELOAD) is used as is:
+           two Python runtimes in one process would not work */
+        ok = start_own_python(resources, is_init != NULL, report, ctx, why, sizeof why, &fatal);
     }
     if (ok) {
         PyGILState_STATE g = py.GILState_Ensure();
@@ -449,22 +691,34 @@ void bp_drain_log(PyObject *q, bp_report_fn report, void *ctx) {
 }
 
 /* file:///a%20b/resources -> /a b/resources */
+static int hexval(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* A resource location that is not percent-encoded (some hosts pass "file://" + the
+   path as it is) decodes wrongly when the path holds "%XX": then the path as given
+   is used if it exists and the decoded one does not. */
 void bp_uri_to_path(const char *uri, char *out, size_t n) {
     const char *p = uri;
     if (!strncmp(p, "file://localhost/", 17)) p += 16;
     else if (!strncmp(p, "file:///", 8)) p += 7;
     else if (!strncmp(p, "file:/", 6)) p += 5;
+    const char *raw = p;
     size_t k = 0;
+    int decoded = 0;
     for (; *p && k + 1 < n; p++) {
-        if (p[0] == '%' && p[1] && p[2]) {
-            char hex[3] = {p[1], p[2], 0};
-            char *end;
-            long c = strtol(hex, &end, 16);
-            if (*end == 0) { out[k++] = (char)c; p += 2; continue; }
-        }
+        int hi = p[0] == '%' ? hexval(p[1]) : -1, lo = hi >= 0 ? hexval(p[2]) : -1;
+        if (lo >= 0) { out[k++] = (char)(hi * 16 + lo); p += 2; decoded = 1; continue; }
         out[k++] = *p;
     }
     out[k] = 0;
+    if (decoded && access(out, F_OK) != 0 && access(raw, F_OK) == 0) {
+        snprintf(out, n, "%s", raw);
+        k = strlen(out);
+    }
     while (k > 1 && out[k - 1] == '/') out[--k] = 0;
 }
 
@@ -473,4 +727,6 @@ int bp_python_ready(void) { return py_state == 1 && bp_python_alive(); }
 
 PyObject *bp_boot(const char *name) { return boot ? py.Dict_GetItemString(boot, name) : NULL; }
 
-PyObject *bp_path_object(const char *path) { return py.Unicode_FromString(path); }
+/* The file system's bytes (UTF-8 in our own interpreter's UTF-8 mode; the host
+   interpreter's encoding in a Python host), undecodable bytes kept as surrogates. */
+PyObject *bp_path_object(const char *path) { return py.Unicode_DecodeFSDefault(path); }

@@ -41,6 +41,7 @@ typedef struct {
     PyObject *(*List_GetItem)(PyObject *, Py_ssize_t);
     Py_ssize_t (*List_Size)(PyObject *);
     int (*List_SetSlice)(PyObject *, Py_ssize_t, Py_ssize_t, PyObject *);
+    int (*List_Append)(PyObject *, PyObject *);
     PyObject *(*Tuple_GetItem)(PyObject *, Py_ssize_t);
     PyObject *(*Tuple_New)(Py_ssize_t);
     Py_ssize_t (*Sequence_Size)(PyObject *);
@@ -52,6 +53,7 @@ typedef struct {
     PyObject *(*Bool_FromLong)(long);
     PyObject *(*Unicode_DecodeUTF8)(const char *, Py_ssize_t, const char *);
     PyObject *(*Unicode_FromString)(const char *);
+    PyObject *(*Unicode_DecodeFSDefault)(const char *);
     PyObject *(*Unicode_AsUTF8String)(PyObject *);
     char *(*Bytes_AsString)(PyObject *);
     Py_ssize_t (*Bytes_Size)(PyObject *);
@@ -67,6 +69,8 @@ typedef struct {
     void (*Err_Clear)(void);
     PyObject *None;
     /* embedding only */
+    void (*PreConfig_InitIsolatedConfig)(void *);
+    PyStatus (*PreInitialize)(const void *);
     void (*Config_InitIsolatedConfig)(void *);
     PyStatus (*Config_SetBytesArgv)(void *, Py_ssize_t, char *const *);
     PyStatus (*InitializeFromConfig)(const void *);

@@ -117,7 +117,7 @@ static void report(Bridge *b, fmi2Status status, const char *category, const cha
 }
 
 static void reportf(Bridge *b, fmi2Status status, const char *fmt, ...) {
-    char msg[1024];
+    char msg[4096];                  /* room for the message listing every Python tried */
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
