@@ -10,8 +10,10 @@
    build is recorded in resources/python_environment.txt for the bridge.
    Without a C compiler the build stops with a clear message.  win64 keeps
    pythonfmu's own binary.
-3. The documentation folder and the cross-check reference results
-   (extra/TruckCab_in.csv, _ref.csv, _ref.opt) are added.
+3. documentation/index.html (what the receiving machine needs, how the
+   interpreter is found, the variables from the model description, the
+   guarantees) and the cross-check reference results (extra/TruckCab_in.csv,
+   _ref.csv, _ref.opt) are added.
 A hash of the sources is stored in resources/source_hash.txt so that the
 harness can tell a stale FMU.
 """
@@ -172,56 +174,115 @@ def python_environment(requires=("numpy", "scipy")) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _documentation(dirpath: Path) -> None:
-    sys.path.insert(0, str(SRC))
-    try:
-        import truckcab_model as tm
-    finally:
-        sys.path.remove(str(SRC))
-    rows = "\n".join(
-        f"<tr><td>{p.name}</td><td>{p.default:g}</td><td>{html.escape(p.unit)}</td>"
-        f"<td>{html.escape(p.range_text())}</td><td>{html.escape(p.description)}</td></tr>" for p in tm.PARAMS)
-    outs = "\n".join(f"<tr><td>{n}</td><td>{html.escape(u)}</td><td>{html.escape(d)}</td></tr>"
-                     for n, u, d in tm.OUTPUTS)
-    model_md = (HERE / "docs" / "model.md").read_text() if (HERE / "docs" / "model.md").exists() else ""
-    (dirpath / "index.html").write_text(f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>TruckCab</title></head><body>
-<h1>TruckCab: tractor-semitrailer with a suspended cab</h1>
-<p>FMI 2.0 co-simulation FMU built with pythonfmu. Needs a Python 3 with numpy and scipy in the host
-process, or (Linux) the Python recorded at build time in resources/python_environment.txt, started by the
-FMU's own binary; TRUCKCAB_PYTHON names another interpreter (see the project's docs/hosts.md).</p>
-<h2>Inputs</h2><ul>
+def _variables_table(md_xml: bytes) -> str:
+    """One HTML row per ScalarVariable of the model description."""
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(md_xml)
+    rows = []
+    for sv in root.iter("ScalarVariable"):
+        typ = next(iter(sv))
+        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if ("min" in typ.attrib or "max" in typ.attrib) else ""
+        cells = [sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"), typ.tag,
+                 typ.get("start", ""), typ.get("unit", ""), rng, sv.get("description", "")]
+        rows.append("<tr>" + "".join(f"<td>{html.escape(c or '')}</td>" for c in cells) + "</tr>")
+    return ("<table border=\"1\"><tr><th>name</th><th>causality</th><th>variability</th><th>type</th><th>start</th>"
+            "<th>unit</th><th>min .. max</th><th>description</th></tr>\n" + "\n".join(rows) + "\n</table>")
+
+
+def documentation_html(identifier: str, md_xml: bytes, requires) -> str:
+    """documentation/index.html (FMI's place for it, shown by GUI tools): what the
+    receiving machine needs, how the FMU finds its Python, the variables (from the
+    model description), the guarantees."""
+    import platform
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(md_xml)
+    pkgs = " and ".join(requires) if requires else "no packages beyond the standard library"
+    built_with = platform.python_version()
+    model_part = ""
+    if identifier == MODEL_IDENTIFIER:
+        model_md = (HERE / "docs" / "model.md").read_text() if (HERE / "docs" / "model.md").exists() else ""
+        model_part = f"""<h2>Inputs</h2><ul>
 <li>road_z_1..road_z_4 (m), road_v_1..road_v_4 (m/s): road elevation and rate under each axle, front first.
 Over a step the road is road_z + road_v * (time since the step began). With road_front_only = true only
-road_z_1/road_v_1 are read and delayed to the other axles.</li>
+road_z_1/road_v_1 are read and delayed to the other axles. RoadProfile.fmu (built beside this FMU) provides
+all eight; extra/TruckCab_in.csv is its road paper, seed 0, with profile_length = 222.26666666666668.</li>
 <li>cab_force_front, cab_force_rear (N): actuator force between cab and frame, + pushes apart.</li></ul>
-<h2>Parameters (SI)</h2><p>suspension = conventional | eic | ecd (String); road_front_only (Boolean);
-max_substep (s).</p>
-<table border="1"><tr><th>name</th><th>default</th><th>unit</th><th>allowed</th><th>meaning</th></tr>
-{rows}</table>
-<h2>Outputs</h2><table border="1"><tr><th>name</th><th>unit</th><th>meaning</th></tr>{outs}</table>
-<h2>Reading of the paper</h2><pre>{html.escape(model_md)}</pre>
+<h2>Reading of the paper</h2><pre>{html.escape(model_md)}</pre>"""
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html.escape(identifier)}</title></head><body>
+<h1>{html.escape(identifier)}</h1>
+<p>{html.escape(root.get("description", ""))}</p>
+<p>FMI {html.escape(root.get("fmiVersion", ""))} co-simulation FMU, model in Python (pythonfmu slave in
+resources/), version {html.escape(root.get("version", ""))}, generated {html.escape(root.get("generationDateAndTime", ""))}.</p>
+
+<h2>What the receiving machine needs</h2>
+<ul>
+<li><b>Linux x86-64 with glibc 2.17 or newer</b> (binaries/linux64: RHEL/CentOS/Rocky/Alma 7, 8, 9, Ubuntu 14.04
+and newer, Debian 8 and newer, SLES 12 and 15). The binary needs only libc.so.6 and libdl.so.2, both part of glibc.</li>
+<li><b>CPython 3.8 or newer with {html.escape(pkgs)}</b>, built with a shared libpython (python.org and pyenv
+with --enable-shared builds, a distribution's python3 with its libpython3.X package, or a venv of one).
+This FMU was built and tested with Python {built_with}; the binary accepts any 3.8 or newer.</li>
+<li>Nothing to set up in the host: no LD_PRELOAD, PYTHONPATH or PATH change.</li>
+<li>Windows (binaries/win64) is pythonfmu's own binary, untested, without the guarantees below.</li>
+</ul>
+
+<h2>How the Python interpreter is found</h2>
+<p>In a Python host (FMPy, libcosimpy, ecospy, PyFMI) the host's own interpreter runs the model; it needs
+{html.escape(pkgs)}. In any other host the FMU's binary starts an isolated interpreter (UTF-8 mode; the
+host's PYTHON* variables are ignored) from the first of these that runs, is 3.8 or newer, has a shared
+libpython and finds {html.escape(pkgs)} (each is checked in a short subprocess before it is used):</p>
+<ol>
+<li><code>TRUCKCAB_PYTHON</code>: a python executable (a venv's python works);</li>
+<li>the interpreter recorded when the FMU was built (resources/python_environment.txt);</li>
+<li><code>python3</code> on the host's PATH.</li>
+</ol>
+<p><code>TRUCKCAB_LIBPYTHON</code> names the shared library of the interpreter TRUCKCAB_PYTHON names, for one whose
+library is not where it says; set alone it is refused with a message. When TRUCKCAB_PYTHON is set but not
+usable, the FMU uses the next candidate and logs a Warning saying why. When none fits, fmi2Instantiate
+returns NULL and logs one message listing every candidate tried, why each was rejected (a missing package
+with the pip command for that interpreter) and the fix.</p>
+
+<h2>Guarantees</h2>
+<ul>
+<li>A rejected value (out of range, non-finite, an unknown string, a fixed parameter after initialization)
+returns fmi2Error and logs one message naming the variable and the allowed range; nothing is changed and the
+instance stays usable. A Python exception in the model is fmi2Error with its text, never fmi2Fatal.
+Warning and Error messages reach the logger whether or not debug logging is on.</li>
+<li>Any unzip folder works: spaces, %, non-ASCII (UTF-8) characters, long paths; the resource location
+may be percent-encoded (as FMI asks) or not.</li>
+<li>Several instances per process are independent (they share one interpreter); host threads may call in.</li>
+<li>FMU state get/set and serialization capture the whole state; a round trip continues bit-identically.</li>
+<li>Variable communication step sizes are supported.</li>
+<li>Nothing of the FMU runs at process exit; the interpreter is never finalized.</li>
+</ul>
+{model_part}
+<h2>Variables</h2>
+{_variables_table(md_xml)}
 </body></html>
-""")
+"""
 
 
-def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs: Path | None) -> None:
-    """pythonfmu build, then the project's FMI bridge as the whole linux64 binary."""
+def _package(facade: str, files, identifier: str, staged: Path, tmp: Path) -> None:
+    """pythonfmu build, then the project's FMI bridge as the whole linux64 binary and
+    documentation/index.html from the model description."""
     from pythonfmu.builder import FmuBuilder
     raw = FmuBuilder.build_FMU(SRC / facade, dest=tmp / f"raw_{identifier}.fmu",
-                               project_files=[SRC / f for f in files], documentation_folder=docs,
+                               project_files=[SRC / f for f in files],
                                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    requires = required_modules([SRC / facade, *(SRC / f for f in files)])
     bridge = tmp / f"{identifier}_bridge.so"
     _compile_bridge(bridge, identifier)
     linux = f"binaries/linux64/{identifier}.so"
+    with zipfile.ZipFile(raw) as zin:
+        md_xml = zin.read("modelDescription.xml")
     with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
-            if item.filename.startswith("binaries/linux64/"):
+            if item.filename.startswith(("binaries/linux64/", "documentation/")):
                 continue                       # pythonfmu's library: replaced, not shipped
             zout.writestr(item, zin.read(item))
         zout.write(bridge, linux)
-        zout.writestr(f"resources/{ENV_RECORD}",
-                      python_environment(required_modules([SRC / facade, *(SRC / f for f in files)])))
+        zout.writestr(f"resources/{ENV_RECORD}", python_environment(requires))
+        zout.writestr("documentation/index.html", documentation_html(identifier, md_xml, requires))
         zout.writestr("resources/source_hash.txt", source_hash())
 
 
@@ -250,21 +311,18 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
     fmu.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="truckcab_build_") as tmp:
         tmp = Path(tmp)
-        docs = tmp / "documentation"
-        docs.mkdir()
-        _documentation(docs)
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
-        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, docs)
+        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp)
         if with_reference:
             from harness import reference   # needs the FMU itself: built and run here
             reference.add_reference_results(staged, fmu.parent)
         _install(staged, fmu)
         if with_road:
             road = tmp / "RoadProfile.fmu"
-            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, None)
+            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp)
             _install(road, fmu.parent / "RoadProfile.fmu")
             ctrl = tmp / "CabController.fmu"
-            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, None)
+            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp)
             _install(ctrl, fmu.parent / "CabController.fmu")
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"

@@ -321,8 +321,11 @@ static int probe(Candidate *c, const Record *rec, int lib_given, char *why, size
         else if (c->recorded && rec->libpython[0] && access(rec->libpython, R_OK) == 0)
             snprintf(c->lib, sizeof c->lib, "%s", rec->libpython);
         else {
-            snprintf(why, n, "Python %s without a shared libpython%s.so (built without --enable-shared: it cannot "
-                     "be embedded; " OVERRIDE_LIBPYTHON " names the library if it is elsewhere)", c->version, c->version);
+            int mm = 0, mn = 0;
+            sscanf(c->version, "%d.%d", &mm, &mn);
+            snprintf(why, n, "Python %s without a shared libpython%d.%d.so (built without --enable-shared it cannot "
+                     "be embedded; a distribution's python3 has it in its libpython%d.%d package; "
+                     OVERRIDE_LIBPYTHON " names the library if it is elsewhere)", c->version, mm, mn, mm, mn);
             return 0;
         }
     }
@@ -344,6 +347,7 @@ static int python3_on_path(char *out, size_t n, char *why, size_t wn) {
         p += len;
         if (*p == ':') p++;
     }
+    out[0] = 0;
     snprintf(why, wn, "none in PATH=%s", path);
     return 0;
 }
@@ -479,12 +483,6 @@ static void append(char *buf, size_t n, const char *fmt, ...) {
     va_end(ap);
 }
 
-#define FIX_TEXT                                                                                     \
-    " Fix: install the missing packages into one of these, or set " OVERRIDE_PYTHON " to a Python 3.8 " \
-    "or newer with them and a shared libpython (python.org, a distribution's python3 with libpython3.X, " \
-    "pyenv with --enable-shared, or a venv of one), or rebuild the FMU (python build_fmu.py) with the "  \
-    "Python that should run it."
-
 /* Find a Python for a host that has none and start it: the candidates in order,
    each probed before it is used; on failure why lists every one and the fix.
    Returns 1 started, 0 not (fatal set when the process cannot try again). */
@@ -554,7 +552,16 @@ static int start_own_python(const char *resources, int preloaded, bp_report_fn r
                cand[i].exe[0] ? cand[i].sep : "", cand[i].exe, reasons[i]);
     }
     if (chosen < 0 || *fatal) {
-        snprintf(why, wn, "no usable Python interpreter; tried, in this order: %s.%s", tried, FIX_TEXT);
+        char mods[600] = "", req[sizeof rec.requires], *save = NULL;     /* "numpy and scipy" */
+        snprintf(req, sizeof req, "%s", rec.requires);
+        for (char *m = strtok_r(req, ",", &save); m; m = strtok_r(NULL, ",", &save))
+            append(mods, sizeof mods, "%s%s", mods[0] ? " and " : "", m);
+        snprintf(why, wn,
+                 "no usable Python interpreter; tried, in this order: %s. Fix: set " OVERRIDE_PYTHON " to a Python 3.8 "
+                 "or newer with %s and a shared libpython (python.org, a distribution's python3 with libpython3.X, "
+                 "pyenv with --enable-shared, or a venv of one)%s, or rebuild the FMU (python build_fmu.py) with the "
+                 "Python that should run it.", tried, mods[0] ? mods : "the model's packages",
+                 strstr(tried, " -m pip install ") ? ", or install the missing packages into one of the above" : "");
         return 0;
     }
     Candidate *c = &cand[chosen];

@@ -136,52 +136,213 @@ def test_c_host_exits_cleanly(c_host, unzipped, model, tmp_path, variant, extra)
         assert np.array_equal(out[:, 1:3], out[:, 3:5])
 
 
-@pytest.mark.parametrize("how", ["override", "record"])
-def test_moved_fmu_says_what_was_looked_for(c_host, unzipped, model, tmp_path, how):
-    """The recorded interpreter is gone: the override points at a missing path, or the
-    record itself names one (an FMU moved to a machine without that Python).
-    fmi2Instantiate returns NULL with one message that names what was looked for, the
-    variable that overrides it, and the fix."""
-    missing = str(tmp_path / "no-such-python" / "bin" / "python3")
-    env = dict(BARE)
-    folders = list(unzipped)
-    if how == "override":
-        env["TRUCKCAB_PYTHON"] = missing
-    else:
-        moved = tmp_path / "moved"
-        shutil.copytree(unzipped[0], moved)
-        rec = moved / "resources" / "python_environment.txt"
-        rec.write_text("\n".join(f"executable={missing}" if line.startswith("executable=") else line
-                                  for line in rec.read_text().splitlines()) + "\n")
-        folders[0] = moved
-    cmd = c_host_cmd(c_host, folders, model, tmp_path, steps=10)
-    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 4                        # the C host's code for "fmi2Instantiate returned NULL"
-    msgs = [line for line in run.stderr.splitlines() if line.startswith("[first]")]
+# ------------------------------------------- the FMU on another machine (issue 18)
+def _moved_copy(unzipped, tmp_path, name="moved"):
+    """A copy of the unzip folder whose record names an interpreter that is gone
+    (an FMU handed to a machine without the build's Python)."""
+    gone = tmp_path / "gone-venv"
+    (gone / "bin").mkdir(parents=True)
+    (gone / "bin" / "python").symlink_to(os.path.realpath(sys.executable))
+    shutil.rmtree(gone)                                   # the build venv deleted
+    moved = tmp_path / name
+    shutil.copytree(unzipped[0], moved)
+    rec = moved / "resources" / "python_environment.txt"
+    rec.write_text("\n".join(f"executable={gone / 'bin' / 'python'}" if line.startswith("executable=") else line
+                              for line in rec.read_text().splitlines()) + "\n")
+    return moved, str(gone / "bin" / "python")
+
+
+@pytest.fixture(scope="module")
+def bare_venv(tmp_path_factory):
+    """A Python 3 without numpy and scipy: a venv of this interpreter without its site-packages."""
+    venv = tmp_path_factory.mktemp("bare") / "venv"
+    subprocess.run([os.path.realpath(sys.executable), "-m", "venv", "--without-pip", str(venv)], check=True,
+                   timeout=120)
+    assert subprocess.run([str(venv / "bin" / "python3"), "-c", "import numpy"], capture_output=True).returncode != 0
+    return venv
+
+
+def _first_messages(run):
+    return [line for line in run.stderr.splitlines() if line.startswith("[first]")]
+
+
+def test_moved_fmu_runs_on_python3_from_path(c_host, unzipped, model, session, tmp_path):
+    """The recorded interpreter is gone; a usable python3 is first on PATH (here a link to
+    this machine's interpreter, as a colleague's own Python would be): the FMU starts it
+    and equals FMPy to 1e-9 relative."""
+    moved, _ = _moved_copy(unzipped, tmp_path)
+    bindir = tmp_path / "their-bin"
+    bindir.mkdir()
+    (bindir / "python3").symlink_to(os.path.realpath(sys.executable))
+    steps = 500
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=steps)
+    run = subprocess.run(cmd, env={"PATH": f"{bindir}:/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    got = np.loadtxt(tmp_path / "out.txt")
+    z, v = _bump(steps)
+    ref = session.run(z, v, DT, outputs=OUTS)
+    for i, o in enumerate(OUTS):
+        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+    assert np.abs(ref["seat_az"]).max() > 0.1
+
+
+def test_moved_fmu_with_only_an_unusable_python3(c_host, unzipped, model, tmp_path, bare_venv):
+    """The recorded interpreter is gone and python3 on PATH lacks numpy and scipy:
+    fmi2Instantiate returns NULL with one message that lists both candidates, why each
+    was rejected (the missing packages and the pip command for that interpreter), and
+    the fix; docs/hosts.md quotes it as it is."""
+    moved, gone = _moved_copy(unzipped, tmp_path)
+    py3 = str(bare_venv / "bin" / "python3")
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env={"PATH": f"{bare_venv / 'bin'}:/usr/bin:/bin"}, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 4, run.stderr               # the C host's code for "fmi2Instantiate returned NULL"
+    msgs = _first_messages(run)
     assert len(msgs) == 1, run.stderr
     msg = msgs[0]
     assert "status 3" in msg and "(null)" not in msg
-    assert f"looked for {missing}" in msg and "TRUCKCAB_PYTHON" in msg and "Fix:" in msg
-    if how == "override":
-        assert f"recorded when the FMU was built is {sys.executable}" in msg
+    version = "%d.%d.%d" % sys.version_info[:3]
+    assert (f"(1) the interpreter recorded when the FMU was built, {gone}: No such file or directory; "
+            f"(2) python3 on PATH, {py3}: Python {version} without numpy, scipy "
+            f"(install: {py3} -m pip install numpy scipy)") in msg
+    assert "Fix:" in msg and "TRUCKCAB_PYTHON" in msg
+    print("moved-FMU message |", msg)
+    # every fixed part of the message is quoted in docs/hosts.md
+    doc = " ".join((HERE.parent / "docs" / "hosts.md").read_text().split())
+    text = msg.split(": ", 1)[1]
+    for path in (gone, py3, version):
+        text = text.replace(path, "\0")
+    for part in text.split("\0"):
+        part = " ".join(part.split())
+        assert len(part) < 8 or part in doc, f"docs/hosts.md does not quote: {part!r}"
 
 
-@pytest.mark.parametrize("how", ["interpreter", "venv"])
+def test_every_candidate_rejected_is_listed(c_host, unzipped, model, tmp_path, bare_venv):
+    """TRUCKCAB_PYTHON that fails to run, the record gone, python3 on PATH without numpy:
+    all three in order, each with its reason."""
+    moved, gone = _moved_copy(unzipped, tmp_path)
+    broken = tmp_path / "broken-python"
+    broken.write_text("#!/bin/sh\necho 'error while loading shared libraries: libpython3.99.so' >&2\nexit 127\n")
+    broken.chmod(0o755)
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env={"PATH": str(bare_venv / "bin"), "TRUCKCAB_PYTHON": str(broken)},
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 4, run.stderr
+    msgs = _first_messages(run)
+    assert len(msgs) == 1, run.stderr
+    msg = msgs[0]
+    a = msg.index(f"(1) TRUCKCAB_PYTHON={broken}: running it failed (exit status 127): error while loading")
+    b = msg.index(f"(2) the interpreter recorded when the FMU was built, {gone}: No such file or directory")
+    c = msg.index(f"(3) python3 on PATH, {bare_venv / 'bin' / 'python3'}: Python ")
+    assert a < b < c and "without numpy, scipy" in msg[c:]
+
+
+def test_no_python3_on_path(c_host, unzipped, model, tmp_path):
+    moved, gone = _moved_copy(unzipped, tmp_path)
+    empty = tmp_path / "empty-bin"
+    empty.mkdir()
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env={"PATH": str(empty)}, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 4
+    msg = _first_messages(run)[0]
+    assert f"(1) the interpreter recorded when the FMU was built, {gone}: No such file or directory" in msg
+    assert f"(2) python3 on PATH: none in PATH={empty}." in msg
+
+
+def test_unusable_override_falls_back_with_a_warning(c_host, unzipped, model, tmp_path, bare_venv):
+    """TRUCKCAB_PYTHON naming a Python without numpy: the next candidate (the record) runs
+    the model, and a Warning says that TRUCKCAB_PYTHON was not used and why."""
+    py3 = str(bare_venv / "bin" / "python3")
+    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=20)
+    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_PYTHON": py3}, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    msgs = _first_messages(run)
+    assert len(msgs) == 1, run.stderr
+    assert msgs[0].startswith("[first] status 1 logStatusWarning: Python ")
+    assert f"the interpreter recorded when the FMU was built, {sys.executable}; not used: " \
+           f"(1) TRUCKCAB_PYTHON={py3}: Python " in msgs[0]
+    assert f"without numpy, scipy (install: {py3} -m pip install numpy scipy)" in msgs[0]
+
+
+def test_libpython_alone_is_refused(c_host, unzipped, model, tmp_path):
+    """TRUCKCAB_LIBPYTHON only completes TRUCKCAB_PYTHON: set alone it is refused in words."""
+    from harness.hosts import libpython
+    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_LIBPYTHON": str(libpython())}, capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 4
+    msgs = _first_messages(run)
+    assert len(msgs) == 1
+    assert "TRUCKCAB_LIBPYTHON is set" in msgs[0] and "but TRUCKCAB_PYTHON is not" in msgs[0]
+    assert "Fix: set TRUCKCAB_PYTHON to that python executable too, or unset TRUCKCAB_LIBPYTHON." in msgs[0]
+
+
+def test_missing_module_names_the_interpreter(c_host, unzipped, model, tmp_path):
+    """A module the slave imports that the chosen interpreter lacks (planted here): the
+    message names the interpreter, the module and the pip command."""
+    d = tmp_path / "planted"
+    shutil.copytree(unzipped[0], d)
+    src = d / "resources" / "truckcab_fmu.py"
+    src.write_text(src.read_text() + "\nimport truckcab_no_such_package\n")
+    cmd = c_host_cmd(c_host, [d], model, tmp_path, steps=10)
+    run = subprocess.run(cmd, env=BARE, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 4
+    msg = _first_messages(run)[0]
+    assert (f"ModuleNotFoundError: the Python interpreter {sys.executable} (Python {sys.version.split()[0]}) "
+            f"running this FMU has no module truckcab_no_such_package: install it with {sys.executable} -m pip "
+            "install truckcab_no_such_package") in msg
+
+
+UNZIP_NAMES = {
+    "space": "unz dir with spaces",
+    "percent": "100% %41%20 done",
+    "non-ASCII": "unz dir ü Ünïcødé 道路",
+    "long": "/".join(["long-" + "x" * 200] * 5),              # about 1000 characters
+}
+
+
+@pytest.mark.parametrize("raw_uri", [False, True], ids=["encoded URI", "unencoded URI"])
+@pytest.mark.parametrize("kind", list(UNZIP_NAMES))
+def test_any_unzip_folder(c_host, unzipped, model, session, tmp_path, kind, raw_uri):
+    """Spaces, %, non-ASCII (UTF-8) characters and a long path in the unzip folder: the
+    C host under env -i (no locale set) gives FMPy's result, whether it percent-encodes
+    the resource URI (as FMI asks) or passes the path as it is."""
+    d = tmp_path / UNZIP_NAMES[kind]
+    shutil.copytree(unzipped[0], d)
+    steps = 200
+    cmd = c_host_cmd(c_host, [d], model, tmp_path, steps=steps, extra=["--raw-uri"] if raw_uri else [])
+    run = subprocess.run(cmd, env=BARE, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    got = np.loadtxt(tmp_path / "out.txt")
+    z, v = _bump(steps)
+    ref = session.run(z, v, DT, outputs=OUTS)
+    for i, o in enumerate(OUTS):
+        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+
+
+@pytest.mark.parametrize("how", ["interpreter", "venv", "with TRUCKCAB_LIBPYTHON"])
 def test_override_names_a_working_interpreter(c_host, unzipped, model, tmp_path, how):
-    """TRUCKCAB_PYTHON naming another interpreter is used: its libpython is found beside
-    it (the executable python3.X -> <prefix>/lib/libpython3.X.so; a venv -> the base
-    named in its pyvenv.cfg).  Here both lead to this machine's Python."""
+    """TRUCKCAB_PYTHON naming another interpreter is used, in a copy whose record is gone
+    and with no python3 on PATH (so nothing else could have run it): the interpreter
+    reports its own libpython (a venv: its base's); TRUCKCAB_LIBPYTHON beside it names
+    the library explicitly.  Here all lead to this machine's Python."""
+    from harness.hosts import libpython
     real = os.path.realpath(sys.executable)
+    env = {"PATH": str(tmp_path / "empty")}
     if how == "venv":
         venv = tmp_path / "venv"
         subprocess.run([real, "-m", "venv", "--without-pip", "--system-site-packages", str(venv)], check=True,
                        timeout=120)
-        exe = str(venv / "bin" / "python")
+        env["TRUCKCAB_PYTHON"] = str(venv / "bin" / "python")
     else:
-        exe = real
-    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=20)
-    run = subprocess.run(cmd, env={**BARE, "TRUCKCAB_PYTHON": exe}, capture_output=True, text=True, timeout=120)
+        env["TRUCKCAB_PYTHON"] = real
+    if how == "with TRUCKCAB_LIBPYTHON":
+        env["TRUCKCAB_LIBPYTHON"] = str(libpython())
+    moved, _ = _moved_copy(unzipped, tmp_path)
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=20)
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
+    assert not _first_messages(run), run.stderr          # nothing to warn about
 
 
 # ----------------------------------------------------------- Python hosts
@@ -480,3 +641,104 @@ def test_linux_binary_is_the_bridge_only(fmu_path, identifier, tmp_path):
         dyn = subprocess.run([readelf, "-d", str(tmp_path / "lib.so")], capture_output=True, text=True).stdout
         needed = [line for line in dyn.splitlines() if "(NEEDED)" in line]
         assert needed and not any("python" in line for line in needed), needed
+
+
+# ----------------------------------------------- older Linux, documentation (issue 18)
+IDENTIFIERS = ["TruckCab", "RoadProfile", "CabController"]
+
+
+@pytest.mark.parametrize("identifier", IDENTIFIERS)
+def test_binary_needs_glibc_2_17_at_most(fmu_path, identifier, tmp_path):
+    """Every linux64 binary the build writes: no glibc symbol version above GLIBC_2.17
+    (manylinux2014), no shared library beyond glibc's libc.so.6 and libdl.so.2 (where
+    dlopen@GLIBC_2.2.5 lives on a glibc older than 2.34), and the dl functions bound
+    to their first version."""
+    import platform
+    import build_fmu
+    if not (shutil.which("objdump") and shutil.which("readelf")):
+        pytest.skip("objdump/readelf (binutils) are not installed")
+    lib = tmp_path / f"{identifier}.so"
+    with zipfile.ZipFile(Path(fmu_path).parent / f"{identifier}.fmu") as z:
+        lib.write_bytes(z.read(f"binaries/linux64/{identifier}.so"))
+    versions = build_fmu.elf_glibc_versions(lib)
+    assert len(versions) > 20 and "snprintf" in versions         # the table was read
+    top = max(versions.values())
+    print(f"glibc | {identifier}.so | highest GLIBC_{'.'.join(map(str, top))} "
+          f"({', '.join(s for s, v in versions.items() if v == top)})")
+    assert top <= (2, 17), {s: v for s, v in versions.items() if v > (2, 17)}
+    if platform.machine() == "x86_64":
+        assert all(versions[s] == (2, 2, 5) for s in ("dlopen", "dlsym", "dlerror")), versions
+    assert "glob" not in versions
+    needed = build_fmu.elf_needed(lib)
+    assert set(needed) <= {"libc.so.6", "libdl.so.2"} and "libdl.so.2" in needed, needed
+    assert build_fmu.binary_problems(lib) == []
+
+
+def test_binary_check_refuses_a_newer_symbol(tmp_path):
+    """build_fmu's check is not vacuous: a library calling glob (GLIBC_2.27 on x86-64)
+    or linked against libm is refused."""
+    import platform
+    import build_fmu
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if not (cc and shutil.which("objdump") and shutil.which("readelf")) or platform.machine() != "x86_64":
+        pytest.skip("needs cc, binutils and x86-64")
+    src = tmp_path / "g.c"
+    src.write_text("#include <glob.h>\n#include <math.h>\nint f(const char *p, double x) { glob_t g; "
+                   "int r = glob(p, 0, 0, &g); globfree(&g); return r + (int)cbrt(x); }\n")
+    lib = tmp_path / "g.so"
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src), "-Wl,--no-as-needed", "-lm"], check=True)
+    problems = build_fmu.binary_problems(lib)
+    assert "glob needs GLIBC_2.27" in problems and "it needs libm.so.6" in problems, problems
+
+
+@pytest.mark.parametrize("identifier", IDENTIFIERS)
+def test_documentation_says_what_the_receiver_needs(fmu_path, identifier):
+    """documentation/index.html in every FMU: the machine's needs (glibc, the Python range
+    and the packages), how the interpreter is found, the guarantees, and every variable of
+    the model description."""
+    import html
+    import re
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(Path(fmu_path).parent / f"{identifier}.fmu") as z:
+        page = z.read("documentation/index.html").decode()
+        md = ET.fromstring(z.read("modelDescription.xml"))
+        env = z.read("resources/python_environment.txt").decode()
+    text = html.unescape(re.sub(r"<[^>]+>", " ", page))
+    text = " ".join(text.split())
+    assert "requires=numpy,scipy" in env
+    for phrase in ("glibc 2.17 or newer", "CPython 3.8 or newer with numpy and scipy",
+                   f"built and tested with Python {sys.version.split()[0]}", "TRUCKCAB_PYTHON",
+                   "the interpreter recorded when the FMU was built", "python3 on the host's PATH",
+                   "TRUCKCAB_LIBPYTHON", "set alone it is refused", "Guarantees", "fmi2Error"):
+        assert phrase in text, phrase
+    names = [sv.get("name") for sv in md.iter("ScalarVariable")]
+    assert len(names) > 5
+    rows = re.findall(r"<tr><td>([^<]*)</td>", page)
+    assert rows == [html.escape(n) for n in names]
+
+
+@pytest.mark.slow
+def test_road_profile_reproduces_the_shipped_input(fmu_path):
+    """RoadProfile.fmu with profile_length = 222.26666666666668 (docs/hosts.md) gives every
+    column of extra/TruckCab_in.csv to its 9 printed digits; with the default 2000 m it
+    does not (another road)."""
+    import io
+    from fmpy import simulate_fmu
+    from harness import reference
+    with zipfile.ZipFile(fmu_path) as z:
+        data = z.read("extra/TruckCab_in.csv").decode()
+    header = data.splitlines()[0].replace('"', "").split(",")
+    table = np.loadtxt(io.StringIO(data), delimiter=",", skiprows=1)
+    assert header == ["time", *ROAD]
+    assert reference.STEP * table.shape[0] * tm.DEFAULTS["speed"] == 222.26666666666668
+    road = str(Path(fmu_path).parent / "RoadProfile.fmu")
+    err = {}
+    for length in (222.26666666666668, 2000.0):
+        res = simulate_fmu(road, start_time=0.0, stop_time=10.0, step_size=0.002, output_interval=0.002,
+                           start_values={"profile_length": length}, output=ROAD)
+        assert np.allclose(res["time"], table[:, 0], rtol=0, atol=1e-9)
+        err[length] = max(float(np.max(np.abs(res[n] - table[:, 1 + i])) / np.max(np.abs(table[:, 1 + i])))
+                          for i, n in enumerate(ROAD))
+    print(f"RoadProfile vs TruckCab_in.csv | relative error {err}")
+    assert err[222.26666666666668] < 1e-8
+    assert err[2000.0] > 0.1
