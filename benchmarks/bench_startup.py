@@ -1,6 +1,6 @@
 """Benchmark: how long TruckCab.fmu takes to start in a host without Python.
 
-    python benchmarks/bench_startup.py [--runs 15] [--fmu dist/TruckCab.fmu]
+    python benchmarks/bench_startup.py [--runs 15] [--fmu A.fmu [B.fmu ...]]
 
 The plain C host (tests/c_host/fmi_host.c) runs under `env -i PATH=/usr/bin:/bin` in
 fresh processes; each prints the wall time of fmi2Instantiate of its first instance (the
@@ -9,6 +9,7 @@ of its first fmi2DoStep.  Beside them, the floors the imports set, each in a fre
 `python -I` process of the interpreter that built the FMU: the bare interpreter, `import
 numpy`, and `import numpy, scipy.linalg`.  Printed: the median and the minimum over the
 runs (the machine is shared: the minimum is the cost, the median what a user sees).
+Several --fmu (e.g. an older build) are run interleaved, so that they see the same load.
 Nothing here is a test: run it by hand.
 """
 from __future__ import annotations
@@ -57,38 +58,46 @@ def _fmt(label: str, xs) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=15, help="fresh processes per figure (default 15)")
-    ap.add_argument("--fmu", help="the FMU (default: dist/TruckCab.fmu, rebuilt when stale)")
+    ap.add_argument("--fmu", nargs="+", help="the FMUs (default: dist/TruckCab.fmu, rebuilt when stale)")
     args = ap.parse_args(argv)
     if args.fmu:
-        fmu = Path(args.fmu)
+        fmus = [Path(f) for f in args.fmu]
     else:
         import build_fmu
-        fmu = build_fmu.default_fmu_path()
-        if build_fmu.is_stale(fmu):
-            build_fmu.build(fmu, quiet=True)
+        fmus = [build_fmu.default_fmu_path()]
+        if build_fmu.is_stale(fmus[0]):
+            build_fmu.build(fmus[0], quiet=True)
     from fmpy import read_model_description
-    guid = read_model_description(str(fmu)).guid
+    figures = {}
     with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
         tmp = Path(tmp)
         host = _c_host(tmp)
-        unz = tmp / "unz"
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(unz)
-        inst, step, wall = [], [], []
+        cases = []
+        for k, fmu in enumerate(fmus):
+            unz = tmp / f"unz{k}"
+            with zipfile.ZipFile(fmu) as z:
+                z.extractall(unz)
+            cases.append((fmu, unz, read_model_description(str(fmu)).guid))
+            figures[fmu] = ([], [], [])
         for _ in range(args.runs):
-            t0 = time.perf_counter()
-            run = subprocess.run([str(host), "--fmu", str(unz), "--id", "TruckCab", "--guid", guid, "--steps", "1",
-                                  "--timing"], env=BARE, capture_output=True, text=True, timeout=120)
-            wall.append(time.perf_counter() - t0)
-            m = re.search(r"instantiate_s=([\d.]+) first_step_s=([\d.]+)", run.stderr)
-            if run.returncode != 0 or not m:
-                raise SystemExit(f"bench_startup: the C host failed ({run.returncode}):\n{run.stderr}")
-            inst.append(float(m.group(1)))
-            step.append(float(m.group(2)))
-    print(f"TruckCab.fmu startup in the plain C host (env -i), {args.runs} fresh processes; {fmu}")
-    print(_fmt("fmi2Instantiate, first instance", inst))
-    print(_fmt("first fmi2DoStep", step))
-    print(_fmt("whole process (load, instantiate, 1 step, exit)", wall))
+            for fmu, unz, guid in cases:
+                t0 = time.perf_counter()
+                run = subprocess.run([str(host), "--fmu", str(unz), "--id", "TruckCab", "--guid", guid, "--steps",
+                                      "1", "--timing"], env=BARE, capture_output=True, text=True, timeout=120)
+                wall = time.perf_counter() - t0
+                m = re.search(r"instantiate_s=([\d.]+) first_step_s=([\d.]+)", run.stderr)
+                if run.returncode != 0 or not m:
+                    raise SystemExit(f"bench_startup: the C host failed ({run.returncode}) on {fmu}:\n{run.stderr}")
+                inst, step, whole = figures[fmu]
+                inst.append(float(m.group(1)))
+                step.append(float(m.group(2)))
+                whole.append(wall)
+    for fmu, (inst, step, whole) in figures.items():
+        print(f"TruckCab.fmu startup in the plain C host (env -i), {args.runs} fresh processes; {fmu}")
+        print(_fmt("fmi2Instantiate, first instance", inst))
+        print(_fmt("first fmi2DoStep", step))
+        print(_fmt("instantiate + first step", [a + b for a, b in zip(inst, step)]))
+        print(_fmt("whole process (load, instantiate, 1 step, exit)", whole))
     print(f"floors: fresh `{sys.executable} -I` processes")
     print(_fmt("  bare interpreter", _python_floor("pass", args.runs)))
     print(_fmt("  import numpy", _python_floor("import numpy", args.runs)))

@@ -273,9 +273,38 @@ static void last_line(const char *text, char *out, size_t n) {
     snprintf(out, n, "%.*s", (int)(end - start), start);
 }
 
+/* The recorded interpreter as it was at build time: executable, library and every
+   required module (a package folder or module file) in a recorded site folder.
+   Then it needs no subprocess (a Python start: most of the check's cost). */
+static int record_still_holds(const Candidate *c, const Record *rec) {
+    int major = 0, minor = 0;
+    if (!c->recorded || !rec->libpython[0] || sscanf(rec->version, "%d.%d", &major, &minor) != 2 || major != 3 ||
+        minor < 8 || access(c->exe, X_OK) != 0 || access(rec->libpython, R_OK) != 0)
+        return 0;
+    char req[sizeof rec->requires], *save = NULL;
+    snprintf(req, sizeof req, "%s", rec->requires);
+    for (char *m = strtok_r(req, ",", &save); m; m = strtok_r(NULL, ",", &save)) {
+        int found = 0;
+        for (int i = 0; i < rec->n_sites && !found; i++) {
+            char path[PATH_MAX + 300];
+            snprintf(path, sizeof path, "%s/%s/__init__.py", rec->sites[i], m);
+            found = access(path, R_OK) == 0;
+            snprintf(path, sizeof path, "%s/%s.py", rec->sites[i], m);
+            found = found || access(path, R_OK) == 0;
+        }
+        if (!found) return 0;                          /* elsewhere, or gone: ask the interpreter */
+    }
+    return 1;
+}
+
 /* Can this candidate run the model?  1, or 0 with why. */
 static int probe(Candidate *c, const Record *rec, int lib_given, char *why, size_t n) {
     if (access(c->exe, X_OK) != 0) { snprintf(why, n, "%s", strerror(errno)); return 0; }
+    if (!lib_given && record_still_holds(c, rec)) {
+        snprintf(c->lib, sizeof c->lib, "%s", rec->libpython);
+        snprintf(c->version, sizeof c->version, "%s", rec->version);
+        return 1;
+    }
     char *argv[4 + 8 + 2] = {c->exe, "-E", "-s", "-c", (char *)PROBE_SRC, (char *)rec->requires};
     int argc = 6;
     for (int i = 0; c->recorded && i < rec->n_sites; i++) argv[argc++] = (char *)rec->sites[i];

@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
-import scipy.linalg
 
 # ---------------------------------------------------------------------------
 # Parameters: name, default, unit, description, bounds
@@ -614,6 +613,7 @@ def _label(model: "TruckModel", shape: np.ndarray) -> Tuple[str, float]:
 def undamped_modes(model: TruckModel) -> List[Mode]:
     """Natural frequencies with every damper removed (tires and springs kept),
     conventional mount springs included.  Sorted by frequency."""
+    import scipy.linalg                  # here, not at module import: the FMU's startup (issue 18)
     w2, phi = scipy.linalg.eigh(model.K_total, model.M)
     modes = []
     for i in np.argsort(w2):
@@ -662,6 +662,7 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
     Aa[:n, n + 2 * N_ROAD:] = model.Bf
     Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
+    import scipy.linalg                  # here, not at module import: the FMU's startup (issue 18)
     E = scipy.linalg.expm(Aa * h)
     return E[:n, :n].copy(), E[:n, n:].copy()
 
