@@ -293,6 +293,29 @@ def test_missing_module_names_the_interpreter(c_host, unzipped, model, tmp_path)
             "install truckcab_no_such_package") in msg
 
 
+OTHER_PYTHONS = [p for p in os.environ.get("TRUCKCAB_TEST_PYTHONS", "").split(os.pathsep) if p]
+
+
+@pytest.mark.skipif(not OTHER_PYTHONS, reason="TRUCKCAB_TEST_PYTHONS (python executables with numpy and scipy, "
+                                               "separated by ':') is not set")
+@pytest.mark.parametrize("python", OTHER_PYTHONS or ["none"])
+def test_other_python_versions(c_host, unzipped, model, session, tmp_path, python):
+    """The FMU run by other CPython versions (TRUCKCAB_PYTHON, record gone, PATH empty):
+    FMPy's result to 1e-9.  Which versions is the caller's choice (docs/hosts.md lists the
+    ones run)."""
+    moved, _ = _moved_copy(unzipped, tmp_path)
+    steps = 300
+    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=steps)
+    run = subprocess.run(cmd, env={"PATH": str(tmp_path), "TRUCKCAB_PYTHON": python}, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    got = np.loadtxt(tmp_path / "out.txt")
+    z, v = _bump(steps)
+    ref = session.run(z, v, DT, outputs=OUTS)
+    for i, o in enumerate(OUTS):
+        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+
+
 UNZIP_NAMES = {
     "space": "unz dir with spaces",
     "percent": "100% %41%20 done",
