@@ -221,7 +221,8 @@ resources/), version {html.escape(root.get("version", ""))}, generated {html.esc
 and newer, Debian 8 and newer, SLES 12 and 15). The binary needs only libc.so.6 and libdl.so.2, both part of glibc.</li>
 <li><b>CPython 3.8 or newer with {html.escape(pkgs)}</b>, built with a shared libpython (python.org and pyenv
 with --enable-shared builds, a distribution's python3 with its libpython3.X package, or a venv of one).
-This FMU was built and tested with Python {built_with}; the binary accepts any 3.8 or newer.</li>
+The binary accepts any 3.8 or newer. This FMU was built with Python {built_with}; the project's tests
+ran it with CPython 3.8.18, 3.10.13, 3.11.7, 3.12.1 and 3.13.0 (numpy and scipy from PyPI).</li>
 <li>Nothing to set up in the host: no LD_PRELOAD, PYTHONPATH or PATH change.</li>
 <li>Windows (binaries/win64) is pythonfmu's own binary, untested, without the guarantees below.</li>
 </ul>

@@ -730,7 +730,7 @@ def test_documentation_says_what_the_receiver_needs(fmu_path, identifier):
     text = " ".join(text.split())
     assert "requires=numpy,scipy" in env
     for phrase in ("glibc 2.17 or newer", "CPython 3.8 or newer with numpy and scipy",
-                   f"built and tested with Python {sys.version.split()[0]}", "TRUCKCAB_PYTHON",
+                   f"built with Python {sys.version.split()[0]}", "ran it with CPython 3.8.18, 3.10.13, 3.11.7, 3.12.1 and 3.13.0", "TRUCKCAB_PYTHON",
                    "the interpreter recorded when the FMU was built", "python3 on the host's PATH",
                    "TRUCKCAB_LIBPYTHON", "set alone it is refused", "Guarantees", "fmi2Error"):
         assert phrase in text, phrase
