@@ -514,9 +514,10 @@ static void append(char *buf, size_t n, const char *fmt, ...) {
 
 /* Find a Python for a host that has none and start it: the candidates in order,
    each probed before it is used; on failure why lists every one and the fix.
-   Returns 1 started, 0 not (fatal set when the process cannot try again). */
-static int start_own_python(const char *resources, int preloaded, bp_report_fn report, void *ctx, char *why,
-                            size_t wn, int *fatal) {
+   Returns 1 started (note: which one, and what was not used), 0 not (fatal set
+   when the process cannot try again). */
+static int start_own_python(const char *resources, int preloaded, char *note, size_t note_n, int *note_status,
+                            char *why, size_t wn, int *fatal) {
     static Record rec;                   /* large: not on a host thread's stack */
     static Candidate cand[3];
     static char reasons[3][1024];
@@ -608,13 +609,10 @@ static int start_own_python(const char *resources, int preloaded, bp_report_fn r
     py.GILState_Release(g);
     /* keep no thread holding the GIL: host threads call in */
     py.Eval_SaveThread();
-    if (report) {
-        char msg[4096];
-        snprintf(msg, sizeof msg, "Python %s started for this process: %s%s%s%s%s", c->version, c->label, c->sep,
-                 c->exe, tried[0] ? "; not used: " : "", tried);
-        /* TRUCKCAB_PYTHON set but not usable is worth a warning; the other fallbacks are normal */
-        report(ctx, has_over && chosen > 0 ? BP_WARNING : BP_OK, NULL, msg);
-    }
+    snprintf(note, note_n, "Python %s started for this process: %s%s%s%s%s", c->version, c->label, c->sep,
+             c->exe, tried[0] ? "; not used: " : "", tried);
+    /* TRUCKCAB_PYTHON set but not usable is worth a warning; the other fallbacks are normal */
+    *note_status = has_over && chosen > 0 ? BP_WARNING : BP_OK;
     return 1;
 }
 
@@ -628,6 +626,8 @@ int bp_ensure_python(const char *resources, bp_report_fn report, void *ctx, char
     }
     int ok = 0, fatal = 0;
     static char why[4096];               /* under py_lock */
+    char note[4096] = "";                /* reported after the lock is released */
+    int note_status = BP_OK;
     why[0] = 0;
     void *self = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int (*is_init)(void) = (int (*)(void))self;
@@ -639,7 +639,8 @@ int bp_ensure_python(const char *resources, bp_report_fn report, void *ctx, char
     } else {
         /* a libpython that is loaded but not started (e.g. an LD_PRELOAD) is used as is:
            two Python runtimes in one process would not work */
-        ok = start_own_python(resources, is_init != NULL, report, ctx, why, sizeof why, &fatal);
+        ok = start_own_python(resources, is_init != NULL, note, sizeof note, &note_status, why, sizeof why,
+                              &fatal);
     }
     if (ok) {
         PyGILState_STATE g = py.GILState_Ensure();
@@ -657,6 +658,7 @@ int bp_ensure_python(const char *resources, bp_report_fn report, void *ctx, char
         if (fatal) { py_state = -1; snprintf(py_failure, sizeof py_failure, "%s", why); }
     }
     pthread_mutex_unlock(&py_lock);
+    if (ok && note[0] && report) report(ctx, note_status, NULL, note);
     return ok;
 }
 

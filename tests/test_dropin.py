@@ -711,7 +711,10 @@ def test_binary_check_refuses_a_newer_symbol(tmp_path):
     lib = tmp_path / "g.so"
     subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(src), "-Wl,--no-as-needed", "-lm"], check=True)
     problems = build_fmu.binary_problems(lib)
-    assert "glob needs GLIBC_2.27" in problems and "it needs libm.so.6" in problems, problems
+    assert "it needs libm.so.6" in problems, problems
+    glibc = tuple(int(x) for x in os.confstr("CS_GNU_LIBC_VERSION").split()[1].split(".")[:2])
+    if glibc >= (2, 27):                                   # glob got a new version in 2.27
+        assert "glob needs GLIBC_2.27" in problems, problems
 
 
 @pytest.mark.parametrize("identifier", IDENTIFIERS)
