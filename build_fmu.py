@@ -11,6 +11,13 @@
    pythonfmu's own binary.
 3. The documentation folder and the cross-check reference results
    (extra/TruckCab_in.csv, _ref.csv, _ref.opt) are added.
+4. The FMI 3.0 twin of each FMU goes to dist/fmi3/ (same name): the same
+   resources/ (Python slave and model code) and value references, the model
+   description written by fmu_src/fmi3_description.py from the slave's own
+   variables, and binaries/x86_64-linux/<id>.so compiled from
+   fmu_src/fmi3_bridge.c (the FMI 3.0 front of the same bridge); its own
+   cross-check files (dist/fmi3/TruckCab_in.csv, _ref.csv, _ref.opt) are made
+   by FMPy from the FMI 3.0 FMU.  No Windows binary in the FMI 3.0 FMUs.
 A hash of the sources is stored in resources/source_hash.txt so that the
 harness can tell a stale FMU.
 """
@@ -34,6 +41,11 @@ FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
 BRIDGE = "fmi2_bridge.c"
+BRIDGE3 = "fmi3_bridge.c"
+FMI3_DESCRIPTION = "fmi3_description.py"
+FMI3_DIR = "fmi3"                      # dist/fmi3/: the FMI 3.0 twins
+FMI3_PLATFORM = "x86_64-linux"
+BRIDGE_SHARED = ["bridge_python.c", "bridge_python.h"]   # the FMI-version-independent C part
 ENV_RECORD = "python_environment.txt"
 CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "iso_weighting.py"]
 CONTROL_FACADE = "cab_controller_fmu.py"
@@ -46,11 +58,16 @@ def default_fmu_path() -> Path:
     return Path(env) if env else HERE / "dist" / f"{MODEL_IDENTIFIER}.fmu"
 
 
+def default_fmu3_path() -> Path:
+    """dist/fmi3/TruckCab.fmu beside the FMI 2.0 default (built with it)."""
+    return default_fmu_path().parent / FMI3_DIR / f"{MODEL_IDENTIFIER}.fmu"
+
+
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, bridge, docs, this script)."""
     h = hashlib.sha256()
     files = [SRC / f for f in [FACADE, BRIDGE, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
-                               *CONTROL_FILES]]
+                               *CONTROL_FILES, BRIDGE3, FMI3_DESCRIPTION, *BRIDGE_SHARED]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
@@ -85,6 +102,63 @@ def _compile_bridge(out: Path, identifier: str) -> None:
            f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), "-ldl", "-lpthread",
            "-o", str(out)]
     subprocess.run(cmd, check=True)
+
+
+def _compile_bridge3(out: Path, identifier: str, time_vr: int) -> None:
+    """Compile fmu_src/fmi3_bridge.c (with the shared part) into the FMI 3.0 binary (no libpython link)."""
+    import fmpy
+    headers = Path(fmpy.__file__).parent / "c-code"
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
+                         "(apt-get install gcc)")
+    sources = [str(SRC / f) for f in [BRIDGE3, *BRIDGE_SHARED] if f.endswith(".c")]
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
+           f"-I{headers}", f"-I{SRC}", f'-DMODEL_IDENTIFIER="{identifier}"', f"-DFMI3_TIME_VR={int(time_vr)}u", *sources, "-ldl", "-lpthread",
+           "-o", str(out)]
+    subprocess.run(cmd, check=True)
+
+
+def _slave(facade: str):
+    """An instance of the facade's slave class, imported from fmu_src/ as the FMU imports it."""
+    import importlib
+    import inspect
+    sys.path.insert(0, str(SRC))
+    try:
+        mod = importlib.import_module(Path(facade).stem)
+        from fmi_plumbing import GuardedSlave
+    finally:
+        sys.path.remove(str(SRC))
+    cls = [c for c in vars(mod).values() if inspect.isclass(c) and issubclass(c, GuardedSlave)
+           and c.__module__ == mod.__name__]
+    return cls[0](instance_name="build", resources=None)
+
+
+def _package_fmi3(raw: Path, facade: str, identifier: str, staged: Path, tmp: Path) -> None:
+    """The FMI 3.0 twin of a built FMI 2.0 FMU: its resources and documentation, an FMI 3.0
+    model description from the same slave, the FMI 3.0 front of the bridge."""
+    import re
+    sys.path.insert(0, str(SRC))
+    try:
+        import fmi3_description
+    finally:
+        sys.path.remove(str(SRC))
+    slave = _slave(facade)
+    bridge = tmp / f"{identifier}_bridge3.so"
+    _compile_bridge3(bridge, identifier, fmi3_description.time_value_reference(slave))
+    with zipfile.ZipFile(raw) as zin:
+        md2 = zin.read("modelDescription.xml").decode()
+        token = re.search(r'guid="([^"]+)"', md2).group(1)
+        xml = fmi3_description.model_description(slave, token, identifier)
+        with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
+            zout.writestr("modelDescription.xml", xml)
+            for item in zin.infolist():
+                if item.filename.startswith(("resources/", "documentation/")) and not item.is_dir():
+                    data = zin.read(item)
+                    if item.filename == "documentation/index.html":
+                        data = data.replace(b"FMI 2.0 co-simulation FMU", b"FMI 3.0 co-simulation FMU")
+                    zout.writestr(item.filename, data)
+            zout.write(bridge, f"binaries/{FMI3_PLATFORM}/{identifier}.so")
 
 
 def python_environment() -> str:
@@ -140,8 +214,10 @@ max_substep (s).</p>
 """)
 
 
-def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs: Path | None) -> None:
-    """pythonfmu build, then the project's FMI bridge as the whole linux64 binary."""
+def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs: Path | None,
+             fmi3: Path | None = None) -> None:
+    """pythonfmu build, then the project's FMI bridge as the whole linux64 binary;
+    with ``fmi3`` also the FMI 3.0 twin there."""
     from pythonfmu.builder import FmuBuilder
     raw = FmuBuilder.build_FMU(SRC / facade, dest=tmp / f"raw_{identifier}.fmu",
                                project_files=[SRC / f for f in files], documentation_folder=docs,
@@ -157,6 +233,8 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, docs:
         zout.write(bridge, linux)
         zout.writestr(f"resources/{ENV_RECORD}", python_environment())
         zout.writestr("resources/source_hash.txt", source_hash())
+    if fmi3 is not None:
+        _package_fmi3(staged, facade, identifier, fmi3, tmp)
 
 
 def _install(staged: Path, target: Path) -> None:
@@ -174,35 +252,50 @@ def _install(staged: Path, target: Path) -> None:
 
 
 def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,
-          with_road: bool = True) -> Path:
-    """Build TruckCab.fmu (and RoadProfile.fmu beside it); returns TruckCab's path.
+          with_road: bool = True, with_fmi3: bool = True) -> Path:
+    """Build TruckCab.fmu (and RoadProfile.fmu, CabController.fmu beside it, and with
+    with_fmi3 their FMI 3.0 twins in fmi3/ beside them); returns TruckCab's path.
     Each FMU is assembled in a temporary folder and moved into place, so an
     interrupted build never leaves a half-written FMU."""
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
     fmu.parent.mkdir(parents=True, exist_ok=True)
+    dir3 = fmu.parent / FMI3_DIR
+    if with_fmi3:
+        dir3.mkdir(exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="truckcab_build_") as tmp:
         tmp = Path(tmp)
         docs = tmp / "documentation"
         docs.mkdir()
         _documentation(docs)
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
-        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, docs)
+        (tmp / FMI3_DIR).mkdir()
+
+        def twin(name):
+            return tmp / FMI3_DIR / name if with_fmi3 else None
+        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, docs, twin(staged.name))
         if with_reference:
             from harness import reference   # needs the FMU itself: built and run here
             reference.add_reference_results(staged, fmu.parent)
+            if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
+                reference.add_reference_results(twin(staged.name), dir3)
         _install(staged, fmu)
+        if with_fmi3:
+            _install(twin(staged.name), dir3 / fmu.name)
         if with_road:
             road = tmp / "RoadProfile.fmu"
-            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, None)
+            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, None, twin(road.name))
             _install(road, fmu.parent / "RoadProfile.fmu")
             ctrl = tmp / "CabController.fmu"
-            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, None)
+            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, None, twin(ctrl.name))
             _install(ctrl, fmu.parent / "CabController.fmu")
+            if with_fmi3:
+                _install(twin(road.name), dir3 / road.name)
+                _install(twin(ctrl.name), dir3 / ctrl.name)
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
-                                 if with_road else ""))
+                                 if with_road else "") + (f"; FMI 3.0: {dir3}/" if with_fmi3 else ""))
     return fmu
 
 
@@ -210,8 +303,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dest", help="output .fmu path or folder (default dist/TruckCab.fmu)")
     ap.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
+    ap.add_argument("--no-fmi3", action="store_true", help="skip the FMI 3.0 twins (fmi3/ beside the FMUs)")
     args = ap.parse_args(argv)
-    build(args.dest, with_reference=not args.no_reference)
+    build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3)
     return 0
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Optional, Sequence
 
@@ -97,6 +98,8 @@ class GuardedSlave(Fmi2Slave):
         self.meta: Dict[str, VarSpec] = {}
         self.mode = "instantiated"                    # -> "initialization" -> "step"
         self.start_time = 0.0
+        # the FMI 3.0 binary (fmi3_bridge.c) passes fmi_version=3: messages then name its functions
+        self.fmi_version = 3 if kwargs.get("fmi_version") == 3 else 2
 
     # -- registration ---------------------------------------------------
     def _add(self, cls, name, getter, setter, causality, variability, description, spec, **kw):
@@ -142,6 +145,8 @@ class GuardedSlave(Fmi2Slave):
 
     # -- error reporting -------------------------------------------------
     def report(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        if self.fmi_version == 3:
+            message = fmi3_names(message)
         self.log(message, status)
 
     def _guard(self, what: str, fn: Callable[[], Any], fallback: Any = None) -> Any:
@@ -258,6 +263,18 @@ class GuardedSlave(Fmi2Slave):
         root = super().to_xml(model_options)
         complete_model_description(root, self.vars, self.meta)
         return root
+
+
+# FMI 2.0 function names -> their FMI 3.0 counterparts (the rest only change the prefix)
+FMI3_NAMES = {"SetReal": "SetFloat64", "GetReal": "GetFloat64", "SetInteger": "SetInt32",
+              "GetInteger": "GetInt32", "GetFMUstate": "GetFMUState", "SetFMUstate": "SetFMUState",
+              "SerializeFMUstate": "SerializeFMUState", "DeSerializeFMUstate": "DeserializeFMUState",
+              "SetupExperiment": "EnterInitializationMode"}
+
+
+def fmi3_names(message: str) -> str:
+    """``message`` with every fmi2 function name replaced by the FMI 3.0 one (fmi2SetReal -> fmi3SetFloat64)."""
+    return re.sub(r"\bfmi2([A-Za-z]+)", lambda m: "fmi3" + FMI3_NAMES.get(m[1], m[1]), message)
 
 
 def _to_jsonable(obj):

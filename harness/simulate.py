@@ -8,6 +8,12 @@ eight road inputs (elevation and rate) and reads the requested outputs, so
 nothing is coarsened or interpolated behind the user's back (fmpy's
 simulate_fmu without output_interval would cap a run at 1000 steps).
 
+FMI 2.0 and FMI 3.0 FMUs are both accepted (dist/TruckCab.fmu,
+dist/fmi3/TruckCab.fmu): the session reads the model description's version
+and drives an FMI 3.0 FMU through fmpy's FMU3Slave, wrapped so that it
+answers the FMI 2.0 names the harness uses (``FMU3Session``); ``step_loop``
+calls fmi3SetFloat64/fmi3DoStep/fmi3GetFloat64 directly for it.
+
 All pythonfmu instances in one process share one interpreter: run parallel
 work in processes (``run_many``), not threads.
 """
@@ -90,11 +96,12 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     state = _file_state(path)
     if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
         return path
-    default = path == build_fmu.default_fmu_path()
+    default = path in (build_fmu.default_fmu_path(), build_fmu.default_fmu3_path())
+    target = build_fmu.default_fmu_path() if path == build_fmu.default_fmu3_path() else path
     if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
-        with _build_lock(path):
+        with _build_lock(target):        # dist/fmi3/ is built with dist/TruckCab.fmu: one lock
             if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
-                build_fmu.build(path, quiet=quiet)
+                build_fmu.build(target, quiet=quiet)
     elif not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
     elif default and build_fmu.is_stale(path):
@@ -210,8 +217,50 @@ class Progress:
             sys.stderr.flush()
 
 
+def _fmu3_slave_class():
+    """fmpy's FMU3Slave with the FMI 2.0 method names the harness (and harness.active.cosim)
+    calls: setReal/getReal -> setFloat64/getFloat64, setInteger/getInteger -> Int32,
+    setupExperiment + enterInitializationMode -> fmi3EnterInitializationMode."""
+    from fmpy.fmi3 import FMU3Slave
+
+    class FMU3Session(FMU3Slave):
+        fmi_version = 3
+        _start = (None, 0.0, None)
+
+        def setupExperiment(self, tolerance=None, startTime=0.0, stopTime=None):
+            self._start = (tolerance, startTime, stopTime)      # FMI 3.0 passes them on entering initialization
+
+        def enterInitializationMode(self, tolerance=None, startTime=None, stopTime=None):
+            tol, t0, t1 = self._start
+            return super().enterInitializationMode(tol if tolerance is None else tolerance,
+                                                   t0 if startTime is None else startTime,
+                                                   t1 if stopTime is None else stopTime)
+
+        def setReal(self, vr, values):
+            return self.setFloat64(vr, values)
+
+        def getReal(self, vr):
+            return self.getFloat64(vr)
+
+        def setInteger(self, vr, values):
+            return self.setInt32(vr, values)
+
+        def getInteger(self, vr):
+            return self.getInt32(vr)
+
+        def getString(self, vr):
+            return [x.encode() for x in super().getString(vr)]     # bytes, as FMU2Slave returns them
+
+    return FMU3Session
+
+
+def fmi_major(md) -> int:
+    """2 or 3: the FMI version of a model description read by fmpy."""
+    return 3 if str(md.fmiVersion).startswith("3") else 2
+
+
 class FMUSession:
-    """One extracted TruckCab FMU and one reusable instance.
+    """One extracted TruckCab FMU (FMI 2.0 or 3.0) and one reusable instance.
 
     >>> with FMUSession() as s:
     ...     res = s.run(z, v, dt=0.001, params={"k5": 1.2e5})
@@ -219,7 +268,6 @@ class FMUSession:
 
     def __init__(self, fmu: Optional[Path] = None, rebuild: str = "auto", instance_name: str = "truckcab"):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
 
         self._dir = None
         self.fmu = None
@@ -235,11 +283,21 @@ class FMUSession:
                 self._dir = tempfile.mkdtemp(prefix="truckcab_fmu_")
                 extract(str(self.path), unzipdir=self._dir)
                 self.messages: List[tuple] = []
-                self._callbacks = self._make_callbacks()
-                fmu2 = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
-                fmu2.instantiate(callbacks=self._callbacks)
-                self.fmu = fmu2
+                if self.md.coSimulation is None:
+                    raise FMUError(f"FMU {self.path} is not a co-simulation FMU")
+                self.fmi_version = fmi_major(self.md)
+                ident = self.md.coSimulation.modelIdentifier
+                if self.fmi_version == 3:
+                    fmu = _fmu3_slave_class()(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
+                                              instanceName=instance_name)
+                    fmu.instantiate(logMessage=self._log3)
+                else:
+                    from fmpy.fmi2 import FMU2Slave
+                    self._callbacks = self._make_callbacks()
+                    fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
+                                    instanceName=instance_name)
+                    fmu.instantiate(callbacks=self._callbacks)
+                self.fmu = fmu
                 self._fresh = True
         except BaseException:
             self.close()
@@ -261,6 +319,11 @@ class FMUSession:
         addLoggerProxy(byref(cb))     # formats the FMU's printf-style messages
         self._logger_ref = logger
         return cb
+
+    def _log3(self, env, status, category, message):
+        """FMI 3.0 log callback (the message is complete text, no printf arguments)."""
+        self.messages.append((status, (category or b"").decode(errors="replace"),
+                              (message or b"").decode(errors="replace")))
 
     def _call(self, fn, *args):
         n0 = len(self.messages)
@@ -290,7 +353,8 @@ class FMUSession:
             groups.setdefault(self.vars[n].type, []).append(i)
         f = self.fmu
         fns = {"Real": (f.setReal, float), "Integer": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
-               "String": (f.setString, str), "Enumeration": (f.setInteger, int)}
+               "String": (f.setString, str), "Enumeration": (f.setInteger, int),
+               "Float64": (f.setReal, float), "Int32": (f.setInteger, int)}      # FMI 3.0 type names
         for t, idx in groups.items():
             fn, conv = fns[t]
             self._call(fn, [self.vr[names[i]] for i in idx], [conv(values[i]) for i in idx])
@@ -428,7 +492,8 @@ def _raw(fmu, name: str, *argtypes):
 
 def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[int], out: np.ndarray,
               start_time: float, dt: float, progress=None) -> None:
-    """The co-simulation loop on an initialized fmpy FMU2Slave, as lean as ctypes allows.
+    """The co-simulation loop on an initialized fmpy FMU2Slave (or FMU3Slave: the FMI 3.0
+    calls fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64), as lean as ctypes allows.
 
     inputs: (n, len(in_vr)) values set before each step k = 0..n-2 (row n-1 is not used);
     out: (n, len(out_vr)) filled with the outputs at t0 (row 0) and after each step.
@@ -445,10 +510,29 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
         raise ValueError("out must be a C-contiguous float64 array of shape (n, len(out_vr))")
     if inputs.shape[1] != len(in_vr):
         raise ValueError(f"inputs have {inputs.shape[1]} columns for {len(in_vr)} value references")
-    set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
-    get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
-    do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
     comp = fmu.component
+    if "fmi3DoStep" in fmu._functions:
+        from ctypes import c_bool
+        s3 = _raw(fmu, "fmi3SetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
+        g3 = _raw(fmu, "fmi3GetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
+        d3 = _raw(fmu, "fmi3DoStep", c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
+        flags = (c_bool * 3)()
+        last = c_double()
+        a_ev, a_term, a_early = (ctypes.addressof(flags) + i * ctypes.sizeof(c_bool) for i in range(3))
+        a_last = ctypes.addressof(last)
+
+        def set_real(c, vr, n, values):
+            return s3(c, vr, n, values, n)
+
+        def get_real(c, vr, n, values):
+            return g3(c, vr, n, values, n)
+
+        def do_step(c, t, h, no_set):
+            return d3(c, t, h, True, a_ev, a_term, a_early, a_last)
+    else:
+        set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
+        get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
+        do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
     vr_in = (ctypes.c_uint * len(in_vr))(*in_vr)
     vr_out = (ctypes.c_uint * len(out_vr))(*out_vr)
     vin, vout = ctypes.addressof(vr_in), ctypes.addressof(vr_out)
