@@ -2,7 +2,8 @@
 
 1. pythonfmu packs fmu_src/truckcab_fmu.py with the model modules; the
    facade's to_xml writes a complete model description (units, ModelStructure).
-2. The FMI bridge (fmu_src/fmi2_bridge.c) is compiled with the system C
+2. The FMI bridge (fmu_src/fmi2_bridge.c, the FMI 2 front, with
+   fmu_src/bridge_python.c, the FMI-version-independent part) is compiled with the system C
    compiler and becomes the whole binaries/linux64/<id>.so; pythonfmu's own
    linux64 library is not shipped (it corrupts the host's heap at exit and
    needs LD_PRELOAD in non-Python hosts).  The Python environment of this
@@ -40,12 +41,12 @@ MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
-BRIDGE = "fmi2_bridge.c"
-BRIDGE3 = "fmi3_bridge.c"
+BRIDGE = "fmi2_bridge.c"            # the FMI 2 front (the fmi2* functions)
+BRIDGE_PYTHON = ["bridge_python.c", "bridge_python.h"]   # finding/starting Python, shared by the fronts
+BRIDGE3 = "fmi3_bridge.c"           # the FMI 3 front (the fmi3* functions)
 FMI3_DESCRIPTION = "fmi3_description.py"
 FMI3_DIR = "fmi3"                      # dist/fmi3/: the FMI 3.0 twins
 FMI3_PLATFORM = "x86_64-linux"
-BRIDGE_SHARED = ["bridge_python.c", "bridge_python.h"]   # the FMI-version-independent C part
 ENV_RECORD = "python_environment.txt"
 CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "iso_weighting.py"]
 CONTROL_FACADE = "cab_controller_fmu.py"
@@ -66,8 +67,8 @@ def default_fmu3_path() -> Path:
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, bridge, docs, this script)."""
     h = hashlib.sha256()
-    files = [SRC / f for f in [FACADE, BRIDGE, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
-                               *CONTROL_FILES, BRIDGE3, FMI3_DESCRIPTION, *BRIDGE_SHARED]]
+    files = [SRC / f for f in [FACADE, BRIDGE, *BRIDGE_PYTHON, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
+                               *CONTROL_FILES, BRIDGE3, FMI3_DESCRIPTION]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
@@ -90,8 +91,9 @@ def is_stale(fmu: Path | None = None) -> bool:
     return not fmu.exists() or fmu_source_hash(fmu) != source_hash()
 
 
-def _compile_bridge(out: Path, identifier: str) -> None:
-    """Compile fmu_src/fmi2_bridge.c into the FMU's linux64 binary (no libpython link)."""
+def _compile_bridge(out: Path, identifier: str, front: str = BRIDGE, defines=()) -> None:
+    """Compile the FMI 2 front (or ``front``: the FMI 3 one) and the shared Python part into the FMU's
+    linux64 binary (no libpython link); ``defines``: more -D options."""
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -99,22 +101,7 @@ def _compile_bridge(out: Path, identifier: str) -> None:
         raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
                          "(apt-get install gcc)")
     cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
-           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE), "-ldl", "-lpthread",
-           "-o", str(out)]
-    subprocess.run(cmd, check=True)
-
-
-def _compile_bridge3(out: Path, identifier: str, time_vr: int) -> None:
-    """Compile fmu_src/fmi3_bridge.c (with the shared part) into the FMI 3.0 binary (no libpython link)."""
-    import fmpy
-    headers = Path(fmpy.__file__).parent / "c-code"
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
-                         "(apt-get install gcc)")
-    sources = [str(SRC / f) for f in [BRIDGE3, *BRIDGE_SHARED] if f.endswith(".c")]
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-fvisibility=hidden", "-Wall", "-Wno-format-truncation",
-           f"-I{headers}", f"-I{SRC}", f'-DMODEL_IDENTIFIER="{identifier}"', f"-DFMI3_TIME_VR={int(time_vr)}u", *sources, "-ldl", "-lpthread",
+           f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', *defines, str(SRC / front), str(SRC / BRIDGE_PYTHON[0]), "-ldl", "-lpthread",
            "-o", str(out)]
     subprocess.run(cmd, check=True)
 
@@ -145,7 +132,7 @@ def _package_fmi3(raw: Path, facade: str, identifier: str, staged: Path, tmp: Pa
         sys.path.remove(str(SRC))
     slave = _slave(facade)
     bridge = tmp / f"{identifier}_bridge3.so"
-    _compile_bridge3(bridge, identifier, fmi3_description.time_value_reference(slave))
+    _compile_bridge(bridge, identifier, BRIDGE3, [f"-DFMI3_TIME_VR={fmi3_description.time_value_reference(slave)}u"])
     with zipfile.ZipFile(raw) as zin:
         md2 = zin.read("modelDescription.xml").decode()
         token = re.search(r'guid="([^"]+)"', md2).group(1)
