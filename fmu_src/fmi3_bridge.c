@@ -225,11 +225,12 @@ static int enter(Inst *x, int allowed, const char *fn) {
     return 1;
 }
 
-#define BEGIN(inst, allowed)                                                              \
+#define BEGIN_AS(inst, allowed, fn)                                                       \
     Inst *x = (Inst *)(inst);                                                             \
     if (!x) return fmi3Error;                                                             \
-    if (!enter(x, allowed, __func__)) return x->worst;                                   \
+    if (!enter(x, allowed, fn)) return x->worst;                                          \
     PyGILState_STATE gil_ = py.GILState_Ensure()
+#define BEGIN(inst, allowed) BEGIN_AS(inst, allowed, __func__)
 
 #define END()                                                                             \
     bp_drain_log(x->log_queue, note, x);                                                  \
@@ -330,7 +331,7 @@ static int put_value(Inst *x, int kind, PyObject *v, void *values, size_t i, con
 
 static fmi3Status get_values(fmi3Instance inst, int kind, const char *fn, const fmi3ValueReference vr[],
                              size_t nvr, void *values, size_t nv) {
-    BEGIN(inst, GET_STATES);
+    BEGIN_AS(inst, GET_STATES, fn);
     if (counts_match(x, fn, nvr, nv) && nvr > 0) {
         if (kind == K_STRING) {                  /* the previous call's strings go now */
             free_strings(x);
@@ -391,7 +392,7 @@ static PyObject *take_value(Inst *x, int kind, const void *values, size_t i, fmi
 
 static fmi3Status set_values(fmi3Instance inst, int kind, const char *fn, const fmi3ValueReference vr[],
                              size_t nvr, const void *values, size_t nv) {
-    BEGIN(inst, SET_STATES);
+    BEGIN_AS(inst, SET_STATES, fn);
     int ok = counts_match(x, fn, nvr, nv);
     for (size_t i = 0; ok && i < nvr; i++)
         if (vr[i] == FMI3_TIME_VR) {
@@ -641,8 +642,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
 /* ------------------------------ FMU state ------------------------------ */
 static const char *const MODE_NAMES[3] = {"instantiated", "initialization", "step"};
 
-/* The slave's mode after a state was loaded -> the state machine's state. */
-static void follow_mode(Inst *x) {
+/* The slave's mode after a state was loaded -> the state machine's state; the
+   time the front keeps travels in the state as "fmi3_time". */
+static void follow_mode(Inst *x, PyObject *state) {
+    PyObject *t = py.Dict_GetItemString(state, "fmi3_time");            /* borrowed */
+    double time = t ? py.Float_AsDouble(t) : -1.0;
+    if (t && !(time == -1.0 && py.Err_Occurred())) x->time = time;
+    py.Err_Clear();
     PyObject *mode = py.Object_GetAttrString(x->obj, "mode");
     PyObject *u = mode ? py.Unicode_AsUTF8String(mode) : NULL;
     if (!u) py.Err_Clear();
@@ -658,6 +664,9 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     else {
         PyObject *s = invoke(x, M_GET_STATE, __func__, 0, NULL, NULL, NULL);
         if (s) {
+            PyObject *t = py.Float_FromDouble(x->time);
+            if (!t || py.Dict_SetItemString(s, "fmi3_time", t) < 0) py_error(x, __func__);
+            bp_xdecref(&t);
             if (*FMUState) py.DecRef((PyObject *)*FMUState);        /* the given state is overwritten */
             *FMUState = (fmi3FMUState)s;
         }
@@ -672,7 +681,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
         py.IncRef((PyObject *)FMUState);
         if (invoke_void(x, M_SET_STATE, __func__, 1, (PyObject *)FMUState, NULL, NULL)) {
             bp_drain_log(x->log_queue, note, x);
-            if (x->worst < fmi3Error) follow_mode(x);
+            if (x->worst < fmi3Error) follow_mode(x, (PyObject *)FMUState);
         }
     }
     END();
