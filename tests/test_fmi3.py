@@ -635,3 +635,25 @@ def test_ecos_command_line_runs_the_fmi3_ssp(fmu3, tmp_path):
     runs = run_processes(cmd, env=BARE, cwd=tmp_path)
     assert_all_exit_zero(runs, "ecos CLI FMI 3.0 (env -i) | RoadProfile + TruckCab SSP")
 
+
+
+def test_active_ssp_with_fmi3_fmus_in_the_ecos_command_line(fmu_path, fmu3, tmp_path):
+    """The SSP written with the FMI 3.0 FMUs (RoadProfile + CabController + TruckCab, LQR) in the
+    C++ ecos executable gives the FMPy master's FMI 2.0 result (ecos's CSV has six decimals)."""
+    from harness import hosts
+    from test_active import HOST_N, HOST_STEP, _fmpy_master, _host_case
+    from test_hosts import _ecospy, _read_ecos_csv
+    binaries = _ecospy()
+    path, c, truck = _host_case(fmu3, tmp_path, "lqr", {})
+    ref = _fmpy_master(fmu_path, c, truck, "lqr", {}, "transfer")
+    cmd = [str(binaries / "ecos"), "simulate", "--path", str(path), "--stopTime", str(HOST_N * HOST_STEP),
+           "--stepSize", str(HOST_STEP), "--parameterSet", "case", "-l", "warn"]
+    run = subprocess.run(cmd, cwd=tmp_path, env=hosts.host_environment(), capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    res = _read_ecos_csv(tmp_path / "active.csv")
+    k = np.rint(res["time"] / HOST_STEP).astype(int)
+    for comp, o in [("truck", "seat_az"), ("truck", "cab_defl_front"), ("controller", "cab_force_front")]:
+        got, want = res[f"{comp}::{o}[REAL]"], ref[comp][o][k]
+        assert np.max(np.abs(got - want)) <= 1e-6 * np.abs(want).max() + 6e-7, o
+    assert np.abs(ref["controller"]["cab_force_front"]).max() > 100.0
