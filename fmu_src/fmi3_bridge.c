@@ -177,23 +177,18 @@ static int make_slave(Inst *x) {
     return 1;
 }
 
-static void free_strings(Inst *x) {
-    for (size_t i = 0; i < x->n_strings; i++) free(x->strings[i]);
-    free(x->strings);
-    x->strings = NULL;
-    x->n_strings = 0;
+/* A malloc'ed array of malloc'ed strings (the strings of fmi3GetString, the categories). */
+static void free_list(char ***list, size_t *n) {
+    while (*n) free((*list)[--*n]);
+    free(*list);
+    *list = NULL;
 }
 
-static void drop_categories(Inst *x) {
-    for (size_t i = 0; i < x->n_categories; i++) free(x->categories[i]);
-    free(x->categories);
-    x->categories = NULL;
-    x->n_categories = 0;
-}
+static void free_strings(Inst *x) { free_list(&x->strings, &x->n_strings); }
 
 static void free_inst(Inst *x) {
     free_strings(x);
-    drop_categories(x);
+    free_list(&x->categories, &x->n_categories);
     free(x->name);
     free(x);
 }
@@ -420,15 +415,12 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
                                const fmi3String categories[]) {
     Inst *x = (Inst *)instance;
     if (!x) return fmi3Error;
-    drop_categories(x);
+    free_list(&x->categories, &x->n_categories);
     x->logging_on = loggingOn;
-    if (nCategories > 0 && categories) {
-        x->categories = (char **)calloc(nCategories, sizeof(char *));
-        if (!x->categories) return fmi3Error;
-        for (size_t i = 0; i < nCategories; i++) x->categories[i] = strdup(categories[i] ? categories[i] : "");
-        x->n_categories = nCategories;
-    }
-    return fmi3OK;
+    x->categories = nCategories && categories ? (char **)calloc(nCategories, sizeof(char *)) : NULL;
+    for (size_t i = 0; x->categories && i < nCategories; i++)
+        if ((x->categories[x->n_categories] = strdup(categories[i] ? categories[i] : ""))) x->n_categories++;
+    return nCategories && categories && x->n_categories < nCategories ? fmi3Error : fmi3OK;
 }
 
 /* resourcePath: a directory path (FMI 3.0, ends with '/'); a file: URI is accepted as well. */
@@ -583,38 +575,19 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     END();
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
-                          size_t nValues) {
-    return get_values(instance, K_FLOAT64, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
-                        size_t nValues) {
-    return get_values(instance, K_INT32, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
-                          size_t nValues) {
-    return get_values(instance, K_BOOLEAN, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
-                         size_t nValues) {
-    return get_values(instance, K_STRING, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues) {
-    return set_values(instance, K_FLOAT64, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
-                        size_t nValues) {
-    return set_values(instance, K_INT32, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Boolean values[], size_t nValues) {
-    return set_values(instance, K_BOOLEAN, __func__, vr, nvr, values, nValues);
-}
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3String values[],
-                         size_t nValues) {
-    return set_values(instance, K_STRING, __func__, vr, nvr, values, nValues);
-}
+/* fmi3Get<T>/fmi3Set<T> for the four types the slave has: one conversion each way per kind. */
+#define ACCESSORS(T, CT, KIND)                                                                          \
+    fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, CT v[], size_t nv) { \
+        return get_values(i, KIND, __func__, vr, nvr, v, nv);                                           \
+    }                                                                                                   \
+    fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const CT v[],     \
+                          size_t nv) {                                                                  \
+        return set_values(i, KIND, __func__, vr, nvr, v, nv);                                           \
+    }
+ACCESSORS(Float64, fmi3Float64, K_FLOAT64)
+ACCESSORS(Int32, fmi3Int32, K_INT32)
+ACCESSORS(Boolean, fmi3Boolean, K_BOOLEAN)
+ACCESSORS(String, fmi3String, K_STRING)
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
@@ -770,12 +743,10 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *fn, const fmi3
 
 #define NO_TYPE(T, CT)                                                                                   \
     fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, CT v[], size_t nv) { \
-        (void)v; (void)nv;                                                                               \
         return no_such_type(i, __func__, vr, nvr);                                                       \
     }                                                                                                    \
     fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const CT v[],      \
                           size_t nv) {                                                                   \
-        (void)v; (void)nv;                                                                               \
         return no_such_type(i, __func__, vr, nvr);                                                       \
     }
 NO_TYPE(Float32, fmi3Float32)
@@ -789,148 +760,94 @@ NO_TYPE(UInt64, fmi3UInt64)
 
 fmi3Status fmi3GetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, size_t sizes[],
                          fmi3Binary v[], size_t nv) {
-    (void)sizes; (void)v; (void)nv;
     return no_such_type(i, __func__, vr, nvr);
 }
 fmi3Status fmi3SetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
                          const fmi3Binary v[], size_t nv) {
-    (void)sizes; (void)v; (void)nv;
     return no_such_type(i, __func__, vr, nvr);
 }
 fmi3Status fmi3GetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Clock v[]) {
-    (void)v;
     return no_such_type(i, __func__, vr, nvr);
 }
 fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock v[]) {
-    (void)v;
     return no_such_type(i, __func__, vr, nvr);
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance i) { return unsupported(i, __func__, "it has no event mode"); }
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) {
-    return unsupported(i, __func__, "it has no structural parameters");
-}
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) {
-    return unsupported(i, __func__, "it has no structural parameters");
-}
+/* Parameters are left unnamed-unused on purpose: these only say why not (-Wall has no -Wunused-parameter). */
+#define WHY_EVENTS "it has no event mode"
+#define WHY_CLOCKS "it has no clocks"
+#define WHY_ME "it is a co-simulation FMU"
+fmi3Status fmi3EnterEventMode(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, "it has no structural parameters"); }
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, "it has no structural parameters"); }
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance i, fmi3ValueReference vr, size_t *n) {
-    (void)vr; (void)n;
     return unsupported(i, __func__, "the model description lists the dependencies");
 }
 fmi3Status fmi3GetVariableDependencies(fmi3Instance i, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
                                        fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
                                        fmi3DependencyKind dependencyKinds[], size_t nDependencies) {
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents;
-    (void)dependencyKinds; (void)nDependencies;
     return unsupported(i, __func__, "the model description lists the dependencies");
 }
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance i, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
     return unsupported(i, __func__, NULL);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance i, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
     return unsupported(i, __func__, NULL);
 }
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 intervals[],
-                                  fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
-    return unsupported(i, __func__, "it has no clocks");
-}
+                                  fmi3IntervalQualifier qualifiers[]) { return unsupported(i, __func__, WHY_CLOCKS); }
 fmi3Status fmi3GetIntervalFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
                                    fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
-    return unsupported(i, __func__, "it has no clocks");
+    return unsupported(i, __func__, WHY_CLOCKS);
 }
 fmi3Status fmi3GetShiftDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(i, __func__, "it has no clocks");
+    return unsupported(i, __func__, WHY_CLOCKS);
 }
 fmi3Status fmi3GetShiftFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
-                                fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(i, __func__, "it has no clocks");
-}
+                                fmi3UInt64 resolutions[]) { return unsupported(i, __func__, WHY_CLOCKS); }
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[]) {
-    (void)vr; (void)nvr; (void)intervals;
-    return unsupported(i, __func__, "it has no clocks");
-}
+                                  const fmi3Float64 intervals[]) { return unsupported(i, __func__, WHY_CLOCKS); }
 fmi3Status fmi3SetIntervalFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
                                    const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(i, __func__, "it has no clocks");
+    return unsupported(i, __func__, WHY_CLOCKS);
 }
 fmi3Status fmi3SetShiftDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 shifts[]) {
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(i, __func__, "it has no clocks");
+    return unsupported(i, __func__, WHY_CLOCKS);
 }
 fmi3Status fmi3SetShiftFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
                                 const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(i, __func__, "it has no clocks");
+    return unsupported(i, __func__, WHY_CLOCKS);
 }
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance i) { return unsupported(i, __func__, "it has no event mode"); }
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, fmi3Boolean *discreteStatesNeedUpdate, fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
-    return unsupported(i, __func__, "it has no event mode");
+    return unsupported(i, __func__, WHY_EVENTS);
 }
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance i) { return unsupported(i, __func__, "co-simulation only"); }
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance i) { return unsupported(i, __func__, WHY_ME); }
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance i, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return unsupported(i, __func__, "co-simulation only");
+    return unsupported(i, __func__, WHY_ME);
 }
-fmi3Status fmi3SetTime(fmi3Instance i, fmi3Float64 time) {
-    (void)time;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3SetContinuousStates(fmi3Instance i, const fmi3Float64 states[], size_t n) {
-    (void)states; (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance i, fmi3Float64 derivatives[], size_t n) {
-    (void)derivatives; (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetEventIndicators(fmi3Instance i, fmi3Float64 indicators[], size_t n) {
-    (void)indicators; (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetContinuousStates(fmi3Instance i, fmi3Float64 states[], size_t n) {
-    (void)states; (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance i, fmi3Float64 nominals[], size_t n) {
-    (void)nominals; (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance i, size_t *n) {
-    (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance i, size_t *n) {
-    (void)n;
-    return unsupported(i, __func__, "co-simulation only");
-}
+fmi3Status fmi3SetTime(fmi3Instance i, fmi3Float64 time) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3SetContinuousStates(fmi3Instance i, const fmi3Float64 c[], size_t n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance i, fmi3Float64 d[], size_t n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetEventIndicators(fmi3Instance i, fmi3Float64 e[], size_t n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetContinuousStates(fmi3Instance i, fmi3Float64 c[], size_t n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance i, fmi3Float64 v[], size_t n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance i, size_t *n) { return unsupported(i, __func__, WHY_ME); }
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance i, size_t *n) { return unsupported(i, __func__, WHY_ME); }
 fmi3Status fmi3EnterStepMode(fmi3Instance i) {
-    return unsupported(i, __func__, "it has no event mode (fmi3ExitInitializationMode enters Step Mode)");
+    return unsupported(i, __func__, WHY_EVENTS " (fmi3ExitInitializationMode enters Step Mode)");
 }
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 orders[],
                                     fmi3Float64 values[], size_t nValues) {
-    (void)vr; (void)nvr; (void)orders; (void)values; (void)nValues;
     return unsupported(i, __func__, "maxOutputDerivativeOrder = 0");
 }
 fmi3Status fmi3ActivateModelPartition(fmi3Instance i, fmi3ValueReference clockReference, fmi3Float64 activationTime) {
-    (void)clockReference; (void)activationTime;
     return unsupported(i, __func__, "scheduled execution is not supported");
 }

@@ -24,8 +24,7 @@ from harness import active
 from harness.active import ssp
 from harness.road import Bump, road_from_spec
 from harness.simulate import FMUSession, simulate
-from test_dropin import (BARE, OUTS, RUNS, _memcheck, _reports, _summary, assert_all_exit_zero, needs_valgrind,
-                         run_processes)
+from test_dropin import BARE, OUTS, PY_CASES, assert_all_exit_zero, c_host_cmd, needs_valgrind, run_processes
 
 SPEED = 80 / 3.6
 DT = 0.002
@@ -440,13 +439,11 @@ def c_host3(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def unzipped3(fmu3, tmp_path_factory):
-    dirs = []
-    for name in ("a", "b"):
-        d = tmp_path_factory.mktemp(f"unzip3_{name}")
-        with zipfile.ZipFile(fmu3) as z:
-            z.extractall(d)
-        dirs.append(d)
-    return dirs
+    """Two unzip folders of the FMI 3.0 TruckCab (a host may load it twice)."""
+    def unzip(d):
+        zipfile.ZipFile(fmu3).extractall(d)
+        return d
+    return [unzip(tmp_path_factory.mktemp(f"unzip3_{n}")) for n in "ab"]
 
 
 @pytest.fixture(scope="module")
@@ -460,19 +457,7 @@ def _bump(n):
     return Bump(height=0.05, length=1.0, at=8.0).axle_inputs(SPEED, t, tm.axle_positions(tm.DEFAULTS))
 
 
-def c_host3_cmd(c_host3, unzipped3, model3, tmp_path, steps=200, params=None, extra=()):
-    token, vr = model3
-    z, v = _bump(steps)
-    np.savetxt(tmp_path / "in.txt", np.hstack([z, v])[:steps], fmt="%.17g")
-    cmd = [str(c_host3), "--fmu", str(unzipped3[0]), "--id", "TruckCab", "--token", token, "--steps", str(steps),
-           "--dt", repr(DT), "--inputs", str(tmp_path / "in.txt"), "--out", str(tmp_path / "out.txt")]
-    for name in ROAD:
-        cmd += ["--input", str(vr[name])]
-    for name in OUTS:
-        cmd += ["--output", str(vr[name])]
-    for k, val in (params or {}).items():
-        cmd += ["--param", f"{vr[k]}={val!r}"]
-    return cmd + list(extra)
+c_host3_cmd = c_host_cmd          # the same options; --guid is the instantiation token
 
 
 def test_c_host3_without_environment_equals_fmpy(c_host3, unzipped3, model3, session3, tmp_path):
@@ -508,83 +493,32 @@ def test_c_host3_moved_fmu_says_what_was_looked_for(c_host3, unzipped3, model3, 
     ("two unzip folders loaded", ["--fmu2", None]),
 ])
 def test_c_host3_exits_cleanly(c_host3, unzipped3, model3, tmp_path, variant, extra):
-    extra = [str(unzipped3[1]) if x is None else x for x in extra]
-    runs = run_processes(c_host3_cmd(c_host3, unzipped3, model3, tmp_path, steps=100, extra=extra), env=BARE)
-    assert_all_exit_zero(runs, f"C host FMI 3.0 (env -i) | {variant}")
-    if "--fmu2" in extra:
-        out = np.loadtxt(tmp_path / "out.txt")
-        assert np.array_equal(out[:, 1:3], out[:, 3:5])
+    """test_dropin's case (RUNS fresh processes under env -i) with the FMI 3.0 host and FMU."""
+    from test_dropin import test_c_host_exits_cleanly as case
+    case(c_host3, unzipped3, model3, tmp_path, f"FMI 3.0 | {variant}", extra)
 
 
 @pytest.mark.slow
 @needs_valgrind
 def test_c_host3_under_valgrind(c_host3, unzipped3, model3, tmp_path):
-    log = tmp_path / "memcheck.txt"
-    run = _memcheck(c_host3_cmd(c_host3, unzipped3, model3, tmp_path, steps=200), log, env=BARE)
-    errors, text = _reports(log)
-    print(f"valgrind | C host FMI 3.0 (env -i), 200 steps, free + dlclose | {_summary(text)}")
-    assert not errors, errors[0]
-    assert run.returncode == 0, text[-4000:]
+    """test_dropin's memcheck case (nothing at all found, exit 0) with the FMI 3.0 host and FMU."""
+    from test_dropin import test_c_host_under_valgrind as case
+    print("valgrind | the next line is the FMI 3.0 C host")
+    case(c_host3, unzipped3, model3, tmp_path)
 
 
 # ---------------------------------------------- Python hosts in fresh processes
 PY3_CASES = {
-    "FMPy | simulate_fmu": '''
-import sys
-from fmpy import simulate_fmu
-r = simulate_fmu(sys.argv[1], stop_time=0.1, output_interval=0.01)
-assert len(r) == 11
-''',
-    "FMPy | FMU3Slave, two instances": '''
-import sys
-from fmpy import extract, read_model_description
-from fmpy.fmi3 import FMU3Slave
-md = read_model_description(sys.argv[1])
-vr = {v.name: v.valueReference for v in md.modelVariables}
-d = extract(sys.argv[1])
-out = []
-for name, k5 in (("a", 1.0e5), ("b", 1.5e5)):
-    f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TruckCab", instanceName=name)
-    f.instantiate()
-    f.enterInitializationMode(startTime=0.0)
-    f.setFloat64([vr["k5"]], [k5])
-    f.exitInitializationMode()
-    out.append(f)
-for k in range(50):
-    for f in out:
-        f.setFloat64([vr["road_z_1"], vr["road_v_1"]], [0.01, 0.0])
-        f.doStep(k * 0.002, 0.002)
-a, b = (f.getFloat64([vr["seat_az"]])[0] for f in out)
-assert a != b
-for f in out:
-    f.terminate()
-    f.freeInstance()
-''',
-    "FMPy | error path (k5 = -1 rejected)": '''
-import sys
-from fmpy import simulate_fmu
-from fmpy.fmi1 import FMICallException
-try:
-    simulate_fmu(sys.argv[1], stop_time=0.1, output_interval=0.01, start_values={"k5": -1.0})
-except FMICallException as e:
-    assert e.status == 3
-else:
-    raise SystemExit("k5 = -1 was accepted")
-''',
-    "ecospy in process | 50 steps": '''
-import sys
-from ecospy.EcosSimulation import EcosSimulation
-from ecospy.EcosSimulationStructure import EcosSimulationStructure
-ss = EcosSimulationStructure()
-ss.add_model("truck", sys.argv[1])
-with EcosSimulation(structure=ss, step_size=0.002) as sim:
-    sim.init()
-    for _ in range(50):
-        sim.step()
-    k5 = sim.get_real("truck::k5")
-    sim.terminate()
-assert k5 == 116e3, k5
-''',
+    "FMPy | simulate_fmu": PY_CASES["FMPy | simulate_fmu"],        # simulate_fmu reads the version itself
+    # test_dropin's FMU2Slave script in FMI 3.0 calls: the start time goes with entering initialization
+    "FMPy | FMU3Slave, two instances": PY_CASES["FMPy | FMU2Slave, two instances"].replace(
+        "fmpy.fmi2 import FMU2Slave", "fmpy.fmi3 import FMU3Slave").replace("FMU2Slave(", "FMU3Slave(").replace(
+        "f.setupExperiment(startTime=0.0)\n    f.enterInitializationMode()", "f.enterInitializationMode(startTime=0.0)"
+    ).replace("setReal(", "setFloat64(").replace("getReal(", "getFloat64("),
+    "FMPy | error path (k5 = -1 rejected)": PY_CASES["FMPy | error path (k5 = -1 rejected)"],
+    "proxyfmu (from ecospy) | 50 steps": PY_CASES["proxyfmu (from ecospy) | 50 steps"],
+    "ecospy in process | 50 steps": PY_CASES["proxyfmu (from ecospy) | 50 steps"].replace(
+        '"proxyfmu://localhost?file=" + ', ""),     # ecos's own loader (fmi4c) in this process
 }
 
 
@@ -596,6 +530,7 @@ def test_fmi3_python_hosts_exit_cleanly(case, fmu3, tmp_path):
         _ecospy()
     script = tmp_path / "host.py"
     script.write_text(PY3_CASES[case])
+    assert not any(w in PY3_CASES[case] for w in ("FMU2Slave", "setupExperiment", "setReal", "getReal"))
     runs = run_processes([sys.executable, str(script), str(fmu3)], cwd=tmp_path)
     assert_all_exit_zero(runs, f"FMI 3.0 | {case}")
 
@@ -626,34 +561,15 @@ def test_ecospy_hosts_the_fmi3_fmu_like_the_fmi2_one(fmu_path, fmu3):
 
 @pytest.mark.slow
 def test_ecos_command_line_runs_the_fmi3_ssp(fmu3, tmp_path):
-    """`ecos simulate` (C++, no Python) on RoadProfile + TruckCab, both FMI 3.0, under env -i."""
-    from test_hosts import _ecospy, _ssp
-    binaries = _ecospy()
-    path = _ssp(tmp_path, fmu3, "bump:height=0.05,length=1,at=8")
-    cmd = [str(binaries / "ecos"), "simulate", "--path", str(path), "--stopTime", "0.1", "--stepSize", str(DT),
-           "--parameterSet", "case", "-l", "warn", "--noCsv"]
-    runs = run_processes(cmd, env=BARE, cwd=tmp_path)
-    assert_all_exit_zero(runs, "ecos CLI FMI 3.0 (env -i) | RoadProfile + TruckCab SSP")
+    """`ecos simulate` (C++, no Python) on RoadProfile + TruckCab, both FMI 3.0, under env -i, RUNS
+    times: test_dropin's case on the FMI 3.0 FMUs."""
+    from test_dropin import test_ecos_command_line_exits_cleanly as case
+    print("exit-matrix | the next line is FMI 3.0")
+    case(fmu3, tmp_path)
 
-
-
-def test_active_ssp_with_fmi3_fmus_in_the_ecos_command_line(fmu_path, fmu3, tmp_path):
+def test_active_ssp_with_fmi3_fmus_in_the_ecos_command_line(fmu3, tmp_path):
     """The SSP written with the FMI 3.0 FMUs (RoadProfile + CabController + TruckCab, LQR) in the
-    C++ ecos executable gives the FMPy master's FMI 2.0 result (ecos's CSV has six decimals)."""
-    from harness import hosts
-    from test_active import HOST_N, HOST_STEP, _fmpy_master, _host_case
-    from test_hosts import _ecospy, _read_ecos_csv
-    binaries = _ecospy()
-    path, c, truck = _host_case(fmu3, tmp_path, "lqr", {})
-    ref = _fmpy_master(fmu_path, c, truck, "lqr", {}, "transfer")
-    cmd = [str(binaries / "ecos"), "simulate", "--path", str(path), "--stopTime", str(HOST_N * HOST_STEP),
-           "--stepSize", str(HOST_STEP), "--parameterSet", "case", "-l", "warn"]
-    run = subprocess.run(cmd, cwd=tmp_path, env=hosts.host_environment(), capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 0, run.stdout + run.stderr
-    res = _read_ecos_csv(tmp_path / "active.csv")
-    k = np.rint(res["time"] / HOST_STEP).astype(int)
-    for comp, o in [("truck", "seat_az"), ("truck", "cab_defl_front"), ("controller", "cab_force_front")]:
-        got, want = res[f"{comp}::{o}[REAL]"], ref[comp][o][k]
-        assert np.max(np.abs(got - want)) <= 1e-6 * np.abs(want).max() + 6e-7, o
-    assert np.abs(ref["controller"]["cab_force_front"]).max() > 100.0
+    C++ ecos executable gives the FMPy master's result: test_active's case on the FMI 3.0 files
+    (the master's own FMI 3.0 = FMI 2.0 agreement is tested above)."""
+    from test_active import test_ssp_in_the_ecos_command_line as ecos_case
+    ecos_case(fmu3, tmp_path)

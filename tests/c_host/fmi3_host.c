@@ -5,7 +5,7 @@
  * inputs from a text file, terminate, free, dlclose, exit.  No FMI library, no
  * Python.  The tests compile it with `cc -I<fmpy>/c-code` (tests/test_fmi3.py).
  *
- *   fmi3_host --fmu DIR --id MODEL_IDENTIFIER --token TOKEN [--steps N] [--dt H]
+ *   fmi3_host --fmu DIR --id MODEL_IDENTIFIER --token TOKEN (or --guid) [--steps N] [--dt H]
  *             [--param VR=VALUE]... [--input VR]... [--inputs FILE]
  *             [--output VR]... [--out FILE] [--fmu2 DIR] [--no-free] [--no-dlclose]
  *             [--misuse]
@@ -98,7 +98,7 @@ int main(int argc, char **argv) {
         if (!strcmp(a, "--fmu")) dir = v;
         else if (!strcmp(a, "--fmu2")) dir2 = v;
         else if (!strcmp(a, "--id")) id = v;
-        else if (!strcmp(a, "--token")) token = v;
+        else if (!strcmp(a, "--token") || !strcmp(a, "--guid")) token = v;    /* --guid as fmi_host.c */
         else if (!strcmp(a, "--steps")) steps = strtol(v, NULL, 10);
         else if (!strcmp(a, "--dt")) dt = strtod(v, NULL);
         else if (!strcmp(a, "--inputs")) inputs = v;
