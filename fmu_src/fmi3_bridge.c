@@ -158,8 +158,11 @@ static int make_slave(Inst *x) {
     }
     /* the slave only appends to its log list and the front empties it in place */
     PyObject *queue = ok ? bp_call(m[M_LOG_QUEUE], NULL, NULL, NULL) : NULL;
-    if (ok && (!queue || py.List_Size(queue) < 0)) {
-        if (queue) py.Err_Clear();
+    if (ok && !queue) {
+        py_error(x, "reading the slave's log queue");
+        ok = 0;
+    } else if (ok && py.List_Size(queue) < 0) {
+        py.Err_Clear();
         notef(x, fmi3Error, "the slave's log queue is not a list");
         ok = 0;
     }

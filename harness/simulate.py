@@ -511,40 +511,46 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
     if inputs.shape[1] != len(in_vr):
         raise ValueError(f"inputs have {inputs.shape[1]} columns for {len(in_vr)} value references")
     comp = fmu.component
-    if "fmi3DoStep" in fmu._functions:
-        from ctypes import c_bool
-        s3 = _raw(fmu, "fmi3SetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
-        g3 = _raw(fmu, "fmi3GetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
-        d3 = _raw(fmu, "fmi3DoStep", c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
-        flags = (c_bool * 3)()
-        last = c_double()
-        a_ev, a_term, a_early = (ctypes.addressof(flags) + i * ctypes.sizeof(c_bool) for i in range(3))
-        a_last = ctypes.addressof(last)
-
-        def set_real(c, vr, n, values):
-            return s3(c, vr, n, values, n)
-
-        def get_real(c, vr, n, values):
-            return g3(c, vr, n, values, n)
-
-        def do_step(c, t, h, no_set):
-            return d3(c, t, h, True, a_ev, a_term, a_early, a_last)
-    else:
-        set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
-        get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
-        do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
     vr_in = (ctypes.c_uint * len(in_vr))(*in_vr)
     vr_out = (ctypes.c_uint * len(out_vr))(*out_vr)
     vin, vout = ctypes.addressof(vr_in), ctypes.addressof(vr_out)
     nin, nout = len(in_vr), len(out_vr)
     a_in, a_out = inputs.ctypes.data, out.ctypes.data
     row_in, row_out = inputs.strides[0], out.strides[0]
+    if "fmi3DoStep" in fmu._functions:
+        _step_loop3(fmu, comp, vin, nin, a_in, row_in, vout, nout, a_out, row_out, n, start_time, dt, progress)
+        return
+    set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
+    get_real = _raw(fmu, "fmi2GetReal", c_void_p, c_size_t, c_void_p)
+    do_step = _raw(fmu, "fmi2DoStep", c_double, c_double, c_int)
     if get_real(comp, vout, nout, a_out) > 1:
         raise FMUError("fmi2GetReal failed at the start time")
     for k in range(n - 1):
         # a status above fmi2Warning stops the loop at that call
         if (set_real(comp, vin, nin, a_in + k * row_in) > 1 or do_step(comp, start_time + k * dt, dt, 1) > 1
                 or get_real(comp, vout, nout, a_out + (k + 1) * row_out) > 1):
+            raise FMUError(f"the FMU failed in the step from t = {start_time + k * dt:.9g} s")
+        if progress is not None and k % 512 == 0:
+            progress(k + 1)
+
+
+def _step_loop3(fmu, comp, vin, nin, a_in, row_in, vout, nout, a_out, row_out, n, start_time, dt, progress):
+    """step_loop's loop on an FMU3Slave: fmi3SetFloat64/fmi3DoStep/fmi3GetFloat64 with their
+    FMI 3.0 arguments (nValues, and the step's out-arguments into preallocated memory)."""
+    import ctypes
+    from ctypes import c_bool, c_double, c_size_t, c_void_p
+    set_f64 = _raw(fmu, "fmi3SetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
+    get_f64 = _raw(fmu, "fmi3GetFloat64", c_void_p, c_size_t, c_void_p, c_size_t)
+    do_step = _raw(fmu, "fmi3DoStep", c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p)
+    flags, last = (c_bool * 3)(), c_double()
+    ev, term, early = (ctypes.addressof(flags) + i * ctypes.sizeof(c_bool) for i in range(3))
+    a_last = ctypes.addressof(last)
+    if get_f64(comp, vout, nout, a_out, nout) > 1:
+        raise FMUError("fmi3GetFloat64 failed at the start time")
+    for k in range(n - 1):
+        if (set_f64(comp, vin, nin, a_in + k * row_in, nin) > 1
+                or do_step(comp, start_time + k * dt, dt, True, ev, term, early, a_last) > 1
+                or get_f64(comp, vout, nout, a_out + (k + 1) * row_out, nout) > 1):
             raise FMUError(f"the FMU failed in the step from t = {start_time + k * dt:.9g} s")
         if progress is not None and k % 512 == 0:
             progress(k + 1)
