@@ -96,10 +96,11 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     state = _file_state(path)
     if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
         return path
-    default = path in (build_fmu.default_fmu_path(), build_fmu.default_fmu3_path())
-    target = build_fmu.default_fmu_path() if path == build_fmu.default_fmu3_path() else path
+    here = path.absolute()          # dist/fmi3/TruckCab.fmu is built with dist/TruckCab.fmu: one build, one lock
+    default = here in (build_fmu.default_fmu_path().absolute(), build_fmu.default_fmu3_path().absolute())
+    target = build_fmu.default_fmu_path() if here == build_fmu.default_fmu3_path().absolute() else path
     if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
-        with _build_lock(target):        # dist/fmi3/ is built with dist/TruckCab.fmu: one lock
+        with _build_lock(target):
             if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
                 build_fmu.build(target, quiet=quiet)
     elif not path.exists():

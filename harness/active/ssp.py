@@ -126,10 +126,12 @@ def main(argv=None) -> int:
     ap.add_argument("--dest", default=None, help="output .ssp (default dist/TruckCabActive.ssp beside the FMUs)")
     ap.add_argument("--road", default="paper", help="RoadProfile's road spec (default paper)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fmu", default=None, help="TruckCab.fmu whose siblings go in (dist/fmi3/TruckCab.fmu: the "
+                    "FMI 3.0 FMUs; default dist/TruckCab.fmu)")
     args = ap.parse_args(argv)
-    paths = active.fmu_paths()
+    paths = active.fmu_paths(args.fmu)
     dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
-    write_ssp(dest, study_cases(args.road, args.seed))
+    write_ssp(dest, study_cases(args.road, args.seed), fmu=paths["truck"])
     print(f"wrote {dest}: parameter sets {', '.join(study_cases())}")
     return 0
 
