@@ -14,6 +14,13 @@
    interpreter is found, the variables from the model description, the
    guarantees) and the cross-check reference results (extra/TruckCab_in.csv,
    _ref.csv, _ref.opt) are added.
+4. The FMI 3.0 twin of each FMU goes to dist/fmi3/ (same name): the same
+   resources/ (Python slave and model code) and value references, the model
+   description written by fmu_src/fmi3_description.py from the slave's own
+   variables, and binaries/x86_64-linux/<id>.so compiled from
+   fmu_src/fmi3_bridge.c (the FMI 3.0 front of the same bridge); its own
+   cross-check files (dist/fmi3/TruckCab_in.csv, _ref.csv, _ref.opt) are made
+   by FMPy from the FMI 3.0 FMU.  No Windows binary in the FMI 3.0 FMUs.
 A hash of the sources is stored in resources/source_hash.txt so that the
 harness can tell a stale FMU.
 """
@@ -38,6 +45,10 @@ ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
 BRIDGE = "fmi2_bridge.c"            # the FMI 2 front (the fmi2* functions)
 BRIDGE_PYTHON = ["bridge_python.c", "bridge_python.h"]   # finding/starting Python, shared by the fronts
+BRIDGE3 = "fmi3_bridge.c"           # the FMI 3 front (the fmi3* functions)
+FMI3_DESCRIPTION = "fmi3_description.py"
+FMI3_DIR = "fmi3"                      # dist/fmi3/: the FMI 3.0 twins
+FMI3_PLATFORM = "x86_64-linux"
 ENV_RECORD = "python_environment.txt"
 CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "iso_weighting.py"]
 CONTROL_FACADE = "cab_controller_fmu.py"
@@ -50,11 +61,16 @@ def default_fmu_path() -> Path:
     return Path(env) if env else HERE / "dist" / f"{MODEL_IDENTIFIER}.fmu"
 
 
+def default_fmu3_path() -> Path:
+    """dist/fmi3/TruckCab.fmu beside the FMI 2.0 default (built with it)."""
+    return default_fmu_path().parent / FMI3_DIR / f"{MODEL_IDENTIFIER}.fmu"
+
+
 def source_hash() -> str:
     """Hash of everything that goes into the FMU (sources, bridge, docs, this script)."""
     h = hashlib.sha256()
     files = [SRC / f for f in [FACADE, BRIDGE, *BRIDGE_PYTHON, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
-                               *CONTROL_FILES]]
+                               *CONTROL_FILES, BRIDGE3, FMI3_DESCRIPTION]]
     files += [HERE / "docs" / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
@@ -81,9 +97,10 @@ GLIBC_BASELINE = (2, 17)       # manylinux2014: RHEL/CentOS 7, Ubuntu 14.04, Deb
 ALLOWED_NEEDED = {"libc.so.6", "libdl.so.2", "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1"}
 
 
-def _compile_bridge(out: Path, identifier: str) -> None:
-    """Compile the FMI 2 front and the shared Python part into the FMU's linux64 binary
-    (no libpython link; glibc 2.17 baseline, checked after linking)."""
+def _compile_bridge(out: Path, identifier: str, front: str = BRIDGE, defines=()) -> None:
+    """Compile the FMI 2 front (or ``front``: the FMI 3 one) and the shared Python part into the
+    FMU's binary (no libpython link; glibc 2.17 baseline, checked after linking); ``defines``:
+    more -D options."""
     import fmpy
     headers = Path(fmpy.__file__).parent / "c-code"
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -93,8 +110,8 @@ def _compile_bridge(out: Path, identifier: str) -> None:
     # libdl.so.2 by its soname: glibc >= 2.34 has no libdl.so for -ldl (dlopen is in libc), but an
     # older glibc has dlopen@GLIBC_2.2.5 only there; --no-as-needed keeps it NEEDED
     cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall",
-           "-Wno-format-truncation", f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', str(SRC / BRIDGE),
-           str(SRC / BRIDGE_PYTHON[0]), "-Wl,--no-as-needed", "-l:libdl.so.2", "-o", str(out)]
+           "-Wno-format-truncation", f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', *defines,
+           str(SRC / front), str(SRC / BRIDGE_PYTHON[0]), "-Wl,--no-as-needed", "-l:libdl.so.2", "-o", str(out)]
     subprocess.run(cmd, check=True)
     problems = binary_problems(out)
     if problems:
@@ -154,6 +171,49 @@ def required_modules(files) -> list:
     return sorted(found - own - std)
 
 
+def _slave(facade: str):
+    """An instance of the facade's slave class, imported from fmu_src/ as the FMU imports it."""
+    import importlib
+    import inspect
+    sys.path.insert(0, str(SRC))
+    try:
+        mod = importlib.import_module(Path(facade).stem)
+        from fmi_plumbing import GuardedSlave
+    finally:
+        sys.path.remove(str(SRC))
+    cls = [c for c in vars(mod).values() if inspect.isclass(c) and issubclass(c, GuardedSlave)
+           and c.__module__ == mod.__name__]
+    return cls[0](instance_name="build", resources=None)
+
+
+def _package_fmi3(raw: Path, facade: str, identifier: str, staged: Path, tmp: Path) -> None:
+    """The FMI 3.0 twin of a built FMI 2.0 FMU: its resources, an FMI 3.0 model description from
+    the same slave, the FMI 3.0 front of the bridge, documentation/index.html from its own model
+    description."""
+    import re
+    sys.path.insert(0, str(SRC))
+    try:
+        import fmi3_description
+    finally:
+        sys.path.remove(str(SRC))
+    slave = _slave(facade)
+    bridge = tmp / f"{identifier}_bridge3.so"
+    _compile_bridge(bridge, identifier, BRIDGE3, [f"-DFMI3_TIME_VR={fmi3_description.time_value_reference(slave)}u"])
+    with zipfile.ZipFile(raw) as zin:
+        md2 = zin.read("modelDescription.xml").decode()
+        token = re.search(r'guid="([^"]+)"', md2).group(1)
+        xml = fmi3_description.model_description(slave, token, identifier)
+        with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
+            zout.writestr("modelDescription.xml", xml)
+            for item in zin.infolist():
+                if item.filename.startswith("resources/") and not item.is_dir():
+                    zout.writestr(item.filename, zin.read(item))
+            requires = [m for m in _record_value(zin.read(f"resources/{ENV_RECORD}").decode(), "requires").split(",")
+                        if m]
+            zout.writestr("documentation/index.html", documentation_html(identifier, xml.encode(), requires))
+            zout.write(bridge, f"binaries/{FMI3_PLATFORM}/{identifier}.so")
+
+
 def python_environment(requires=("numpy", "scipy")) -> str:
     """resources/python_environment.txt: the interpreter that built the FMU, which the
     bridge starts in a host without Python, and the modules the model needs."""
@@ -174,13 +234,25 @@ def python_environment(requires=("numpy", "scipy")) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _record_value(text: str, key: str) -> str:
+    """The value of ``key=`` in resources/python_environment.txt ('' if absent)."""
+    for line in text.splitlines():
+        k, sep, v = line.partition("=")
+        if sep and k.strip() == key:
+            return v.strip()
+    return ""
+
+
 def _variables_table(md_xml: bytes) -> str:
-    """One HTML row per ScalarVariable of the model description."""
+    """One HTML row per variable of the model description (FMI 2.0 ScalarVariable, or FMI 3.0's
+    typed elements under ModelVariables)."""
     import xml.etree.ElementTree as ET
     root = ET.fromstring(md_xml)
     rows = []
-    for sv in root.iter("ScalarVariable"):
-        typ = next(iter(sv))
+    fmi3 = root.get("fmiVersion", "").startswith("3")
+    variables = list(root.find("ModelVariables")) if fmi3 else list(root.iter("ScalarVariable"))
+    for sv in variables:
+        typ = sv if fmi3 else next(iter(sv))
         rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if ("min" in typ.attrib or "max" in typ.attrib) else ""
         cells = [sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"), typ.tag,
                  typ.get("start", ""), typ.get("unit", ""), rng, sv.get("description", "")]
@@ -198,6 +270,11 @@ def documentation_html(identifier: str, md_xml: bytes, requires) -> str:
     root = ET.fromstring(md_xml)
     pkgs = " and ".join(requires) if requires else "no packages beyond the standard library"
     built_with = platform.python_version()
+    v3 = root.get("fmiVersion", "").startswith("3")
+    fmi, binaries = ("fmi3", "binaries/x86_64-linux") if v3 else ("fmi2", "binaries/linux64")
+    instantiate = "fmi3InstantiateCoSimulation" if v3 else "fmi2Instantiate"
+    windows = ("<li>No Windows binary.</li>" if v3 else
+               "<li>Windows (binaries/win64) is pythonfmu's own binary, untested, without the guarantees below.</li>")
     model_part = ""
     if identifier == MODEL_IDENTIFIER:
         model_md = (HERE / "docs" / "model.md").read_text() if (HERE / "docs" / "model.md").exists() else ""
@@ -217,14 +294,14 @@ resources/), version {html.escape(root.get("version", ""))}, generated {html.esc
 
 <h2>What the receiving machine needs</h2>
 <ul>
-<li><b>Linux x86-64 with glibc 2.17 or newer</b> (binaries/linux64: RHEL/CentOS/Rocky/Alma 7, 8, 9, Ubuntu 14.04
+<li><b>Linux x86-64 with glibc 2.17 or newer</b> ({binaries}: RHEL/CentOS/Rocky/Alma 7, 8, 9, Ubuntu 14.04
 and newer, Debian 8 and newer, SLES 12 and 15). The binary needs only libc.so.6 and libdl.so.2, both part of glibc.</li>
 <li><b>CPython 3.8 or newer with {html.escape(pkgs)}</b>, built with a shared libpython (python.org and pyenv
 with --enable-shared builds, a distribution's python3 with its libpython3.X package, or a venv of one).
 The binary accepts any 3.8 or newer. This FMU was built with Python {built_with}; the project's tests
 ran it with CPython 3.8.18, 3.10.13, 3.11.7, 3.12.1 and 3.13.0 (numpy and scipy from PyPI).</li>
 <li>Nothing to set up in the host: no LD_PRELOAD, PYTHONPATH or PATH change.</li>
-<li>Windows (binaries/win64) is pythonfmu's own binary, untested, without the guarantees below.</li>
+{windows}
 </ul>
 
 <h2>How the Python interpreter is found</h2>
@@ -239,15 +316,15 @@ libpython and finds {html.escape(pkgs)} (each is checked in a short subprocess b
 </ol>
 <p><code>TRUCKCAB_LIBPYTHON</code> names the shared library of the interpreter TRUCKCAB_PYTHON names, for one whose
 library is not where it says; set alone it is refused with a message. When TRUCKCAB_PYTHON is set but not
-usable, the FMU uses the next candidate and logs a Warning saying why. When none fits, fmi2Instantiate
+usable, the FMU uses the next candidate and logs a Warning saying why. When none fits, {instantiate}
 returns NULL and logs one message listing every candidate tried, why each was rejected (a missing package
 with the pip command for that interpreter) and the fix.</p>
 
 <h2>Guarantees</h2>
 <ul>
 <li>A rejected value (out of range, non-finite, an unknown string, a fixed parameter after initialization)
-returns fmi2Error and logs one message naming the variable and the allowed range; nothing is changed and the
-instance stays usable. A Python exception in the model is fmi2Error with its text, never fmi2Fatal.
+returns {fmi}Error and logs one message naming the variable and the allowed range; nothing is changed and the
+instance stays usable. A Python exception in the model is {fmi}Error with its text, never {fmi}Fatal.
 Warning and Error messages reach the logger whether or not debug logging is on.</li>
 <li>Any unzip folder works: spaces, %, non-ASCII (UTF-8) characters, long paths; the resource location
 may be percent-encoded (as FMI asks) or not.</li>
@@ -263,9 +340,10 @@ may be percent-encoded (as FMI asks) or not.</li>
 """
 
 
-def _package(facade: str, files, identifier: str, staged: Path, tmp: Path) -> None:
+def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, fmi3: Path | None = None) -> None:
     """pythonfmu build, then the project's FMI bridge as the whole linux64 binary and
-    documentation/index.html from the model description."""
+    documentation/index.html from the model description; with ``fmi3`` also the FMI 3.0
+    twin there."""
     from pythonfmu.builder import FmuBuilder
     raw = FmuBuilder.build_FMU(SRC / facade, dest=tmp / f"raw_{identifier}.fmu",
                                project_files=[SRC / f for f in files],
@@ -285,6 +363,8 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path) -> No
         zout.writestr(f"resources/{ENV_RECORD}", python_environment(requires))
         zout.writestr("documentation/index.html", documentation_html(identifier, md_xml, requires))
         zout.writestr("resources/source_hash.txt", source_hash())
+    if fmi3 is not None:
+        _package_fmi3(staged, facade, identifier, fmi3, tmp)
 
 
 def _install(staged: Path, target: Path) -> None:
@@ -302,32 +382,47 @@ def _install(staged: Path, target: Path) -> None:
 
 
 def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,
-          with_road: bool = True) -> Path:
-    """Build TruckCab.fmu (and RoadProfile.fmu beside it); returns TruckCab's path.
+          with_road: bool = True, with_fmi3: bool = True) -> Path:
+    """Build TruckCab.fmu (and RoadProfile.fmu, CabController.fmu beside it, and with
+    with_fmi3 their FMI 3.0 twins in fmi3/ beside them); returns TruckCab's path.
     Each FMU is assembled in a temporary folder and moved into place, so an
     interrupted build never leaves a half-written FMU."""
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
     fmu.parent.mkdir(parents=True, exist_ok=True)
+    dir3 = fmu.parent / FMI3_DIR
+    if with_fmi3:
+        dir3.mkdir(exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="truckcab_build_") as tmp:
         tmp = Path(tmp)
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
-        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp)
+        (tmp / FMI3_DIR).mkdir()
+
+        def twin(name):
+            return tmp / FMI3_DIR / name if with_fmi3 else None
+        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, twin(staged.name))
         if with_reference:
             from harness import reference   # needs the FMU itself: built and run here
             reference.add_reference_results(staged, fmu.parent)
+            if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
+                reference.add_reference_results(twin(staged.name), dir3)
         _install(staged, fmu)
+        if with_fmi3:
+            _install(twin(staged.name), dir3 / fmu.name)
         if with_road:
             road = tmp / "RoadProfile.fmu"
-            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp)
+            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, twin(road.name))
             _install(road, fmu.parent / "RoadProfile.fmu")
             ctrl = tmp / "CabController.fmu"
-            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp)
+            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, twin(ctrl.name))
             _install(ctrl, fmu.parent / "CabController.fmu")
+            if with_fmi3:
+                _install(twin(road.name), dir3 / road.name)
+                _install(twin(ctrl.name), dir3 / ctrl.name)
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
-                                 if with_road else ""))
+                                 if with_road else "") + (f"; FMI 3.0: {dir3}/" if with_fmi3 else ""))
     return fmu
 
 
@@ -335,8 +430,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dest", help="output .fmu path or folder (default dist/TruckCab.fmu)")
     ap.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
+    ap.add_argument("--no-fmi3", action="store_true", help="skip the FMI 3.0 twins (fmi3/ beside the FMUs)")
     args = ap.parse_args(argv)
-    build(args.dest, with_reference=not args.no_reference)
+    build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3)
     return 0
 
 
