@@ -37,6 +37,61 @@ ISO8608_GD0 = {c: 16e-6 * 4 ** i for i, c in enumerate("ABCDEFGH")}
 # an event road must be sampled with at least this many steps per shortest period (project
 # choice: a half-cosine bump over 4.5 steps gave 1/3 of its resolved seat rms)
 MIN_STEPS_PER_PERIOD = 10
+# a road's elevation, m: the lowest and highest roads on Earth lie within this (a profile
+# may carry its altitude); beyond it a CSV value is a unit or format error, not a road
+MAX_ELEVATION = 1e4
+# peak memory of a CSV profile per row, bytes: the parsed columns (16), the PCHIP
+# interpolant and its derivative (56), the parser's block and the checks' temporaries
+CSV_BYTES_PER_ROW = 160
+CSV_BLOCK_ROWS = 1 << 16
+
+
+def regular_file(path, what: str) -> int:
+    """Size (bytes) of ``path`` if it is a regular, readable file; else ValueError naming
+    ``what`` and the path.  A FIFO, a device or a socket is refused without opening it
+    (reading one would block or never end)."""
+    import os
+    import stat
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ValueError(f"{what} {path} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: cannot read it: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ValueError(f"{what} {path} is a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else \
+            "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a regular file"
+        raise ValueError(f"{what} {path} is {kind}: give a regular file")
+    if not os.access(path, os.R_OK):
+        raise ValueError(f"{what} {path}: cannot read it: permission denied")
+    return st.st_size
+
+
+def csv_rows(path) -> int:
+    """Lines of a CSV file, counted in constant memory (the size of the profile before it is read)."""
+    n = 0
+    last = b"\n"
+    with open(path, "rb") as fh:
+        while True:
+            block = fh.read(1 << 20)
+            if not block:
+                break
+            n += block.count(b"\n")
+            last = block[-1:]
+    return n + (last != b"\n")
+
+
+def spec_input_bytes(spec: str) -> float:
+    """Peak memory (bytes) the road ``spec`` needs to be read (a CSV profile: by its rows),
+    found before reading it; 0 for analytic and random roads (their cost is per step)."""
+    kind, _, rest = str(spec).partition(":")
+    if kind.strip().lower() != "csv" or not rest:
+        return 0.0
+    regular_file(rest, "road CSV")
+    return float(csv_rows(rest)) * CSV_BYTES_PER_ROW
 
 
 def _round_down(x: float) -> str:
@@ -456,7 +511,11 @@ class MeasuredRoad(Road):
         if d.size < 2:
             raise ValueError("a measured profile needs at least 2 points (distance, elevation)")
         if not np.all(np.isfinite(d)) or not np.all(np.isfinite(z)):
-            raise ValueError("the measured profile has non-finite values")
+            raise ValueError(f"road {name}: the measured profile has non-finite values")
+        big = np.flatnonzero(np.abs(z) > MAX_ELEVATION)
+        if big.size:
+            raise ValueError(f"road {name}: elevation {z[big[0]]:g} m at distance {d[big[0]]:g} m is out of "
+                             f"range: a road's elevation must be within +-{MAX_ELEVATION:g} m (metres, not mm?)")
         if np.any(np.diff(d) <= 0):
             raise ValueError("the measured profile's distances must increase strictly")
         if np.ptp(z) == 0:
@@ -491,35 +550,43 @@ class MeasuredRoad(Road):
     @classmethod
     def from_csv(cls, path) -> "MeasuredRoad":
         path = Path(path)
-        if not path.exists():
-            raise ValueError(f"road CSV {path} does not exist")
-        if path.is_dir():
-            raise ValueError(f"road CSV {path} is a folder, not a file")
+        regular_file(path, "road CSV")           # a FIFO or a device would block
         try:
             with path.open(newline="", encoding="utf-8-sig") as fh:   # -sig: a byte-order mark is not data
-                rows = cls._read_rows(fh, path)
+                d, z = cls._read_rows(fh, path)
         except UnicodeDecodeError as exc:
             raise ValueError(f"road CSV {path}: not UTF-8 text (byte {exc.start})") from None
         except OSError as exc:
             raise ValueError(f"road CSV {path}: cannot read it: {exc.strerror or exc}") from None
-        if not rows:
+        if not d.size:
             raise ValueError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
-        d, z = np.array(rows).T
-        return cls(d, z, name=f"csv:{path.name}")
+        try:
+            return cls(d, z, name=f"csv:{path.name}")
+        except ValueError as exc:
+            msg = str(exc).replace(f"road csv:{path.name}: ", "")
+            raise ValueError(f"road CSV {path}: {msg}") from None
 
     @staticmethod
     def _read_rows(fh, path):
-        rows = []
+        """(distance, elevation) arrays, parsed in blocks of rows (no Python object per row survives)."""
+        blocks, rows, first = [], [], True
         for k, row in enumerate(csv.reader(fh)):
             if not row or row[0].strip().startswith("#"):
                 continue
             try:
                 rows.append((float(row[0]), float(row[1])))
             except (ValueError, IndexError):
-                if rows or k > 0:        # only the first line may be a header
+                if not first:        # only the first line may be a header
                     raise ValueError(f"road CSV {path}, line {k + 1}: expected 'distance, elevation' "
                                      f"numbers, got {row!r}") from None
-        return rows
+            first = False
+            if len(rows) == CSV_BLOCK_ROWS:
+                blocks.append(np.array(rows, dtype=float))
+                rows = []
+        blocks.append(np.array(rows, dtype=float).reshape(-1, 2))
+        both = np.concatenate(blocks)
+        del blocks
+        return both[:, 0].copy(), both[:, 1].copy()
 
 
 # ---------------------------------------------------------------------------

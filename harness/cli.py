@@ -12,10 +12,15 @@
 """
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 from pathlib import Path
+
+if __name__ == "__main__" or Path(sys.argv[0]).name == "truckcab":     # run as the program:
+    from harness import interrupts as _early          # a signal during the imports below is one line too
+    _early.exit_on_signal()
+
+import argparse
+import math
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -128,12 +133,38 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
 
 def _params(args) -> Dict[str, float]:
     from harness import readings
-    params = readings.params(args.reading, _parse_set(args.set))   # --set on top of the reading
+    sets = _parse_set(args.set)
+    if "speed" in sets:
+        raise CLIError("give the speed with --speed-kmh, not --set speed")
+    for name, value in sets.items():      # the range of truckcab_model.PARAMS, as the FMU's min/max
+        try:
+            tm.check_ranges({name: value})
+        except tm.ParameterError:
+            spec = tm.PARAM_BY_NAME[name]
+            raise CLIError(f"--set {name}={value:g}: {spec.description.lower()} must be {spec.range_text()} "
+                           f"{spec.unit}") from None
+    params = readings.params(args.reading, sets)   # --set on top of the reading
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
     tm.check_parameters(params, args.suspension)
     return params
+
+
+def _road(args, speed: float, check_memory: bool = True):
+    """The road of --road (as the reading defines it); errors name --road and its value.
+    A CSV profile's memory is checked from its size before it is read."""
+    import re
+    from harness import readings
+    from harness.road import spec_input_bytes
+    from harness.simulate import check_inputs_memory
+    try:
+        if check_memory:
+            check_inputs_memory(spec_input_bytes(args.road), f"--road {args.road}")
+        return readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
+    except ValueError as exc:
+        msg = re.sub(r"^road (?:[a-z0-9]+|'[^']*'|\"[^\"]*\"): ", "", str(exc))
+        raise CLIError(f"--road {args.road}: {msg}") from None
 
 
 def _inputs_record(args, params, **more):
@@ -160,11 +191,16 @@ def cmd_ride(args) -> int:
         control = active.ride_controller(args)     # takes the controller.* items out of args.set
     params = _params(args)
     speed = params["speed"]
-    road = readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
+    road = _road(args, speed)
     settle = _settle(args, road)
-    warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
-    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS))
-    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6)
+    try:
+        warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
+    except ValueError as exc:
+        raise CLIError(f"--road {args.road}: {str(exc).split(': ', 1)[-1]}") from None
+    from harness.road import spec_input_bytes
+    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS), extra_bytes=spec_input_bytes(args.road))
+    folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6,
+                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
     with folder:
         fmu = ensure_fmu(args.fmu)
         for w in warnings:
@@ -226,10 +262,12 @@ def cmd_analyze(args) -> int:
     from harness.road import RandomRoad
 
     params = _params(args)
-    road = readings.road_from_spec(args.reading, args.road, params["speed"], seed=args.seed)
+    if args.road.partition(":")[0].strip().lower() not in ("paper", "iso8608"):
+        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+    road = _road(args, params["speed"])
     if not isinstance(road, RandomRoad):
-        raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
-    folder = run_folder(args.out, "analyze", 5e6)
+        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+    folder = run_folder(args.out, "analyze", 5e6, files=("psd.png", "spectra.csv"))
     with folder:
         model = tm.build_model(params, args.suspension)
         equivalent = None

@@ -16,10 +16,17 @@ process without any cleanup) by one handler that records the signal.
 
 The command line turns ``Interrupted`` into the line "interrupted" and exit
 status 128 + signal number (130 for SIGINT, 143 for SIGTERM).
+
+Before ``install()`` (while the program imports its modules) and after the command
+has returned (its output committed, the process exiting), ``exit_on_signal()``
+holds the same promise: nothing is half done then, so the handler writes the
+line and leaves at once.
 """
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from contextlib import contextmanager
 from typing import Optional
 
@@ -48,6 +55,22 @@ def _handler(signum, frame):
     if _depth == 0 and not _raised:
         _raised = True
         raise Interrupted(signum)
+
+
+def exit_on_signal(line: bytes = b"truckcab: interrupted\n") -> None:
+    """SIGINT/SIGTERM: flush what was printed, write ``line`` to stderr, exit 128 + signal
+    (for the moments when there is nothing to clean: the imports at start, the exit)."""
+    def leave(signum, frame):
+        try:
+            sys.stdout.flush()
+        except Exception:          # a flush cut by the signal itself, a closed pipe
+            pass
+        try:
+            os.write(2, line)
+        finally:
+            os._exit(128 + signum)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, leave)
 
 
 def install():

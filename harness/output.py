@@ -13,6 +13,10 @@
 * ``strict_json``: JSON that strict parsers accept (NaN and infinities as null).
 * ``print_table``: the metric table of ``ride``/``analyze``/``optimize``.
 
+* ``clean_stale``: temporary files and folders of earlier runs that died (SIGKILL, power
+  loss) are removed by the next run; every such name carries its owner's process id and
+  only those of processes no longer alive are touched.
+
 Write failures become ``OutputError`` with the path and the OS's reason.
 """
 from __future__ import annotations
@@ -23,6 +27,7 @@ import fcntl
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -97,13 +102,97 @@ def out_path(out, default: str) -> Path:
     return Path(out) if out else Path("truckcab_out") / default
 
 
-def run_folder(out, default: str, need_bytes: float = 0.0) -> "RunFolder":
+def run_folder(out, default: str, need_bytes: float = 0.0, files: Iterable[str] = (),
+               folders: Iterable[str] = ()) -> "RunFolder":
     """The command's output folder (``--out`` or truckcab_out/<default>), checked before any
-    work: a folder or creatable, writable, room for ``need_bytes``."""
+    work: a folder or creatable, writable, room for ``need_bytes``, and each of ``files``
+    and ``folders`` (what the run will write into it) is absent or of that kind."""
     path = out_path(out, default)
     check_folder(path)
     check_room(path, int(need_bytes))
-    return RunFolder(path)
+    check_names(path, files, folders)
+    return RunFolder(path, files, folders)
+
+
+def check_names(path, files: Iterable[str] = (), folders: Iterable[str] = ()) -> None:
+    """Raise OutputError if a file the run writes is a folder in ``path`` (or a folder it
+    writes is a file): found before the run, not after it has replaced the other files."""
+    path = Path(path)
+    for name in files:
+        p = path / name
+        if p.is_dir() and not p.is_symlink():
+            raise OutputError(p, "it is a folder, but the run writes a file there: move it away or choose "
+                                 "another --out")
+    for name in folders:
+        p = path / name
+        if p.exists() and not p.is_dir():
+            raise OutputError(p, "it is a file, but the run writes a folder there: move it away or choose "
+                                 "another --out")
+
+
+# ---------------------------------------------------------------------------
+# leftovers of dead runs
+# ---------------------------------------------------------------------------
+
+_PID = re.compile(r"(?:\.tmp-|\.old-|\.)(\d+)-[a-z0-9_]{8}(?:\.part)?$")     # mkstemp/mkdtemp: 8 characters
+
+
+def pid_alive(pid: int) -> bool:
+    """True if a process ``pid`` exists (of any user)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove(path: str) -> None:
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        _unlink(path)
+
+
+def clean_stale(folder, patterns: Iterable[str], pid_pattern=None) -> int:
+    """Remove entries of ``folder`` matching one of the glob ``patterns`` whose owner process
+    (the number ``pid_pattern`` finds in the name) is no longer alive; returns how many.
+    Entries of live processes, and names without a process id, are left alone."""
+    import glob
+    rx = re.compile(pid_pattern) if pid_pattern else _PID
+    n = 0
+    for pat in patterns:
+        for entry in glob.glob(os.path.join(glob.escape(str(folder)), pat)):
+            m = rx.search(os.path.basename(entry))
+            if m is None:
+                continue
+            pid = int(m.group(1))
+            if pid != os.getpid() and not pid_alive(pid):
+                _remove(entry)
+                n += 1
+    return n
+
+
+def clean_output_leftovers(path) -> None:
+    """What dead runs left beside and in the output folder ``path``: .NAME.tmp-PID-*
+    (run folders), .NAME.old-PID-* (swapped-out folders), .FILE.PID-*.part (atomic files)."""
+    path = Path(path).absolute()
+    if path.parent.is_dir():
+        clean_stale(path.parent, [f".{path.name}.tmp-*", f".{path.name}.old-*"])
+    if path.is_dir():
+        clean_stale(path, [".*.part"])
+
+
+def clean_temp_leftovers() -> None:
+    """What dead runs left in the temporary directory: FMU extraction folders
+    (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu) and the
+    sweeps' dask folders (truckcab_dask_PID_*)."""
+    tmp = tempfile.gettempdir()
+    clean_stale(tmp, ["truckcab_fmu_*", "truckcab_dask_*"], r"^truckcab_(?:fmu|dask)_(\d+)_")
+    clean_stale(tmp, ["truckcab-*.fmu"], r"-(\d+)\.fmu$")
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -111,7 +200,7 @@ def atomic_write_text(path, text: str) -> Path:
     path = Path(path)
     fd, tmp = None, None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".part", dir=path.parent)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fd = None
             fh.write(text)
@@ -253,12 +342,15 @@ class RunFolder:
     not write are kept.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, files: Iterable[str] = (), folders: Iterable[str] = ()):
         self.path = check_folder(path)
+        self.files, self.folders = tuple(files), tuple(folders)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            clean_output_leftovers(self.path)
             with interrupts.deferred():
-                self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp-", dir=self.path.parent))
+                self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp-{os.getpid()}-",
+                                                 dir=self.path.parent))
         except OSError as exc:
             raise OutputError(self.path, _reason(exc)) from None
         self.committed = False
@@ -273,6 +365,9 @@ class RunFolder:
             try:
                 with _locked_dir(self.path.parent):
                     written = set(os.listdir(self.tmp))
+                    # every name checked before the first one is replaced: whole or nothing
+                    check_names(self.path, [n for n in written if not (self.tmp / n).is_dir()],
+                                [n for n in written if (self.tmp / n).is_dir()])
                     if self.path.is_dir() and not self._swappable():
                         # a folder with subfolders, or the working directory: never swap it away;
                         # each file is replaced atomically, under the lock (commits do not interleave)
@@ -293,13 +388,16 @@ class RunFolder:
                                 except OSError:
                                     shutil.copy2(entry.path, self.tmp / entry.name)
                         if not _exchange(self.tmp, self.path):
-                            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-", dir=self.path.parent))
+                            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-{os.getpid()}-",
+                                                        dir=self.path.parent))
                             os.rename(self.path, old / "x")
                             os.rename(self.tmp, self.path)
                             os.rename(old, self.tmp)
                     else:
                         os.rename(self.tmp, self.path)
                     os.chmod(self.path, 0o777 & ~_umask())
+            except OutputError:
+                raise
             except OSError as exc:
                 raise OutputError(self.path, _reason(exc)) from None
             self.committed = True

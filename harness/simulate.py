@@ -124,6 +124,21 @@ BYTES_PER_OUTPUT = 8
 BASE_BYTES = 300e6          # interpreter, numpy/scipy/matplotlib, the FMU's own copy of them
 
 
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """Worker processes the machine can hold: four per usable CPU, and no more than
+    available memory over one worker's base memory (interpreter, numpy, the FMU)."""
+    by_memory = available_memory() / BASE_BYTES
+    return max(1, int(min(4 * usable_cpus(), by_memory if math.isfinite(by_memory) else 1e9)))
+
+
 def run_steps(duration: float, step: float) -> int:
     """Number of rows (communication points, the initial one included) of a run."""
     if not (duration > 0 and math.isfinite(duration)):
@@ -138,14 +153,42 @@ def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
     return BASE_BYTES + rows * (BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs)
 
 
+def cgroup_memory_left() -> float:
+    """Memory the process's cgroup (v2) and its ancestors still allow, bytes:
+    min over them of memory.max - memory.current (inf without a limit)."""
+    left = math.inf
+    try:
+        with open("/proc/self/cgroup") as fh:
+            rel = next((line.strip().split("::", 1)[1] for line in fh if line.startswith("0::")), None)
+    except OSError:
+        return left
+    if rel is None:
+        return left
+    root = Path("/sys/fs/cgroup")
+    here = (root / rel.lstrip("/")).resolve()
+    while True:
+        try:
+            limit = (here / "memory.max").read_text().strip()
+            if limit != "max":
+                used = float((here / "memory.current").read_text().strip() or 0)
+                left = min(left, float(limit) - used)
+        except (OSError, ValueError):
+            pass
+        if here == root or root not in here.parents:
+            break
+        here = here.parent
+    return max(left, 0.0)
+
+
 def available_memory() -> float:
-    """Memory this process may still use, bytes: MemAvailable, capped by RLIMIT_AS."""
-    avail = math.inf
+    """Memory this process may still use, bytes: MemAvailable, capped by the cgroup's
+    memory.max (what the container allows) and by RLIMIT_AS."""
+    avail = cgroup_memory_left()
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    avail = float(line.split()[1]) * 1024
+                    avail = min(avail, float(line.split()[1]) * 1024)
     except OSError:
         pass
     try:
@@ -158,13 +201,23 @@ def available_memory() -> float:
     return avail
 
 
-def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS)) -> int:
-    """Refuse (ValueError, one line) a run whose memory estimate does not fit; returns its rows."""
+def check_inputs_memory(need: float, what: str) -> None:
+    """Refuse (ValueError) an input that would not fit in memory (what: the option and value)."""
+    have = available_memory()
+    if BASE_BYTES + need > 0.9 * have:
+        raise ValueError(f"{what} needs about {(BASE_BYTES + need) / 1e9:.3g} GB of memory to read, "
+                         f"{have / 1e9:.3g} GB are available: use a shorter or coarser profile")
+
+
+def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS),
+                   extra_bytes: float = 0.0) -> int:
+    """Refuse (ValueError, one line) a run whose memory estimate (plus ``extra_bytes``, the
+    inputs held during the run, e.g. a CSV profile) does not fit; returns its rows."""
     rows = run_steps(duration, step)
-    need, have = memory_needed(rows, n_outputs), available_memory()
+    need, have = memory_needed(rows, n_outputs) + extra_bytes, available_memory()
     if need > 0.9 * have:
         per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
-        fit = max(0.0, (0.9 * have - BASE_BYTES) / per)
+        fit = max(0.0, (0.9 * have - BASE_BYTES - extra_bytes) / per)
         raise ValueError(f"--duration {duration:g} s at --step {step:g} s is {rows:.3g} steps and needs about "
                          f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available: shorten --duration "
                          f"or use a larger --step (at most {fit:.3g} steps, e.g. --duration "
@@ -232,7 +285,9 @@ class FMUSession:
                     raise FMUError(f"FMU {self.path}: cannot read its model description: {exc}") from None
                 self.vars = {v.name: v for v in self.md.modelVariables}
                 self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-                self._dir = tempfile.mkdtemp(prefix="truckcab_fmu_")
+                from harness.output import clean_temp_leftovers
+                clean_temp_leftovers()               # what dead runs left (by owner pid)
+                self._dir = tempfile.mkdtemp(prefix=f"truckcab_fmu_{os.getpid()}_")
                 extract(str(self.path), unzipdir=self._dir)
                 self.messages: List[tuple] = []
                 self._callbacks = self._make_callbacks()
@@ -510,10 +565,23 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
 _in_job = False        # a pool worker is running a job (else it waits for one)
 
 
-def _worker_init():
-    """Pool workers: SIGTERM (the pool's terminate) during a job is acted on between steps,
-    so the worker's FMU extraction folder is removed; an idle worker just leaves (the pool
-    terminates its idle workers at every normal end, too); SIGINT is left to the parent."""
+def die_with_parent(parent: int, signum: int = 15) -> None:
+    """Ask Linux to send ``signum`` to this process when its parent dies
+    (prctl PR_SET_PDEATHSIG), and leave at once if ``parent`` is already gone."""
+    import ctypes
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signum, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):                                    # not Linux
+        pass
+    if os.getppid() != parent:
+        os._exit(128 + signum)
+
+
+def _worker_init(parent: Optional[int] = None):
+    """Pool workers: SIGTERM (the pool's terminate, or the parent's death) during a job is
+    acted on between steps, so the worker's FMU extraction folder is removed; an idle worker
+    just leaves (the pool terminates its idle workers at every normal end, too); SIGINT is
+    left to the parent."""
     import signal
     interrupts.install()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -524,6 +592,8 @@ def _worker_init():
         else:
             os._exit(128 + signum)
     signal.signal(signal.SIGTERM, on_term)
+    if parent is not None:
+        die_with_parent(parent)        # a killed parent (SIGKILL) does not leave us computing
 
 
 def _worker(job):
@@ -556,5 +626,6 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
         return client.gather(futures)
     import multiprocessing as mp
     ctx = mp.get_context("spawn")
-    with ctx.Pool(processes or os.cpu_count(), initializer=_worker_init) as pool:
+    processes = processes or min(len(jobs), usable_cpus()) or 1
+    with ctx.Pool(processes, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
         return pool.map(_worker, jobs)

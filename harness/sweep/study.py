@@ -66,6 +66,9 @@ STUDY_KEYS = ("name", "method", "suspension", "roads", "speeds_kmh", "seeds", "d
               "metrics", "parameters", "sample")
 SAMPLE_KEYS = ("method", "n", "seed", "bounds")
 KMH = 1 / 3.6
+# physically meaningful ranges of the design variables (lower excluded), as harness.tradeoff
+DESIGN_RANGES = {"zeta": (0.0, 10.0), "ks_ratio": (0.0, 1000.0)}
+MAX_CASES = 100_000          # a study is refused up front beyond this many cases (or grid points)
 
 
 class StudyError(ValueError):
@@ -160,6 +163,21 @@ def _as_list(key: str, value, kind: str, allowed: Optional[Sequence] = None) -> 
     return [float(x) if kind == "num" else x for x in items]
 
 
+def check_value(key: str, name: str, value: float) -> None:
+    """The one range check of a study value: a model parameter against its range in
+    truckcab_model.PARAMS (the same check as ride, analyze and the FMU), a design
+    variable against DESIGN_RANGES."""
+    if name in DESIGN_RANGES:
+        lo, hi = DESIGN_RANGES[name]
+        if not (math.isfinite(value) and lo < value <= hi):
+            raise _err(key, f"{name} = {value!r} is out of range: must be > {lo:g} and <= {hi:g}")
+        return
+    try:
+        tm.check_ranges({name: value})
+    except tm.ParameterError as exc:
+        raise _err(key, str(exc)) from None
+
+
 def _param_name(key: str, name: str) -> None:
     if name == "speed":
         raise _err(key, "give the speed with speeds_kmh, not as a parameter")
@@ -183,6 +201,8 @@ def _grid(key: str, spec: Mapping[str, Any]) -> List[float]:
             and isinstance(g[2], int) and not isinstance(g[2], bool) and g[2] >= 1 and g[0] <= g[1]):
         raise _err(f"{key}.grid", f"{g!r}: use [lo, hi, count] with lo <= hi and an integer count >= 1")
     lo, hi, n = g
+    if n > MAX_CASES:
+        raise _err(f"{key}.grid", f"count = {n}: at most {MAX_CASES} points")
     if scale == "log":
         if lo <= 0:
             raise _err(f"{key}.grid", f"{g!r}: a log grid needs lo > 0")
@@ -217,6 +237,8 @@ def _seeds(value) -> List[int]:
                                            and 0 <= r[0] < r[1]):
             raise _err("seeds", f"{value!r}: use an integer, a list of integers or {{ range = [first, stop] }} "
                                 "with 0 <= first < stop")
+        if r[1] - r[0] > MAX_CASES:
+            raise _err("seeds", f"{value!r} is {r[1] - r[0]} seeds: at most {MAX_CASES} cases in a study")
         return list(range(r[0], r[1]))
     seeds = _as_list("seeds", value, "int")
     if min(seeds) < 0:
@@ -250,12 +272,16 @@ class Study:
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.strip()):
             raise _err("name", f"{self.name!r}: give a non-empty string")
+        if self.folder_name() in (".", "..") or "\0" in self.name or len(self.name) > 200:
+            raise _err("name", f"{self.name!r} cannot name the study's results folder: use letters, digits, "
+                               "'-', '_' or '.' (not '.' or '..'), at most 200 characters")
         self.method = _as_list("method", self.method, "str", METHODS)
         self.suspension = _as_list("suspension", self.suspension, "str", tm.SUSPENSION_TYPES)
         self.roads = _as_list("roads", self.roads, "str")
         self.speeds_kmh = _as_list("speeds_kmh", self.speeds_kmh, "num")
-        if not all(0 < v <= 360 for v in self.speeds_kmh):
-            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be > 0 and <= 360 km/h")
+        top = 3.6 * tm.PARAM_BY_NAME["speed"].upper
+        if not all(0 < v <= top for v in self.speeds_kmh):
+            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be > 0 and <= {top:g} km/h")
         self.seeds = _seeds(self.seeds)
         self.duration = _as_list("duration", self.duration, "num")
         if not _is_num(self.step) or self.step <= 0:
@@ -284,10 +310,26 @@ class Study:
         elif "ks_ratio" in names:
             raise _err("parameters", "ks_ratio applies together with zeta (Table 2's design); add zeta, "
                                      "or vary k55/k66 directly")
+        self._check_count()
         self.cases()                        # the product itself: settle against each duration
+
+    def folder_name(self) -> str:
+        """The results folder's name under truckcab_out/sweep/ (one path component)."""
+        return self.name.strip().replace("/", "_").replace("\\", "_")
+
+    def _check_count(self) -> None:
+        """Refuse a study of more than MAX_CASES cases before any case is built."""
+        n_time = len(self.seeds) * len(self.duration) if "time" in self.method else 0
+        n_runs = n_time + ("frequency" in self.method)
+        n = len(self.suspension) * len(self.roads) * len(self.speeds_kmh) * n_runs * \
+            math.prod(len(v) for v in self.parameters.values()) * (self.sample["n"] if self.sample else 1)
+        if n > MAX_CASES:
+            raise StudyError(f"the study has {n} cases (the product of its axes): at most {MAX_CASES}; "
+                             "use fewer seeds, grid points or sample points")
 
     def _check_roads(self) -> None:
         from harness.road import RandomRoad, road_from_spec
+        positions = tm.axle_positions(tm.DEFAULTS)
         for spec in self.roads:
             try:
                 road = road_from_spec(spec, 80 * KMH)
@@ -296,6 +338,16 @@ class Study:
             if "frequency" in self.method and not isinstance(road, RandomRoad):
                 raise _err("roads", f"{spec!r} is not a random road: method = \"frequency\" needs paper or "
                                     "iso8608:A..H (use method = \"time\" for events)")
+            if "time" not in self.method:
+                continue
+            # the road checks of `truckcab ride` (the case itself repeats them with its own geometry)
+            for speed, duration in itertools.product(self.speeds_kmh, self.duration):
+                try:
+                    road_from_spec(spec, speed * KMH).check_run(speed * KMH, duration, self.step, positions)
+                except ValueError as exc:
+                    msg = str(exc).replace("--duration", "duration").replace("--step", "step")
+                    raise _err("roads", f"{spec!r} at {speed:g} km/h, duration = {duration:g} s, "
+                                        f"step = {self.step:g} s: {msg}") from None
 
     def _check_parameters(self) -> Dict[str, List[float]]:
         if not isinstance(self.parameters, Mapping):
@@ -305,9 +357,15 @@ class Study:
             key = f"parameters.{name}"
             _param_name(key, name)
             if isinstance(spec, Mapping):
+                if isinstance(spec.get("grid"), (list, tuple)) and len(spec["grid"]) == 3:
+                    for x in spec["grid"][:2]:          # the ends, before any point is computed
+                        if _is_num(x):
+                            check_value(f"{key}.grid", name, float(x))
                 out[name] = _grid(key, spec)
             else:
                 out[name] = _as_list(key, spec, "num")
+            for x in out[name]:
+                check_value(key, name, x)
         return out
 
     def _check_sample(self) -> Optional[Dict[str, Any]]:
@@ -323,8 +381,8 @@ class Study:
         if method not in SAMPLERS:
             raise _err("sample.method", f"{method!r} is not allowed; use {' | '.join(SAMPLERS)}")
         n = s.get("n")
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise _err("sample.n", f"{n!r}: the number of points must be an integer >= 1")
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_CASES):
+            raise _err("sample.n", f"{n!r}: the number of points must be an integer >= 1 and <= {MAX_CASES}")
         seed = s.get("seed", 0)
         if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
             raise _err("sample.seed", f"{seed!r}: must be an integer >= 0")
@@ -338,6 +396,8 @@ class Study:
             if name in self.parameters:
                 raise _err(key, f"{name} is also under parameters: give it in one place")
             lo, hi, scale = _bounds(key, spec)
+            check_value(key, name, lo)
+            check_value(key, name, hi)
             out[name] = {"lo": lo, "hi": hi, "scale": scale}
         return {"method": method, "n": n, "seed": seed, "bounds": out}
 
