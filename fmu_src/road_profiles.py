@@ -40,9 +40,10 @@ MIN_STEPS_PER_PERIOD = 10
 # a road's elevation, m: the lowest and highest roads on Earth lie within this (a profile
 # may carry its altitude); beyond it a CSV value is a unit or format error, not a road
 MAX_ELEVATION = 1e4
-# peak memory of a CSV profile per row, bytes: the parsed columns (16), the PCHIP
-# interpolant and its derivative (56), the parser's block and the checks' temporaries
-CSV_BYTES_PER_ROW = 160
+# peak memory of a CSV profile per row, bytes (112 measured: a 400 MB file of 24e6 rows peaks
+# at 2.76 GB): the parsed columns (16), the PCHIP interpolant and its derivative (56) and
+# scipy's temporaries while it builds them
+CSV_BYTES_PER_ROW = 120
 CSV_BLOCK_ROWS = 1 << 16
 
 
@@ -568,25 +569,46 @@ class MeasuredRoad(Road):
 
     @staticmethod
     def _read_rows(fh, path):
-        """(distance, elevation) arrays, parsed in blocks of rows (no Python object per row survives)."""
-        blocks, rows, first = [], [], True
-        for k, row in enumerate(csv.reader(fh)):
+        """(distance, elevation) arrays, parsed by numpy's C parser in blocks of lines (memory:
+        the columns and one block); a block that does not parse is read again row by row for
+        a message with its line number."""
+        import itertools
+        blocks, line0, first = [], 0, True
+        while True:
+            lines = list(itertools.islice(fh, CSV_BLOCK_ROWS))
+            if not lines:
+                break
+            if first:                    # only the first data line may be a header
+                k = next((i for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")), None)
+                if k is not None:
+                    first = False
+                    try:
+                        [float(v) for v in next(csv.reader([lines[k]]))[:2]]
+                    except ValueError:
+                        lines[k] = "\n"
+            try:
+                block = np.loadtxt(lines, delimiter=",", comments="#", usecols=(0, 1), ndmin=2, quotechar='"')
+            except ValueError:
+                MeasuredRoad._row_error(lines, line0, path)
+                raise
+            blocks.append(block)
+            line0 += len(lines)
+        both = np.concatenate(blocks) if blocks else np.empty((0, 2))
+        del blocks
+        return both[:, 0].copy(), both[:, 1].copy()
+
+    @staticmethod
+    def _row_error(lines, line0, path):
+        for k, row in enumerate(csv.reader(lines)):
             if not row or row[0].strip().startswith("#"):
                 continue
             try:
-                rows.append((float(row[0]), float(row[1])))
+                float(row[0]), float(row[1])
             except (ValueError, IndexError):
-                if not first:        # only the first line may be a header
-                    raise ValueError(f"road CSV {path}, line {k + 1}: expected 'distance, elevation' "
-                                     f"numbers, got {row!r}") from None
-            first = False
-            if len(rows) == CSV_BLOCK_ROWS:
-                blocks.append(np.array(rows, dtype=float))
-                rows = []
-        blocks.append(np.array(rows, dtype=float).reshape(-1, 2))
-        both = np.concatenate(blocks)
-        del blocks
-        return both[:, 0].copy(), both[:, 1].copy()
+                raise ValueError(f"road CSV {path}, line {line0 + k + 1}: expected 'distance, elevation' "
+                                 f"numbers, got {row!r}") from None
+        raise ValueError(f"road CSV {path}, lines {line0 + 1}..{line0 + len(lines)}: expected rows of "
+                         "'distance, elevation' numbers")
 
 
 # ---------------------------------------------------------------------------

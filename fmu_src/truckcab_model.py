@@ -63,8 +63,9 @@ class Param:
         return " and ".join(t for t in (lo, hi) if t) or "any finite value"
 
 
-def _positive(name, default, unit, description, upper):
-    return Param(name, default, unit, description, lower=0.0, lower_open=True, upper=upper)
+def _positive(name, default, unit, description, lower, upper):
+    """A quantity a truck has in [lower, upper] (lower > 0: a mass, an inertia, a spring)."""
+    return Param(name, default, unit, description, lower=lower, upper=upper)
 
 
 def _nonneg(name, default, unit, description, upper):
@@ -77,30 +78,30 @@ def _length(name, default, description):
 
 PARAMS: Tuple[Param, ...] = (
     # masses and inertias (Table 1)
-    _positive("m_c", 950.0, "kg", "Cab mass", 5e3),
-    _positive("I_c", 800.0, "kg.m2", "Cab pitch moment of inertia about its CG", 2e4),
-    _positive("m_t", 3450.0, "kg", "Tractor (sprung) mass", 3e4),
-    _positive("I_t", 9500.0, "kg.m2", "Tractor pitch moment of inertia about its CG", 3e5),
-    _positive("m_s", 24800.0, "kg", "Semitrailer (sprung, loaded) mass", 1e5),
-    _positive("I_s", 200000.0, "kg.m2", "Semitrailer pitch moment of inertia about its CG", 1e7),
-    _positive("m1", 803.0, "kg", "Tractor front axle (wheel-axle assembly) mass", 5e3),
-    _positive("m2", 1503.0, "kg", "Tractor rear axle mass", 5e3),
-    _positive("m3", 1503.0, "kg", "Semitrailer first axle mass", 5e3),
-    _positive("m4", 1503.0, "kg", "Semitrailer second axle mass", 5e3),
+    _positive("m_c", 950.0, "kg", "Cab mass", 50.0, 5e3),
+    _positive("I_c", 800.0, "kg.m2", "Cab pitch moment of inertia about its CG", 10.0, 2e4),
+    _positive("m_t", 3450.0, "kg", "Tractor (sprung) mass", 500.0, 3e4),
+    _positive("I_t", 9500.0, "kg.m2", "Tractor pitch moment of inertia about its CG", 100.0, 3e5),
+    _positive("m_s", 24800.0, "kg", "Semitrailer (sprung, loaded) mass", 500.0, 1e5),
+    _positive("I_s", 200000.0, "kg.m2", "Semitrailer pitch moment of inertia about its CG", 1e3, 1e7),
+    _positive("m1", 803.0, "kg", "Tractor front axle (wheel-axle assembly) mass", 20.0, 5e3),
+    _positive("m2", 1503.0, "kg", "Tractor rear axle mass", 20.0, 5e3),
+    _positive("m3", 1503.0, "kg", "Semitrailer first axle mass", 20.0, 5e3),
+    _positive("m4", 1503.0, "kg", "Semitrailer second axle mass", 20.0, 5e3),
     # axle suspensions
-    _positive("k1", 400e3, "N/m", "Tractor front axle suspension stiffness", 1e8),
-    _positive("k2", 700e3, "N/m", "Tractor rear axle suspension stiffness", 1e8),
-    _positive("k3", 1000e3, "N/m", "Semitrailer first axle suspension stiffness", 1e8),
-    _positive("k4", 1000e3, "N/m", "Semitrailer second axle suspension stiffness", 1e8),
+    _positive("k1", 400e3, "N/m", "Tractor front axle suspension stiffness", 1e3, 1e8),
+    _positive("k2", 700e3, "N/m", "Tractor rear axle suspension stiffness", 1e3, 1e8),
+    _positive("k3", 1000e3, "N/m", "Semitrailer first axle suspension stiffness", 1e3, 1e8),
+    _positive("k4", 1000e3, "N/m", "Semitrailer second axle suspension stiffness", 1e3, 1e8),
     _nonneg("c1", 33e3, "N.s/m", "Tractor front axle suspension damping", 1e7),
     _nonneg("c2", 58.3e3, "N.s/m", "Tractor rear axle suspension damping", 1e7),
     _nonneg("c3", 83.3e3, "N.s/m", "Semitrailer first axle suspension damping", 1e7),
     _nonneg("c4", 83.3e3, "N.s/m", "Semitrailer second axle suspension damping", 1e7),
     # tires
-    _positive("kt1", 2000e3, "N/m", "Front tire vertical stiffness", 1e8),
-    _positive("kt2", 4000e3, "N/m", "Tractor rear tires vertical stiffness", 1e8),
-    _positive("kt3", 4000e3, "N/m", "Semitrailer first axle tires vertical stiffness", 1e8),
-    _positive("kt4", 4000e3, "N/m", "Semitrailer second axle tires vertical stiffness", 1e8),
+    _positive("kt1", 2000e3, "N/m", "Front tire vertical stiffness", 1e4, 1e8),
+    _positive("kt2", 4000e3, "N/m", "Tractor rear tires vertical stiffness", 1e4, 1e8),
+    _positive("kt3", 4000e3, "N/m", "Semitrailer first axle tires vertical stiffness", 1e4, 1e8),
+    _positive("kt4", 4000e3, "N/m", "Semitrailer second axle tires vertical stiffness", 1e4, 1e8),
     _nonneg("ct1", 0.7e3, "N.s/m", "Front tire damping", 1e6),
     _nonneg("ct2", 1.2e3, "N.s/m", "Tractor rear tires damping", 1e6),
     _nonneg("ct3", 1.2e3, "N.s/m", "Semitrailer first axle tires damping", 1e6),
@@ -128,8 +129,8 @@ PARAMS: Tuple[Param, ...] = (
     _nonneg("k6", 69.6e3, "N/m", "Rear cab mount spring stiffness (linear part k_l)", 1e8),
     _nonneg("c5", 9.63e3, "N.s/m", "Front cab mount viscous damping", 1e7),
     _nonneg("c6", 5.8e3, "N.s/m", "Rear cab mount viscous damping", 1e7),
-    _positive("k55", 1720e3, "N/m", "Front series spring of an EIC or ECD mount (unused when conventional)", 1e9),
-    _positive("k66", 1032e3, "N/m", "Rear series spring of an EIC or ECD mount (unused when conventional)", 1e9),
+    _positive("k55", 1720e3, "N/m", "Front series spring of an EIC or ECD mount (unused when conventional)", 1e3, 1e9),
+    _positive("k66", 1032e3, "N/m", "Rear series spring of an EIC or ECD mount (unused when conventional)", 1e3, 1e9),
     _nonneg("kq5", 0.0, "N/m2", "Front mount linear-square spring coefficient K_n, F = k5 y + kq5 y|y| (eq. 7)", 1e10),
     _nonneg("kq6", 0.0, "N/m2", "Rear mount linear-square spring coefficient K_n (eq. 7)", 1e10),
     _nonneg("kc5", 0.0, "N/m3", "Front mount linear-cube spring coefficient K_n, F = k5 y + kc5 y^3 (eq. 8)", 1e12),
@@ -138,7 +139,7 @@ PARAMS: Tuple[Param, ...] = (
     _nonneg("cn6", 0.0, "N.s2/m2", "Rear mount square-law damper coefficient (eq. 9)", 1e8),
     # operating point
     Param("speed", 80.0 / 3.6, "m/s", "Vehicle forward speed (sets the axle input delays)",
-          lower=0.0, lower_open=True, upper=50.0),
+          lower=0.5, upper=50.0),
 )
 
 PARAM_BY_NAME: Dict[str, Param] = {p.name: p for p in PARAMS}

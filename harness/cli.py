@@ -73,7 +73,7 @@ def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, i
     return parse
 
 
-SPEED_KMH = number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)
+SPEED_KMH = number(3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper)
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
 SEED = number(0, 2 ** 32 - 1, integer=True)
@@ -102,6 +102,23 @@ def _settle(args, road) -> float:
         raise CLIError(f"--settle {args.settle:g}: must be shorter than --duration {args.duration:g} "
                        "(by at least two steps)")
     return args.settle
+
+
+MIN_WINDOW = 1.0     # s of record the metrics need: the MTVV's 1 s running rms, a spectrum's bins
+
+
+def _window(args, settle: float) -> None:
+    """Refuse a record too short for the metrics after the settling time is left out."""
+    left = args.duration - settle
+    if left >= MIN_WINDOW:
+        return
+    if args.settle is None or settle == 0.0:
+        raise CLIError(f"--duration {args.duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
+                       + (f" after the first {settle:g} s" if settle else "") +
+                       f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
+    raise CLIError(f"--settle {settle:g}: leaves {left:.3g} s of the {args.duration:g} s run for the metrics, "
+                   f"they need at least {MIN_WINDOW:g} s: use --settle <= {args.duration - MIN_WINDOW:g} "
+                   "or a longer --duration")
 
 
 def _add_reading(p: argparse.ArgumentParser) -> None:
@@ -159,8 +176,15 @@ def _road(args, speed: float, check_memory: bool = True):
     from harness.road import spec_input_bytes
     from harness.simulate import check_inputs_memory
     try:
-        if check_memory:
-            check_inputs_memory(spec_input_bytes(args.road), f"--road {args.road}")
+        need = spec_input_bytes(args.road) if check_memory else 0.0
+        args.road_bytes = need
+    except ValueError as exc:
+        raise CLIError(f"--road {args.road}: {exc}") from None
+    try:
+        check_inputs_memory(need, f"--road {args.road}")
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    try:
         return readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
     except ValueError as exc:
         msg = re.sub(r"^road (?:[a-z0-9]+|'[^']*'|\"[^\"]*\"): ", "", str(exc))
@@ -182,7 +206,7 @@ def _inputs_record(args, params, **more):
 def cmd_ride(args) -> int:
     from harness import frequency, iso2631 as iso, plots
     from harness import readings
-    from harness.simulate import RIDE_OUTPUTS, check_run_size, ensure_fmu, simulate
+    from harness.simulate import RIDE_OUTPUTS, check_fmu_variables, check_run_size, ensure_fmu, simulate
 
     # everything is checked before the run: options, road, size, output folder, FMU
     control = None
@@ -193,16 +217,17 @@ def cmd_ride(args) -> int:
     speed = params["speed"]
     road = _road(args, speed)
     settle = _settle(args, road)
+    _window(args, settle)
     try:
         warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
     except ValueError as exc:
         raise CLIError(f"--road {args.road}: {str(exc).split(': ', 1)[-1]}") from None
-    from harness.road import spec_input_bytes
-    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS), extra_bytes=spec_input_bytes(args.road))
+    rows = check_run_size(args.duration, args.step, len(RIDE_OUTPUTS), extra_bytes=args.road_bytes)
     folder = run_folder(args.out, "ride", csv_size(rows, 5 + len(RIDE_OUTPUTS)) + 5e6,
                         files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
     with folder:
         fmu = ensure_fmu(args.fmu)
+        check_fmu_variables(fmu, RIDE_OUTPUTS, "--fmu")
         for w in warnings:
             print(w, file=sys.stderr)
         if control is None:

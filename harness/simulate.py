@@ -51,6 +51,11 @@ def check_fmu_file(path: Path) -> Path:
         raise FMUError(f"FMU {path} is a folder, not an .fmu file")
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    from harness.road import regular_file
+    try:
+        regular_file(path, "FMU")              # a FIFO or a device would block the zip reader
+    except ValueError as exc:
+        raise FMUError(str(exc)) from None
     try:
         with zipfile.ZipFile(path) as z:
             if "modelDescription.xml" not in z.namelist():
@@ -60,6 +65,21 @@ def check_fmu_file(path: Path) -> Path:
     except OSError as exc:
         raise FMUError(f"FMU {path}: cannot read it: {exc.strerror or exc}") from None
     return path
+
+
+def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu") -> None:
+    """Raise FMUError unless the FMU at ``path`` has the variables ``names`` (an FMU of
+    another model is named as such, before it is run)."""
+    from fmpy import read_model_description
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise FMUError(f"{option} {path}: cannot read its model description: {exc}") from None
+    have = {v.name for v in md.modelVariables}
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise FMUError(f"{option} {path}: not a TruckCab FMU (model {md.modelName!r} has no "
+                       f"{', '.join(missing)}): give TruckCab.fmu (python build_fmu.py)")
 
 
 @contextmanager
@@ -154,29 +174,36 @@ def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
 
 
 def cgroup_memory_left() -> float:
-    """Memory the process's cgroup (v2) and its ancestors still allow, bytes:
-    min over them of memory.max - memory.current (inf without a limit)."""
+    """Memory the process's cgroup and its ancestors still allow, bytes: the least over them
+    of limit - usage (cgroup v2: memory.max - memory.current; v1: memory.limit_in_bytes -
+    memory.usage_in_bytes); inf without a limit."""
     left = math.inf
     try:
         with open("/proc/self/cgroup") as fh:
-            rel = next((line.strip().split("::", 1)[1] for line in fh if line.startswith("0::")), None)
+            entries = [line.rstrip("\n").split(":", 2) for line in fh]
     except OSError:
         return left
-    if rel is None:
-        return left
-    root = Path("/sys/fs/cgroup")
-    here = (root / rel.lstrip("/")).resolve()
-    while True:
-        try:
-            limit = (here / "memory.max").read_text().strip()
-            if limit != "max":
-                used = float((here / "memory.current").read_text().strip() or 0)
-                left = min(left, float(limit) - used)
-        except (OSError, ValueError):
-            pass
-        if here == root or root not in here.parents:
-            break
-        here = here.parent
+    for _, controllers, rel in (e for e in entries if len(e) == 3):
+        if controllers == "":
+            root, files = Path("/sys/fs/cgroup"), ("memory.max", "memory.current")
+        elif "memory" in controllers.split(","):
+            root, files = Path("/sys/fs/cgroup/memory"), ("memory.limit_in_bytes", "memory.usage_in_bytes")
+        else:
+            continue
+        here = root / rel.lstrip("/")
+        if not here.is_dir():
+            here = root                  # a container sees its own group as the root
+        while True:
+            try:
+                limit = (here / files[0]).read_text().strip()
+                if limit != "max" and float(limit) < 2 ** 60:
+                    used = float((here / files[1]).read_text().strip() or 0)
+                    left = min(left, float(limit) - used)
+            except (OSError, ValueError):
+                pass
+            if here == root or root not in here.parents:
+                break
+            here = here.parent
     return max(left, 0.0)
 
 
@@ -389,8 +416,8 @@ class FMUSession:
             raise ValueError(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
         if missing:
-            raise ValueError(f"unknown output(s) {', '.join(missing)}: the FMU has "
-                             f"{', '.join(n for n, var in self.vars.items() if var.causality == 'output')}")
+            raise ValueError(f"FMU {self.path} has no output(s) {', '.join(missing)} (is it a TruckCab FMU? "
+                             f"its outputs: {', '.join(n for n, var in self.vars.items() if var.causality == 'output')})")
         if params:
             unknown = [k for k in params if k not in self.vr]
             if unknown:

@@ -104,7 +104,7 @@ def cli(args, params: Dict[str, float]) -> int:
     zetas = _parse_zeta(args.zeta)
     ratios = _parse_ratios(args.ratios)
     psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
-    folder = run_folder(args.out, "tradeoff", 5e6)
+    folder = run_folder(args.out, "tradeoff", 5e6, files=("tradeoff.png", "tradeoff.csv"))
     with folder:
         res = curves(zetas, ratios, params, psd)
         fn = 2 * math.pi

@@ -47,7 +47,7 @@ def test_set_and_suspension_change_the_result(capsys, tmp_path, fmu_path):
     (["ride", "--set", "m_c=-1"], "m_c = -1.0 kg is out of range"),
     (["ride", "--set", "wheels=6"], "unknown parameter"),
     (["ride", "--set", "k5"], "NAME=VALUE"),
-    (["ride", "--speed-kmh", "-10"], "--speed-kmh -10: must be a number > 0"),
+    (["ride", "--speed-kmh", "-10"], "--speed-kmh -10: must be a number >= 1.8"),
     (["ride", "--duration", "1", "--settle", "5"], "--settle"),
     (["ride", "--road", "csv:/no/such.csv"], "does not exist"),
     (["analyze", "--road", "bump:height=0.05"], "analyze needs a random road"),

@@ -27,6 +27,7 @@ equilibrium with the road at t = 0 when RoadProfile is listed first).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,19 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from harness import interrupts
 from harness.simulate import FMUError, FMUSession, Progress
+
+
+def _deferred(fn):
+    """Run ``fn`` as an interrupts.deferred() section: a SIGINT/SIGTERM never lands inside
+    an FMU call (the FMU's Python code runs in this interpreter); it is acted on between
+    steps (interrupts.check()) or when the section ends."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with interrupts.deferred():
+            return fn(*args, **kwargs)
+    return wrapper
 
 ORDERS = ("jacobi", "consistent")
 
@@ -119,6 +132,7 @@ class System:
                 ds.fmu.setReal(dvr, vals)
         return changed
 
+    @_deferred
     def run(self, step: float, n_steps: int, inputs: Optional[Mapping[str, Mapping[str, np.ndarray]]] = None,
             record: Optional[Mapping[str, Sequence[str]]] = None, order: str = "jacobi",
             start_time: float = 0.0, progress: bool = False,
@@ -201,6 +215,7 @@ class System:
                 t = start_time + (k + 1) * step
                 if not late:
                     read(k + 1)
+                interrupts.check()              # between steps: no FMU call is cut
                 if progress and k % 512 == 0:
                     bar.update(k + 1)
             if late:

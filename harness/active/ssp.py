@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import html
 import shutil
+import sys
 import zipfile
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Sequence
@@ -101,15 +102,42 @@ def case(law: str = "passive", cparams: Optional[Mapping[str, float]] = None,
 def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu: Optional[Path] = None,
               stop_time: float = 10.0) -> Path:
     """Write the .ssp (atomically: a .part file moved into place)."""
+    import os
+    import tempfile
+    from harness import interrupts
+    from harness.output import OutputError, check_folder, check_room
     path = Path(path)
     paths = active.fmu_paths(fmu)
-    part = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", system_structure(cases, stop_time))
-        for key, fname in (("road", "RoadProfile.fmu"), ("controller", "CabController.fmu"),
-                           ("truck", "TruckCab.fmu")):
-            z.write(paths[key], f"resources/{fname}")
-    shutil.move(str(part), str(path))
+    if path.is_dir():
+        raise OutputError(path, "it is a folder, not an .ssp file")
+    check_folder(path.parent)
+    check_room(path.parent, sum(Path(p).stat().st_size for p in paths.values()) + (1 << 20))
+    part = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with interrupts.deferred():
+            fd, part = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".part", dir=path.parent)
+            os.close(fd)
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", system_structure(cases, stop_time))
+            for key, fname in (("road", "RoadProfile.fmu"), ("controller", "CabController.fmu"),
+                               ("truck", "TruckCab.fmu")):
+                interrupts.check()
+                z.write(paths[key], f"resources/{fname}")
+        os.chmod(part, 0o644)
+        os.replace(part, path)          # whole or absent
+        part = None
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(path, exc.strerror or str(exc)) from None
+    finally:
+        if part is not None:
+            with interrupts.deferred():
+                try:
+                    os.unlink(part)
+                except OSError:
+                    pass
     return path
 
 
@@ -127,13 +155,24 @@ def main(argv=None) -> int:
     ap.add_argument("--road", default="paper", help="RoadProfile's road spec (default paper)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    paths = active.fmu_paths()
-    dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
-    write_ssp(dest, study_cases(args.road, args.seed))
+    from harness import interrupts
+    previous = interrupts.install()
+    prog = "python -m harness.active.ssp"
+    try:
+        paths = active.fmu_paths()
+        dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
+        write_ssp(dest, study_cases(args.road, args.seed))
+    except interrupts.Interrupted as exc:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return exc.exit_status
+    except (ValueError, OSError, RuntimeError) as exc:     # one line: the option or path and the reason
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    finally:
+        interrupts.restore(previous)
     print(f"wrote {dest}: parameter sets {', '.join(study_cases())}")
     return 0
 
 
 if __name__ == "__main__":
-    import sys
     sys.exit(main())

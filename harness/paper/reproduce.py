@@ -410,7 +410,7 @@ def markdown(doc: Dict) -> str:
 
 
 def cli(args) -> int:
-    folder = run_folder(args.out, "reproduce", 20e6)
+    folder = run_folder(args.out, "reproduce", 20e6, files=("reproduction.md",), folders=("figures",))
     with folder:
         doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration)
         folder.commit()

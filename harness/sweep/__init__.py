@@ -36,7 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
-from harness.output import atomic_write_text
+from harness import interrupts
+from harness.output import atomic_write_text, strict_json
 from harness.sweep.study import ALL_METRICS, Case, Study
 
 INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
@@ -66,6 +67,8 @@ def evaluate(case: Case, session=None) -> Dict[str, float]:
     if session is None:
         raise ValueError("a time case needs an FMU session")
     from harness.simulate import simulate
+    # the road checks of `truckcab ride`: a road the truck never reaches, or under-resolved
+    road.check_run(params["speed"], case.duration, case.step, tm.axle_positions({**tm.DEFAULTS, **params}))
     res = simulate(road, params["speed"], case.duration, case.step, params, case.suspension, session=session)
     return fq.time_metrics(res, case.step, settle=case.settle)
 
@@ -165,13 +168,22 @@ def _atomic(path: Path, write) -> None:
             tmp.unlink()
 
 
-def write_part(parts: Path, row: Mapping[str, Any], run_id: str) -> Path:
-    """One finished case as parts/<case_id>.parquet (plus the run that computed it)."""
+def study_fingerprint(study: Study) -> str:
+    """What each part records of the study it belongs to: 16 hex digits of the SHA-256 of
+    the study's name.  A study extended under its name (more values, seeds) keeps it, so
+    --resume goes on; a part of another study is refused.  (Each part's inputs are checked
+    against its case id as well: a part renamed to another case is refused too.)"""
+    return hashlib.sha256(("truckcab-study:" + study.name).encode()).hexdigest()[:16]
+
+
+def write_part(parts: Path, row: Mapping[str, Any], run_id: str, fingerprint: str = "") -> Path:
+    """One finished case as parts/<case_id>.parquet (plus the run that computed it and the
+    study's fingerprint)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
     names = [k for k in row if k not in ("case_id", *INPUT_COLUMNS, *ALL_METRICS, *STATUS_COLUMNS)]
-    schema = _schema(names).append(pa.field("run_id", pa.string()))
-    table = pa.Table.from_pylist([{**row, "run_id": run_id}], schema=schema)
+    schema = _schema(names).append(pa.field("run_id", pa.string())).append(pa.field("study", pa.string()))
+    table = pa.Table.from_pylist([{**row, "run_id": run_id, "study": fingerprint}], schema=schema)
     path = parts / f"{row['case_id']}.parquet"
     _atomic(path, lambda tmp: pq.write_table(table, tmp))
     return path
@@ -186,15 +198,44 @@ def finished_ids(parts: Path) -> set:
     return {p.stem for p in parts.glob("*.parquet")}
 
 
+def read_part(part: Path, case: Case, fingerprint: str) -> Dict[str, Any]:
+    """The row of a part file, checked: readable, of this study (its fingerprint), and holding
+    this case (its inputs hash to the case id).  ValueError naming the file and the fix."""
+    import pyarrow.parquet as pq
+    fix = "delete it (the case is then computed again with --resume) or choose another --out"
+    try:
+        rows = pq.read_table(part).to_pylist()
+    except Exception as exc:           # pyarrow's own errors say nothing of what to do
+        raise ValueError(f"--resume: {part} is not a readable part file ({type(exc).__name__}): {fix}") from None
+    if len(rows) != 1:
+        raise ValueError(f"--resume: {part} holds {len(rows)} rows, a part holds one: {fix}")
+    row = rows[0]
+    theirs = row.get("study")
+    if theirs and theirs != fingerprint:
+        raise ValueError(f"--resume: {part} was written by another study (fingerprint {theirs}; this "
+                         f"study's is {fingerprint}): {fix}")
+    try:
+        same = Case.from_inputs({**{k: row.get(k) for k in INPUT_COLUMNS},
+                                 "params": {k: row[k] for k, _ in case.params}}).case_id == case.case_id
+    except (KeyError, TypeError, ValueError):
+        same = False
+    if row.get("case_id") != case.case_id or not same:
+        raise ValueError(f"--resume: {part} holds another case (case_id {row.get('case_id')!r}, inputs not "
+                         f"those of case {case.case_id}): {fix}")
+    return row
+
+
 def gather(study: Study, out: Path):
     """The results table (pyarrow.Table) of the study's cases found in out/parts, in study order."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
     rows = []
+    fp = study_fingerprint(study)
     for i, case in enumerate(study.cases()):
         part = out / "parts" / f"{case.case_id}.parquet"
         if part.exists():
-            rows.append({**pq.read_table(part).to_pylist()[0], "index": i})
+            row = read_part(part, case, fp)
+            row.pop("study", None)
+            rows.append({**row, "index": i})
     return pa.Table.from_pylist(rows, schema=_schema(study.parameter_names(), study.metrics, with_index=True))
 
 
@@ -291,8 +332,11 @@ class SweepResult:
 
 
 def _fmu_bytes(fmu) -> tuple:
+    from harness.road import regular_file
     from harness.simulate import ensure_fmu
-    data = Path(ensure_fmu(fmu)).read_bytes()
+    path = Path(ensure_fmu(fmu))
+    regular_file(path, "--fmu")
+    data = path.read_bytes()
     return hashlib.sha256(data).hexdigest(), data
 
 
@@ -304,14 +348,38 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
     address of an existing dask scheduler; client: an existing dask Client.
     Without ``resume`` an ``out`` that already holds parts is an error.
     """
+    from harness.output import check_folder, clean_output_leftovers, clean_temp_leftovers
+    from harness.simulate import max_workers
     out = Path(out)
     parts = out / "parts"
     if workers is not None and (workers < 1 or (scheduler or client) is not None):
         raise ValueError(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
+    if workers is not None and workers > max_workers():
+        raise ValueError(f"--workers {workers}: this machine can hold at most {max_workers()} worker processes "
+                         "(4 per CPU, and the memory of each)")
     cases = study.cases()
-    out.mkdir(parents=True, exist_ok=True)
-    with _exclusive(out):
-        return _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, progress)
+    try:
+        check_folder(out)
+    except OSError as exc:
+        raise ValueError(f"--out {out}: {exc}") from None
+    # what can fail before the folder is touched fails first: the FMU, the cluster's address
+    fmu_data = _fmu_bytes(fmu) if any(c.method == "time" for c in cases) else None
+    own = None
+    if client is None and scheduler:
+        from distributed import Client
+        try:
+            client = own = Client(scheduler, timeout="10s")
+        except (OSError, ValueError, TypeError) as exc:
+            raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        clean_output_leftovers(out)
+        clean_temp_leftovers()
+        with _exclusive(out):
+            return _run(study, out, parts, cases, workers, scheduler, resume, fmu_data, client, progress)
+    finally:
+        if own is not None:
+            own.close()
 
 
 @contextlib.contextmanager
@@ -330,41 +398,46 @@ def _exclusive(out: Path):
         yield
 
 
-def _run(study, out, parts, cases, workers, scheduler, resume, fmu, client, progress) -> SweepResult:
+def _run(study, out, parts, cases, workers, scheduler, resume, fmu_data, client, progress) -> SweepResult:
     done = finished_ids(parts)
     if done and not resume:
         raise ValueError(f"--out {out} already holds results of a sweep: pass --resume to continue it, "
                          "or choose another folder")
+    fp = study_fingerprint(study)
+    for case in cases:                  # every part reused is checked before anything is computed
+        if case.case_id in done:
+            read_part(parts / f"{case.case_id}.parquet", case, fp)
     parts.mkdir(parents=True, exist_ok=True)
-    import json
-    atomic_write_text(out / "study.json", json.dumps(study.to_dict(), indent=2))
+    atomic_write_text(out / "study.json", strict_json(study.to_dict(), indent=2))
     todo = [c for c in cases if c.case_id not in done]
     t0 = time.perf_counter()
     computed = 0
     if todo:
-        computed = _compute(todo, parts, workers, scheduler, fmu, client, progress)
+        computed = _compute(todo, parts, workers, scheduler, fmu_data, client, progress, fp)
     table = gather(study, out)
     write_results(table, out)
     failed = sum(s == "failed" for s in table.column("status").to_pylist())
     return SweepResult(table, computed, len(cases) - len(todo), failed, time.perf_counter() - t0, out)
 
 
-def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, progress) -> int:
+def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client, progress,
+             fingerprint: str = "") -> int:
+    import shutil
     from distributed import Client, LocalCluster, as_completed
+    from harness.simulate import usable_cpus
     run_id = uuid.uuid4().hex
-    fmu_data = _fmu_bytes(fmu) if any(c.method == "time" for c in todo) else None
-    cluster = own_client = None
+    cluster = own_client = scratch = None
     try:
         if client is None:
-            if scheduler:
-                try:
-                    client = own_client = Client(scheduler)
-                except (OSError, ValueError, TypeError) as exc:
-                    raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
-            else:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None, silence_logs=logging.ERROR)
-                client = own_client = Client(cluster)
+            # dask's scratch space in a folder of this run (removed at the end, or by the next
+            # run if this one is killed), not dask-scratch-space left in TMPDIR
+            scratch = tempfile.mkdtemp(prefix=f"truckcab_dask_{os.getpid()}_")
+            import dask
+            with dask.config.set({"temporary-directory": scratch}):
+                cluster = LocalCluster(n_workers=workers or min(len(todo), usable_cpus()), threads_per_worker=1,
+                                       processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                                       local_directory=scratch)
+            client = own_client = Client(cluster)
         if progress:
             where = f"the cluster at {scheduler}" if scheduler else \
                 f"{len(client.scheduler_info()['workers'])} worker(s)"
@@ -380,7 +453,7 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
                     row = fut.result()
                 except Exception as exc:        # the task itself died (e.g. a lost worker)
                     row = _lost(by_key[fut.key], exc)
-                write_part(parts, row, run_id)
+                write_part(parts, row, run_id, fingerprint)
                 n += 1
                 bar.update(row["status"] == "ok")
                 fut.release()
@@ -388,10 +461,20 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu, client, pro
             bar.close()
         return n
     finally:
+        quiet_dask()                   # closing on an interrupt: no heartbeat/comm tracebacks
         if own_client is not None:
             own_client.close()
         if cluster is not None:
             cluster.close()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def quiet_dask() -> None:
+    """Silence distributed's loggers (the cluster is being closed: lost heartbeats and
+    closed comms are expected then, not errors for the user)."""
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _lost(case: Case, exc: BaseException) -> Dict[str, Any]:
@@ -409,7 +492,7 @@ def _lost(case: Case, exc: BaseException) -> Dict[str, Any]:
 def add_arguments(p) -> None:
     p.add_argument("study", help="study file (TOML), see harness/sweep/study.py")
     p.add_argument("--out", default=None, help="results folder (default truckcab_out/sweep/<study name>)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=_workers, default=None,
                    help="local worker processes (default: one per CPU); not with --scheduler")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need truckcab)")
@@ -418,18 +501,34 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
 
 
+def _workers(text: str) -> int:
+    """argparse type of --workers: an integer from 1 to what the machine can hold."""
+    import argparse
+    from harness.simulate import max_workers
+    top = max_workers()
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text}: not an integer, must be >= 1 and <= {top} "
+                                         "(4 per CPU, and the memory of each)") from None
+    if not 1 <= n <= top:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 1 and <= {top} (4 per CPU, and the memory of each)")
+    return n
+
+
 def cli(args) -> int:
     from harness.sweep.study import load_study
     study = load_study(args.study)
-    out = Path(args.out or Path("truckcab_out") / "sweep" / study.name.replace("/", "_"))
+    out = Path(args.out or Path("truckcab_out") / "sweep" / study.folder_name())
     try:
         res = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                         fmu=args.fmu)
-    except KeyboardInterrupt:
-        n = len(finished_ids(out / "parts"))
-        print(f"truckcab sweep: interrupted; {n} finished cases are kept in {out}/parts: "
-              f"continue with --resume", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, interrupts.Interrupted) as exc:
+        with interrupts.deferred():
+            n = len(finished_ids(out / "parts"))
+            print(f"truckcab sweep: interrupted; {n} finished cases are kept in {out}/parts: "
+                  f"continue with --resume", file=sys.stderr)
+        return getattr(exc, "exit_status", 130)
     if args.json:
         import json
         st = res.table.column("status").to_pylist()

@@ -68,6 +68,7 @@ SAMPLE_KEYS = ("method", "n", "seed", "bounds")
 KMH = 1 / 3.6
 # physically meaningful ranges of the design variables (lower excluded), as harness.tradeoff
 DESIGN_RANGES = {"zeta": (0.0, 10.0), "ks_ratio": (0.0, 1000.0)}
+MAX_STUDY_BYTES = 1 << 20     # a study file is a page of TOML
 MAX_CASES = 100_000          # a study is refused up front beyond this many cases (or grid points)
 
 
@@ -279,9 +280,9 @@ class Study:
         self.suspension = _as_list("suspension", self.suspension, "str", tm.SUSPENSION_TYPES)
         self.roads = _as_list("roads", self.roads, "str")
         self.speeds_kmh = _as_list("speeds_kmh", self.speeds_kmh, "num")
-        top = 3.6 * tm.PARAM_BY_NAME["speed"].upper
-        if not all(0 < v <= top for v in self.speeds_kmh):
-            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be > 0 and <= {top:g} km/h")
+        low, top = 3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper
+        if not all(low <= v <= top for v in self.speeds_kmh):
+            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be >= {low:g} and <= {top:g} km/h")
         self.seeds = _seeds(self.seeds)
         self.duration = _as_list("duration", self.duration, "num")
         if not _is_num(self.step) or self.step <= 0:
@@ -331,6 +332,14 @@ class Study:
         from harness.road import RandomRoad, road_from_spec
         positions = tm.axle_positions(tm.DEFAULTS)
         for spec in self.roads:
+            kind, _, rest = spec.partition(":")
+            if kind.strip().lower() == "csv" and rest:          # a FIFO would block, a huge file fill memory
+                from harness.road import spec_input_bytes
+                from harness.simulate import check_inputs_memory
+                try:
+                    check_inputs_memory(spec_input_bytes(spec), f"road {spec!r}")
+                except ValueError as exc:
+                    raise _err("roads", str(exc)) from None
             try:
                 road = road_from_spec(spec, 80 * KMH)
             except (ValueError, OSError) as exc:
@@ -343,7 +352,8 @@ class Study:
             # the road checks of `truckcab ride` (the case itself repeats them with its own geometry)
             for speed, duration in itertools.product(self.speeds_kmh, self.duration):
                 try:
-                    road_from_spec(spec, speed * KMH).check_run(speed * KMH, duration, self.step, positions)
+                    here = road_from_spec(spec, speed * KMH) if isinstance(road, RandomRoad) else road
+                    here.check_run(speed * KMH, duration, self.step, positions)
                 except ValueError as exc:
                     msg = str(exc).replace("--duration", "duration").replace("--step", "step")
                     raise _err("roads", f"{spec!r} at {speed:g} km/h, duration = {duration:g} s, "
@@ -485,12 +495,28 @@ def load_study(path) -> Study:
         import tomllib
     else:                                   # pragma: no cover - Python < 3.11
         import tomli as tomllib
+    from harness.road import regular_file
     path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        raise StudyError(f"{path}: no such study file")
+    try:
+        size = regular_file(path, "study file")      # a FIFO would block; sizes before content
+    except ValueError as exc:
+        raise StudyError(str(exc)) from None
+    if size > MAX_STUDY_BYTES:
+        raise StudyError(f"study file {path} is {size} bytes: a study is at most {MAX_STUDY_BYTES} bytes of TOML")
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise StudyError(f"{path}: no such study file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
-    return Study.from_dict(data)
+        raise StudyError(f"study file {path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"study file {path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise StudyError(f"study file {path}: cannot read it: {exc.strerror or exc}") from None
+    try:
+        return Study.from_dict(data)
+    except StudyError as exc:
+        raise StudyError(f"study file {path}: {exc}") from None
