@@ -32,6 +32,19 @@
  *    OK messages only with debug logging on (and the category enabled).
  *  - Strings from the host are decoded strictly as UTF-8: invalid bytes give
  *    fmi2Error naming the variable, and nothing is set.
+ *  - The FMI 2.0 co-simulation state machine (the standard's section 4.2.4):
+ *    instantiated -> initialization mode -> step mode (step complete, or step
+ *    failed after fmi2Discard) -> terminated, plus error and fatal.  Each fmi2
+ *    function is accepted only in the states the standard lists for it; any
+ *    other call returns fmi2Error with a message naming the function, the state
+ *    and the states it is allowed in, and changes nothing.  Every argument is
+ *    checked as the standard requires (no NULL component, arrays or pointers
+ *    where n > 0, a finite step size > 0, a finite start time, ...) before the
+ *    model sees it.  A call that fails while computing (fmi2ExitInitializationMode,
+ *    fmi2DoStep, fmi2Terminate, fmi2SetFMUstate) puts the instance in the error
+ *    state, from which fmi2Reset, fmi2SetFMUstate, the getters and
+ *    fmi2FreeInstance lead on; a rejected set call changes nothing (the slave
+ *    validates the whole batch first), so the state stays.
  * No library does this, so it is written by hand.  Only the FMI 2.0 standard
  * headers (shipped with FMPy, fmpy/c-code) are used.  This file is the FMI 2
  * front (the fmi2* functions); finding and starting Python, the Python C API
@@ -41,6 +54,7 @@
  */
 #define _GNU_SOURCE
 #include <limits.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -67,7 +81,40 @@ static const char *const METHOD_NAMES[N_METHODS] = {
     "exit_initialization_mode", "terminate", "_get_fmu_state", "_set_fmu_state",
     "_fmu_state_to_bytes", "_fmu_state_from_bytes", "_get_log_queue"};
 
+/* States of the standard's co-simulation state machine, one bit each (step in
+   progress never occurs: fmi2DoStep is synchronous). */
+enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 4, S_FAILED = 8, S_TERMINATED = 16, S_ERROR = 32, S_FATAL = 64 };
+#define A_LIVE (S_INSTANTIATED | S_INIT | S_STEP | S_FAILED | S_TERMINATED | S_ERROR)
+#define A_SETUP S_INSTANTIATED
+#define A_ENTER_INIT S_INSTANTIATED
+#define A_EXIT_INIT S_INIT
+#define A_TERMINATE (S_STEP | S_FAILED)
+#define A_RESET A_LIVE
+#define A_GET (S_INIT | S_STEP | S_FAILED | S_TERMINATED | S_ERROR)
+#define A_SET (S_INSTANTIATED | S_INIT | S_STEP)
+#define A_FMU_STATE A_LIVE
+#define A_DIRECTIONAL A_GET
+#define A_INPUT_DER (S_INSTANTIATED | S_INIT | S_STEP)
+#define A_OUTPUT_DER (S_STEP | S_FAILED | S_TERMINATED | S_ERROR)
+#define A_DO_STEP S_STEP
+#define A_CANCEL 0                   /* step in progress: never */
+#define A_STATUS (S_STEP | S_FAILED | S_TERMINATED)
+#define A_DEBUG_LOGGING A_LIVE
+
+static const char *state_name(int s) {
+    switch (s) {
+    case S_INSTANTIATED: return "instantiated";
+    case S_INIT: return "initialization mode";
+    case S_STEP: return "step mode (step complete)";
+    case S_FAILED: return "step mode (step failed)";
+    case S_TERMINATED: return "terminated";
+    case S_ERROR: return "error";
+    default: return "fatal";
+    }
+}
+
 typedef struct {
+    int state;                       /* one of S_* */
     fmi2CallbackFunctions host;
     char *name;
     int logging_on;
@@ -124,6 +171,41 @@ static void reportf(Bridge *b, fmi2Status status, const char *fmt, ...) {
     va_end(ap);
     report(b, status, NULL, msg);
 }
+
+/* The call is not allowed in the current state: fmi2Error, nothing changes. */
+static int refused_in_state(Bridge *b, const char *fn, int allowed) {
+    if (b->state & allowed) return 0;
+    char list[300] = "";
+    size_t len = 0;
+    for (int s = S_INSTANTIATED; s <= S_FATAL; s <<= 1)
+        if (allowed & s)
+            len += (size_t)snprintf(list + len, len < sizeof list ? sizeof list - len : 0, "%s%s",
+                                    len ? ", " : "", state_name(s));
+    fmi2Status keep = b->worst;
+    reportf(b, fmi2Error, "%s is not allowed in state %s (the FMI 2.0 standard allows it in: %s)", fn,
+            state_name(b->state), allowed ? list : "step in progress, which this FMU never enters");
+    b->worst = keep;
+    return 1;
+}
+
+/* An argument the standard does not allow: fmi2Error naming it, nothing changes. */
+static int bad_argument(Bridge *b, int bad, const char *fn, const char *fmt, ...) {
+    if (!bad) return 0;
+    char msg[600];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    fmi2Status keep = b->worst;
+    reportf(b, fmi2Error, "%s: %s", fn, msg);
+    b->worst = keep;
+    return 1;
+}
+
+/* n > 0 with a NULL array */
+#define NULL_ARRAYS(FN, A1, N1, A2, N2)                                                          \
+    (bad_argument(b, (N1) > 0 && !(A1), FN, #A1 "[] is NULL with %s = %zu", #N1, (size_t)(N1)) || \
+     bad_argument(b, (N2) > 0 && !(A2), FN, #A2 "[] is NULL with %s = %zu", #N2, (size_t)(N2)))
 
 /* ------------------------- Python helpers ---------------------------- */
 /* A Python exception escaped a call: fmi2Error with its text (never fmi2Fatal). */
@@ -198,13 +280,20 @@ EXPORT const char *fmi2GetVersion(void) { return fmi2Version; }
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)guid;
     if (!functions) return NULL;
     Bridge *b = (Bridge *)calloc(1, sizeof(Bridge));
     if (!b) return NULL;
+    b->state = S_INSTANTIATED;
     b->host = *functions;
     b->name = strdup(instanceName ? instanceName : "");
     b->logging_on = loggingOn;
+    if (!instanceName || !*instanceName || !guid || !*guid) {
+        reportf(b, fmi2Error, "fmi2Instantiate: %s is %s: the FMI 2.0 standard requires a non-empty string",
+                !instanceName || !*instanceName ? "instanceName" : "fmuGUID",
+                (!instanceName || !*instanceName ? !instanceName : !guid) ? "a NULL pointer" : "empty");
+        free_bridge(b);
+        return NULL;
+    }
     if (fmuType != fmi2CoSimulation) {
         reportf(b, fmi2Error, "%s supports co-simulation only", MODEL_IDENTIFIER);
         free_bridge(b);
@@ -285,6 +374,13 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, si
                                       const fmi2String categories[]) {
     Bridge *b = (Bridge *)c;
     if (!b) return fmi2Error;
+    b->worst = fmi2OK;
+    if (b->dead) return fmi2Fatal;
+    if (refused_in_state(b, "fmi2SetDebugLogging", A_DEBUG_LOGGING) ||
+        NULL_ARRAYS("fmi2SetDebugLogging", categories, n, categories, n))
+        return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (bad_argument(b, !categories[i], "fmi2SetDebugLogging", "categories[%zu] is NULL", i)) return fmi2Error;
     free_categories(b);
     b->logging_on = loggingOn;
     if (n > 0 && categories) {
@@ -298,14 +394,16 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, si
 
 /* Every call: refuse after fatal, refuse if the host's interpreter is gone,
    take the GIL, run, forward the log, return the worst status seen. */
-#define BEGIN(c)                                                                         \
+#define BEGIN_IN(c, FN, ALLOWED, BAD_ARGS)                                               \
     Bridge *b = (Bridge *)(c);                                                           \
     if (!b) return fmi2Error;                                                            \
     if (b->dead) {                                                                       \
-        host_log(b, fmi2Fatal, "logStatusFatal", "instance is unusable after a fatal error; free it"); \
+        host_log(b, fmi2Fatal, "logStatusFatal",                                         \
+                 FN ": the instance is in state fatal (unusable after a fatal error); free it"); \
         return fmi2Fatal;                                                                \
     }                                                                                    \
     b->worst = fmi2OK;                                                                   \
+    if (refused_in_state(b, FN, ALLOWED) || (BAD_ARGS)) return fmi2Error;               \
     if (!bp_python_alive() || !b->obj) {                                                 \
         report(b, fmi2Error, NULL, "the Python interpreter running this FMU has shut down"); \
         return fmi2Error;                                                                \
@@ -313,12 +411,18 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, si
     PyGILState_STATE gil_ = py.GILState_Ensure();                                        \
     fmi2Status st_ = fmi2OK
 
-#define END()                                                                            \
+/* The state after the call: fatal and (for a call that computes, ERR_ENTERS) error
+   by the status; else OK_STATE (< 0: unchanged). */
+#define END_STATE(OK_STATE, ERR_ENTERS)                                                  \
     drain_log(b);                                                                        \
     py.GILState_Release(gil_);                                                           \
     if (st_ > b->worst) b->worst = st_;                                                  \
-    if (b->worst == fmi2Fatal) b->dead = 1;                                              \
+    if (b->worst == fmi2Fatal) { b->dead = 1; b->state = S_FATAL; }                      \
+    else if (b->worst >= fmi2Error) { if (ERR_ENTERS) b->state = S_ERROR; }              \
+    else if ((OK_STATE) > 0) b->state = (OK_STATE);                                      \
     return b->worst
+
+#define END() END_STATE(-1, 0)
 
 /* Call a method with up to three arguments (new references, consumed; NULL
    for none) and discard the result. */
@@ -344,7 +448,12 @@ static PyObject *vr_list(const fmi2ValueReference vr[], size_t n) {
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
                                       fmi2Real start, fmi2Boolean stopDef, fmi2Real stop) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SetupExperiment", A_SETUP,
+             bad_argument(b, !isfinite(start), "fmi2SetupExperiment", "startTime = %g: must be finite", start) ||
+             bad_argument(b, stopDef && !(isfinite(stop) && stop >= start), "fmi2SetupExperiment",
+                          "stopTime = %g: must be finite and >= startTime = %g", stop, start) ||
+             bad_argument(b, tolDef && !(isfinite(tol) && tol > 0), "fmi2SetupExperiment",
+                          "tolerance = %g: must be finite and > 0", tol));
     PyObject *none = py.None;
     PyObject *a_stop = stopDef ? py.Float_FromDouble(stop) : (py.IncRef(none), none);
     PyObject *a_tol = tolDef ? py.Float_FromDouble(tol) : (py.IncRef(none), none);
@@ -354,27 +463,27 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2R
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2EnterInitializationMode", A_ENTER_INIT, 0);
     call_discard(b, M_ENTER_INIT, "fmi2EnterInitializationMode", NULL, NULL, NULL);
-    END();
+    END_STATE(S_INIT, 1);
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2ExitInitializationMode", A_EXIT_INIT, 0);
     call_discard(b, M_EXIT_INIT, "fmi2ExitInitializationMode", NULL, NULL, NULL);
-    END();
+    END_STATE(S_STEP, 1);
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2Terminate", A_TERMINATE, 0);
     call_discard(b, M_TERMINATE, "fmi2Terminate", NULL, NULL, NULL);
-    END();
+    END_STATE(S_TERMINATED, 1);
 }
 
 /* pythonfmu resets by creating the slave again with the same arguments; the old
    instance is kept if that fails. */
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2Reset", A_RESET, 0);
     PyObject *noargs = py.Tuple_New(0);
     PyObject *fresh = noargs ? py.Object_Call(b->cls, noargs, b->kwargs) : NULL;
     if (noargs) py.DecRef(noargs);
@@ -387,8 +496,8 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
         if (!bind_methods(b)) { st_ = fmi2Fatal; }
         b->last_time = 0.0;
     }
-    if (!b->obj) { py.GILState_Release(gil_); b->dead = 1; return fmi2Fatal; }
-    END();
+    if (!b->obj) { py.GILState_Release(gil_); b->dead = 1; b->state = S_FATAL; return fmi2Fatal; }
+    END_STATE(fresh ? S_INSTANTIATED : -1, 0);
 }
 
 /* Read n values of a sequence the slave returned; checks the length. */
@@ -417,7 +526,7 @@ static PyObject *get_values(Bridge *b, int m, const char *what, const fmi2ValueR
 }
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2GetReal", A_GET, NULL_ARRAYS("fmi2GetReal", vr, n, v, n));
     int is_list;
     PyObject *r = get_values(b, M_GET_REAL, "fmi2GetReal", vr, n, &is_list);
     for (size_t i = 0; r && i < n; i++) {
@@ -431,7 +540,7 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
 }
 
 EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2GetInteger", A_GET, NULL_ARRAYS("fmi2GetInteger", vr, n, v, n));
     int is_list;
     PyObject *r = get_values(b, M_GET_INTEGER, "fmi2GetInteger", vr, n, &is_list);
     for (size_t i = 0; r && i < n; i++) {
@@ -450,7 +559,7 @@ EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[],
 }
 
 EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2GetBoolean", A_GET, NULL_ARRAYS("fmi2GetBoolean", vr, n, v, n));
     int is_list;
     PyObject *r = get_values(b, M_GET_BOOLEAN, "fmi2GetBoolean", vr, n, &is_list);
     for (size_t i = 0; r && i < n; i++) {
@@ -465,7 +574,7 @@ EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[],
 }
 
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2GetString", A_GET, NULL_ARRAYS("fmi2GetString", vr, n, v, n));
     int is_list;
     PyObject *r = get_values(b, M_GET_STRING, "fmi2GetString", vr, n, &is_list);
     if (r) {
@@ -505,19 +614,19 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
     } while (0)
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SetReal", A_SET, NULL_ARRAYS("fmi2SetReal", vr, n, v, n));
     SET_VALUES(M_SET_REAL, "fmi2SetReal", py.Float_FromDouble(v[i]));
     END();
 }
 
 EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SetInteger", A_SET, NULL_ARRAYS("fmi2SetInteger", vr, n, v, n));
     SET_VALUES(M_SET_INTEGER, "fmi2SetInteger", py.Long_FromLong((long)v[i]));
     END();
 }
 
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SetBoolean", A_SET, NULL_ARRAYS("fmi2SetBoolean", vr, n, v, n));
     SET_VALUES(M_SET_BOOLEAN, "fmi2SetBoolean", py.Bool_FromLong(v[i] ? 1 : 0));
     END();
 }
@@ -546,14 +655,17 @@ static PyObject *decode_string(Bridge *b, fmi2ValueReference vr, const char *s) 
 }
 
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SetString", A_SET, NULL_ARRAYS("fmi2SetString", vr, n, v, n));
     SET_VALUES(M_SET_STRING, "fmi2SetString", decode_string(b, vr[i], v[i]));
     END();
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     (void)noSetPrior;
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2DoStep", A_DO_STEP,
+             bad_argument(b, !isfinite(t), "fmi2DoStep", "currentCommunicationPoint = %g: must be finite", t) ||
+             bad_argument(b, !(isfinite(h) && h > 0), "fmi2DoStep",
+                          "communicationStepSize = %g: must be finite and > 0", h));
     PyObject *pt = py.Float_FromDouble(t), *ph = py.Float_FromDouble(h);
     PyObject *r = pt && ph ? bp_call(b->m[M_DO_STEP], pt, ph, NULL) : NULL;
     if (pt) py.DecRef(pt);
@@ -569,12 +681,12 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
             st_ = fmi2Discard;
         } else if (b->worst < fmi2Error) b->last_time = t + h;
     }
-    END();
+    END_STATE(b->worst == fmi2Discard ? S_FAILED : S_STEP, 1);
 }
 
 /* ------------------------------ FMU state ----------------------------- */
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2GetFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2GetFMUstate", "FMUstate is a NULL pointer"));
     if (!state) { report(b, fmi2Error, NULL, "fmi2GetFMUstate: NULL state pointer"); }
     else {
         PyObject *s = bp_call(b->m[M_GET_STATE], NULL, NULL, NULL);
@@ -587,18 +699,29 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     END();
 }
 
+/* The slave's own mode after a state was loaded: the bridge's state follows it. */
+static int slave_state(Bridge *b) {
+    PyObject *m = py.Object_GetAttrString(b->obj, "mode");
+    PyObject *u = m ? py.Unicode_AsUTF8String(m) : NULL;
+    const char *t = u ? py.Bytes_AsString(u) : NULL;
+    int s = !t ? S_ERROR : !strcmp(t, "instantiated") ? S_INSTANTIATED : !strcmp(t, "initialization") ? S_INIT
+            : !strcmp(t, "step") ? S_STEP : S_ERROR;
+    if (u) py.DecRef(u);
+    if (m) py.DecRef(m);
+    if (py.Err_Occurred()) py.Err_Clear();
+    return s;
+}
+
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    BEGIN(c);
-    if (!state) report(b, fmi2Error, NULL, "fmi2SetFMUstate: NULL state");
-    else {
-        py.IncRef((PyObject *)state);
-        call_discard(b, M_SET_STATE, "fmi2SetFMUstate", (PyObject *)state, NULL, NULL);
-    }
-    END();
+    BEGIN_IN(c, "fmi2SetFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2SetFMUstate", "FMUstate is NULL"));
+    py.IncRef((PyObject *)state);
+    int ok = call_discard(b, M_SET_STATE, "fmi2SetFMUstate", (PyObject *)state, NULL, NULL);
+    int next = ok && b->worst < fmi2Error ? slave_state(b) : -1;     /* with the GIL held */
+    END_STATE(next, 1);
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2FreeFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2FreeFMUstate", "FMUstate is a NULL pointer"));
     if (state && *state) {
         if (b->ser_state == (PyObject *)*state) { bp_xdecref(&b->ser_state); bp_xdecref(&b->ser_bytes); }
         py.DecRef((PyObject *)*state);
@@ -622,14 +745,18 @@ static PyObject *state_bytes(Bridge *b, fmi2FMUstate state, const char *what) {
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SerializedFMUstateSize", A_FMU_STATE,
+             bad_argument(b, !state, "fmi2SerializedFMUstateSize", "FMUstate is NULL") ||
+             bad_argument(b, !size, "fmi2SerializedFMUstateSize", "size is a NULL pointer"));
     PyObject *r = state_bytes(b, state, "fmi2SerializedFMUstateSize");
     if (r && size) *size = (size_t)py.Bytes_Size(r);
     END();
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2SerializeFMUstate", A_FMU_STATE,
+             bad_argument(b, !state, "fmi2SerializeFMUstate", "FMUstate is NULL") ||
+             NULL_ARRAYS("fmi2SerializeFMUstate", bytes, size, bytes, size));
     PyObject *r = state_bytes(b, state, "fmi2SerializeFMUstate");
     if (r) {
         size_t len = (size_t)py.Bytes_Size(r);
@@ -643,7 +770,9 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                           fmi2FMUstate *state) {
-    BEGIN(c);
+    BEGIN_IN(c, "fmi2DeSerializeFMUstate", A_FMU_STATE,
+             bad_argument(b, !state, "fmi2DeSerializeFMUstate", "FMUstate is a NULL pointer") ||
+             NULL_ARRAYS("fmi2DeSerializeFMUstate", bytes, size, bytes, size));
     PyObject *data = py.Bytes_FromStringAndSize(bytes, (Py_ssize_t)size);
     PyObject *s = data ? bp_call(b->m[M_FROM_BYTES], data, NULL, NULL) : NULL;
     if (data) py.DecRef(data);
@@ -654,8 +783,10 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
 }
 
 /* ------------------------ not supported / status ----------------------- */
-static fmi2Status unsupported(fmi2Component c, const char *what) {
+static fmi2Status unsupported_in(fmi2Component c, const char *fn, int allowed, const char *what) {
     Bridge *b = (Bridge *)c;
+    if (b && b->dead) return fmi2Fatal;
+    if (b && refused_in_state(b, fn, allowed)) return fmi2Error;
     if (b) {
         char msg[200];
         snprintf(msg, sizeof msg, "%s is not supported by %s", what, MODEL_IDENTIFIER);
@@ -668,38 +799,44 @@ EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueR
                                                const fmi2ValueReference z[], size_t nz,
                                                const fmi2Real dv[], fmi2Real dz[]) {
     (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
-    return unsupported(c, "fmi2GetDirectionalDerivative");
+    return unsupported_in(c, "fmi2GetDirectionalDerivative", A_DIRECTIONAL, "fmi2GetDirectionalDerivative");
 }
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                               const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr; (void)n; (void)order; (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives (pass road_v_* instead)");
+    return unsupported_in(c, "fmi2SetRealInputDerivatives", A_INPUT_DER,
+                          "fmi2SetRealInputDerivatives (pass road_v_* instead)");
 }
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                                const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)n; (void)order; (void)value;
-    return unsupported(c, "fmi2GetRealOutputDerivatives");
+    return unsupported_in(c, "fmi2GetRealOutputDerivatives", A_OUTPUT_DER, "fmi2GetRealOutputDerivatives");
 }
-EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported_in(c, "fmi2CancelStep", A_CANCEL, "fmi2CancelStep"); }
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
     (void)k; (void)v;
-    return unsupported(c, "fmi2GetStatus");
+    return unsupported_in(c, "fmi2GetStatus", A_STATUS, "fmi2GetStatus");
 }
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
     Bridge *b = (Bridge *)c;
     if (!b) return fmi2Error;
-    if (k == fmi2LastSuccessfulTime && v) { *v = b->last_time; return fmi2OK; }
-    return unsupported(c, "fmi2GetRealStatus for this status kind");
+    b->worst = fmi2OK;
+    if (b->dead) return fmi2Fatal;
+    if (refused_in_state(b, "fmi2GetRealStatus", A_STATUS) ||
+        bad_argument(b, !v, "fmi2GetRealStatus", "value is a NULL pointer"))
+        return fmi2Error;
+    if (k == fmi2LastSuccessfulTime) { *v = b->last_time; return fmi2OK; }
+    return unsupported_in(c, "fmi2GetRealStatus", A_STATUS, "fmi2GetRealStatus for this status kind");
 }
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
     (void)k; (void)v;
-    return unsupported(c, "fmi2GetIntegerStatus");
+    return unsupported_in(c, "fmi2GetIntegerStatus", A_STATUS, "fmi2GetIntegerStatus");
 }
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
     (void)k; (void)v;
-    return unsupported(c, "fmi2GetBooleanStatus");
+    return unsupported_in(c, "fmi2GetBooleanStatus", A_STATUS, "fmi2GetBooleanStatus");
 }
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
     (void)k; (void)v;
-    return unsupported(c, "fmi2GetStringStatus");
+    return unsupported_in(c, "fmi2GetStringStatus", A_STATUS, "fmi2GetStringStatus");
 }

@@ -18,6 +18,9 @@ from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, ite
 
 OUT = Fmi2Causality.output
 PAR = Fmi2Causality.parameter
+SEED_RANGE = (0, 2 ** 31 - 1)       # numpy's generator seeds are >= 0; fmi2Integer is 32-bit signed
+BOUNDS = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
+          "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
 
 
 class RoadProfile(GuardedSlave):
@@ -37,14 +40,13 @@ class RoadProfile(GuardedSlave):
         self.add_string("road", lambda: self.road, attr_setter(self, "road"),
                         description=f"Road: {rp.ROAD_SPEC_HELP}")
         self.add_integer("seed", lambda: self.seed, attr_setter(self, "seed"), start=0,
-                         description="Random road seed (random phases)")
+                         description=f"Random road seed (random phases), {SEED_RANGE[0]}..{SEED_RANGE[1]}")
         units = {"speed": "m/s", "x2": "m", "x3": "m", "x4": "m", "profile_length": "m", "f_min": "Hz", "f_max": "Hz"}
         desc = {"speed": "Vehicle speed", "x2": "Tractor rear axle behind the front axle",
                 "x3": "Semitrailer first axle behind the front axle", "x4": "Semitrailer second axle behind the front axle",
                 "profile_length": "Length after which a random profile repeats (frequency grid 1/length)",
                 "f_min": "Lowest temporal frequency of a random road", "f_max": "Highest temporal frequency of a random road"}
-        bounds = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
-                  "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
+        bounds = BOUNDS
         for name in self.p:
             self.add_real(name, item_getter(self, "p", name), item_setter(self, "p", name), causality=PAR, variability=Fmi2Variability.fixed,
                           unit=units[name], description=desc[name],
@@ -81,11 +83,16 @@ class RoadProfile(GuardedSlave):
                 rp.road_from_spec(value, 20.0)
             except ValueError as exc:
                 raise InputError(str(exc)) from None
+        elif name == "seed":
+            if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
+                raise InputError(f"seed = {value!r} is out of range: must be >= {SEED_RANGE[0]} and "
+                                 f"<= {SEED_RANGE[1]}")
         elif name in self.p:
-            lo = {"speed": 0.0}.get(name)
-            if not math.isfinite(value) or (name == "speed" and value <= 0) or value < 0:
-                raise InputError(f"{name} = {value!r} is out of range: must be > 0" if lo is not None
-                                 else f"{name} = {value!r} is out of range: must be >= 0")
+            lo, hi = BOUNDS[name]
+            bad = not math.isfinite(value) or value > hi or (value <= lo if name == "speed" else value < lo)
+            if bad:
+                raise InputError(f"{name} = {value!r} is out of range: must be {'>' if name == 'speed' else '>='} "
+                                 f"{lo:g} and <= {hi:g} (its min/max in the model description)")
 
     def _evaluate(self):
         x = self.p["speed"] * self.t - np.array([0.0, self.p["x2"], self.p["x3"], self.p["x4"]])
