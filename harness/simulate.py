@@ -173,21 +173,21 @@ def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
     return BASE_BYTES + rows * (BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs)
 
 
-def cgroup_memory_left() -> float:
+def cgroup_memory_left(proc: str = "/proc/self/cgroup", fs: str = "/sys/fs/cgroup") -> float:
     """Memory the process's cgroup and its ancestors still allow, bytes: the least over them
     of limit - usage (cgroup v2: memory.max - memory.current; v1: memory.limit_in_bytes -
     memory.usage_in_bytes); inf without a limit."""
     left = math.inf
     try:
-        with open("/proc/self/cgroup") as fh:
+        with open(proc) as fh:
             entries = [line.rstrip("\n").split(":", 2) for line in fh]
     except OSError:
         return left
     for _, controllers, rel in (e for e in entries if len(e) == 3):
         if controllers == "":
-            root, files = Path("/sys/fs/cgroup"), ("memory.max", "memory.current")
+            root, files = Path(fs), ("memory.max", "memory.current")
         elif "memory" in controllers.split(","):
-            root, files = Path("/sys/fs/cgroup/memory"), ("memory.limit_in_bytes", "memory.usage_in_bytes")
+            root, files = Path(fs) / "memory", ("memory.limit_in_bytes", "memory.usage_in_bytes")
         else:
             continue
         here = root / rel.lstrip("/")

@@ -128,3 +128,101 @@ def test_runs_that_would_not_fit_are_refused_up_front(capsys, monkeypatch, tmp_p
 def test_the_estimate_scales_with_the_steps():
     assert sim.memory_needed(2_000_001) - sim.memory_needed(1_000_001) == pytest.approx(
         1e6 * (sim.BYTES_PER_STEP_FIXED + 4 * sim.BYTES_PER_OUTPUT))
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 5: special files, sizes before content, every input in the estimate, counts
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture
+def fifo(tmp_path):
+    import os
+    p = tmp_path / "pipe"
+    os.mkfifo(p)
+    return p
+
+
+def test_a_fifo_or_a_device_is_refused_without_being_opened(capsys, tmp_path, fifo):
+    from harness.sweep.study import StudyError, load_study
+    assert main(["ride", "--road", f"csv:{fifo}", "--duration", "3"]) == 2
+    assert f"--road csv:{fifo}: road CSV {fifo} is a FIFO: give a regular file" in capsys.readouterr().err
+    assert main(["ride", "--road", "csv:/dev/zero", "--duration", "3"]) == 2
+    assert "road CSV /dev/zero is a device" in capsys.readouterr().err
+    with pytest.raises(StudyError, match="is a FIFO"):
+        load_study(fifo)
+    study = tmp_path / "s.toml"
+    study.write_text(f'name = "f"\nmethod = "time"\nduration = 3.0\nroads = ["csv:{fifo}"]\n')
+    with pytest.raises(StudyError, match="roads.*is a FIFO"):
+        load_study(study)
+    assert main(["ride", "--road", "bump:at=10", "--duration", "3", "--fmu", str(fifo)]) == 2
+    assert f"FMU {fifo} is a FIFO" in capsys.readouterr().err
+
+
+def test_a_csv_profile_counts_in_the_memory_estimate_before_it_is_read(capsys, tmp_path, monkeypatch):
+    from harness.road import CSV_BYTES_PER_ROW, spec_input_bytes
+    p = tmp_path / "long.csv"
+    p.write_text("".join(f"{k * 0.01:.2f},{0.001 * (k % 7)}\n" for k in range(20000)))
+    assert spec_input_bytes(f"csv:{p}") == 20000 * CSV_BYTES_PER_ROW
+    read = []
+    import harness.road
+    monkeypatch.setattr(harness.road.MeasuredRoad, "from_csv", classmethod(lambda cls, path: read.append(path)))
+    monkeypatch.setattr(sim, "available_memory", lambda: sim.BASE_BYTES + 1e6)   # 1 MB beyond the base
+    assert main(["ride", "--road", f"csv:{p}", "--duration", "3"]) == 2
+    err = capsys.readouterr().err
+    assert f"--road csv:{p} needs about" in err and "GB of memory to read" in err and not read
+
+
+def test_the_cgroup_limit_is_the_memory_available(tmp_path):
+    proc = tmp_path / "cgroup"
+    fs = tmp_path / "fs"
+    (fs / "box" / "run").mkdir(parents=True)
+    proc.write_text("0::/box/run\n")
+    (fs / "box" / "memory.max").write_text(str(350 << 20))        # the container's limit, one level up
+    (fs / "box" / "memory.current").write_text(str(100 << 20))
+    (fs / "box" / "run" / "memory.max").write_text("max")
+    (fs / "box" / "run" / "memory.current").write_text(str(90 << 20))
+    assert sim.cgroup_memory_left(str(proc), str(fs)) == 250 << 20
+    v1 = tmp_path / "cgroup1"
+    v1.write_text("4:memory:/docker/abc\n1:cpu:/\n")
+    (fs / "memory" / "docker" / "abc").mkdir(parents=True)
+    (fs / "memory" / "docker" / "abc" / "memory.limit_in_bytes").write_text(str(1 << 30))
+    (fs / "memory" / "docker" / "abc" / "memory.usage_in_bytes").write_text(str(1 << 28))
+    assert sim.cgroup_memory_left(str(v1), str(fs)) == (1 << 30) - (1 << 28)
+    assert sim.cgroup_memory_left(str(tmp_path / "none"), str(fs)) == float("inf")
+
+
+def test_a_run_that_does_not_fit_the_cgroup_is_refused_up_front(capsys, monkeypatch):
+    monkeypatch.setattr(sim, "cgroup_memory_left", lambda: 350e6)
+    assert main(["ride", "--road", "bump:at=10", "--duration", "3000", "--step", "0.001"]) == 2
+    err = capsys.readouterr().err
+    assert "GB of memory" in err and "0.35 GB are available" in err
+
+
+@pytest.mark.parametrize("extra, words", [
+    ('seeds = { range = [0, 2000000] }\nmethod = "time"\nduration = 3.0\n', "2000000 seeds: at most 100000"),
+    ('method = "frequency"\n[parameters]\nk5 = { grid = [1e4, 1e5, 1000000000] }\n', "count = 1000000000"),
+    ('method = "frequency"\n[parameters]\nk5 = { grid = [1e4, 1e5, 1000] }\nk6 = { grid = [1e4, 1e5, 1000] }\n',
+     "the study has 1000000 cases"),
+    ('method = "frequency"\n[sample]\nn = 100000000\nbounds = { k5 = [1e4, 1e5] }\n', "sample.n"),
+])
+def test_case_counts_are_refused_before_any_case_is_built(tmp_path, extra, words):
+    import time
+    from harness.sweep.study import StudyError, load_study
+    p = tmp_path / "s.toml"
+    p.write_text('name = "n"\n' + extra)
+    t0 = time.perf_counter()
+    with pytest.raises(StudyError, match=words):
+        load_study(p)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_workers_are_bounded_by_the_machine(capsys, tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('name = "w"\nmethod = "frequency"\n')
+    top = sim.max_workers()
+    assert 1 <= top <= 4 * sim.usable_cpus()
+    for n in ("10000", "0", str(top + 1)):
+        assert main(["sweep", str(p), "--workers", n]) == 2
+        err = capsys.readouterr().err
+        assert f"--workers {n}: must be >= 1 and <= {top}" in err and err.count("\n") == 1, err

@@ -94,3 +94,95 @@ def test_a_folder_with_subfolders_or_the_working_directory_is_kept(tmp_path, mon
         rf.commit()
     assert Path.cwd() == out and (out / "new.txt").read_text() == "newer"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 3: children die with their parent; leftovers of dead runs are cleaned by owner pid
+# ---------------------------------------------------------------------------
+
+
+def _dead_pid():
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid
+
+
+def test_each_run_cleans_what_dead_runs_left_and_never_a_live_runs_files(tmp_path):
+    import os
+    import subprocess as sp
+    import sys as _sys
+    dead, live = _dead_pid(), os.getppid()           # the test runner's parent: alive all along
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    stale = [tmp_path / f".out.tmp-{dead}-abcd_123", tmp_path / f".out.old-{dead}-abcd_123",
+             tmp / f"truckcab_fmu_{dead}_abcd_123", tmp / f"truckcab_dask_{dead}_abcd_123"]
+    kept = [tmp_path / f".out.tmp-{live}-abcd_123", tmp / f"truckcab_fmu_{live}_abcd_123",
+            tmp_path / ".out.tmp-abcd_123"]           # no owner in the name: not ours to judge
+    for p in stale + kept:
+        p.mkdir()
+    (tmp / f"truckcab-0123456789abcdef-{dead}.fmu").write_bytes(b"x")
+    (tmp_path / "out").mkdir()
+    part = tmp_path / "out" / f".metrics.json.{dead}-abcd_123.part"
+    part.write_text("half")
+    run = sp.run([_sys.executable, "-m", "harness.cli", "ride", "--road", "bump:at=10", "--duration", "2",
+                  "--out", str(tmp_path / "out")], cwd=tmp_path, env=_env(tmp), capture_output=True, text=True,
+                 timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert not any(p.exists() for p in stale) and not part.exists()
+    assert not (tmp / f"truckcab-0123456789abcdef-{dead}.fmu").exists()
+    assert all(p.exists() for p in kept)
+
+
+def test_a_pool_worker_dies_with_its_parent(tmp_path):
+    """The parent is SIGKILLed (no cleanup of its own): PR_SET_PDEATHSIG ends the worker."""
+    import os
+    import signal
+    import time
+    code = f"""
+import os, sys, time
+sys.path.insert(0, {str(ROOT)!r})
+from harness.simulate import die_with_parent
+parent = os.getpid()
+pid = os.fork()
+if pid == 0:
+    die_with_parent(parent)
+    time.sleep(60)
+    os._exit(0)
+print(pid, flush=True)
+time.sleep(60)
+"""
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    child = int(p.stdout.readline())
+    time.sleep(0.3)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    for _ in range(50):
+        try:
+            with open(f"/proc/{child}/stat") as fh:
+                if fh.read().split(") ")[1].split()[0] == "Z":
+                    break
+        except FileNotFoundError:
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(child, signal.SIGKILL)
+        raise AssertionError("the worker outlived its parent")
+
+
+def test_a_sweep_leaves_nothing_in_tmpdir_and_a_failed_scheduler_nothing_in_out(tmp_path, monkeypatch):
+    import os
+    import tempfile
+    from harness import sweep
+    from harness.sweep.study import Study
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    s = Study(name="t", method="frequency", parameters={"k5": [1e5]})
+    sweep.run_sweep(s, tmp_path / "A", workers=1, progress=False)
+    assert os.listdir(tmp) == []                           # no dask-scratch-space
+    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", "2s")
+    import pytest
+    with pytest.raises(ValueError, match="--scheduler tcp://127.0.0.1:1: cannot connect"):
+        sweep.run_sweep(s, tmp_path / "B", scheduler="tcp://127.0.0.1:1", progress=False)
+    assert not (tmp_path / "B").exists()

@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from harness.cli import main
@@ -70,3 +71,84 @@ def test_no_warnings_on_stderr_in_a_fresh_process(tmp_path, argv):
     assert run.stdout == ""
     assert run.stderr.count("\n") == 1 and "Warning" not in run.stderr, run.stderr
     assert not list(tmp_path.iterdir())                    # no output folder, nothing in TMPDIR
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 6: the command, the option or file, the value, the range or the fix
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture
+def csvs(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("0,0\n1,x\n")
+    dec = tmp_path / "dec.csv"
+    dec.write_text("0,0\n1,0.1\n1,0.2\n")
+    one = tmp_path / "one.csv"
+    one.write_text("0,0.1\n")
+    return bad, dec, one
+
+
+def test_road_errors_name_the_option_and_csv_errors_the_file(capsys, csvs):
+    bad, dec, one = csvs
+    cases = [
+        (["ride", "--road", "bump:height=0", "--duration", "3"],
+         "truckcab ride: error: --road bump:height=0: height = 0.0 is out of range: must be > 0"),
+        (["ride", "--road", "lunar", "--duration", "3"], "truckcab ride: error: --road lunar: road 'lunar' is unknown"),
+        (["ride", "--road", "csv:/nonexistent.csv", "--duration", "3"],
+         "--road csv:/nonexistent.csv: road CSV /nonexistent.csv does not exist"),
+        (["ride", "--road", f"csv:{bad}", "--duration", "3"], f"road CSV {bad}, line 2: expected 'distance, elevation'"),
+        (["ride", "--road", f"csv:{dec}", "--duration", "3"], f"road CSV {dec}: the measured profile's distances"),
+        (["ride", "--road", f"csv:{one}", "--duration", "3"], f"road CSV {one}: a measured profile needs at least 2"),
+        (["ride", "--road", "bump:at=1000", "--duration", "3"], "--road bump:at=1000: its features lie at"),
+        (["analyze", "--road", "bump"], "truckcab analyze: error: --road bump: analyze needs a random road"),
+        (["ride", "--set", "k5=-1", "--road", "bump:at=10", "--duration", "3"],
+         "--set k5=-1: front cab mount spring stiffness (linear part k_l) must be >= 0 and <= 1e+08 N/m"),
+    ]
+    for argv, words in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, (argv, err)
+
+
+def test_a_record_shorter_than_the_metrics_need_names_settle_or_duration(capsys, fmu_path):
+    assert main(["ride", "--road", "bump:at=10", "--duration", "3", "--settle", "2.997"]) == 2
+    err = capsys.readouterr().err
+    assert "--settle 2.997: leaves 0.003 s of the 3 s run for the metrics" in err and "zero-size" not in err
+    assert main(["ride", "--road", "bump:at=1", "--duration", "0.5", "--step", "0.001"]) == 2
+    assert "--duration 0.5: the metrics need at least 1 s of record" in capsys.readouterr().err
+
+
+def test_an_fmu_of_another_model_is_named_by_its_option(capsys, fmu_path):
+    road_fmu = fmu_path.parent / "RoadProfile.fmu"
+    if not road_fmu.exists():
+        pytest.skip("RoadProfile.fmu is built beside TruckCab.fmu by build_fmu.build")
+    assert main(["ride", "--road", "bump:at=10", "--duration", "3", "--fmu", str(road_fmu)]) == 2
+    err = capsys.readouterr().err
+    assert f"--fmu {road_fmu}: not a TruckCab FMU" in err and "seat_az" in err and "unknown output" not in err
+
+
+def test_study_file_errors_name_the_file(tmp_path):
+    from harness.sweep.study import StudyError, load_study
+    p = tmp_path / "bk.toml"
+    p.write_text('name = "bk"\nmethod = "frequency"\nfoo = 1\n')
+    with pytest.raises(StudyError) as exc:
+        load_study(p)
+    assert str(exc.value).startswith(f"study file {p}: study key 'foo': unknown key")
+
+
+def test_extreme_values_give_no_runtime_warnings(capsys, recwarn):
+    """Every parameter at its bound: the physics stays finite, no RuntimeWarning flood."""
+    import warnings
+    from fmu_src import truckcab_model as tm
+    from harness import frequency
+    warnings.simplefilter("always")
+    for p in tm.PARAMS:
+        if p.name == "speed":
+            continue
+        for v in (p.lower if p.lower > 0 or not p.lower_open else None, p.upper):
+            if v is None or (v == 0 and p.name in ("k5", "k6")):
+                continue
+            m = frequency.analyze({p.name: v, "speed": 80 / 3.6}, "conventional")
+            assert all(np.isfinite(x) for x in m.values()), (p.name, v, m)
+    assert [w for w in recwarn if issubclass(w.category, RuntimeWarning)] == []

@@ -144,3 +144,84 @@ def test_fmu_paths(capsys, tmp_path, short_ride):
         _one_error_line(code, o, err)
         assert str(fmu) in err and words in err, err
         assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 4: every destination checked before the run; swapped whole, never partial
+# ---------------------------------------------------------------------------
+
+
+def test_a_destination_of_the_wrong_kind_fails_before_anything_is_replaced(capsys, tmp_path, short_ride):
+    out = tmp_path / "o"
+    code, _, err = _run(capsys, *short_ride, "--out", str(out))
+    assert code == 0, err
+    (out / "ride.csv").unlink()
+    (out / "ride.csv").mkdir()                       # a folder where the run writes a file
+    before = _snapshot(out)
+    code, o, err = _run(capsys, *short_ride, "--out", str(out))
+    _one_error_line(code, o, err)
+    assert f"{out / 'ride.csv'}" in err and "it is a folder" in err
+    assert _snapshot(out) == before                  # metrics.json and psd.png not replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
+def test_commit_checks_every_name_before_it_replaces_one(tmp_path):
+    """The same check at the swap itself (a folder that appeared during the run)."""
+    out = tmp_path / "o"
+    (out / "sub").mkdir(parents=True)                # a subfolder: the files are replaced one by one
+    (out / "a.txt").write_text("old a")
+    with output.RunFolder(out) as rf:
+        (rf / "a.txt").write_text("new a")
+        (rf / "b.txt").write_text("new b")
+        (out / "b.txt").mkdir()                      # appears while the run computes
+        with pytest.raises(output.OutputError, match="b.txt: it is a folder"):
+            rf.commit()
+    assert (out / "a.txt").read_text() == "old a"
+
+
+def test_reproduce_with_a_file_named_figures_fails_up_front(capsys, tmp_path):
+    (tmp_path / "figures").write_text("mine")
+    code, o, err = _run(capsys, "reproduce", "--quick", "--out", str(tmp_path))
+    _one_error_line(code, o, err)
+    assert "figures: it is a file, but the run writes a folder there" in err
+    assert (tmp_path / "figures").read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == ["figures"]
+
+
+@pytest.mark.parametrize("name", ["..", ".", " .. "])
+def test_a_study_name_that_escapes_the_output_folder_is_refused(name):
+    from harness.sweep.study import Study, StudyError
+    with pytest.raises(StudyError, match="cannot name the study's results folder"):
+        Study(name=name, method="frequency")
+    assert Study(name="a/b", method="frequency").folder_name() == "a_b"
+
+
+def _ssp(dest):
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run([sys.executable, "-m", "harness.active.ssp", "--dest", str(dest)], capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+
+
+def test_ssp_on_a_full_or_read_only_destination_is_one_line_and_leaves_no_part(tmp_path, fmu_path):
+    import subprocess
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("needs root to mount a small tmpfs")
+    try:
+        run = _ssp(mnt / "x.ssp")                           # the FMUs do not fit in 1 MB
+        assert run.returncode == 2 and run.stderr.count("\n") == 1 and "Traceback" not in run.stderr, run.stderr
+        assert str(mnt) in run.stderr and "not enough room" in run.stderr
+        assert list(mnt.iterdir()) == []
+        subprocess.run(["mount", "-o", "remount,ro", str(mnt)], check=True)
+        run = _ssp(mnt / "x.ssp")
+        assert run.returncode == 2 and run.stderr.count("\n") == 1 and "read-only" in run.stderr, run.stderr
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)
+    folder = tmp_path / "d.ssp"
+    folder.mkdir()
+    run = _ssp(folder)
+    assert run.returncode == 2 and "it is a folder, not an .ssp file" in run.stderr and run.stderr.count("\n") == 1

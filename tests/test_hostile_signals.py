@@ -149,3 +149,97 @@ def test_signal_from_outside_while_the_fmu_steps(prepared, sig, expect):
             child.kill()
     _check_untouched(subprocess.CompletedProcess(child.args, child.returncode, out, err), expect, work, tmp,
                      before)
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 2: the co-simulation loop, the imports at start, after the commit, the sweep
+# ---------------------------------------------------------------------------
+
+PROGRAM_HOOK = r'''
+import os, signal, sys
+sig, moment, argv = getattr(signal, sys.argv[1]), sys.argv[2], sys.argv[3:]
+sys.argv = ["truckcab"] + argv              # run as the console script is
+if moment == "imports":                     # the signal lands while harness.cli imports numpy
+    class Fire:
+        def find_spec(self, name, path=None, target=None):
+            if name == "numpy":
+                sys.meta_path.remove(self)
+                os.kill(os.getpid(), sig)
+            return None
+    sys.meta_path.insert(0, Fire())
+import harness.cli
+code = harness.cli.main(argv)
+if moment == "after":                       # the output is committed, the process is leaving
+    os.kill(os.getpid(), sig)
+sys.exit(code)
+'''
+
+
+@pytest.mark.parametrize("moment, sig, expect", [("imports", "SIGINT", 130), ("imports", "SIGTERM", 143),
+                                                 ("after", "SIGINT", 130)])
+def test_signal_during_the_imports_or_after_the_commit_is_one_line(prepared, moment, sig, expect):
+    work, tmp, ride = prepared
+    before = _snapshot(work / "out")
+    run = subprocess.run([sys.executable, "-c", PROGRAM_HOOK, sig, moment, *ride], cwd=work, env=_env(tmp),
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == expect, (run.returncode, run.stderr)
+    assert run.stderr == "truckcab: interrupted\n"
+    assert sorted(p.name for p in work.iterdir()) == ["out"] and list(tmp.iterdir()) == []
+    if moment == "imports":
+        assert run.stdout == "" and _snapshot(work / "out") == before
+    else:                                   # the run's output is whole, and what it printed is not lost
+        after = _snapshot(work / "out")
+        assert after["notes.txt"] == b"mine" and after["ride.csv"] != before["ride.csv"]
+        assert "wrote " in run.stdout
+
+
+@pytest.mark.parametrize("sig, expect", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_during_the_co_simulation_loop_never_lands_in_the_fmu(prepared, sig, expect):
+    """ride --controller steps TruckCab and CabController (both run their Python in this
+    interpreter): the signal is deferred around every FMU call and acted on between steps."""
+    work, tmp, ride = prepared
+    ride = [a if a != "4" else "120" for a in ride] + ["--controller", "skyhook"]
+    before = _snapshot(work / "out")
+    child = subprocess.Popen([sys.executable, "-m", "harness.cli", *ride], cwd=work, env=_env(tmp),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(1200):
+            if len(list(tmp.iterdir())) >= 2 or child.poll() is not None:     # both FMUs extracted
+                break
+            time.sleep(0.05)
+        time.sleep(2.0)
+        child.send_signal(sig)
+        out, err = child.communicate(timeout=120)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    _check_untouched(subprocess.CompletedProcess(child.args, child.returncode, out, err), expect, work, tmp,
+                     before)
+
+
+def test_sigterm_during_a_sweep_is_one_line_and_leaves_no_dask_folder(tmp_path, fmu_path):
+    study = tmp_path / "s.toml"
+    study.write_text('name = "t"\nmethod = "time"\nroads = ["iso8608:C"]\nseeds = { range = [0, 40] }\n'
+                     'duration = 4.0\nstep = 0.002\nsettle = 1.0\n')
+    tmp = tmp_path / "tmp"
+    env = _env(tmp)
+    out = tmp_path / "R"
+    child = subprocess.Popen([sys.executable, "-m", "harness.cli", "sweep", str(study), "--out", str(out),
+                              "--workers", "1", "--fmu", str(fmu_path)], cwd=tmp_path, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(3000):
+            if list((out / "parts").glob("*.parquet")) if (out / "parts").is_dir() else child.poll() is not None:
+                break
+            time.sleep(0.05)
+        child.send_signal(signal.SIGTERM)
+        so, err = child.communicate(timeout=120)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(("sweep:", "sweep ["))]
+    assert child.returncode == 143, err
+    assert len(lines) == 1 and lines[0].startswith("truckcab sweep: interrupted;") and "--resume" in lines[0], err
+    assert "Traceback" not in err and "heartbeat" not in err.lower()
+    time.sleep(1.0)                                          # the workers' own exit
+    assert [p.name for p in tmp.iterdir()] == []             # no dask-scratch-space, no FMU copies

@@ -168,3 +168,107 @@ def test_optimize_set_is_the_start_point_and_fixes_the_rest(capsys):
     assert main(["optimize", "--json"]) == 0
     base = json.loads(capsys.readouterr().out)
     assert heavy["optimum"]["J"] != pytest.approx(base["optimum"]["J"], rel=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# issue 17, class 1: silent wrong results in studies, parameter ranges, CSV elevations, --resume
+# ---------------------------------------------------------------------------
+
+
+def test_every_parameter_has_a_physical_range_that_holds_its_default():
+    for p in tm.PARAMS:
+        assert p.lower is not None and p.upper is not None and math.isfinite(p.upper), p.name
+        assert p.lower <= p.default <= p.upper, p.name
+    # the FMU declares the same range (min/max) as the one check_ranges applies
+    from fmu_src.truckcab_fmu import TruckCab  # noqa: F401  (the facade reads PARAMS at class creation)
+    with pytest.raises(tm.ParameterError, match="m_s = 1e\\+20 kg is out of range: must be >= 500 and <= 100000"):
+        tm.check_ranges({"m_s": 1e20})
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["ride", "--set", "m_s=1e20"], "--set m_s=1e+20: semitrailer (sprung, loaded) mass must be >= 500 and <= 100000 kg"),
+    (["analyze", "--set", "I_c=1e-300"], "--set I_c=1e-300: cab pitch moment of inertia"),
+    (["modes", "--set", "k1=1e300"], "--set k1=1e+300"),
+    (["optimize", "--set", "kt1=1e15"], "--set kt1=1e+15"),
+])
+def test_set_outside_the_physical_range_is_refused_by_every_command(capsys, argv, words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1, err
+
+
+def test_the_fmu_refuses_what_the_command_line_refuses(raw_fmu):
+    from fmpy.fmi2 import FMICallException
+    r = raw_fmu()
+    r.fmu.setupExperiment(startTime=0.0)
+    r.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        r.set(m_s=1e20)
+    assert any("m_s = 1e+20 kg is out of range" in m for _, _, m in r.messages)
+
+
+def _study(**kw):
+    from harness.sweep.study import Study
+    return Study(**kw)
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(method="time", duration=8.0, roads=["bump:at=100000"]), "use duration > 4.5e+03 s"),
+    (dict(method="time", duration=3.0, step=0.01, roads=["bump:length=0.1,at=10"]), "use step 0.00045 or smaller"),
+    (dict(method="frequency", parameters={"k5": {"grid": [-1e308, 1e308, 3]}}), "k5 = -1e+308 N/m is out of range"),
+    (dict(method="frequency", parameters={"m_s": [1e20]}), "m_s = 1e+20 kg is out of range"),
+    (dict(method="frequency", sample={"n": 2, "bounds": {"k5": [1.0, 1e300]}}), "k5 = 1e+300 N/m is out of range"),
+    (dict(method="frequency", parameters={"zeta": [1e9]}), "zeta = 1000000000.0 is out of range"),
+    (dict(method="frequency", speeds_kmh=[1000]), "speeds must be >= 1.8 and <= 180 km/h"),
+])
+def test_a_study_gets_the_checks_of_ride_before_any_case_runs(kw, words):
+    from harness.sweep.study import StudyError
+    with pytest.raises(StudyError) as exc:
+        _study(**kw)
+    assert words in str(exc.value), str(exc.value)
+
+
+def test_a_time_case_itself_applies_the_road_checks():
+    """A case made by hand (not through a Study) still gets ride's road checks: failed, not ok with zeros."""
+    from harness.sweep import run_case
+    from harness.sweep.study import Case
+    case = Case("time", "conventional", "bump:at=100000", 80.0, 0, 8.0, 0.001, 0.0)
+    row = run_case(case, session=object())
+    assert row["status"] == "failed" and "its features lie at x = 100000" in row["error"]
+    assert row["az_wk_rms"] is None
+
+
+def test_csv_elevations_outside_a_road_range_are_refused_with_the_path(tmp_path):
+    p = tmp_path / "huge.csv"
+    p.write_text("\n".join(f"{x},{1e200 * (x % 2)}" for x in range(50)))
+    with pytest.raises(ValueError) as exc:
+        MeasuredRoad.from_csv(p)
+    assert str(p) in str(exc.value) and "within +-10000 m" in str(exc.value)
+    ok = tmp_path / "alpine.csv"                       # a profile that carries its altitude is fine
+    ok.write_text("\n".join(f"{x},{2400 + 0.01 * math.sin(x)}" for x in range(50)))
+    assert MeasuredRoad.from_csv(ok).elevation(np.array([10.0]))[0] == pytest.approx(2400, abs=0.02)
+
+
+def test_resume_refuses_a_part_of_another_study_and_a_part_renamed(tmp_path):
+    import shutil
+    from harness import sweep
+    a = _study(name="a", method="frequency", parameters={"k5": [1e5]})
+    b = _study(name="b", method="frequency", parameters={"k5": [1e5]})      # the same case, another study
+    c = _study(name="a", method="frequency", parameters={"k5": [1.1e5]})
+    sweep.run_sweep(a, tmp_path / "A", workers=1, progress=False)
+    sweep.run_sweep(c, tmp_path / "C", workers=1, progress=False)
+    (part,) = (tmp_path / "A" / "parts").glob("*.parquet")
+    # study.json holds no NaN (strict JSON)
+    strict_loads((tmp_path / "A" / "study.json").read_text())
+    # another study's folder: its part is refused
+    with pytest.raises(ValueError, match="was written by another study"):
+        sweep.run_sweep(b, tmp_path / "A", resume=True, progress=False)
+    # a part of the same study's name but another case, renamed to this case's id
+    (other,) = (tmp_path / "C" / "parts").glob("*.parquet")
+    shutil.copy(other, part)
+    with pytest.raises(ValueError, match="holds another case"):
+        sweep.run_sweep(a, tmp_path / "A", resume=True, progress=False)
+    part.write_bytes(b"PAR1 not parquet")
+    with pytest.raises(ValueError) as exc:
+        sweep.run_sweep(a, tmp_path / "A", resume=True, progress=False)
+    assert "is not a readable part file" in str(exc.value) and "delete it" in str(exc.value)

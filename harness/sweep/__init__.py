@@ -43,6 +43,7 @@ from harness.sweep.study import ALL_METRICS, Case, Study
 INPUT_COLUMNS = ("method", "suspension", "road", "speed_kmh", "seed", "duration", "step", "settle")
 STATUS_COLUMNS = ("status", "error", "elapsed_s")
 NONLINEAR = ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6")
+SCHEDULER_TIMEOUT = "10s"      # how long --scheduler ADDRESS may take to answer
 
 
 # ---------------------------------------------------------------------------
@@ -368,7 +369,7 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
     if client is None and scheduler:
         from distributed import Client
         try:
-            client = own = Client(scheduler, timeout="10s")
+            client = own = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
         except (OSError, ValueError, TypeError) as exc:
             raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
     try:
