@@ -40,11 +40,11 @@
  *    and the states it is allowed in, and changes nothing.  Every argument is
  *    checked as the standard requires (no NULL component, arrays or pointers
  *    where n > 0, a finite step size > 0, a finite start time, ...) before the
- *    model sees it.  A call that fails while computing (fmi2ExitInitializationMode,
- *    fmi2DoStep, fmi2Terminate, fmi2SetFMUstate) puts the instance in the error
- *    state, from which fmi2Reset, fmi2SetFMUstate, the getters and
- *    fmi2FreeInstance lead on; a rejected set call changes nothing (the slave
- *    validates the whole batch first), so the state stays.
+ *    model sees it.  A call that fails while computing (fmi2EnterInitializationMode,
+ *    fmi2ExitInitializationMode, fmi2DoStep, fmi2Terminate) puts the instance in
+ *    the error state, from which fmi2Reset, fmi2SetFMUstate, the getters and
+ *    fmi2FreeInstance lead on; a rejected set call or FMU state changes nothing
+ *    (the slave validates the whole batch or state first), so the state stays.
  * No library does this, so it is written by hand.  Only the FMI 2.0 standard
  * headers (shipped with FMPy, fmpy/c-code) are used.  This file is the FMI 2
  * front (the fmi2* functions); finding and starting Python, the Python C API
@@ -717,7 +717,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     py.IncRef((PyObject *)state);
     int ok = call_discard(b, M_SET_STATE, "fmi2SetFMUstate", (PyObject *)state, NULL, NULL);
     int next = ok && b->worst < fmi2Error ? slave_state(b) : -1;     /* with the GIL held */
-    END_STATE(next, 1);
+    END_STATE(next, 0);      /* a refused state is validated whole first: nothing changed */
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {

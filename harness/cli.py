@@ -158,8 +158,8 @@ def _params(args) -> Dict[str, float]:
             tm.check_ranges({name: value})
         except tm.ParameterError:
             spec = tm.PARAM_BY_NAME[name]
-            raise CLIError(f"--set {name}={value:g}: {spec.description.lower()} must be {spec.range_text()} "
-                           f"{spec.unit}") from None
+            raise CLIError(f"--set {name}={value:g}: {name} = {value!r} {spec.unit} is out of range: must be "
+                           f"{spec.range_text()} ({spec.description.lower()})") from None
     params = readings.params(args.reading, sets)   # --set on top of the reading
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")

@@ -315,7 +315,11 @@ class FMUSession:
                 from harness.output import clean_temp_leftovers
                 clean_temp_leftovers()               # what dead runs left (by owner pid)
                 self._dir = tempfile.mkdtemp(prefix=f"truckcab_fmu_{os.getpid()}_")
-                extract(str(self.path), unzipdir=self._dir)
+                try:
+                    extract(str(self.path), unzipdir=self._dir)
+                except OSError as exc:      # a full or read-only TMPDIR: say where
+                    raise FMUError(f"cannot extract FMU {self.path} into {self._dir} (TMPDIR): "
+                                   f"{exc.strerror or exc}") from None
                 self.messages: List[tuple] = []
                 self._callbacks = self._make_callbacks()
                 fmu2 = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,

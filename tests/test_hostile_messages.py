@@ -36,7 +36,7 @@ CASES = [
     (["tradeoff", "--road-psd", "bump"], "--road-psd 'bump': use paper or iso8608:A..H"),
     (["optimize", "--rho", "-1"], "--rho -1: must be a number >= 0"),
     (["optimize", "--rho", "nan"], "--rho nan: must be a number >= 0"),
-    (["optimize", "--set", "k5=1e9"], "--set k5=1e+09: a start point of the search must lie in its box"),
+    (["optimize", "--set", "k5=1e7"], "--set k5=1e+07: a start point of the search must lie in its box"),
     (["nonlinear", "--duration", "5"], "--duration 5: must be a number > 10"),
     (["nonlinear", "--step", "0.1"], "--step 0.1: must be a number > 0 and <= 0.0125"),
 ]
@@ -103,7 +103,7 @@ def test_road_errors_name_the_option_and_csv_errors_the_file(capsys, csvs):
         (["ride", "--road", "bump:at=1000", "--duration", "3"], "--road bump:at=1000: its features lie at"),
         (["analyze", "--road", "bump"], "truckcab analyze: error: --road bump: analyze needs a random road"),
         (["ride", "--set", "k5=-1", "--road", "bump:at=10", "--duration", "3"],
-         "--set k5=-1: front cab mount spring stiffness (linear part k_l) must be >= 0 and <= 1e+08 N/m"),
+         "--set k5=-1: k5 = -1.0 N/m is out of range: must be >= 0 and <= 1e+08 (front cab mount spring"),
     ]
     for argv, words in cases:
         assert main(argv) == 2

@@ -157,11 +157,11 @@ def test_a_destination_of_the_wrong_kind_fails_before_anything_is_replaced(capsy
     assert code == 0, err
     (out / "ride.csv").unlink()
     (out / "ride.csv").mkdir()                       # a folder where the run writes a file
-    before = _snapshot(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     code, o, err = _run(capsys, *short_ride, "--out", str(out))
     _one_error_line(code, o, err)
     assert f"{out / 'ride.csv'}" in err and "it is a folder" in err
-    assert _snapshot(out) == before                  # metrics.json and psd.png not replaced
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before   # nothing replaced
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 

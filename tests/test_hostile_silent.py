@@ -186,8 +186,8 @@ def test_every_parameter_has_a_physical_range_that_holds_its_default():
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["ride", "--set", "m_s=1e20"], "--set m_s=1e+20: semitrailer (sprung, loaded) mass must be >= 500 and <= 100000 kg"),
-    (["analyze", "--set", "I_c=1e-300"], "--set I_c=1e-300: cab pitch moment of inertia"),
+    (["ride", "--set", "m_s=1e20"], "--set m_s=1e+20: m_s = 1e+20 kg is out of range: must be >= 500 and <= 100000 (semitrailer"),
+    (["analyze", "--set", "I_c=1e-300"], "--set I_c=1e-300: I_c = 1e-300 kg.m2 is out of range: must be >= 10"),
     (["modes", "--set", "k1=1e300"], "--set k1=1e+300"),
     (["optimize", "--set", "kt1=1e15"], "--set kt1=1e+15"),
 ])
@@ -198,7 +198,7 @@ def test_set_outside_the_physical_range_is_refused_by_every_command(capsys, argv
 
 
 def test_the_fmu_refuses_what_the_command_line_refuses(raw_fmu):
-    from fmpy.fmi2 import FMICallException
+    from fmpy.fmi1 import FMICallException
     r = raw_fmu()
     r.fmu.setupExperiment(startTime=0.0)
     r.fmu.enterInitializationMode()

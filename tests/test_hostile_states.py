@@ -124,7 +124,8 @@ def test_every_function_in_every_state(states_host, all_fmus, tmp_path, name, ou
 def test_road_profile_refuses_a_negative_seed_when_it_is_set(all_fmus, tmp_path):
     """The issue's case: seed = -1 was accepted and failed later as 'internal error ValueError'."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMICallException, FMU2Slave
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
     from harness.simulate import FMUSession
     fmu = all_fmus / "RoadProfile.fmu"
     md = read_model_description(str(fmu))

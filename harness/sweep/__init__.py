@@ -160,10 +160,13 @@ def _schema(param_names: Sequence[str], metrics: Sequence[str] = ALL_METRICS, wi
 
 def _atomic(path: Path, write) -> None:
     """write(tmp_path) then move into place: the file is whole or absent."""
+    from harness.output import OutputError
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         write(tmp)
         os.replace(tmp, path)
+    except OSError as exc:          # pyarrow's own "[Errno 28]" names no file
+        raise OutputError(path, exc.strerror or " ".join(str(exc).split())) from None
     finally:
         if tmp.exists():
             tmp.unlink()
