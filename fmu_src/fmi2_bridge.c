@@ -665,7 +665,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     BEGIN_IN(c, "fmi2DoStep", A_DO_STEP,
              bad_argument(b, !isfinite(t), "fmi2DoStep", "currentCommunicationPoint = %g: must be finite", t) ||
              bad_argument(b, !(isfinite(h) && h > 0), "fmi2DoStep",
-                          "communicationStepSize = %g: must be finite and > 0", h));
+                          "communication step size = %g s: must be > 0 and finite", h));
     PyObject *pt = py.Float_FromDouble(t), *ph = py.Float_FromDouble(h);
     PyObject *r = pt && ph ? bp_call(b->m[M_DO_STEP], pt, ph, NULL) : NULL;
     if (pt) py.DecRef(pt);

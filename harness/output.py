@@ -313,14 +313,15 @@ def _read_only(path: Path) -> bool:
         return False
 
 
-def check_room(path, need_bytes: int) -> None:
+def check_room(path, need_bytes: int,
+               fix: str = "shorten --duration, use a larger --step or choose another --out") -> None:
     """Raise OutputError if the file system of ``path`` (or its first existing ancestor)
     has less than ``need_bytes`` free."""
     probe = _existing_ancestor(Path(path).absolute())
     free = shutil.disk_usage(probe).free
     if need_bytes > free:
         raise OutputError(path, f"not enough room: the run's files need about {_size(need_bytes)}, "
-                          f"{_size(free)} free; shorten --duration, use a larger --step or choose another --out")
+                          f"{_size(free)} free; {fix}")
 
 
 def _size(n: float) -> str:

@@ -54,7 +54,10 @@ class RawFMU:
 
     def close(self):
         import shutil
-        self.fmu.terminate()
+        try:
+            self.fmu.terminate()        # refused (fmi2Error) in the states the standard does not allow it in
+        except Exception:
+            pass
         self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
 

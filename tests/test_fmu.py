@@ -241,10 +241,10 @@ def _status_and_message(r, call):
 
 
 @pytest.mark.parametrize("name, value, expect", [
-    ("m_c", -5.0, "m_c = -5.0 kg is out of range: must be > 0"),
-    ("I_s", 0.0, "I_s = 0.0 kg.m2 is out of range: must be > 0"),
-    ("kt2", -1.0, "kt2 = -1.0 N/m is out of range: must be > 0"),
-    ("k1", 0.0, "k1 = 0.0 N/m is out of range: must be > 0"),
+    ("m_c", -5.0, "m_c = -5.0 kg is out of range: must be >= 50 and <= 5000"),
+    ("I_s", 0.0, "I_s = 0.0 kg.m2 is out of range: must be >= 1000"),
+    ("kt2", -1.0, "kt2 = -1.0 N/m is out of range: must be >= 10000"),
+    ("k1", 0.0, "k1 = 0.0 N/m is out of range: must be >= 1000"),
     ("speed", math.inf, "speed = inf m/s is out of range"),
 ])
 def test_bad_parameters_give_fmi2error_and_a_message(raw_fmu, name, value, expect):
@@ -280,6 +280,13 @@ def test_unknown_suspension_and_zero_eic_damper(raw_fmu):
     f.setString([r.vr["suspension"]], ["eic"])      # ... not for EIC: found at initialization
     status, msg = _status_and_message(r, f.exitInitializationMode)
     assert status == 3 and "c5" in msg and "must be > 0" in msg
+    # a failed initialization is the FMI error state: only fmi2Reset (or a state) leads on
+    status, msg = _status_and_message(r, f.exitInitializationMode)
+    assert status == 3 and "fmi2ExitInitializationMode is not allowed in state error" in msg
+    f.reset()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.setString([r.vr["suspension"]], ["eic"])
     r.set(c5=9.63e3)                                # repaired, initialization succeeds
     f.exitInitializationMode()
     f.doStep(0.0, 0.001)

@@ -117,7 +117,7 @@ def test_every_function_in_every_state(states_host, all_fmus, tmp_path, name, ou
             fn = "fmi2" + case.split("_")[0]
             assert msg.startswith(fn) or "co-simulation only" in msg, (case, msg)
     assert args["after_the_bad_arguments_DoStep"][0] == OK
-    assert "communicationStepSize = -0.001" in args["DoStep_h_negative"][1]
+    assert "communication step size = -0.001 s" in args["DoStep_h_negative"][1]
     assert "vr[] is NULL with n = 1" in args["GetReal_vr_NULL"][1]
 
 

@@ -193,7 +193,7 @@ def test_nonlinear_rk4_accuracy():
 
 
 def test_parameter_errors_name_the_parameter_and_range():
-    with pytest.raises(tm.ParameterError, match=r"m_c = -1.0 kg is out of range: must be > 0"):
+    with pytest.raises(tm.ParameterError, match=r"m_c = -1.0 kg is out of range: must be >= 50 and <= 5000"):
         tm.build_model({"m_c": -1.0})
     with pytest.raises(tm.ParameterError, match="c5"):
         tm.build_model({"c5": 0.0}, "eic")

@@ -21,7 +21,7 @@ from harness.sweep.plots import (metric_vs_parameter, pareto_front, spread_by_du
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# 8 short time cases (3 s of road at 2 ms) and 4 frequency cases; k5 = -5 is out of range
+# 8 short time cases (3 s of road at 2 ms) and 4 frequency cases; k5 = 0 leaves the cab without a front spring
 DOZEN = """
 name = "dozen"
 method = ["time", "frequency"]
@@ -32,7 +32,7 @@ duration = 3.0
 step = 0.002
 settle = 1.0
 [parameters]
-k5 = [1.0e5, -5.0]
+k5 = [1.0e5, 0.0]
 """
 
 
@@ -92,7 +92,7 @@ def test_cli_reports_a_bad_study_in_one_line(tmp_path, capsys):
     (tmp_path / "bad.toml").write_text("seeds = [1.5]\n")
     assert main(["sweep", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "R")]) == 2
     err = capsys.readouterr().err
-    assert err == "truckcab sweep: error: study key 'seeds': 1.5 is not an integer\n"
+    assert err == f"truckcab sweep: error: study file {tmp_path / 'bad.toml'}: study key 'seeds': 1.5 is not an integer\n"
     assert not (tmp_path / "R").exists()
 
 
@@ -116,7 +116,7 @@ def test_cases_product_dedup_and_stable_ids(tmp_path):
     assert Case(**{**c.__dict__, "seed": 7}).case_id != c.case_id
     # the Python object is the same study as the file
     obj = Study(name="dozen", method=["time", "frequency"], speeds_kmh=[60, 80], seeds=[0, 1], duration=3.0,
-                step=0.002, settle=1.0, parameters={"k5": [1e5, -5.0]})
+                step=0.002, settle=1.0, parameters={"k5": [1e5, 0.0]})
     assert [x.case_id for x in obj.cases()] == ids
 
 
@@ -198,10 +198,10 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
     assert t1 == t2
     assert t1 == {k: v for k, v in _comparable(one_by_one).items() if k in t1}
     assert list(t1) == list(pq.read_table(tmp_path / "w1" / "results.parquet").column_names[:-1])   # w/o elapsed
-    # the k5 = -5 cases failed with the parameter's message, the others completed
+    # the k5 = 0 cases failed with the combination's message, the others completed
     for k5, st, err, az in zip(t1["k5"], t1["status"], t1["error"], t1["az_wk_rms"]):
-        if k5 < 0:
-            assert st == "failed" and err == "k5 = -5.0 N/m is out of range: must be >= 0" and az is None
+        if k5 == 0:
+            assert st == "failed" and err == "k5 = 0 N/m leaves the front cab mount without a spring: k5 must be > 0 unless kq5 or kc5 is > 0" and az is None
         else:
             assert st == "ok" and err == "" and az > 0
     assert r1.failed == 6 and r1.computed == 12 and r1.reused == 0
@@ -212,7 +212,7 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
     ok_time = [i for i, (m, st) in enumerate(zip(t1["method"], t1["status"])) if m == "time" and st == "ok"]
     assert len({t1["az_wk_rms"][i] for i in ok_time}) == len(ok_time)
     summary = r1.summary()
-    assert "12 cases, 6 ok, 6 failed" in summary and "k5 = -5.0 N/m is out of range" in summary
+    assert "12 cases, 6 ok, 6 failed" in summary and "leaves the front cab mount without a spring" in summary
 
 
 def test_an_out_folder_with_results_needs_resume(tmp_path):

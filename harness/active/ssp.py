@@ -111,7 +111,8 @@ def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], 
     if path.is_dir():
         raise OutputError(path, "it is a folder, not an .ssp file")
     check_folder(path.parent)
-    check_room(path.parent, sum(Path(p).stat().st_size for p in paths.values()) + (1 << 20))
+    check_room(path.parent, sum(Path(p).stat().st_size for p in paths.values()) + (1 << 20),
+               "free some space or choose another --dest")
     part = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

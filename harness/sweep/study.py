@@ -35,9 +35,12 @@ Frequency-domain cases do not depend on seed, duration, step or settle (they
 are recorded empty), so crossing them with seeds gives one case.  A case is
 identified by a hash of its inputs (``Case.case_id``), the same on every
 machine and every run.  The study is checked as a whole when it is made
-(``StudyError``, one line naming the key and what is allowed); parameter
-values themselves are checked per case when it runs, so a value outside its
-range fails that case only.
+(``StudyError``, one line naming the key and what is allowed), every
+parameter value and sample bound against its physical range (the range of
+truckcab_model.PARAMS that ride, analyze and the FMU check), the roads of time
+cases with ride's road checks, and the number of cases (at most MAX_CASES);
+a combination that no mount can have (k5 = 0 without a nonlinear spring, an
+EIC mount without a damper) fails that case only.
 """
 from __future__ import annotations
 
