@@ -440,7 +440,10 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client
             with dask.config.set({"temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers or min(len(todo), usable_cpus()), threads_per_worker=1,
                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR,
-                                       local_directory=scratch)
+                                       local_directory=scratch,
+                                       # the scheduler's HTTP server on a free port: no "Port 8787 is
+                                       # already in use" warning when another cluster runs
+                                       scheduler_kwargs={"dashboard_address": ":0"})
             client = own_client = Client(cluster)
         if progress:
             where = f"the cluster at {scheduler}" if scheduler else \
