@@ -13,11 +13,16 @@
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+if __name__ == "__main__" or Path(sys.argv[0]).name == "truckcab":     # run as the program:
+    from harness import interrupts as _early          # a signal during the imports below is one line too
+    _early.exit_on_signal()
+
 import argparse
 import importlib
 import math
-import sys
-from pathlib import Path
 from typing import Dict, List, Optional
 
 from harness import interrupts
@@ -112,7 +117,7 @@ def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, i
 
 def SPEED_KMH(text: str):
     """argparse type of --speed-kmh: the FMU's speed range, in km/h (the model is imported only here)."""
-    return number(0.0, 3.6 * tm.PARAM_BY_NAME["speed"].upper, lo_open=True)(text)
+    return number(3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper)(text)
 
 
 SPEED_KMH.__name__ = "number"
@@ -144,6 +149,23 @@ def _settle(args, road) -> float:
         raise CLIError(f"--settle {args.settle:g}: must be shorter than --duration {args.duration:g} "
                        "(by at least two steps)")
     return args.settle
+
+
+MIN_WINDOW = 1.0     # s of record the metrics need: the MTVV's 1 s running rms, a spectrum's bins
+
+
+def _window(args, settle: float) -> None:
+    """Refuse a record too short for the metrics after the settling time is left out."""
+    left = args.duration - settle
+    if left >= MIN_WINDOW:
+        return
+    if args.settle is None or settle == 0.0:
+        raise CLIError(f"--duration {args.duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
+                       + (f" after the first {settle:g} s" if settle else "") +
+                       f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
+    raise CLIError(f"--settle {settle:g}: leaves {left:.3g} s of the {args.duration:g} s run for the metrics, "
+                   f"they need at least {MIN_WINDOW:g} s: use --settle <= {args.duration - MIN_WINDOW:g} "
+                   "or a longer --duration")
 
 
 def _add_reading(p: argparse.ArgumentParser) -> None:
@@ -178,7 +200,15 @@ def _vehicle_options(p: argparse.ArgumentParser, road=True, duration=True):
 
 def _params(args) -> Dict[str, float]:
     from harness import readings
-    params = readings.params(args.reading, _parse_set(args.set))   # --set on top of the reading
+    sets = _parse_set(args.set)
+    if "speed" in sets:
+        raise CLIError("give the speed with --speed-kmh, not --set speed")
+    from harness.options import check_set_ranges
+    try:                                  # the range of truckcab_model.PARAMS, as the FMU's min/max
+        check_set_ranges(sets)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    params = readings.params(args.reading, sets)   # --set on top of the reading
     if "speed" in params:
         raise CLIError("give the speed with --speed-kmh, not --set speed")
     params["speed"] = args.speed_kmh * KMH
@@ -186,6 +216,29 @@ def _params(args) -> Dict[str, float]:
         params["cab_fore_aft"] = args.cab_fore_aft
     tm.check_parameters(params, args.suspension)
     return params
+
+
+def _road(args, speed: float, check_memory: bool = True):
+    """The road of --road (as the reading defines it); errors name --road and its value.
+    A CSV profile's memory is checked from its size before it is read."""
+    import re
+    from harness import readings
+    from harness.road import spec_input_bytes
+    from harness.simulate import check_inputs_memory
+    try:
+        need = spec_input_bytes(args.road) if check_memory else 0.0
+        args.road_bytes = need
+    except ValueError as exc:
+        raise CLIError(f"--road {args.road}: {exc}") from None
+    try:
+        check_inputs_memory(need, f"--road {args.road}")
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    try:
+        return readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
+    except ValueError as exc:
+        msg = re.sub(r"^road (?:[a-z0-9]+|'[^']*'|\"[^\"]*\"): ", "", str(exc))
+        raise CLIError(f"--road {args.road}: {msg}") from None
 
 
 def _inputs_record(args, params, **more):
@@ -238,7 +291,7 @@ def cmd_ride(args) -> int:
     from harness import readings
     from harness.background import Helper
     from harness.design import ride_outputs
-    from harness.simulate import check_run_size, ensure_fmu, simulate
+    from harness.simulate import check_fmu_variables, check_run_size, ensure_fmu, simulate
 
     # everything is checked before the run: options, road, size, output folder, FMU
     control = None
@@ -247,18 +300,24 @@ def cmd_ride(args) -> int:
         control = active.ride_controller(args)     # takes the controller.* items out of args.set
     params = _params(args)
     speed = params["speed"]
-    road = readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
+    road = _road(args, speed)
     settle = _settle(args, road)
-    warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
+    _window(args, settle)
+    try:
+        warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
+    except ValueError as exc:
+        raise CLIError(f"--road {args.road}: {str(exc).split(': ', 1)[-1]}") from None
     outputs = ride_outputs(args.suspension)
-    rows = check_run_size(args.duration, args.step, len(outputs))
+    rows = check_run_size(args.duration, args.step, len(outputs), extra_bytes=args.road_bytes)
     # a controller run has its own default folder: it must not replace the passive run's files
     folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
-                        csv_size(rows, 5 + len(outputs)) + 5e6)
+                        csv_size(rows, 5 + len(outputs)) + 5e6,
+                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
     # the second core: imports what the end of the run needs while the FMU steps, then
     # computes the metrics and draws the figures while this process writes the CSV
     with folder, Helper(["scipy.signal", "matplotlib.pyplot", "harness.plots", "harness.frequency"]) as helper:
         fmu = ensure_fmu(args.fmu)
+        check_fmu_variables(fmu, outputs, "--fmu")
         for w in warnings:
             print(w, file=sys.stderr)
         if control is None:
@@ -305,10 +364,12 @@ def cmd_analyze(args) -> int:
     from harness.road import RandomRoad
 
     params = _params(args)
-    road = readings.road_from_spec(args.reading, args.road, params["speed"], seed=args.seed)
+    if args.road.partition(":")[0].strip().lower() not in ("paper", "iso8608"):
+        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+    road = _road(args, params["speed"])
     if not isinstance(road, RandomRoad):
-        raise CLIError(f"analyze needs a random road (paper or iso8608:A..H), not {args.road!r}")
-    folder = run_folder(args.out, "analyze", 5e6)
+        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+    folder = run_folder(args.out, "analyze", 5e6, files=("psd.png", "spectra.csv"))
     with folder:
         # the metrics by harness.design (the function the explore page shows too; nonlinear
         # mounts by equivalent linearization; defl_*_rms as the reading takes the paper's

@@ -6,7 +6,7 @@ names they know and the prefix.
 """
 from __future__ import annotations
 
-from typing import Collection, Dict, List, Sequence, Tuple
+from typing import Collection, Dict, List, Mapping, Sequence, Tuple
 
 
 def parse_sets(items: Sequence[str], known: Collection[str], prefix: str = "", what: str = "parameter",
@@ -37,3 +37,16 @@ def split_sets(items: Sequence[str], prefix: str) -> Tuple[List[str], List[str]]
     for item in items or []:
         (mine if item.partition("=")[0].strip().startswith(prefix) else rest).append(item)
     return mine, rest
+
+
+def check_set_ranges(sets: Mapping[str, float]) -> None:
+    """Each ``--set NAME=VALUE`` within its parameter's range (truckcab_model.PARAMS, the FMU's
+    min/max); raises ValueError naming the item, the range and what the parameter is."""
+    from fmu_src import truckcab_model as tm
+    for name, value in sets.items():
+        try:
+            tm.check_ranges({name: value})
+        except tm.ParameterError:
+            spec = tm.PARAM_BY_NAME[name]
+            raise ValueError(f"--set {name}={value:g}: {name} = {value!r} {spec.unit} is out of range: must be "
+                             f"{spec.range_text()} ({spec.description.lower()})") from None

@@ -57,6 +57,11 @@ def check_fmu_file(path: Path) -> Path:
         raise FMUError(f"FMU {path} is a folder, not an .fmu file")
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    from harness.road import regular_file
+    try:
+        regular_file(path, "FMU")              # a FIFO or a device would block the zip reader
+    except ValueError as exc:
+        raise FMUError(str(exc)) from None
     try:
         with zipfile.ZipFile(path) as z:
             if "modelDescription.xml" not in z.namelist():
@@ -66,6 +71,21 @@ def check_fmu_file(path: Path) -> Path:
     except OSError as exc:
         raise FMUError(f"FMU {path}: cannot read it: {exc.strerror or exc}") from None
     return path
+
+
+def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu") -> None:
+    """Raise FMUError unless the FMU at ``path`` has the variables ``names`` (an FMU of
+    another model is named as such, before it is run)."""
+    from fmpy import read_model_description
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise FMUError(f"{option} {path}: cannot read its model description: {exc}") from None
+    have = {v.name for v in md.modelVariables}
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise FMUError(f"{option} {path}: not a TruckCab FMU (model {md.modelName!r} has no "
+                       f"{', '.join(missing)}): give TruckCab.fmu (python build_fmu.py)")
 
 
 @contextmanager
@@ -133,6 +153,21 @@ BYTES_PER_OUTPUT = 8
 BASE_BYTES = 300e6          # interpreter, numpy/scipy/matplotlib, the FMU's own copy of them
 
 
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """Worker processes the machine can hold: four per usable CPU, and no more than
+    available memory over one worker's base memory (interpreter, numpy, the FMU)."""
+    by_memory = available_memory() / BASE_BYTES
+    return max(1, int(min(4 * usable_cpus(), by_memory if math.isfinite(by_memory) else 1e9)))
+
+
 def run_steps(duration: float, step: float) -> int:
     """Number of rows (communication points, the initial one included) of a run."""
     if not (duration > 0 and math.isfinite(duration)):
@@ -147,14 +182,49 @@ def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
     return BASE_BYTES + rows * (BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs)
 
 
+def cgroup_memory_left(proc: str = "/proc/self/cgroup", fs: str = "/sys/fs/cgroup") -> float:
+    """Memory the process's cgroup and its ancestors still allow, bytes: the least over them
+    of limit - usage (cgroup v2: memory.max - memory.current; v1: memory.limit_in_bytes -
+    memory.usage_in_bytes); inf without a limit."""
+    left = math.inf
+    try:
+        with open(proc) as fh:
+            entries = [line.rstrip("\n").split(":", 2) for line in fh]
+    except OSError:
+        return left
+    for _, controllers, rel in (e for e in entries if len(e) == 3):
+        if controllers == "":
+            root, files = Path(fs), ("memory.max", "memory.current")
+        elif "memory" in controllers.split(","):
+            root, files = Path(fs) / "memory", ("memory.limit_in_bytes", "memory.usage_in_bytes")
+        else:
+            continue
+        here = root / rel.lstrip("/")
+        if not here.is_dir():
+            here = root                  # a container sees its own group as the root
+        while True:
+            try:
+                limit = (here / files[0]).read_text().strip()
+                if limit != "max" and float(limit) < 2 ** 60:
+                    used = float((here / files[1]).read_text().strip() or 0)
+                    left = min(left, float(limit) - used)
+            except (OSError, ValueError):
+                pass
+            if here == root or root not in here.parents:
+                break
+            here = here.parent
+    return max(left, 0.0)
+
+
 def available_memory() -> float:
-    """Memory this process may still use, bytes: MemAvailable, capped by RLIMIT_AS."""
-    avail = math.inf
+    """Memory this process may still use, bytes: MemAvailable, capped by the cgroup's
+    memory.max (what the container allows) and by RLIMIT_AS."""
+    avail = cgroup_memory_left()
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    avail = float(line.split()[1]) * 1024
+                    avail = min(avail, float(line.split()[1]) * 1024)
     except OSError:
         pass
     try:
@@ -167,13 +237,23 @@ def available_memory() -> float:
     return avail
 
 
-def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS)) -> int:
-    """Refuse (ValueError, one line) a run whose memory estimate does not fit; returns its rows."""
+def check_inputs_memory(need: float, what: str) -> None:
+    """Refuse (ValueError) an input that would not fit in memory (what: the option and value)."""
+    have = available_memory()
+    if BASE_BYTES + need > 0.9 * have:
+        raise ValueError(f"{what} needs about {(BASE_BYTES + need) / 1e9:.3g} GB of memory to read, "
+                         f"{have / 1e9:.3g} GB are available: use a shorter or coarser profile")
+
+
+def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS),
+                   extra_bytes: float = 0.0) -> int:
+    """Refuse (ValueError, one line) a run whose memory estimate (plus ``extra_bytes``, the
+    inputs held during the run, e.g. a CSV profile) does not fit; returns its rows."""
     rows = run_steps(duration, step)
-    need, have = memory_needed(rows, n_outputs), available_memory()
+    need, have = memory_needed(rows, n_outputs) + extra_bytes, available_memory()
     if need > 0.9 * have:
         per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
-        fit = max(0.0, (0.9 * have - BASE_BYTES) / per)
+        fit = max(0.0, (0.9 * have - BASE_BYTES - extra_bytes) / per)
         raise ValueError(f"--duration {duration:g} s at --step {step:g} s is {rows:.3g} steps and needs about "
                          f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available: shorten --duration "
                          f"or use a larger --step (at most {fit:.3g} steps, e.g. --duration "
@@ -255,8 +335,14 @@ class FMUSession:
                     raise FMUError(f"FMU {self.path}: cannot read its model description: {exc}") from None
                 self.vars = {v.name: v for v in self.md.modelVariables}
                 self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-                self._dir = tempfile.mkdtemp(prefix="truckcab_fmu_")
-                extract(str(self.path), unzipdir=self._dir)
+                from harness.output import clean_temp_leftovers
+                clean_temp_leftovers()               # what dead runs left (by owner pid)
+                self._dir = tempfile.mkdtemp(prefix=f"truckcab_fmu_{os.getpid()}_")
+                try:
+                    extract(str(self.path), unzipdir=self._dir)
+                except OSError as exc:      # a full or read-only TMPDIR: say where
+                    raise FMUError(f"cannot extract FMU {self.path} into {self._dir} (TMPDIR): "
+                                   f"{exc.strerror or exc}") from None
                 self.messages: List[tuple] = []
                 if self.md.coSimulation is None:
                     raise FMUError(f"FMU {self.path} is not a co-simulation FMU")
@@ -373,8 +459,8 @@ class FMUSession:
             raise ValueError(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
         if missing:
-            raise ValueError(f"unknown output(s) {', '.join(missing)}: the FMU has "
-                             f"{', '.join(n for n, var in self.vars.items() if var.causality == 'output')}")
+            raise ValueError(f"FMU {self.path} has no output(s) {', '.join(missing)} (is it a TruckCab FMU? "
+                             f"its outputs: {', '.join(n for n, var in self.vars.items() if var.causality == 'output')})")
         if params:
             unknown = [k for k in params if k not in self.vr]
             if unknown:
@@ -587,10 +673,23 @@ _in_job = False        # a pool worker is running a job (else it waits for one)
 _steps_done = None      # a pool worker's shared step counter (run_many's progress)
 
 
-def _worker_init(counter=None):
-    """Pool workers: SIGTERM (the pool's terminate) during a job is acted on between steps,
-    so the worker's FMU extraction folder is removed; an idle worker just leaves (the pool
-    terminates its idle workers at every normal end, too); SIGINT is left to the parent."""
+def die_with_parent(parent: int, signum: int = 15) -> None:
+    """Ask Linux to send ``signum`` to this process when its parent dies
+    (prctl PR_SET_PDEATHSIG), and leave at once if ``parent`` is already gone."""
+    import ctypes
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signum, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):                                    # not Linux
+        pass
+    if os.getppid() != parent:
+        os._exit(128 + signum)
+
+
+def _worker_init(parent: Optional[int] = None, counter=None):
+    """Pool workers: SIGTERM (the pool's terminate, or the parent's death) during a job is
+    acted on between steps, so the worker's FMU extraction folder is removed; an idle worker
+    just leaves (the pool terminates its idle workers at every normal end, too); SIGINT is
+    left to the parent.  counter: the shared step count of run_many's progress."""
     import signal
     global _steps_done
     _steps_done = counter
@@ -603,6 +702,8 @@ def _worker_init(counter=None):
         else:
             os._exit(128 + signum)
     signal.signal(signal.SIGTERM, on_term)
+    if parent is not None:
+        die_with_parent(parent)        # a killed parent (SIGKILL) does not leave us computing
 
 
 def _worker(job):
@@ -646,8 +747,9 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
     ctx = mp.get_context("spawn")
     counter = ctx.Value("q", 0)
     total = sum(run_steps(j["duration"], j.get("step", 0.001)) - 1 for j, _ in jobs)
+    processes = processes or min(len(jobs), usable_cpus()) or 1
     with Progress(total, label, unit="steps", enabled=progress) as bar, \
-            ctx.Pool(processes or os.cpu_count(), initializer=_worker_init, initargs=(counter,)) as pool:
+            ctx.Pool(processes, initializer=_worker_init, initargs=(os.getpid(), counter)) as pool:
         pending = pool.map_async(_worker, jobs)
         while not pending.ready():
             pending.wait(0.2)

@@ -25,7 +25,7 @@ from fmu_src import truckcab_model as tm
 from harness import frequency, iso2631 as iso, readings
 from harness.design import analyze_design, ride_metrics, ride_outputs
 from harness.optimize import BOUNDS, PAPER_TABLE3, design_variables
-from harness.options import parse_sets
+from harness.options import check_set_ranges, parse_sets
 from harness.tradeoff import variant_params
 
 KMH = 1 / 3.6
@@ -107,8 +107,9 @@ def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: float,
             raise DesignError(str(exc)) from None
         values.append((name, page * PAGE_SCALE))
     design = Design(suspension, tuple(values), float(speed_kmh), road, reading)
-    try:
-        tm.check_parameters(design.params(), suspension)                       # as cli._params
+    try:                                                                       # as cli._params
+        check_set_ranges(dict(values))
+        tm.check_parameters(design.params(), suspension)
     except ValueError as exc:
         raise DesignError(str(exc)) from None
     return design

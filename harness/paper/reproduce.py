@@ -452,7 +452,7 @@ def markdown(doc: Dict, out: Optional[Path] = None) -> str:
 
 
 def cli(args) -> int:
-    folder = run_folder(args.out, "reproduce", 20e6)
+    folder = run_folder(args.out, "reproduce", 20e6, files=("reproduction.md",), folders=("figures",))
     with folder:
         doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration, progress=True)
         folder.commit()

@@ -36,9 +36,12 @@ Frequency-domain cases do not depend on seed, duration, step or settle (they
 are recorded empty), so crossing them with seeds gives one case.  A case is
 identified by a hash of its inputs (``Case.case_id``), the same on every
 machine and every run.  The study is checked as a whole when it is made
-(``StudyError``, one line naming the key and what is allowed); parameter
-values themselves are checked per case when it runs, so a value outside its
-range fails that case only.
+(``StudyError``, one line naming the key and what is allowed), every
+parameter value and sample bound against its physical range (the range of
+truckcab_model.PARAMS that ride, analyze and the FMU check), the roads of time
+cases with ride's road checks, and the number of cases (at most MAX_CASES);
+a combination that no mount can have (k5 = 0 without a nonlinear spring, an
+EIC mount without a damper) fails that case only.
 """
 from __future__ import annotations
 
@@ -68,6 +71,10 @@ STUDY_KEYS = ("name", "method", "suspension", "roads", "speeds_kmh", "seeds", "d
 READINGS = ("stated", "paper", "mount-plane")       # harness.readings.READINGS (checked by tests/test_newcomer.py)
 SAMPLE_KEYS = ("method", "n", "seed", "bounds")
 KMH = 1 / 3.6
+# physically meaningful ranges of the design variables (lower excluded), as harness.tradeoff
+DESIGN_RANGES = {"zeta": (0.0, 10.0), "ks_ratio": (0.0, 1000.0)}
+MAX_STUDY_BYTES = 1 << 20     # a study file is a page of TOML
+MAX_CASES = 100_000          # a study is refused up front beyond this many cases (or grid points)
 
 
 class StudyError(ValueError):
@@ -166,6 +173,21 @@ def _as_list(key: str, value, kind: str, allowed: Optional[Sequence] = None) -> 
     return [float(x) if kind == "num" else x for x in items]
 
 
+def check_value(key: str, name: str, value: float) -> None:
+    """The one range check of a study value: a model parameter against its range in
+    truckcab_model.PARAMS (the same check as ride, analyze and the FMU), a design
+    variable against DESIGN_RANGES."""
+    if name in DESIGN_RANGES:
+        lo, hi = DESIGN_RANGES[name]
+        if not (math.isfinite(value) and lo < value <= hi):
+            raise _err(key, f"{name} = {value!r} is out of range: must be > {lo:g} and <= {hi:g}")
+        return
+    try:
+        tm.check_ranges({name: value})
+    except tm.ParameterError as exc:
+        raise _err(key, str(exc)) from None
+
+
 def _param_name(key: str, name: str) -> None:
     if name == "speed":
         raise _err(key, "give the speed with speeds_kmh, not as a parameter")
@@ -189,6 +211,8 @@ def _grid(key: str, spec: Mapping[str, Any]) -> List[float]:
             and isinstance(g[2], int) and not isinstance(g[2], bool) and g[2] >= 1 and g[0] <= g[1]):
         raise _err(f"{key}.grid", f"{g!r}: use [lo, hi, count] with lo <= hi and an integer count >= 1")
     lo, hi, n = g
+    if n > MAX_CASES:
+        raise _err(f"{key}.grid", f"count = {n}: at most {MAX_CASES} points")
     if scale == "log":
         if lo <= 0:
             raise _err(f"{key}.grid", f"{g!r}: a log grid needs lo > 0")
@@ -223,6 +247,8 @@ def _seeds(value) -> List[int]:
                                            and 0 <= r[0] < r[1]):
             raise _err("seeds", f"{value!r}: use an integer, a list of integers or {{ range = [first, stop] }} "
                                 "with 0 <= first < stop")
+        if r[1] - r[0] > MAX_CASES:
+            raise _err("seeds", f"{value!r} is {r[1] - r[0]} seeds: at most {MAX_CASES} cases in a study")
         return list(range(r[0], r[1]))
     seeds = _as_list("seeds", value, "int")
     if min(seeds) < 0:
@@ -259,12 +285,16 @@ class Study:
             raise _err("name", f"{self.name!r}: give a non-empty string")
         if self.reading not in READINGS:
             raise _err("reading", f"{self.reading!r} is not allowed; use {' | '.join(READINGS)}")
+        if self.folder_name() in (".", "..") or "\0" in self.name or len(self.name) > 200:
+            raise _err("name", f"{self.name!r} cannot name the study's results folder: use letters, digits, "
+                               "'-', '_' or '.' (not '.' or '..'), at most 200 characters")
         self.method = _as_list("method", self.method, "str", METHODS)
         self.suspension = _as_list("suspension", self.suspension, "str", tm.SUSPENSION_TYPES)
         self.roads = _as_list("roads", self.roads, "str")
         self.speeds_kmh = _as_list("speeds_kmh", self.speeds_kmh, "num")
-        if not all(0 < v <= 360 for v in self.speeds_kmh):
-            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be > 0 and <= 360 km/h")
+        low, top = 3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper
+        if not all(low <= v <= top for v in self.speeds_kmh):
+            raise _err("speeds_kmh", f"{self.speeds_kmh!r}: speeds must be >= {low:g} and <= {top:g} km/h")
         self.seeds = _seeds(self.seeds)
         self.duration = _as_list("duration", self.duration, "num")
         if not _is_num(self.step) or self.step <= 0:
@@ -293,11 +323,35 @@ class Study:
         elif "ks_ratio" in names:
             raise _err("parameters", "ks_ratio applies together with zeta (Table 2's design); add zeta, "
                                      "or vary k55/k66 directly")
+        self._check_count()
         self.cases()                        # the product itself: settle against each duration
+
+    def folder_name(self) -> str:
+        """The results folder's name under truckcab_out/sweep/ (one path component)."""
+        return self.name.strip().replace("/", "_").replace("\\", "_")
+
+    def _check_count(self) -> None:
+        """Refuse a study of more than MAX_CASES cases before any case is built."""
+        n_time = len(self.seeds) * len(self.duration) if "time" in self.method else 0
+        n_runs = n_time + ("frequency" in self.method)
+        n = len(self.suspension) * len(self.roads) * len(self.speeds_kmh) * n_runs * \
+            math.prod(len(v) for v in self.parameters.values()) * (self.sample["n"] if self.sample else 1)
+        if n > MAX_CASES:
+            raise StudyError(f"the study has {n} cases (the product of its axes): at most {MAX_CASES}; "
+                             "use fewer seeds, grid points or sample points")
 
     def _check_roads(self) -> None:
         from harness.road import RandomRoad, road_from_spec
+        positions = tm.axle_positions(tm.DEFAULTS)
         for spec in self.roads:
+            kind, _, rest = spec.partition(":")
+            if kind.strip().lower() == "csv" and rest:          # a FIFO would block, a huge file fill memory
+                from harness.road import spec_input_bytes
+                from harness.simulate import check_inputs_memory
+                try:
+                    check_inputs_memory(spec_input_bytes(spec), f"road {spec!r}")
+                except ValueError as exc:
+                    raise _err("roads", str(exc)) from None
             try:
                 road = road_from_spec(spec, 80 * KMH)
             except (ValueError, OSError) as exc:
@@ -305,6 +359,17 @@ class Study:
             if "frequency" in self.method and not isinstance(road, RandomRoad):
                 raise _err("roads", f"{spec!r} is not a random road: method = \"frequency\" needs paper or "
                                     "iso8608:A..H (use method = \"time\" for events)")
+            if "time" not in self.method:
+                continue
+            # the road checks of `truckcab ride` (the case itself repeats them with its own geometry)
+            for speed, duration in itertools.product(self.speeds_kmh, self.duration):
+                try:
+                    here = road_from_spec(spec, speed * KMH) if isinstance(road, RandomRoad) else road
+                    here.check_run(speed * KMH, duration, self.step, positions)
+                except ValueError as exc:
+                    msg = str(exc).replace("--duration", "duration").replace("--step", "step")
+                    raise _err("roads", f"{spec!r} at {speed:g} km/h, duration = {duration:g} s, "
+                                        f"step = {self.step:g} s: {msg}") from None
 
     def _check_parameters(self) -> Dict[str, List[float]]:
         if not isinstance(self.parameters, Mapping):
@@ -314,9 +379,15 @@ class Study:
             key = f"parameters.{name}"
             _param_name(key, name)
             if isinstance(spec, Mapping):
+                if isinstance(spec.get("grid"), (list, tuple)) and len(spec["grid"]) == 3:
+                    for x in spec["grid"][:2]:          # the ends, before any point is computed
+                        if _is_num(x):
+                            check_value(f"{key}.grid", name, float(x))
                 out[name] = _grid(key, spec)
             else:
                 out[name] = _as_list(key, spec, "num")
+            for x in out[name]:
+                check_value(key, name, x)
         return out
 
     def _check_sample(self) -> Optional[Dict[str, Any]]:
@@ -332,8 +403,8 @@ class Study:
         if method not in SAMPLERS:
             raise _err("sample.method", f"{method!r} is not allowed; use {' | '.join(SAMPLERS)}")
         n = s.get("n")
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise _err("sample.n", f"{n!r}: the number of points must be an integer >= 1")
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_CASES):
+            raise _err("sample.n", f"{n!r}: the number of points must be an integer >= 1 and <= {MAX_CASES}")
         seed = s.get("seed", 0)
         if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
             raise _err("sample.seed", f"{seed!r}: must be an integer >= 0")
@@ -347,6 +418,8 @@ class Study:
             if name in self.parameters:
                 raise _err(key, f"{name} is also under parameters: give it in one place")
             lo, hi, scale = _bounds(key, spec)
+            check_value(key, name, lo)
+            check_value(key, name, hi)
             out[name] = {"lo": lo, "hi": hi, "scale": scale}
         return {"method": method, "n": n, "seed": seed, "bounds": out}
 
@@ -434,12 +507,28 @@ def load_study(path) -> Study:
         import tomllib
     else:                                   # pragma: no cover - Python < 3.11
         import tomli as tomllib
+    from harness.road import regular_file
     path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        raise StudyError(f"{path}: no such study file")
+    try:
+        size = regular_file(path, "study file")      # a FIFO would block; sizes before content
+    except ValueError as exc:
+        raise StudyError(str(exc)) from None
+    if size > MAX_STUDY_BYTES:
+        raise StudyError(f"study file {path} is {size} bytes: a study is at most {MAX_STUDY_BYTES} bytes of TOML")
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise StudyError(f"{path}: no such study file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
-    return Study.from_dict(data)
+        raise StudyError(f"study file {path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"study file {path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise StudyError(f"study file {path}: cannot read it: {exc.strerror or exc}") from None
+    try:
+        return Study.from_dict(data)
+    except StudyError as exc:
+        raise StudyError(f"study file {path}: {exc}") from None
