@@ -44,28 +44,16 @@ tm = _Module("fmu_src.truckcab_model")
 _output = _Module("harness.output")
 
 
-def atomic_write_text(*a, **k):
-    return _output.atomic_write_text(*a, **k)
+def _from_output(name: str):
+    """harness.output.<name>, imported when first called."""
+    def call(*a, **k):
+        return getattr(_output, name)(*a, **k)
+    call.__name__ = name
+    return call
 
 
-def csv_size(*a, **k):
-    return _output.csv_size(*a, **k)
-
-
-def print_table(*a, **k):
-    return _output.print_table(*a, **k)
-
-
-def run_folder(*a, **k):
-    return _output.run_folder(*a, **k)
-
-
-def strict_json(*a, **k):
-    return _output.strict_json(*a, **k)
-
-
-def write_csv(*a, **k):
-    return _output.write_csv(*a, **k)
+atomic_write_text, csv_size, print_table, run_folder, strict_json, write_csv = map(_from_output, (
+    "atomic_write_text", "csv_size", "print_table", "run_folder", "strict_json", "write_csv"))
 
 
 KMH = 1 / 3.6
