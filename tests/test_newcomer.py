@@ -456,6 +456,28 @@ SHORTEN = {
 }
 
 
+def _serve_and_stop(argv, cwd, env, timeout=120.0):
+    """Start a server command, wait for the address it prints, fetch that page, then SIGINT:
+    it must leave with 130 and one line."""
+    import signal
+    import urllib.request
+    pytest.importorskip("dash")
+    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()           # "truckcab explore: http://127.0.0.1:PORT/  (...)"
+        url = re.search(r"http://\S+/", line)
+        assert url, (line, proc.stderr.read() if proc.poll() is not None else "")
+        with urllib.request.urlopen(url.group(0), timeout=timeout) as page:
+            assert page.status == 200 and b"<html" in page.read(2000).lower()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=timeout)
+        assert proc.returncode == 130 and err.count("\n") <= 1, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 @pytest.mark.slow
 def test_following_the_readme_leaves_the_checkout_clean(tmp_path, fmu_path):
     if shutil.which("git") is None:
@@ -497,6 +519,10 @@ def test_following_the_readme_leaves_the_checkout_clean(tmp_path, fmu_path):
             if argv[1].startswith("benchmarks/"):      # timings for the closing notes, not a newcomer's path
                 continue
             argv = [sys.executable, *argv[1:]]
+        if key == "truckcab explore":                  # a server: it comes up, serves its page, stops on Ctrl-C
+            _serve_and_stop(argv + ["--port", "0"], work, env)
+            ran.append(cmd)
+            continue
         r = subprocess.run(argv, cwd=work, env=env, capture_output=True, text=True, timeout=900)
         assert r.returncode == 0, (cmd, r.stdout[-2000:], r.stderr[-2000:])
         ran.append(cmd)
