@@ -432,8 +432,8 @@ def _readme_commands():
     out = []
     for c in cmds:
         c = c.replace("&& ", "\n").split("\n")[-1].strip()
-        if not (c.startswith("truckcab ") or c.startswith("python ")) or c in PROSE:
-            continue
+        if not (c.startswith("truckcab ") or c.startswith("python ")) or c in PROSE or ": error:" in c:
+            continue                                 # (a quoted error message is no command)
         if "[" in c:
             if re.match(r"\S+ \S+\s{2,}", c):        # the synopsis: options, not a command to run
                 continue
