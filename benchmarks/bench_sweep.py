@@ -30,9 +30,10 @@ def study(name, seeds, duration, step):
 def rate(workers: int, cases: int, duration: float, step: float, fmu):
     """(cases per second, busy fraction) of the timed sweep on ``workers`` processes."""
     from distributed import Client, LocalCluster
-    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, \
+    import dask
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp, dask.config.set({"temporary-directory": tmp}), \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                         scheduler_kwargs={"dashboard": False}) as cl, \
+                         scheduler_kwargs={"dashboard": False}, local_directory=tmp) as cl, \
             Client(cl) as client:
         warm = study("warm", (10_000, 10_000 + workers), duration, step)
         run_sweep(warm, Path(tmp) / "warm", client=client, fmu=fmu, progress=False)

@@ -21,10 +21,13 @@ def test_process_pool_equals_serial(session, fmu_path):
     assert not np.allclose(par[0]["cab_defl_front"], par[2]["cab_defl_front"])
 
 
-def test_dask_distributed_equals_serial(session, fmu_path):
+def test_dask_distributed_equals_serial(session, fmu_path, tmp_path):
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                  scheduler_kwargs={"dashboard": False}) as cl, \
+    import dask
+    # the workers' scratch space in the test's folder, not dask-scratch-space left in TMPDIR
+    with dask.config.set({"temporary-directory": str(tmp_path)}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                     scheduler_kwargs={"dashboard": False}, local_directory=str(tmp_path)) as cl, \
             distributed.Client(cl) as client:
         par = run_many(_jobs(), fmu=fmu_path, client=client)
     for job, res in zip(_jobs(), par):

@@ -187,8 +187,11 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
     s = _study(tmp_path)
     r1 = sweep.run_sweep(s, tmp_path / "w1", workers=1, fmu=fmu_path, progress=False)
     # a real cluster started apart, reached by its address as a remote one would be
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                  scheduler_kwargs={"dashboard": False}) as cl:     # no port 8787 warning
+    import dask
+    with dask.config.set({"temporary-directory": str(tmp_path)}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                     scheduler_kwargs={"dashboard": False},     # no port 8787 warning
+                                     local_directory=str(tmp_path)) as cl:      # no dask-scratch-space in TMPDIR
         r2 = sweep.run_sweep(s, tmp_path / "w2", scheduler=cl.scheduler_address, fmu=fmu_path, progress=False)
         with distributed.Client(cl.scheduler_address) as c:
             assert len(c.scheduler_info()["workers"]) == 2
