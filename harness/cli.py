@@ -196,9 +196,7 @@ def _params(args) -> Dict[str, float]:
         check_set_ranges(sets)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
-    params = readings.params(args.reading, sets)   # --set on top of the reading
-    if "speed" in params:
-        raise CLIError("give the speed with --speed-kmh, not --set speed")
+    params = readings.params(args.reading, sets)   # --set on top of the reading (no reading sets the speed)
     params["speed"] = args.speed_kmh * KMH
     if getattr(args, "cab_fore_aft", None):                       # over the reading's structure
         params["cab_fore_aft"] = args.cab_fore_aft
