@@ -10,7 +10,6 @@ import math
 from typing import Tuple
 
 import numpy as np
-import scipy.signal
 
 # ISO 2631-1:1997 Table A.2 parameters: f1, f2, Q1(=Q2), f3, f4, Q4, f5, Q5, f6, Q6
 _PARAMS = {
@@ -53,6 +52,7 @@ def weighting(name: str, f) -> np.ndarray:
 
 def weighting_sos(name: str, fs: float) -> np.ndarray:
     """Digital Wk/Wd at sampling rate fs (Hz) by the bilinear transform, as SOS."""
+    import scipy.signal          # here: a ride's start needs the names, not the filters
     z, p, k = weighting_zpk(name)
     zd, pd, kd = scipy.signal.bilinear_zpk(z, p, k, fs)
     return scipy.signal.zpk2sos(zd, pd, kd)

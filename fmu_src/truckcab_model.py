@@ -485,6 +485,7 @@ OUTPUTS = (
      "ECD the damper's stroke, conventional = cab_defl_rear"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+STROKE_OUTPUTS = ("cab_stroke_front", "cab_stroke_rear")
 # the outputs equal to q and dq/dt, in COORDINATES order: the full state of a
 # conventional-mount model, for state feedback (CabController's lqr law)
 STATE_OUTPUTS = ("cab_z", "cab_pitch", "tractor_z", "tractor_pitch", "trailer_pitch",

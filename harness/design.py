@@ -12,6 +12,7 @@ from typing import Callable, Dict, Mapping, Optional
 
 from fmu_src import truckcab_model as tm
 from harness import frequency, readings
+from harness.simulate import ride_outputs  # noqa: F401  (its home is the FMU loop's module)
 
 
 @dataclass
@@ -45,13 +46,6 @@ def analyze_design(params: Mapping[str, float], suspension: str, spatial_psd: Ca
     if reading is not None:
         metrics, deflection = readings.paper_deflection(reading, metrics, suspension)
     return DesignResult(metrics, model, equivalent, deflection)
-
-
-def ride_outputs(suspension: str) -> tuple:
-    """The FMU outputs `truckcab ride` records: seat accelerations and mount deflections, and
-    for EIC/ECD the strokes (for a conventional mount they are the deflections)."""
-    from harness.simulate import RIDE_OUTPUTS
-    return RIDE_OUTPUTS + (frequency.STROKE_OUTPUTS if suspension != "conventional" else ())
 
 
 def ride_metrics(res, step: float, settle: float, suspension: str, reading: str,

@@ -32,7 +32,7 @@ METRIC_KEYS = ("az_wk_rms", "ax_wd_rms", "az_w85_rms", "ax_w85_rms", "defl_front
 # the strokes (EIC/ECD: the mount deflection without the series spring's share; conventional:
 # the deflection), beside the six; `analyze(strokes=True)`, `ride` and `analyze --json` give them
 STROKE_KEYS = ("stroke_front_rms", "stroke_rear_rms")
-STROKE_OUTPUTS = ("cab_stroke_front", "cab_stroke_rear")
+STROKE_OUTPUTS = tm.STROKE_OUTPUTS
 METRIC_UNITS = {"az_wk_rms": "m/s2", "ax_wd_rms": "m/s2", "az_w85_rms": "m/s2", "ax_w85_rms": "m/s2",
                 "defl_front_rms": "m", "defl_rear_rms": "m", "az_vdv": "m/s1.75",
                 "stroke_front_rms": "m", "stroke_rear_rms": "m",

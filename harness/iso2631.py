@@ -22,7 +22,6 @@ import math
 from typing import Dict, Sequence, Tuple
 
 import numpy as np
-import scipy.signal
 
 from fmu_src.iso_weighting import weighting, weighting_sos, weighting_zpk  # noqa: F401 (public here too)
 
@@ -57,6 +56,7 @@ def weight_signal(a, fs: float, name: str) -> np.ndarray:
     context on both sides), so the memory used is the (n,) result plus one chunk,
     whatever the duration; the result equals the one-piece computation to rounding.
     """
+    import scipy.signal          # here: importing this module (metric names, tables) stays light
     a = np.asarray(a, dtype=float)
     if not (fs > 0):
         raise ValueError(f"fs = {fs!r} Hz: must be > 0")
@@ -209,6 +209,7 @@ def fdp_boundary_psd(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
 def acceleration_psd(a, fs: float, resolution: float = 0.05) -> Tuple[np.ndarray, np.ndarray]:
     """One-sided Welch PSD of a (m/s2) at resolution ~``resolution`` Hz
     (Hann windows of 1/resolution s, 50 % overlap).  Returns f (Hz), S ((m/s2)^2/Hz)."""
+    import scipy.signal
     a = np.asarray(a, dtype=float)
     nper = min(a.size, int(round(fs / resolution)))
     hop = nper - nper // 2                      # scipy's default 50 % overlap
