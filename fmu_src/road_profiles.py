@@ -313,12 +313,18 @@ class RandomRoad(Road):
                 v[:, j] = np.fft.irfft(c, nt) * (0.5 * nt)
             return z, v
         d = np.asarray(positions, dtype=float)
-        shift = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d[:, None])))      # (axles, components)
-        # every axle's elevation and rate as one batch of inverse DFTs over the occupied bins
-        rows = np.concatenate((shift, 1j * 2 * np.pi * n * speed * shift))
-        zv = sparse_idft(rows, int(m[0]), nt).real.T                          # (nt, 2 axles)
-        k = len(positions)
-        return np.ascontiguousarray(zv[:, :k]), np.ascontiguousarray(zv[:, k:])
+        cz = a * np.exp(1j * (p + 2 * np.pi * n * (x0 - d[:, None])))      # (axles, components)
+        cv = 1j * 2 * np.pi * n * speed * cz
+        # every axle's elevation z and rate v as one batch of inverse DFTs: z = Re X(cz) and
+        # v = Re X(cv) are real, so z + i v is the inverse DFT of (cz + i cv)/2 on bins m and
+        # (conj cz + i conj cv)/2 on bins -m: one transform per axle instead of two
+        m0, M = int(m[0]), len(m)
+        start = -(m0 + M - 1)                       # the band -(m0+M-1) .. m0+M-1, zeros between
+        packed = np.zeros((len(d), 2 * (m0 + M) - 1), dtype=complex)
+        packed[:, m0 - start:m0 - start + M] = 0.5 * (cz + 1j * cv)
+        packed[:, -(m0 + np.arange(M)) - start] = 0.5 * (np.conj(cz) + 1j * np.conj(cv))
+        zv = sparse_idft(packed, start, nt)                                   # (axles, nt)
+        return np.ascontiguousarray(zv.real.T), np.ascontiguousarray(zv.imag.T)
 
     def check_run(self, speed, duration, step, positions):
         f_max = self.n_max * speed
@@ -333,6 +339,25 @@ class RandomRoad(Road):
         return []
 
 
+def _fast_len(n: int) -> int:
+    """The smallest 2^a 3^b 5^c 7^d >= n: a length numpy's pocketfft transforms fast.  Written
+    here (scipy.fft.next_fast_len does the same) because importing scipy.fft costs about 0.4 s
+    at the start of every ride, longer than the road takes to make."""
+    best = 1 << max(0, (n - 1).bit_length())
+    p7 = 1
+    while p7 < best:
+        p5 = p7
+        while p5 < best:
+            p3 = p5
+            while p3 < best:
+                p2 = p3 << max(0, (-(-n // p3) - 1).bit_length())     # the least p3 * 2^a >= n
+                best = min(best, p2)
+                p3 *= 3
+            p5 *= 5
+        p7 *= 7
+    return best
+
+
 def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
     """X[..., k] = sum_j c[..., j] exp(2 pi i (m0 + j) k / nt), k = 0..nt-1: the inverse DFT
     (times nt) of a length-nt spectrum whose only nonzero bins are m0 .. m0 + M - 1.
@@ -341,10 +366,9 @@ def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
     length (180001 samples for 180 s at 1 ms) costs a few FFTs of ~nt instead of pocketfft's
     2 nt Bluestein per signal; the chirps' angles are reduced exactly (integer k^2 mod 2 nt),
     so the result equals np.fft.ifft(...) * nt to rounding (tested to 1e-12)."""
-    import scipy.fft
     c = np.asarray(c, dtype=complex)
     M = c.shape[-1]
-    N = scipy.fft.next_fast_len(nt + M - 1)
+    N = _fast_len(nt + M - 1)
 
     def chirp(l):                       # exp(i pi l^2 / nt) for integer l
         l = np.asarray(l, dtype=np.int64)
@@ -354,7 +378,7 @@ def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
     a[..., :M] = c * chirp(np.arange(M))
     b = np.zeros(N, dtype=complex)
     b[:nt + M - 1] = np.conj(chirp(np.arange(-(M - 1), nt)))
-    conv = scipy.fft.ifft(scipy.fft.fft(a, axis=-1) * scipy.fft.fft(b), axis=-1)
+    conv = np.fft.ifft(np.fft.fft(a, axis=-1) * np.fft.fft(b), axis=-1)
     k = np.arange(nt, dtype=np.int64)
     turn = np.exp(2j * np.pi * ((m0 * k) % nt) / nt)           # the bins start at m0
     return conv[..., M - 1:M - 1 + nt] * (chirp(k) * turn)
