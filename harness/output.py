@@ -38,7 +38,7 @@ import numpy as np
 
 from harness import interrupts
 
-CSV_CHUNK_ROWS = 1 << 16
+CSV_CHUNK_ROWS = 1 << 13          # rows per write (a few MB of text; faster than larger pieces)
 CSV_BYTES_PER_VALUE = 17          # "%.9g" worst case ("-1.23456789e-05") plus the comma
 
 
@@ -231,10 +231,13 @@ def write_csv(path, arr: np.ndarray) -> Path:
     try:
         with open(path, "w") as fh:
             fh.write(",".join(names) + "\n")
+            row = ",".join(["%.9g"] * len(names)) + "\n"
             for k0 in range(0, arr.size, CSV_CHUNK_ROWS):
                 interrupts.check()
                 part = arr[k0:k0 + CSV_CHUNK_ROWS]
-                np.savetxt(fh, np.column_stack([part[n] for n in names]), delimiter=",", fmt="%.9g")
+                flat = np.column_stack([part[n] for n in names]).ravel().tolist()
+                # one %-format over the whole chunk: np.savetxt's text, without its per-row loop
+                fh.write((row * len(part)) % tuple(flat))
     except OSError as exc:
         raise OutputError(path, _reason(exc)) from None
     return path

@@ -85,12 +85,22 @@ def test_a_full_disk_while_writing(capsys, monkeypatch, tmp_path, short_ride, vi
     assert _run(capsys, *short_ride, "--out", str(out))[0] == 0
     before = _snapshot(out)
     if victim == "write_csv":
-        real = output.np.savetxt
+        class Filling:                      # the header fits, then the disk is full
+            def __init__(self, fh):
+                self.fh, self.writes = fh, 0
 
-        def savetxt(fh, *a, **k):
-            real(fh, *a, **k)
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        monkeypatch.setattr(output.np, "savetxt", savetxt)
+            def __enter__(self):
+                return self
+
+            def __exit__(self, *exc):
+                self.fh.close()
+
+            def write(self, text):
+                self.writes += 1
+                if self.writes > 1:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                return self.fh.write(text)
+        monkeypatch.setattr(output, "open", lambda *a, **k: Filling(open(*a, **k)), raising=False)
         name = "ride.csv"
     else:
         real_fdopen = output.os.fdopen
@@ -195,13 +205,14 @@ def test_a_study_name_that_escapes_the_output_folder_is_refused(name):
     assert Study(name="a/b", method="frequency").folder_name() == "a_b"
 
 
-def _ssp(dest):
+def _ssp(dest, fmu):
     import subprocess
     import sys
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
-    return subprocess.run([sys.executable, "-m", "harness.active.ssp", "--dest", str(dest)], capture_output=True,
-                          text=True, env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+    # the session's FMUs (built from the working tree), not the checkout's dist/: no build here
+    return subprocess.run([sys.executable, "-m", "harness.active.ssp", "--dest", str(dest), "--fmu", str(fmu)],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
 
 
 def test_ssp_on_a_full_or_read_only_destination_is_one_line_and_leaves_no_part(tmp_path, fmu_path):
@@ -212,16 +223,16 @@ def test_ssp_on_a_full_or_read_only_destination_is_one_line_and_leaves_no_part(t
                                            capture_output=True).returncode != 0:
         pytest.skip("needs root to mount a small tmpfs")
     try:
-        run = _ssp(mnt / "x.ssp")                           # the FMUs do not fit in 1 MB
+        run = _ssp(mnt / "x.ssp", fmu_path)          # the FMUs do not fit in 1 MB
         assert run.returncode == 2 and run.stderr.count("\n") == 1 and "Traceback" not in run.stderr, run.stderr
         assert str(mnt) in run.stderr and "not enough room" in run.stderr
         assert list(mnt.iterdir()) == []
         subprocess.run(["mount", "-o", "remount,ro", str(mnt)], check=True)
-        run = _ssp(mnt / "x.ssp")
+        run = _ssp(mnt / "x.ssp", fmu_path)
         assert run.returncode == 2 and run.stderr.count("\n") == 1 and "read-only" in run.stderr, run.stderr
     finally:
         subprocess.run(["umount", str(mnt)], capture_output=True)
     folder = tmp_path / "d.ssp"
     folder.mkdir()
-    run = _ssp(folder)
+    run = _ssp(folder, fmu_path)
     assert run.returncode == 2 and "it is a folder, not an .ssp file" in run.stderr and run.stderr.count("\n") == 1
