@@ -6,11 +6,15 @@ figures, the CSV file).  The FMU loop itself runs on one core.  ``Helper`` forks
 process before the loop that imports those modules (and draws one tiny figure, so
 the font cache is loaded) while the loop runs; after the loop, ``submit`` hands it
 the result and a module-level function, which it runs while the main process writes
-the CSV file.
+the CSV file.  Tasks queue and run in the order submitted; an array made by
+``shared_array`` before the helper starts is the same memory in both processes, so a task
+can be handed rows the loop has written so far (the ride's first-20-s figure is drawn while
+the loop still runs) and the result is passed without a copy.
 
+    out = shared_array(n, dtype)            # before the helper forks
     helper = Helper(["scipy.signal", "matplotlib.pyplot"])
-    ...                                    # the FMU loop
-    job = helper.submit(module_function, res, ...)
+    ...                                    # the FMU loop fills out
+    job = helper.submit(module_function, out, ...)
     ...                                    # other work
     value = job.result()                   # the function's return value, or its exception
     helper.close()
@@ -24,11 +28,16 @@ no process is left behind.
 from __future__ import annotations
 
 import importlib
+import itertools
 import os
 import signal
 import sys
 import traceback
+import weakref
+from collections import deque
 from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
 
 
 ENABLED = True          # False: every Helper works in this process (tests that look inside a run)
@@ -73,7 +82,7 @@ def _serve(conn, preload: Sequence[str]) -> None:
             return
         fn, args, kwargs = task
         try:
-            reply = ("ok", fn(*args, **kwargs))
+            reply = ("ok", fn(*_from_refs(args), **kwargs))
         except BaseException as exc:          # returned to the parent, raised there
             reply = ("error", exc, traceback.format_exc())
         try:
@@ -92,6 +101,13 @@ class _Done:
         return self._value
 
 
+def _run_here(fn, args, kwargs) -> _Done:
+    try:
+        return _Done(fn(*args, **kwargs))
+    except Exception as exc:
+        return _Done(error=exc)
+
+
 class _Pending:
     def __init__(self, helper: "Helper", fn, args, kwargs):
         self._helper, self._task = helper, (fn, args, kwargs)
@@ -99,8 +115,46 @@ class _Pending:
 
     def result(self):
         if self._done is None:
-            self._done = self._helper._receive(self._task)
+            self._helper._receive_until(self)
         return self._done.result()
+
+
+# ---------------------------------------------------------------------------
+# arrays shared with the helper
+# ---------------------------------------------------------------------------
+
+# key -> array in shared memory (weak: the memory goes with the last use of the array)
+_SHARED: "weakref.WeakValueDictionary" = weakref.WeakValueDictionary()
+_next_key = itertools.count()
+
+
+class _SharedRef:
+    """Stands for a shared array in a task sent to the helper (which has the same mapping)."""
+
+    def __init__(self, key: int):
+        self.key = key
+
+
+def shared_array(shape, dtype) -> np.ndarray:
+    """An uninitialized array in anonymous shared memory (MAP_SHARED).  Made before a
+    ``Helper`` starts, it is the same memory in the helper: rows the parent writes later are
+    seen there, and ``submit`` passes the array by reference (no copy through the pipe)."""
+    import mmap
+    dtype = np.dtype(dtype)
+    count = int(np.prod(shape))
+    buf = mmap.mmap(-1, max(1, count * dtype.itemsize))
+    arr = np.frombuffer(buf, dtype=dtype, count=count).reshape(shape)
+    _SHARED[next(_next_key)] = arr
+    return arr
+
+
+def _to_refs(args):
+    keys = {id(a): k for k, a in list(_SHARED.items())}
+    return tuple(_SharedRef(keys[id(a)]) if isinstance(a, np.ndarray) and id(a) in keys else a for a in args)
+
+
+def _from_refs(args):
+    return tuple(_SHARED[a.key] if isinstance(a, _SharedRef) else a for a in args)
 
 
 class Helper:
@@ -109,7 +163,7 @@ class Helper:
 
     def __init__(self, preload: Sequence[str] = (), enabled: Optional[bool] = None):
         self._proc = self._conn = None
-        self._busy = False
+        self._queue: deque = deque()             # submitted, reply not yet received, in order
         enabled = ENABLED if enabled is None else enabled
         if not enabled or not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
             return
@@ -128,35 +182,40 @@ class Helper:
 
     def submit(self, fn: Callable, *args, **kwargs):
         """Run ``fn(*args, **kwargs)`` in the helper (fn: a module-level function; args
-        picklable).  Returns an object whose ``result()`` gives the value or raises."""
-        if self._proc is None or self._busy:
-            try:
-                return _Done(fn(*args, **kwargs))
-            except Exception as exc:
-                return _Done(error=exc)
+        picklable or arrays from ``shared_array``).  Tasks run in the order submitted.
+        Returns an object whose ``result()`` gives the value or raises."""
+        if self._proc is None:
+            return _run_here(fn, args, kwargs)
         try:
-            self._conn.send((fn, args, kwargs))
+            self._conn.send((fn, _to_refs(args), kwargs))
         except (OSError, EOFError):
-            self.close()
-            return self.submit(fn, *args, **kwargs)
-        self._busy = True
-        return _Pending(self, fn, args, kwargs)
+            self._fail()
+            return _run_here(fn, args, kwargs)
+        pending = _Pending(self, fn, args, kwargs)
+        self._queue.append(pending)
+        return pending
 
-    def _receive(self, task) -> _Done:
-        try:
-            reply = self._conn.recv()
-        except (EOFError, OSError):           # the helper died: do the work here
-            self.close()
-            fn, args, kwargs = task
+    def _receive_until(self, wanted: _Pending) -> None:
+        while wanted._done is None:
+            if self._proc is None:             # closed with tasks unanswered: they run here
+                self._fail()
+                continue
+            head = self._queue[0]
             try:
-                return _Done(fn(*args, **kwargs))
-            except Exception as exc:
-                return _Done(error=exc)
-        finally:
-            self._busy = False
-        if reply[0] == "ok":
-            return _Done(reply[1])
-        return _Done(error=reply[1])
+                reply = self._conn.recv()
+            except (EOFError, OSError):        # the helper died: do its tasks here
+                self._fail()
+                continue
+            self._queue.popleft()
+            head._done = _Done(reply[1]) if reply[0] == "ok" else _Done(error=reply[1])
+
+    def _fail(self) -> None:
+        """The helper cannot be reached: end it and run what it had not answered here."""
+        queue, self._queue = self._queue, deque()
+        if self._proc is not None:
+            self.close()
+        for pending in queue:
+            pending._done = _run_here(*pending._task)
 
     def close(self) -> None:
         """End the helper and wait for it."""

@@ -240,11 +240,20 @@ def _inputs_record(args, params, **more):
 # ---------------------------------------------------------------------------
 
 
-def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: str, th_end: float, psd_path: str,
-               title: str, suspension: str = "conventional", reading: str = "stated"):
+def _ride_time_history(res, rows: int, path: str, title: str) -> str:
+    """The first-20-s figure from rows 0..rows-1 of a ride (drawn in the helper process while
+    the FMU loop goes on: see cmd_ride)."""
+    from harness import plots
+    return str(plots.time_history(res[:rows], path, title))
+
+
+def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: Optional[str], th_end: float,
+               psd_path: str, title: str, suspension: str = "conventional", reading: str = "stated"):
     """The end of a ride after the FMU loop: (metrics, extras, units, comfort reaction, what
-    defl_*_rms are under the reading (None with a controller)) and the two figures.  Runs in the helper process (harness/background.py) while the main process writes
-    the CSV, so that the main process never imports scipy.signal or matplotlib."""
+    defl_*_rms are under the reading (None with a controller)) and the PSD figure (and the
+    time history, th_path, unless drawn already).  Runs in the helper process
+    (harness/background.py) while the main process writes the CSV, so that the main process
+    never imports scipy.signal or matplotlib."""
     from harness import frequency, iso2631 as iso, plots
     fs = 1.0 / step
     i0 = int(round(settle * fs))
@@ -260,7 +269,8 @@ def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: str, 
     a_v = iso.vibration_total_value(metrics["ax_wd_rms"], 0.0, metrics["az_wk_rms"], "comfort")
     extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
     del aw_z, aw_full
-    plots.time_history(res[res["time"] <= th_end], th_path, title)
+    if th_path is not None:
+        plots.time_history(res[res["time"] <= th_end], th_path, title)
     sl = slice(i0, None)
     f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
     _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
@@ -275,9 +285,9 @@ def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: str, 
 
 def cmd_ride(args) -> int:
     from harness import readings
-    from harness.background import Helper
-    from harness.design import ride_outputs
-    from harness.simulate import check_fmu_variables, check_run_size, ensure_fmu, simulate
+    from harness.background import Helper, shared_array
+    from harness.simulate import (check_fmu_variables, check_run_size, ensure_fmu, ride_dtype, ride_outputs,
+                                  run_steps, simulate)
 
     # everything is checked before the run: options, road, size, output folder, FMU
     control = None
@@ -299,25 +309,39 @@ def cmd_ride(args) -> int:
     folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
                         csv_size(rows, 5 + len(outputs)) + 5e6,
                         files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
-    # the second core: imports what the end of the run needs while the FMU steps, then
-    # computes the metrics and draws the figures while this process writes the CSV
-    with folder, Helper(["scipy.signal", "matplotlib.pyplot", "harness.plots", "harness.frequency"]) as helper:
+    title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
+        f", road {args.road}, {args.speed_kmh:g} km/h"
+    th_path, th_end = str(folder / "time_history.png"), min(args.duration, settle + 20.0)
+    # the passive run's record in memory shared with the helper (made before it forks): the
+    # helper draws the first 20 s while the loop goes on, and takes the record without a copy
+    shared = shared_array(run_steps(args.duration, args.step), ride_dtype(outputs)) if control is None else None
+    # the second core: imports what the end of the run needs while the FMU steps, draws the
+    # time history once its rows exist, then computes the metrics and draws the PSD figure
+    # while this process writes the CSV
+    with folder, Helper(["matplotlib.pyplot", "harness.plots", "scipy.signal", "harness.frequency"]) as helper:
         fmu = ensure_fmu(args.fmu)
         check_fmu_variables(fmu, outputs, "--fmu")
         for w in warnings:
             print(w, file=sys.stderr)
+        drawn = []
+
+        def on_rows(done: int) -> None:
+            if not drawn:
+                th_rows = int(shared["time"].searchsorted(th_end, side="right"))
+                if done >= th_rows:
+                    drawn.append(helper.submit(_ride_time_history, shared, th_rows, th_path, title))
         if control is None:
             res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                           outputs=outputs, fmu=fmu, progress=True)
+                           outputs=outputs, fmu=fmu, progress=True, out=shared, on_rows=on_rows)
         else:
             res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
                                   control["law"], control["parameters"], fmu=fmu, progress=True)
-        title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
-            f", road {args.road}, {args.speed_kmh:g} km/h"
         tail = helper.submit(_ride_tail, res, args.step, settle, control is not None,
-                             str(folder / "time_history.png"), min(args.duration, settle + 20.0),
-                             str(folder / "psd.png"), title, args.suspension, args.reading)
+                             None if drawn else th_path, th_end, str(folder / "psd.png"), title,
+                             args.suspension, args.reading)
         write_csv(folder / "ride.csv", res)
+        for job in drawn:
+            job.result()
         metrics, extras, units, comfort, deflection = tail.result()
         a_v = extras["vibration_total_value"]
         out = folder.path

@@ -31,7 +31,7 @@ import zipfile
 from contextlib import contextmanager
 from ctypes import byref
 from pathlib import Path
-from typing import Dict, Iterable, List, Mapping, Optional, Sequence
+from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -42,8 +42,21 @@ from harness.progress import Progress      # the one progress mechanism (harness
 from harness.road import Road
 
 RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+STROKE_OUTPUTS = tm.STROKE_OUTPUTS
 ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
 ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
+
+
+def ride_dtype(outputs: Sequence[str] = RIDE_OUTPUTS) -> np.dtype:
+    """The structured dtype ``simulate`` returns: time, road_z_1..4, the outputs (float64)."""
+    return np.dtype([("time", float)] + [(c, float) for c in ROAD_Z] + [(o, float) for o in outputs])
+
+
+def ride_outputs(suspension: str) -> tuple:
+    """The FMU outputs `truckcab ride` records: seat accelerations and mount deflections, and
+    for EIC/ECD the strokes (for a conventional mount they are the deflections).  Here, beside
+    the FMU loop, so that a ride's start imports neither scipy nor the frequency domain."""
+    return RIDE_OUTPUTS + (STROKE_OUTPUTS if suspension != "conventional" else ())
 
 
 class FMUError(RuntimeError):
@@ -450,11 +463,13 @@ class FMUSession:
     def run_chunks(self, chunks: Iterable, n: int, dt: float, params: Optional[Mapping[str, float]] = None,
                    suspension: str = "conventional", outputs: Sequence[str] = RIDE_OUTPUTS,
                    road_front_only: bool = False, progress: bool = False, start_time: float = 0.0,
-                   out: Optional[np.ndarray] = None) -> np.ndarray:
+                   out: Optional[np.ndarray] = None,
+                   on_rows: Optional[Callable[[int], None]] = None) -> np.ndarray:
         """``run`` with the inputs given in pieces: ``chunks`` yields (z, v, actuator or None)
         with n rows in all, so the inputs need not exist at once.  The outputs go into
-        ``out`` (a structured array of n rows with a field per output; 'time' filled if it
-        has one) or a new array.  Interrupts are acted on between steps."""
+        ``out`` (a structured array of n rows with a field per output; 'time' filled, first,
+        if it has one) or a new array.  on_rows(k) after each piece: rows 0..k-1 of the
+        outputs are complete.  Interrupts are acted on between steps."""
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
@@ -467,6 +482,9 @@ class FMUSession:
                 raise ValueError(f"unknown parameter(s) {', '.join(unknown)}")
         if out is None:
             out = np.empty(n, dtype=[("time", float)] + [(o, float) for o in outputs])
+        if "time" in (out.dtype.names or ()):
+            for k0 in range(0, n, 1 << 16):
+                out["time"][k0:k0 + (1 << 16)] = start_time + dt * np.arange(k0, min(n, k0 + (1 << 16)))
         ncol = 1 if road_front_only else 4
         with interrupts.deferred():
             it = iter(chunks)
@@ -520,6 +538,8 @@ class FMUSession:
                     row += rows
                     interrupts.check()
                     bar.update(row)
+                    if on_rows is not None:
+                        on_rows(row + 1)
             except FMUError as exc:
                 errors = [m for s, _, m in self.messages if s >= 3]
                 raise FMUError(errors[-1] if errors else str(exc)) from None
@@ -528,9 +548,6 @@ class FMUSession:
             if row != n - 1:
                 raise ValueError(f"the road inputs have {row + 1} rows: need {n}")
             self._call(f.terminate)
-        if "time" in (out.dtype.names or ()):
-            for k0 in range(0, n, 1 << 16):
-                out["time"][k0:k0 + (1 << 16)] = start_time + dt * np.arange(k0, min(n, k0 + (1 << 16)))
         return out
 
     def close(self):
@@ -633,11 +650,14 @@ def time_grid(duration: float, step: float) -> np.ndarray:
 def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
              params: Optional[Mapping[str, float]] = None, suspension: str = "conventional",
              outputs: Sequence[str] = RIDE_OUTPUTS, session: Optional[FMUSession] = None,
-             fmu: Optional[Path] = None, progress: bool = False) -> np.ndarray:
+             fmu: Optional[Path] = None, progress: bool = False, out: Optional[np.ndarray] = None,
+             on_rows: Optional[Callable[[int], None]] = None) -> np.ndarray:
     """Drive the FMU over ``road`` at ``speed`` (m/s) for ``duration`` s.
 
     Returns a structured array: 'time', the road elevation under each axle
-    ('road_z_1'..'road_z_4', m) and the requested outputs (SI units).
+    ('road_z_1'..'road_z_4', m) and the requested outputs (SI units); ``out``: that array
+    given (``ride_dtype``: e.g. in memory shared with a helper process), filled in place.
+    on_rows(k): called as the loop goes, rows 0..k-1 complete.
     The road is made and fed in chunks: memory is the result plus a bounded amount
     (plus, for a random road, its rate inputs: see ``memory_needed``).
     """
@@ -645,7 +665,11 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
     tm.check_parameters(p, suspension)
     n = run_steps(duration, step)
     positions = tm.axle_positions({**tm.DEFAULTS, **p})
-    out = np.empty(n, dtype=[("time", float)] + [(c, float) for c in ROAD_Z] + [(o, float) for o in outputs])
+    dtype = ride_dtype(outputs)
+    if out is None:
+        out = np.empty(n, dtype=dtype)
+    elif out.dtype != dtype or out.shape != (n,):
+        raise ValueError(f"out: {out.shape} {out.dtype} given, need ({n},) {dtype}")
 
     def feed():
         k0 = 0
@@ -660,7 +684,7 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
     s = session or FMUSession(fmu)
     try:
         s.run_chunks(feed(), n, step, params=p, suspension=suspension, outputs=outputs, progress=progress,
-                     out=out)
+                     out=out, on_rows=on_rows)
     finally:
         if own:
             s.close()
