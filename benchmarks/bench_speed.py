@@ -308,7 +308,7 @@ RIDE_PROBE = textwrap.dedent('''
             loop[0] += time.perf_counter() - t
     sim.step_loop = timed
     from harness.cli import main
-    rc = main(sys.argv[1:])
+    rc = main()                    # as the truckcab program does (sys.argv; its exit path too)
     sys.stderr.write("RIDE_PROBE " + json.dumps({"rc": rc, "loop_s": loop[0],
                      "in_process_s": time.perf_counter() - t_start}) + "\\n")
 ''')

@@ -781,6 +781,17 @@ def main(argv=None) -> int:
         return 130
     finally:
         interrupts.restore(previous)
+        if argv is None:            # the program (not a caller's main([...])): it exits next
+            _fast_exit()
+
+
+def _fast_exit() -> None:
+    """Python's exit collects the cyclic garbage of the whole heap (numpy, scipy, fmpy,
+    matplotlib: about 0.2 s after a ride); the program is about to end and the system takes
+    its memory back, so the objects alive now are set aside from that collection.  Files are
+    closed by their commands (and flushed at exit all the same)."""
+    import gc
+    gc.freeze()
 
 
 if __name__ == "__main__":
