@@ -55,14 +55,23 @@ def variant_params(suspension: str, zeta: float, ratio: Optional[float], base: M
 
 
 def curves(zetas: Sequence[float] = tuple(np.linspace(0.1, 0.8, 8)), ratios: Sequence[float] = (2, 5, 10, 20),
-           base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd) -> Dict[str, Dict[str, np.ndarray]]:
-    """Metrics along each curve: {name: {"zeta": (n,), metric: (n,)}}."""
+           base: Optional[Mapping[str, float]] = None, spatial_psd=paper_psd,
+           reading: Optional[str] = None) -> Dict[str, Dict[str, np.ndarray]]:
+    """Metrics along each curve: {name: {"zeta": (n,), metric: (n,)}}.  reading: defl_*_rms
+    are the deflection that reading takes as the paper's (readings.paper_deflection: under
+    `paper` the EIC curves' is the stroke); None: the total mount deflection."""
+    from harness import readings
     base = dict(base or {})
     out = {}
     variants = [("conventional", None)] + [(s, r) for s in ("eic", "ecd") for r in ratios]
+
+    def point(params, sus):
+        if reading is None:
+            return fq.analyze(params, sus, spatial_psd)
+        return readings.paper_deflection(reading, fq.analyze(params, sus, spatial_psd, strokes=True), sus)[0]
     for sus, r in variants:
         name = sus if r is None else f"{sus} ks/k={r:g}"
-        rows = [fq.analyze(variant_params(sus, z, r, base), sus, spatial_psd) for z in zetas]
+        rows = [point(variant_params(sus, z, r, base), sus) for z in zetas]
         out[name] = {"zeta": np.asarray(zetas, dtype=float),
                      **{k: np.array([m[k] for m in rows]) for k in fq.METRIC_KEYS}}
     return out
@@ -103,14 +112,18 @@ def cli(args, params: Dict[str, float]) -> int:
     from harness import readings
     zetas = _parse_zeta(args.zeta)
     ratios = _parse_ratios(args.ratios)
-    psd = readings.psd_from_spec(getattr(args, "reading", "stated"), args.road_psd)
+    reading = getattr(args, "reading", "stated")
+    psd = readings.psd_from_spec(reading, args.road_psd)
     folder = run_folder(args.out, "tradeoff", 5e6, files=("tradeoff.png", "tradeoff.csv"))
     with folder:
-        res = curves(zetas, ratios, params, psd)
+        res = curves(zetas, ratios, params, psd, reading=reading)
         fn = 2 * math.pi
         title = (f"damping ratio {zetas[0]:g}-{zetas[-1]:g} at f_n = "
                  f"{natural_frequency(params, 'conventional') / fn:.2f} Hz, road {args.road_psd}, "
                  f"{args.speed_kmh:g} km/h")
+        as_stroke = [t for t in readings.get(reading).stroke if t != "conventional"]
+        if as_stroke:               # the reading takes these types' deflection as the stroke
+            title += f"; {', '.join(t.upper() for t in as_stroke)} deflection: the stroke (reading {reading})"
         plots.tradeoff(res, folder / "tradeoff.png", title)
         lines = ["curve,zeta," + ",".join(fq.METRIC_KEYS)]
         for name, c in res.items():
@@ -122,6 +135,8 @@ def cli(args, params: Dict[str, float]) -> int:
     if args.json:
         print(strict_json({"command": "tradeoff",
                            "curves": {n: {k: v.tolist() for k, v in c.items()} for n, c in res.items()},
+                           "deflection": {t: "stroke" if t in as_stroke else "total"
+                                          for t in ("conventional", "eic", "ecd")},
                            "files": {"figure": str(out / "tradeoff.png"), "csv": str(out / "tradeoff.csv")}}))
         return 0
     print(f"{'curve':<20} {'zeta':>5} {'az_w85':>8} {'ax_w85':>8} {'defl mean':>10}   (m/s2, mm)")

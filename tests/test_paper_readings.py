@@ -117,3 +117,27 @@ def test_every_subcommand_takes_reading():
         assert ap.parse_args([cmd]).reading == readings.DEFAULT_READING == "stated"
     with pytest.raises(SystemExit):
         ap.parse_args(["analyze", "--reading", "calibrated"])
+
+
+def test_tradeoff_curves_take_the_readings_deflection(capsys, tmp_path):
+    """Figs 3-4 under `paper`: the EIC curves' deflection is the stroke (as analyze and optimize
+    take it), the conventional and ECD curves' the total; under `stated` every curve's the total."""
+    import json
+    from harness import tradeoff as tr
+    from harness.cli import main
+    code = main(["tradeoff", "--reading", "paper", "--zeta", "0.2:0.4:2", "--ratios", "5", "--json",
+                 "--out", str(tmp_path / "p")])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["deflection"] == {"conventional": "total", "eic": "stroke", "ecd": "total"}
+    code = main(["tradeoff", "--zeta", "0.2:0.4:2", "--ratios", "5", "--json", "--out", str(tmp_path / "s")])
+    stated = json.loads(capsys.readouterr().out)
+    assert stated["deflection"]["eic"] == "total"
+    params = readings.params("paper")
+    for sus, name in (("eic", "eic ks/k=5"), ("ecd", "ecd ks/k=5"), ("conventional", "conventional")):
+        for i, z in enumerate((0.2, 0.4)):
+            m = fq.analyze(tr.variant_params(sus, z, None if sus == "conventional" else 5.0, params), sus,
+                           readings.spatial_psd("paper"), strokes=True)
+            key = "stroke_front_rms" if sus == "eic" else "defl_front_rms"
+            assert doc["curves"][name]["defl_front_rms"][i] == pytest.approx(m[key], rel=1e-12), (sus, z)
+            if sus == "eic":            # the stroke is smaller than the total (the series spring's share)
+                assert m["stroke_front_rms"] < 0.95 * m["defl_front_rms"]
