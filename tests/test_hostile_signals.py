@@ -54,8 +54,20 @@ elif moment == "road":
     import harness.road
     hook(harness.road.Bump, "elevation", when=1)
 elif moment == "writing":
-    import numpy
-    hook(numpy, "savetxt")
+    import harness.output
+    class Writing:                       # ride.csv's file: the signal comes with its first rows
+        def __init__(self, fh):
+            self.fh, self.writes = fh, 0
+        def __enter__(self):
+            return self
+        def __exit__(self, *exc):
+            self.fh.close()
+        def write(self, text):
+            self.writes += 1
+            if self.writes == 2:
+                fire()
+            return self.fh.write(text)
+    harness.output.open = lambda *a, **k: Writing(open(*a, **k))
 elif moment == "plotting":
     import harness.plots
     hook(harness.plots, "psd_with_boundaries")
@@ -114,6 +126,25 @@ def _check_untouched(run, expect, work, tmp, before):
     assert list(tmp.iterdir()) == []                                # no FMU extraction folder
 
 
+def _signal_once_stepping(ride, sig, work, tmp, fmus: int, wait: float) -> subprocess.CompletedProcess:
+    """`truckcab` + ride in a child; ``sig`` sent ``wait`` s after its ``fmus`` FMUs are
+    extracted into its TMPDIR (it is stepping then)."""
+    child = subprocess.Popen([sys.executable, "-m", "harness.cli", *ride], cwd=work, env=_env(tmp),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(1200):
+            if len(list(tmp.iterdir())) >= fmus or child.poll() is not None:
+                break
+            time.sleep(0.05)
+        time.sleep(wait)
+        child.send_signal(sig)
+        out, err = child.communicate(timeout=120)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    return subprocess.CompletedProcess(child.args, child.returncode, out, err)
+
+
 MOMENTS = [(m, "SIGINT", 130) for m in ("road", "stepping", "writing", "plotting", "json", "commit")] + \
     [(m, "SIGTERM", 143) for m in ("stepping", "writing")]
 
@@ -134,21 +165,7 @@ def test_signal_from_outside_while_the_fmu_steps(prepared, sig, expect):
     work, tmp, ride = prepared
     ride = [a if a != "4" else "120" for a in ride]                # long enough to be caught stepping
     before = _snapshot(work / "out")
-    child = subprocess.Popen([sys.executable, "-m", "harness.cli", *ride], cwd=work, env=_env(tmp),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        for _ in range(1200):                                       # the FMU is extracted: it steps soon
-            if any(tmp.iterdir()) or child.poll() is not None:
-                break
-            time.sleep(0.05)
-        time.sleep(1.0)
-        child.send_signal(sig)
-        out, err = child.communicate(timeout=120)
-    finally:
-        if child.poll() is None:
-            child.kill()
-    _check_untouched(subprocess.CompletedProcess(child.args, child.returncode, out, err), expect, work, tmp,
-                     before)
+    _check_untouched(_signal_once_stepping(ride, sig, work, tmp, fmus=1, wait=1.0), expect, work, tmp, before)
 
 
 # ---------------------------------------------------------------------------
@@ -200,21 +217,7 @@ def test_signal_during_the_co_simulation_loop_never_lands_in_the_fmu(prepared, s
     work, tmp, ride = prepared
     ride = [a if a != "4" else "120" for a in ride] + ["--controller", "skyhook"]
     before = _snapshot(work / "out")
-    child = subprocess.Popen([sys.executable, "-m", "harness.cli", *ride], cwd=work, env=_env(tmp),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        for _ in range(1200):
-            if len(list(tmp.iterdir())) >= 2 or child.poll() is not None:     # both FMUs extracted
-                break
-            time.sleep(0.05)
-        time.sleep(2.0)
-        child.send_signal(sig)
-        out, err = child.communicate(timeout=120)
-    finally:
-        if child.poll() is None:
-            child.kill()
-    _check_untouched(subprocess.CompletedProcess(child.args, child.returncode, out, err), expect, work, tmp,
-                     before)
+    _check_untouched(_signal_once_stepping(ride, sig, work, tmp, fmus=2, wait=2.0), expect, work, tmp, before)
 
 
 def test_sigterm_during_a_sweep_is_one_line_and_leaves_no_dask_folder(tmp_path, fmu_path):
