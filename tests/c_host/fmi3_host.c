@@ -25,6 +25,8 @@
 
 #include "fmi3FunctionTypes.h"
 
+#include "host_common.h"
+
 typedef struct {
     void *lib;
     fmi3Instance c;
@@ -51,24 +53,10 @@ static int check(fmi3Status s, const char *what) {
     return 1;
 }
 
-static void *sym(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "fmi3_host: %s missing from the FMU binary\n", name);
-        exit(2);
-    }
-    return f;
-}
+static void *sym(void *lib, const char *name) { return host_sym(lib, name, "fmi3_host"); }
 
 static void load(Fmu *f, const char *dir, const char *id) {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/binaries/x86_64-linux/%s.so", dir, id);
-    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!f->lib) {
-        const char *e = dlerror();
-        fprintf(stderr, "fmi3_host: cannot load %s: %s\n", path, e ? e : "?");
-        exit(2);
-    }
+    f->lib = host_dlopen(dir, "x86_64-linux", id, "fmi3_host");
     f->instantiate = (fmi3InstantiateCoSimulationTYPE *)sym(f->lib, "fmi3InstantiateCoSimulation");
     f->free_instance = (fmi3FreeInstanceTYPE *)sym(f->lib, "fmi3FreeInstance");
     f->enter_init = (fmi3EnterInitializationModeTYPE *)sym(f->lib, "fmi3EnterInitializationMode");
@@ -79,107 +67,73 @@ static void load(Fmu *f, const char *dir, const char *id) {
     f->do_step = (fmi3DoStepTYPE *)sym(f->lib, "fmi3DoStep");
 }
 
-#define MAXV 64
-
 int main(int argc, char **argv) {
-    const char *dir = NULL, *dir2 = NULL, *id = NULL, *token = "", *inputs = NULL, *out = NULL;
-    long steps = 100;
-    double dt = 0.002;
-    int no_free = 0, no_dlclose = 0, misuse = 0, n_par = 0, n_in = 0, n_out = 0;
-    fmi3ValueReference par_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
-    double par_val[MAXV];
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(a, "--no-free")) { no_free = 1; continue; }
-        if (!strcmp(a, "--no-dlclose")) { no_dlclose = 1; continue; }
-        if (!strcmp(a, "--misuse")) { misuse = 1; continue; }
-        if (!v) { fprintf(stderr, "fmi3_host: %s needs a value\n", a); return 2; }
-        i++;
-        if (!strcmp(a, "--fmu")) dir = v;
-        else if (!strcmp(a, "--fmu2")) dir2 = v;
-        else if (!strcmp(a, "--id")) id = v;
-        else if (!strcmp(a, "--token") || !strcmp(a, "--guid")) token = v;    /* --guid as fmi_host.c */
-        else if (!strcmp(a, "--steps")) steps = strtol(v, NULL, 10);
-        else if (!strcmp(a, "--dt")) dt = strtod(v, NULL);
-        else if (!strcmp(a, "--inputs")) inputs = v;
-        else if (!strcmp(a, "--out")) out = v;
-        else if (!strcmp(a, "--input") && n_in < MAXV) in_vr[n_in++] = (fmi3ValueReference)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--output") && n_out < MAXV) out_vr[n_out++] = (fmi3ValueReference)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--param") && n_par < MAXV) {
-            const char *eq = strchr(v, '=');
-            if (!eq) { fprintf(stderr, "fmi3_host: --param VR=VALUE\n"); return 2; }
-            par_vr[n_par] = (fmi3ValueReference)strtoul(v, NULL, 10);
-            par_val[n_par++] = strtod(eq + 1, NULL);
-        } else { fprintf(stderr, "fmi3_host: unknown option %s\n", a); return 2; }
-    }
-    if (!dir || !id) { fprintf(stderr, "fmi3_host: --fmu DIR and --id ID are required\n"); return 2; }
-
+    int misuse = 0;
+    static const char *const own_flags[] = {"--misuse", NULL};
+    int *const own_values[] = {&misuse};
+    HostOptions o;
+    if (!parse_host_options(argc, argv, "fmi3_host", &o, own_flags, own_values)) return 2;
     FILE *fin = NULL, *fout = NULL;
-    if (inputs && !(fin = fopen(inputs, "r"))) { perror(inputs); return 2; }
-    if (out && !(fout = fopen(out, "w"))) { perror(out); return 2; }
+    if (o.inputs && !(fin = fopen(o.inputs, "r"))) { perror(o.inputs); return 2; }
+    if (o.out && !(fout = fopen(o.out, "w"))) { perror(o.out); return 2; }
 
     Fmu fmu[2];
     memset(fmu, 0, sizeof fmu);
-    int n_fmu = dir2 ? 2 : 1;
+    int n_fmu = o.dir2 ? 2 : 1;
     static char *names[2] = {"first", "second"};
     int ok = 1, refused = 1;
     fmi3Boolean event, stop, early;
     fmi3Float64 last;
     for (int k = 0; k < n_fmu; k++) {
-        const char *d = k ? dir2 : dir;
+        const char *d = k ? o.dir2 : o.dir;
         char res[4200];
-        load(&fmu[k], d, id);
+        load(&fmu[k], d, o.id);
         snprintf(res, sizeof res, "%s/resources/", d);      /* FMI 3.0: a path, ending with a separator */
         Fmu *f = &fmu[k];
-        f->c = f->instantiate(names[k], token, res, fmi3False, fmi3False, fmi3False, fmi3False, NULL, 0, names[k],
+        f->c = f->instantiate(names[k], o.guid, res, fmi3False, fmi3False, fmi3False, fmi3False, NULL, 0, names[k],
                               logger, NULL);
         if (!f->c) {
             fprintf(stderr, "fmi3_host: fmi3InstantiateCoSimulation returned NULL\n");
             return 4;
         }
-        if (misuse && f->do_step(f->c, 0.0, dt, fmi3True, &event, &stop, &early, &last) != fmi3Error) {
+        if (misuse && f->do_step(f->c, 0.0, o.dt, fmi3True, &event, &stop, &early, &last) != fmi3Error) {
             fprintf(stderr, "fmi3_host: fmi3DoStep before initialization was accepted\n");
             refused = 0;
         }
         ok = ok && check(f->enter_init(f->c, fmi3False, 0.0, 0.0, fmi3False, 0.0), "fmi3EnterInitializationMode")
-                && (n_par == 0 || check(f->set_float64(f->c, par_vr, (size_t)n_par, par_val, (size_t)n_par),
+                && (o.n_par == 0 || check(f->set_float64(f->c, o.par_vr, (size_t)o.n_par, o.par_val, (size_t)o.n_par),
                                         "fmi3SetFloat64(parameters)"))
                 && check(f->exit_init(f->c), "fmi3ExitInitializationMode");
-        if (ok && misuse && n_par > 0 && f->set_float64(f->c, par_vr, 1, par_val, 1) != fmi3Error) {
-            fprintf(stderr, "fmi3_host: setting value reference %u after initialization was accepted\n", par_vr[0]);
+        if (ok && misuse && o.n_par > 0 && f->set_float64(f->c, o.par_vr, 1, o.par_val, 1) != fmi3Error) {
+            fprintf(stderr, "fmi3_host: setting value reference %u after initialization was accepted\n", o.par_vr[0]);
             refused = 0;
         }
     }
     double u[MAXV], y[MAXV];
-    for (long s = 0; ok && s < steps; s++) {
-        for (int j = 0; j < n_in; j++) {
-            if (!fin || fscanf(fin, "%lf", &u[j]) != 1) {
-                fprintf(stderr, "fmi3_host: input file ends at step %ld\n", s);
-                return 2;
-            }
-        }
-        double t = s * dt;
-        if (fout) fprintf(fout, "%.17g", t + dt);
+    for (long s = 0; ok && s < o.steps; s++) {
+        if (!host_read_row(fin, u, o.n_in, s, "fmi3_host")) return 2;
+        double t = s * o.dt;
+        if (fout) fprintf(fout, "%.17g", t + o.dt);
         for (int k = 0; ok && k < n_fmu; k++) {
             Fmu *f = &fmu[k];
             event = stop = early = fmi3True;
             last = -1.0;
-            ok = (n_in == 0 || check(f->set_float64(f->c, in_vr, (size_t)n_in, u, (size_t)n_in), "fmi3SetFloat64(inputs)"))
-                 && check(f->do_step(f->c, t, dt, fmi3True, &event, &stop, &early, &last), "fmi3DoStep")
-                 && (n_out == 0 || check(f->get_float64(f->c, out_vr, (size_t)n_out, y, (size_t)n_out), "fmi3GetFloat64"));
-            if (ok && (event || stop || early || last != t + dt)) {
+            ok = (o.n_in == 0 || check(f->set_float64(f->c, o.in_vr, (size_t)o.n_in, u, (size_t)o.n_in), "fmi3SetFloat64(inputs)"))
+                 && check(f->do_step(f->c, t, o.dt, fmi3True, &event, &stop, &early, &last), "fmi3DoStep")
+                 && (o.n_out == 0 || check(f->get_float64(f->c, o.out_vr, (size_t)o.n_out, y, (size_t)o.n_out), "fmi3GetFloat64"));
+            if (ok && (event || stop || early || last != t + o.dt)) {
                 fprintf(stderr, "fmi3_host: fmi3DoStep's out-arguments: event %d, terminate %d, early %d, "
-                        "lastSuccessfulTime %.17g (expected %.17g)\n", event, stop, early, last, t + dt);
+                        "lastSuccessfulTime %.17g (expected %.17g)\n", event, stop, early, last, t + o.dt);
                 ok = 0;
             }
-            for (int j = 0; ok && fout && j < n_out; j++) fprintf(fout, " %.17g", y[j]);
+            for (int j = 0; ok && fout && j < o.n_out; j++) fprintf(fout, " %.17g", y[j]);
         }
         if (fout) fputc('\n', fout);
     }
     for (int k = 0; k < n_fmu; k++) {
         if (ok) ok = check(fmu[k].terminate(fmu[k].c), "fmi3Terminate");
-        if (!no_free) fmu[k].free_instance(fmu[k].c);
-        if (!no_dlclose && !no_free) dlclose(fmu[k].lib);
+        if (!o.no_free) fmu[k].free_instance(fmu[k].c);
+        if (!o.no_dlclose && !o.no_free) dlclose(fmu[k].lib);
     }
     if (fin) fclose(fin);
     if (fout) fclose(fout);

@@ -29,6 +29,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "host_common.h"
+
 typedef void *fmi2Component;
 typedef unsigned int fmi2ValueReference;
 typedef int fmi2Status;                  /* 0 OK, 1 Warning, 2 Discard, 3 Error, 4 Fatal */
@@ -78,24 +80,10 @@ static int check(fmi2Status s, const char *what) {
     return 1;
 }
 
-static void *sym(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "fmi_host: %s missing from the FMU binary\n", name);
-        exit(2);
-    }
-    return f;
-}
+static void *sym(void *lib, const char *name) { return host_sym(lib, name, "fmi_host"); }
 
 static void load(Fmu *f, const char *dir, const char *id) {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
-    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!f->lib) {
-        const char *e = dlerror();
-        fprintf(stderr, "fmi_host: cannot load %s: %s\n", path, e ? e : "?");
-        exit(2);
-    }
+    f->lib = host_dlopen(dir, "linux64", id, "fmi_host");
     f->instantiate = (InstantiateF)sym(f->lib, "fmi2Instantiate");
     f->free_instance = (FreeF)sym(f->lib, "fmi2FreeInstance");
     f->setup = (SetupF)sym(f->lib, "fmi2SetupExperiment");
@@ -106,8 +94,6 @@ static void load(Fmu *f, const char *dir, const char *id) {
     f->get_real = (GetRealF)sym(f->lib, "fmi2GetReal");
     f->do_step = (DoStepF)sym(f->lib, "fmi2DoStep");
 }
-
-#define MAXV 64
 
 static double now(void) {
     struct timespec ts;
@@ -129,57 +115,29 @@ static void file_uri(const char *path, int raw, char *out, size_t n) {
 }
 
 int main(int argc, char **argv) {
-    const char *dir = NULL, *dir2 = NULL, *id = NULL, *guid = "", *inputs = NULL, *out = NULL;
-    long steps = 100;
-    double dt = 0.002;
-    int no_free = 0, no_dlclose = 0, raw_uri = 0, timing = 0, n_par = 0, n_in = 0, n_out = 0;
+    int raw_uri = 0, timing = 0;
     double t_inst = 0.0, t_step = 0.0;
-    fmi2ValueReference par_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
-    double par_val[MAXV];
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(a, "--no-free")) { no_free = 1; continue; }
-        if (!strcmp(a, "--no-dlclose")) { no_dlclose = 1; continue; }
-        if (!strcmp(a, "--raw-uri")) { raw_uri = 1; continue; }
-        if (!strcmp(a, "--timing")) { timing = 1; continue; }
-        if (!v) { fprintf(stderr, "fmi_host: %s needs a value\n", a); return 2; }
-        i++;
-        if (!strcmp(a, "--fmu")) dir = v;
-        else if (!strcmp(a, "--fmu2")) dir2 = v;
-        else if (!strcmp(a, "--id")) id = v;
-        else if (!strcmp(a, "--guid")) guid = v;
-        else if (!strcmp(a, "--steps")) steps = strtol(v, NULL, 10);
-        else if (!strcmp(a, "--dt")) dt = strtod(v, NULL);
-        else if (!strcmp(a, "--inputs")) inputs = v;
-        else if (!strcmp(a, "--out")) out = v;
-        else if (!strcmp(a, "--input") && n_in < MAXV) in_vr[n_in++] = (fmi2ValueReference)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--output") && n_out < MAXV) out_vr[n_out++] = (fmi2ValueReference)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--param") && n_par < MAXV) {
-            const char *eq = strchr(v, '=');
-            if (!eq) { fprintf(stderr, "fmi_host: --param VR=VALUE\n"); return 2; }
-            par_vr[n_par] = (fmi2ValueReference)strtoul(v, NULL, 10);
-            par_val[n_par++] = strtod(eq + 1, NULL);
-        } else { fprintf(stderr, "fmi_host: unknown option %s\n", a); return 2; }
-    }
-    if (!dir || !id) { fprintf(stderr, "fmi_host: --fmu DIR and --id ID are required\n"); return 2; }
-
+    static const char *const own_flags[] = {"--raw-uri", "--timing", NULL};
+    int *const own_values[] = {&raw_uri, &timing};
+    HostOptions o;
+    if (!parse_host_options(argc, argv, "fmi_host", &o, own_flags, own_values)) return 2;
     FILE *fin = NULL, *fout = NULL;
-    if (inputs && !(fin = fopen(inputs, "r"))) { perror(inputs); return 2; }
-    if (out && !(fout = fopen(out, "w"))) { perror(out); return 2; }
+    if (o.inputs && !(fin = fopen(o.inputs, "r"))) { perror(o.inputs); return 2; }
+    if (o.out && !(fout = fopen(o.out, "w"))) { perror(o.out); return 2; }
 
     Fmu fmu[2];
     memset(fmu, 0, sizeof fmu);
-    int n_fmu = dir2 ? 2 : 1;
+    int n_fmu = o.dir2 ? 2 : 1;
     Callbacks cb = {logger, calloc, free, NULL, NULL};
     int ok = 1;
     for (int k = 0; k < n_fmu; k++) {
-        const char *d = k ? dir2 : dir;
+        const char *d = k ? o.dir2 : o.dir;
         char res[4200], uri[3 * 4200 + 16];
-        load(&fmu[k], d, id);
+        load(&fmu[k], d, o.id);
         snprintf(res, sizeof res, "%s/resources", d);
         file_uri(res, raw_uri, uri, sizeof uri);
         double t0 = now();
-        fmu[k].c = fmu[k].instantiate(k ? "second" : "first", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 0);
+        fmu[k].c = fmu[k].instantiate(k ? "second" : "first", 1 /* fmi2CoSimulation */, o.guid, uri, &cb, 0, 0);
         if (!k) t_inst = now() - t0;
         if (!fmu[k].c) {
             fprintf(stderr, "fmi_host: fmi2Instantiate returned NULL\n");
@@ -188,34 +146,29 @@ int main(int argc, char **argv) {
         Fmu *f = &fmu[k];
         ok = ok && check(f->setup(f->c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment")
                 && check(f->enter_init(f->c), "fmi2EnterInitializationMode")
-                && (n_par == 0 || check(f->set_real(f->c, par_vr, (size_t)n_par, par_val), "fmi2SetReal(parameters)"))
+                && (o.n_par == 0 || check(f->set_real(f->c, o.par_vr, (size_t)o.n_par, o.par_val), "fmi2SetReal(parameters)"))
                 && check(f->exit_init(f->c), "fmi2ExitInitializationMode");
     }
     double u[MAXV], y[MAXV];
-    for (long s = 0; ok && s < steps; s++) {
-        for (int j = 0; j < n_in; j++) {
-            if (!fin || fscanf(fin, "%lf", &u[j]) != 1) {
-                fprintf(stderr, "fmi_host: input file ends at step %ld\n", s);
-                return 2;
-            }
-        }
-        double t = s * dt;
-        if (fout) fprintf(fout, "%.17g", t + dt);
+    for (long s = 0; ok && s < o.steps; s++) {
+        if (!host_read_row(fin, u, o.n_in, s, "fmi_host")) return 2;
+        double t = s * o.dt;
+        if (fout) fprintf(fout, "%.17g", t + o.dt);
         for (int k = 0; ok && k < n_fmu; k++) {
             Fmu *f = &fmu[k];
             double t0 = now();
-            ok = (n_in == 0 || check(f->set_real(f->c, in_vr, (size_t)n_in, u), "fmi2SetReal(inputs)"))
-                 && check(f->do_step(f->c, t, dt, 1), "fmi2DoStep")
-                 && (n_out == 0 || check(f->get_real(f->c, out_vr, (size_t)n_out, y), "fmi2GetReal"));
+            ok = (o.n_in == 0 || check(f->set_real(f->c, o.in_vr, (size_t)o.n_in, u), "fmi2SetReal(inputs)"))
+                 && check(f->do_step(f->c, t, o.dt, 1), "fmi2DoStep")
+                 && (o.n_out == 0 || check(f->get_real(f->c, o.out_vr, (size_t)o.n_out, y), "fmi2GetReal"));
             if (s == 0 && k == 0) t_step = now() - t0;
-            for (int j = 0; ok && fout && j < n_out; j++) fprintf(fout, " %.17g", y[j]);
+            for (int j = 0; ok && fout && j < o.n_out; j++) fprintf(fout, " %.17g", y[j]);
         }
         if (fout) fputc('\n', fout);
     }
     for (int k = 0; k < n_fmu; k++) {
         if (ok) ok = check(fmu[k].terminate(fmu[k].c), "fmi2Terminate");
-        if (!no_free) fmu[k].free_instance(fmu[k].c);
-        if (!no_dlclose && !no_free) dlclose(fmu[k].lib);
+        if (!o.no_free) fmu[k].free_instance(fmu[k].c);
+        if (!o.no_dlclose && !o.no_free) dlclose(fmu[k].lib);
     }
     if (fin) fclose(fin);
     if (fout) fclose(fout);
