@@ -79,6 +79,19 @@ def post(conn, body):
     return time.perf_counter() - t0, r.status, data
 
 
+def wait_front(conn, main_cb, values, interval=0.15, timeout=60.0):
+    """Poll as the page does (front-interval, every 150 ms) until the update draws the design's
+    Pareto front; seconds from the first poll (204: still computing)."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout:
+        dt, status, body = post(conn, request(main_cb, values, ["front-interval.n_intervals"]))
+        if status == 200:
+            return time.perf_counter() - t0
+        assert status == 204, status
+        time.sleep(interval)
+    raise SystemExit("the Pareto front never came")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--changes", type=int, default=50)
@@ -95,16 +108,17 @@ def main():
         main_cb = callback(deps, "metric-az_wk_rms.children")
         sync_cb = callback(deps, "input-k5.value")
         from fmu_src import truckcab_model as tm
-        values = {"suspension.value": a.suspension, "speed.value": 80, "road.value": "paper",
-                  "reading.value": "stated", "mode-select.value": 0, "preset.value": None,
-                  "design-store.data": None}
+        values = {"suspension.value": a.suspension, "speed.value": 80, "input-speed.value": "80",
+                  "road.value": "paper", "reading.value": "stated", "mode-select.value": 0, "preset.value": None,
+                  "design-store.data": None, "front-interval.n_intervals": None}
         for n in ("k5", "k6", "c5", "c6", "k55", "k66"):
             values[f"input-{n}.value"] = f"{tm.DEFAULTS[n] / 1e3:.4g}"
             values[f"slider-{n}.value"] = 0.0
-        # the first request computes the type's Pareto front (cached after): not timed
+        # the page's first update (the server asked its worker for the default fronts at start)
         dt, status, _ = post(conn, request(main_cb, values, ["suspension.value"]))
         first = dt
         assert status == 200, status
+        front_at_start = wait_front(conn, main_cb, values)
         lat_main, lat_sync = [], []
         cpu0 = server_cpu(proc.pid)
         for i in range(a.changes):
@@ -119,6 +133,19 @@ def main():
             lat_main.append(dt)
 
         cpu = (server_cpu(proc.pid) - cpu0) / a.changes
+
+        # speed slider moves: each a new speed, so a new Pareto front (computed by the server's
+        # worker process; the page draws it when its poll finds it): both callbacks timed
+        lat_speed = []
+        for v in list(range(85, 121, 5)) + list(range(75, 9, -5)):
+            values["speed.value"] = v
+            dt_s, status, _ = post(conn, request(sync_cb, values, ["speed.value"]))
+            assert status == 200, status
+            values["input-speed.value"] = f"{v:g}"
+            dt_m, status, body = post(conn, request(main_cb, values, ["input-speed.value"]))
+            assert status == 200 and b"metric-az_wk_rms" in body, status
+            lat_speed.append(dt_s + dt_m)
+        front_after_speed = wait_front(conn, main_cb, values)
 
         # disconnects mid-update
         body = request(main_cb, {**values, "input-k5.value": "123"}, ["input-k5.value"])
@@ -149,6 +176,8 @@ def main():
                 "max_ms": 1e3 * x[-1], "under_100ms": sum(v < 0.1 for v in x), "n": len(x)}
     res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
            "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
+           "speed_move": summary(lat_speed), "front_at_start_ms": 1e3 * front_at_start,
+           "front_after_last_speed_ms": 1e3 * front_after_speed,
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
            "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
            "after_30_disconnects": "answers" if alive else "DEAD"}
@@ -156,14 +185,17 @@ def main():
         print(json.dumps(res))
         return
     print(f"explore, {a.suspension} mount, {a.changes} design changes in a row ({os.cpu_count()} cores):")
-    print(f"  first update (computes the Pareto front): {res['first_update_ms']:.0f} ms")
-    for name in ("design_change", "slider_sync"):
+    print(f"  first update: {res['first_update_ms']:.0f} ms (its Pareto front drawn {res['front_at_start_ms']:.0f} ms "
+          "later)")
+    for name in ("design_change", "slider_sync", "speed_move"):
         s = res[name]
         print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
               f"  under 100 ms: {s['under_100ms']}/{s['n']}")
     print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms; "
           f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
           f"{res['load_average_1min']:.1f})")
+    print(f"  speed_move: both callbacks of a speed slider move (a new speed: a new Pareto front, drawn "
+          f"{res['front_after_last_speed_ms']:.0f} ms after the last move)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
 
 

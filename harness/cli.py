@@ -82,33 +82,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
-    """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
-    kind = "an integer" if integer else "a number"
-    fmt = "{}" if integer else "{:g}"
-    parts = ([f"{'>' if lo_open else '>='} {fmt.format(lo)}"] if lo > -math.inf else []) + \
-        ([f"<= {fmt.format(hi)}"] if hi < math.inf else [])
-    rule = f"{kind} {' and '.join(parts)}" if parts else f"{kind}, finite"
+# number(...) and SPEED_KMH live in harness.options (the explore page checks its typed speed with them)
+from harness.options import SPEED_KMH, number  # noqa: E402
 
-    def parse(text: str):
-        try:
-            value = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text}: not {kind}, must be {rule}") from None
-        ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
-        if not ok:
-            raise argparse.ArgumentTypeError(f"{text}: must be {rule}")
-        return value
-    parse.__name__ = "number"
-    return parse
-
-
-def SPEED_KMH(text: str):
-    """argparse type of --speed-kmh: the FMU's speed range, in km/h (the model is imported only here)."""
-    return number(3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper)(text)
-
-
-SPEED_KMH.__name__ = "number"
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
 SEED = number(0, 2 ** 32 - 1, integer=True)

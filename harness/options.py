@@ -2,10 +2,14 @@
 
 ``parse_sets`` reads ``--set NAME=VALUE`` items for TruckCab (``k5=120e3``) and for
 CabController (``controller.c_sky=10e3``); the commands differ only in the
-names they know and the prefix.
+names they know and the prefix.  ``number`` and ``SPEED_KMH`` are the argparse types of the
+numeric options (``--speed-kmh``, ``--duration`` ...); the explore page checks its typed speed
+with ``SPEED_KMH`` too, so it gives the command line's message (``option_message``).
 """
 from __future__ import annotations
 
+import argparse
+import math
 from typing import Collection, Dict, List, Mapping, Sequence, Tuple
 
 
@@ -50,3 +54,39 @@ def check_set_ranges(sets: Mapping[str, float]) -> None:
             spec = tm.PARAM_BY_NAME[name]
             raise ValueError(f"--set {name}={value:g}: {name} = {value!r} {spec.unit} is out of range: must be "
                              f"{spec.range_text()} ({spec.description.lower()})") from None
+
+
+def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
+    """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
+    kind = "an integer" if integer else "a number"
+    fmt = "{}" if integer else "{:g}"
+    parts = ([f"{'>' if lo_open else '>='} {fmt.format(lo)}"] if lo > -math.inf else []) + \
+        ([f"<= {fmt.format(hi)}"] if hi < math.inf else [])
+    rule = f"{kind} {' and '.join(parts)}" if parts else f"{kind}, finite"
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text}: not {kind}, must be {rule}") from None
+        ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text}: must be {rule}")
+        return value
+    parse.__name__ = "number"
+    return parse
+
+
+def SPEED_KMH(text: str):
+    """argparse type of --speed-kmh: the FMU's speed range, in km/h (the model is imported only here)."""
+    from fmu_src import truckcab_model as tm
+    return number(3.6 * tm.PARAM_BY_NAME["speed"].lower, 3.6 * tm.PARAM_BY_NAME["speed"].upper)(text)
+
+
+SPEED_KMH.__name__ = "number"
+
+
+def option_message(option: str, exc: argparse.ArgumentTypeError) -> str:
+    """The command line's one-line message for a value its argparse type refused
+    ('--speed-kmh 500: must be a number >= 1.8 and <= 180'; cli._Parser.error's form)."""
+    return f"{option} {exc}"

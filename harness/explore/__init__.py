@@ -13,7 +13,6 @@ import contextlib
 import io
 import logging
 import signal
-import threading
 
 from harness import interrupts
 
@@ -45,21 +44,23 @@ def make_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, reading: str
                            "choose another --port (--port 0: any free one) or --host") from None
 
 
-def warm(reading: str) -> threading.Thread:
-    """Compute the default road's Pareto fronts and Table 3 points in the background, so the
-    first switch of mount type answers as fast as a design change."""
-    from harness.explore import compute as c
+def warm(reading: str) -> None:
+    """Before serving: the heap frozen, then the worker that computes the trade-off planes (a
+    forked process at low priority, so a Pareto front never holds this process's interpreter
+    against a request) started and asked for the default road's planes.
 
-    def run():
-        try:
-            c.table3_points("paper", reading, 80.0)
-            for sus in ("conventional", "eic", "ecd"):
-                c.pareto_front(sus, "paper", reading, 80.0)
-        except Exception:           # a cache warmer only; the page computes on demand
-            pass
-    t = threading.Thread(target=run, daemon=True, name="explore-warm")
-    t.start()
-    return t
+    Why the freeze: the page's imports (Dash, Flask, plotly, numpy, scipy) leave ~74 000
+    objects that every full (generation 2) collection walks; one such collection, which the
+    allocations of about 30 updates trigger, took 55-110 ms inside an update (measured with
+    gc.callbacks).  gc.freeze() after a gc.collect() moves them out of the collector's sight;
+    done before the fork, the worker shares those pages instead of copying them."""
+    import gc
+    from harness.explore import compute as c
+    gc.collect()
+    gc.freeze()
+    c.start_front_worker()
+    for sus in ("conventional", "ecd", "eic"):        # the latest asked goes next: conventional, eic, ecd
+        c.plane_if_ready(sus, "paper", reading, 80.0)
 
 
 def _raise(signum, frame):
@@ -80,4 +81,6 @@ def cli(args) -> int:
         for sig, h in previous.items():
             signal.signal(sig, h)
         server.server_close()
+        from harness.explore import compute as c
+        c.stop_front_worker()
     return 0

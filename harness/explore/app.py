@@ -13,6 +13,7 @@ from typing import Dict
 
 import numpy as np
 from dash import Dash, Input, Output, State, ctx, dcc, html, no_update
+from dash.exceptions import PreventUpdate
 
 from fmu_src import truckcab_model as tm
 from harness import frequency
@@ -80,7 +81,11 @@ def layout(reading: str):
                 ]),
                 html.Div(style=_BOX, children=[_variable_row(n, tm.DEFAULTS[n]) for n in c.VARIABLES]),
                 html.Div(style=_BOX, children=[
-                    html.Label("speed, km/h", htmlFor="speed"),
+                    html.Div(style={"display": "flex", "alignItems": "center", "gap": "8px"}, children=[
+                        html.Label("speed, km/h", htmlFor="input-speed", style={"flex": "1"}),
+                        dcc.Input(id="input-speed", type="text", value="80", debounce=True,
+                                  style={"width": "90px", "textAlign": "right"}),
+                    ]),
                     dcc.Slider(id="speed", min=c.SPEED_RANGE_KMH[0], max=c.SPEED_RANGE_KMH[1], step=5, value=80,
                                marks={v: str(v) for v in range(20, 121, 20)}, updatemode="drag",
                                allow_direct_input=False),
@@ -154,6 +159,7 @@ def layout(reading: str):
         dcc.Store(id="design-store"),
         dcc.Store(id="ride-job"),
         dcc.Interval(id="ride-interval", interval=250, disabled=True),
+        dcc.Interval(id="front-interval", interval=150, disabled=True),     # until the Pareto front is there
     ])
 
 
@@ -183,13 +189,16 @@ def _psd_figure(f, psd, fdp_f, fdp) -> dict:
         "uirevision": "psd"}}
 
 
-def _tradeoff_figure(design: c.Design, m) -> dict:
-    fd, fa = c.pareto_front(design.suspension, design.road, design.reading, design.speed_kmh)
-    data = [{"x": fd * 1e3, "y": fa, "name": f"Pareto front, {design.suspension}",
+def _tradeoff_figure(design: c.Design, m, plane) -> dict:
+    """plane: c.plane_if_ready's (front deflection, front az, Table 3 points) or None (being
+    computed: the design alone, the other traces empty)."""
+    fd, fa, table3 = plane if plane is not None else (np.empty(0), np.empty(0), [])
+    name = f"Pareto front, {design.suspension}" + ("" if plane is not None else " (computing)")
+    data = [{"x": fd * 1e3, "y": fa, "name": name,
              "mode": "lines+markers", "type": "scatter", "marker": {"size": 4},
              "line": {"color": TYPE_COLORS[design.suspension], "width": 1}}]
     for sus in tm.SUSPENSION_TYPES:
-        pts = [p for p in c.table3_points(design.road, design.reading, design.speed_kmh) if p[1] == sus]
+        pts = [p for p in table3 if p[1] == sus]
         data.append({"x": [p[2] * 1e3 for p in pts], "y": [p[3] for p in pts], "text": [p[0] for p in pts],
                      "name": f"Table 3 {sus}", "mode": "markers", "type": "scatter", "hoverinfo": "text+x+y",
                      "marker": {"symbol": "diamond", "size": 9, "color": TYPE_COLORS[sus],
@@ -264,26 +273,41 @@ def make_app(reading: str = "stated") -> Dash:
     variables = c.VARIABLES
 
     @app.callback([Output(f"slider-{n}", "value") for n in variables] +
-                  [Output(f"input-{n}", "value") for n in variables] + [Output("suspension", "value")],
+                  [Output(f"input-{n}", "value") for n in variables] + [Output("suspension", "value"),
+                                                                        Output("speed", "value"),
+                                                                        Output("input-speed", "value")],
                   [Input(f"slider-{n}", "value") for n in variables] +
-                  [Input(f"input-{n}", "value") for n in variables] + [Input("preset", "value")],
+                  [Input(f"input-{n}", "value") for n in variables] + [Input("preset", "value"),
+                                                                       Input("speed", "value"),
+                                                                       Input("input-speed", "value")],
                   prevent_initial_call=True)
     def sync(*values):
         """A slider moves its typed value, a typed value in range moves its slider, a preset both."""
         k = len(variables)
         sliders, texts, preset = values[:k], values[k:2 * k], values[2 * k]
+        speed_slider, speed_text = values[2 * k + 1:]
         out_s, out_t, out_sus = [no_update] * k, [no_update] * k, no_update
         trig = ctx.triggered_id
+        if trig == "speed":
+            return out_s + out_t + [out_sus, no_update, f"{speed_slider:g}"]
+        if trig == "input-speed":
+            try:
+                v = float(speed_text)
+            except (TypeError, ValueError):
+                v = math.nan
+            lo, hi = c.SPEED_RANGE_KMH
+            moved = min(max(v, lo), hi) if math.isfinite(v) else no_update
+            return out_s + out_t + [out_sus, moved, no_update]
         if trig == "preset":
             if not preset:
-                return out_s + out_t + [out_sus]
+                return out_s + out_t + [out_sus, no_update, no_update]
             sus, vals = c.presets()[preset]
             for i, n in enumerate(variables):
                 page = c.to_page(n, vals[n])
                 lo, hi = c.SLIDER_RANGE[n]
                 out_t[i] = _fmt(page)
                 out_s[i] = math.log10(min(max(page, lo), hi))
-            return out_s + out_t + [sus]
+            return out_s + out_t + [sus, no_update, no_update]
         if isinstance(trig, str) and trig.startswith("slider-"):
             i = variables.index(trig[len("slider-"):])
             out_t[i] = _fmt(10 ** sliders[i])
@@ -296,7 +320,7 @@ def make_app(reading: str = "stated") -> Dash:
             lo, hi = c.SLIDER_RANGE[variables[i]]
             if math.isfinite(page) and page > 0:
                 out_s[i] = math.log10(min(max(page, lo), hi))
-        return out_s + out_t + [out_sus]
+        return out_s + out_t + [out_sus, no_update, no_update]
 
     @app.callback([Output(f"row-{n}", "style") for n in ("k55", "k66")], Input("suspension", "value"))
     def series_rows(sus):
@@ -309,19 +333,24 @@ def make_app(reading: str = "stated") -> Dash:
                                     Output("psd-graph", "figure"), Output("tradeoff-graph", "figure"),
                                     Output("modes-table", "children"), Output("mode-select", "options"),
                                     Output("mode-graph", "figure"), Output("design-store", "data"),
-                                    Output("set-line", "children")],
+                                    Output("set-line", "children"), Output("front-interval", "disabled")],
                   [Input("suspension", "value")] + [Input(f"input-{n}", "value") for n in variables] +
-                  [Input("speed", "value"), Input("road", "value"), Input("reading", "value"),
-                   Input("mode-select", "value")])
+                  [Input("input-speed", "value"), Input("road", "value"), Input("reading", "value"),
+                   Input("mode-select", "value"), Input("front-interval", "n_intervals")])
     def update(sus, *rest):
+        """The design's numbers and figures; polled by front-interval while its Pareto front is
+        computed off the request path (one callback draws the plane: no stale figure can win)."""
         texts = dict(zip(variables, rest[:len(variables)]))
-        speed, road, reading_, mode_i = rest[len(variables):]
+        speed, road, reading_, mode_i, _ = rest[len(variables):]
         keep = [no_update] * (len(METRIC_ROWS) + 1)
         try:
             design = c.parse_design(texts, sus, speed, road, reading_)
         except c.DesignError as exc:          # the last valid design stays on the page
             msg = c.cli_message(str(exc)) + "\n(the page keeps the last valid design)"
-            return keep + [msg] + [no_update] * 7
+            return keep + [msg] + [no_update] * 8
+        plane = c.plane_if_ready(design.suspension, design.road, design.reading, design.speed_kmh)
+        if ctx.triggered_id == "front-interval" and plane is None:
+            raise PreventUpdate                   # still computing: the page stays as it is
         res = c.metrics(design)
         m = res.metrics
         shown = [f"{m[key] * factor:.{digits}f}" for key, _, _, factor, digits in METRIC_ROWS]
@@ -339,8 +368,9 @@ def make_app(reading: str = "stated") -> Dash:
         i = mode_i if isinstance(mode_i, int) and 0 <= mode_i < len(shapes) else 0
         store = {"suspension": design.suspension, "values": [list(v) for v in design.values],
                  "speed_kmh": design.speed_kmh, "road": design.road, "reading": design.reading}
-        return shown + [comfort, "", _psd_figure(f, psd, *c.fdp_curves()), _tradeoff_figure(design, m), table,
-                        options, _mode_figure(res.model.params, shapes[i]), store, design.set_line()]
+        return shown + [comfort, "", _psd_figure(f, psd, *c.fdp_curves()), _tradeoff_figure(design, m, plane),
+                        table, options, _mode_figure(res.model.params, shapes[i]), store, design.set_line(),
+                        plane is not None]
 
     def _design(store) -> c.Design:
         return c.Design(store["suspension"], tuple((k, float(v)) for k, v in store["values"]), store["speed_kmh"],

@@ -25,7 +25,7 @@ from fmu_src import truckcab_model as tm
 from harness import frequency, iso2631 as iso, readings
 from harness.design import analyze_design, ride_metrics, ride_outputs
 from harness.optimize import BOUNDS, PAPER_TABLE3, design_variables
-from harness.options import check_set_ranges, parse_sets
+from harness.options import SPEED_KMH, check_set_ranges, option_message, parse_sets
 from harness.tradeoff import variant_params
 
 KMH = 1 / 3.6
@@ -38,7 +38,7 @@ LABELS = {"k5": "front spring k5", "k6": "rear spring k6", "c5": "front damper c
 # may go anywhere the model allows (tm.PARAMS)
 SLIDER_RANGE = {k: (lo / PAGE_SCALE, hi / PAGE_SCALE) for k, (lo, hi) in BOUNDS.items()}
 ROADS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH")
-SPEED_RANGE_KMH = (10.0, 120.0)
+SPEED_RANGE_KMH = (10.0, 120.0)          # the speed slider's range; typed speeds: --speed-kmh's
 PSD_BAND = (0.5, 40.0)                 # the drawn band (the metrics integrate frequency.ROAD_BAND)
 PSD_POINTS = 240
 FDP_EXPOSURES = ("8h", "1h")
@@ -88,16 +88,28 @@ def to_page(name: str, si: float) -> float:
     return si / PAGE_SCALE
 
 
-def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: float, road: str,
+def parse_speed(text: object) -> float:
+    """The typed speed (km/h) as `--speed-kmh TEXT` takes it (harness.options.SPEED_KMH, the
+    command line's own check), or DesignError with the command line's message."""
+    import argparse
+    try:
+        return SPEED_KMH(str(text).strip())
+    except argparse.ArgumentTypeError as exc:
+        raise DesignError(option_message("--speed-kmh", exc)) from None
+
+
+def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: object, road: str,
                  reading: str) -> Design:
-    """The design from the page's typed values (page units) or DesignError with the message the
-    command line gives for the same value (`--set k5=...` in SI, `--suspension`, `--road`)."""
+    """The design from the page's typed values (page units; the speed in km/h, a number or its
+    text) or DesignError with the message the command line gives for the same value (`--set
+    k5=...` in SI, `--speed-kmh`, `--suspension`, `--road`)."""
     if suspension not in tm.SUSPENSION_TYPES:
         raise DesignError(f"--suspension {suspension!r}: use one of {', '.join(tm.SUSPENSION_TYPES)}")
     if reading not in readings.READINGS:
         raise DesignError(f"--reading {reading!r}: use one of {', '.join(readings.READINGS)}")
     if road not in ROADS:
         raise DesignError(f"--road {road!r}: use paper or iso8608:A..H")
+    speed = parse_speed(speed_kmh)
     values = []
     for name in design_variables(suspension):
         text = str(texts.get(name, "")).strip()
@@ -106,7 +118,7 @@ def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: float,
         except ValueError as exc:
             raise DesignError(str(exc)) from None
         values.append((name, page * PAGE_SCALE))
-    design = Design(suspension, tuple(values), float(speed_kmh), road, reading)
+    design = Design(suspension, tuple(values), speed, road, reading)
     try:                                                                       # as cli._params
         check_set_ranges(dict(values))
         tm.check_parameters(design.params(), suspension)
@@ -222,6 +234,129 @@ def pareto_front(suspension: str, road: str, reading: str, speed_kmh: float) -> 
             best = a
     arr = np.array(front)
     return arr[:, 0], arr[:, 1]
+
+
+def trade_off_plane(suspension: str, road: str, reading: str, speed_kmh: float):
+    """What the trade-off plane draws besides the design: (front deflection m, front az_wk_rms
+    m/s2, table3_points) for the mount type, road, reading and speed."""
+    fd, fa = pareto_front(suspension, road, reading, speed_kmh)
+    return fd, fa, table3_points(road, reading, speed_kmh)
+
+
+# ---------------------------------------------------------------------------
+# the trade-off plane off the request path
+# ---------------------------------------------------------------------------
+# A front is ~100-430 analyze_design calls (0.2-0.7 s; the Table 3 points 9 more): a new mount
+# type, speed, road or reading would keep an update waiting that long, and a front computed in
+# a thread of the server holds the GIL against the requests.  So the page asks plane_if_ready,
+# which hands a missing plane to one worker (a forked process at low priority on the second
+# core once start_front_worker ran; else a thread) and returns None; the page draws the plane
+# when it is there.  The most recently asked plane is computed first (a slider dragged through
+# speeds wants the last one).
+
+FrontKey = Tuple[str, str, str, float]
+PLANES_KEPT = 512
+_FRONTS: Dict[FrontKey, tuple] = {}            # key -> trade_off_plane(*key)
+_WANTED: Dict[FrontKey, None] = {}            # asked, not yet handed to the worker (insertion order)
+_FRONT_LOCK = threading.RLock()           # a done callback may run inside submit
+_front_worker = None                          # a concurrent.futures executor, made on first use
+_front_busy = False
+
+
+def _front_worker_init(parent: int) -> None:
+    import os
+    import signal
+    from harness.simulate import die_with_parent
+    signal.signal(signal.SIGINT, signal.SIG_IGN)          # Ctrl-C is the server's; it ends us
+    die_with_parent(parent)                              # a killed server does not leave us computing
+    os.nice(19)                 # the server's requests come first on a busy machine (measured: docs)
+
+
+def start_front_worker() -> bool:
+    """Compute the trade-off planes in a forked process from now on (call before the server
+    starts its threads); False where fork is not available (they are then computed in a thread)."""
+    global _front_worker
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    if not hasattr(os, "fork") or (os.cpu_count() or 1) < 2:
+        return False
+    with _FRONT_LOCK:
+        if _front_worker is None:
+            _front_worker = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"),
+                                                initializer=_front_worker_init, initargs=(os.getpid(),))
+            _front_worker.submit(int).result()        # fork now, while this process has one thread
+    return True
+
+
+def stop_front_worker() -> None:
+    global _front_worker
+    with _FRONT_LOCK:
+        worker, _front_worker = _front_worker, None
+        _WANTED.clear()
+    if worker is not None:
+        worker.shutdown(wait=True, cancel_futures=True)
+
+
+def _next_front() -> None:
+    """Hand the most recently asked plane to the worker if it is idle (called under _FRONT_LOCK)."""
+    global _front_worker, _front_busy
+    if _front_busy or not _WANTED:
+        return
+    key = next(reversed(_WANTED))
+    del _WANTED[key]
+    if _front_worker is None:
+        from concurrent.futures import ThreadPoolExecutor
+        _front_worker = ThreadPoolExecutor(1, thread_name_prefix="explore-front")
+    _front_busy = True
+    try:
+        fut = _front_worker.submit(trade_off_plane, *key)
+    except RuntimeError:                       # a broken worker (BrokenProcessPool), or shut down
+        _front_worker, _front_busy = None, False
+        _WANTED[key] = None
+        return _next_front()                   # again, in a thread
+    fut.add_done_callback(functools.partial(_front_done, key))
+
+
+def _front_done(key: FrontKey, fut) -> None:
+    global _front_busy, _front_worker
+    from concurrent.futures import BrokenExecutor
+    with _FRONT_LOCK:
+        _front_busy = False
+        if fut.cancelled():
+            return
+        if fut.exception() is None:
+            _FRONTS[key] = fut.result()
+            while len(_FRONTS) > PLANES_KEPT:                  # typed speeds are endless: oldest out
+                del _FRONTS[next(iter(_FRONTS))]
+        elif isinstance(fut.exception(), BrokenExecutor):      # the process died: threads from now on
+            _front_worker = None
+            _WANTED.setdefault(key, None)
+        else:                                    # cannot be computed: drawn empty (not asked again)
+            _FRONTS[key] = (np.empty(0), np.empty(0), [])
+        _next_front()
+
+
+def plane_if_ready(suspension: str, road: str, reading: str, speed_kmh: float):
+    """trade_off_plane(...) if it has been computed, else None (and it is being computed)."""
+    key = (suspension, road, reading, float(speed_kmh))
+    with _FRONT_LOCK:
+        if key in _FRONTS:
+            return _FRONTS[key]
+        _WANTED.pop(key, None)
+        _WANTED[key] = None                        # now the most recent
+        _next_front()
+    return None
+
+
+def wait_plane(suspension: str, road: str, reading: str, speed_kmh: float, timeout: float = 60.0):
+    """plane_if_ready, waiting for the plane (tests)."""
+    t0 = time.monotonic()
+    while (front := plane_if_ready(suspension, road, reading, speed_kmh)) is None:
+        if time.monotonic() - t0 > timeout:
+            raise TimeoutError(f"the Pareto front of {suspension} took more than {timeout:g} s")
+        time.sleep(0.01)
+    return front
 
 
 # ---------------------------------------------------------------------------
