@@ -7,10 +7,13 @@ callback graph (/_dash-dependencies) and sends, as the browser's Dash renderer d
 POST /_dash-update-component per design change: ``--changes`` changes in a row of k5 (a
 typed value, the main callback: metrics, PSD, trade-off, modes and mode shape) and as many
 slider moves (the slider-to-typed-value callback the browser calls first when a slider
-moves; a slider move costs both).  Each request's latency is the wall time from sending to
-the whole response read, on a kept-alive connection.  Target: each update < 100 ms on 2 cores.
-Also printed: the server's CPU time per slider move (both callbacks; /proc), which depends
-little on what else the machine runs, and the load average.
+moves; a slider move costs both, and is timed as their sum too).  Then 22 speed slider moves
+(both callbacks; each a new speed, so a new trade-off plane, which the server's worker process
+computes while the page shows the design: the poll that draws the plane, as the page's
+front-interval sends it every 150 ms, is timed from the last move).  Each request's latency is
+the wall time from sending to the whole response read, on a kept-alive connection.  Target:
+each update < 100 ms on 2 cores.  Also printed: the server's CPU time per slider move (both
+callbacks; /proc), which depends little on what else the machine runs, and the load average.
 
 Then the disconnects: clients that send a whole update request and close before reading the
 answer, and clients that close after half of the request body; the server must still
@@ -81,7 +84,7 @@ def post(conn, body):
 
 def wait_front(conn, main_cb, values, interval=0.15, timeout=60.0):
     """Poll as the page does (front-interval, every 150 ms) until the update draws the design's
-    Pareto front; seconds from the first poll (204: still computing)."""
+    trade-off plane (Pareto front, Table 3 points); seconds from the first poll (204: still computing)."""
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < timeout:
         dt, status, body = post(conn, request(main_cb, values, ["front-interval.n_intervals"]))
@@ -119,7 +122,7 @@ def main():
         first = dt
         assert status == 200, status
         front_at_start = wait_front(conn, main_cb, values)
-        lat_main, lat_sync = [], []
+        lat_main, lat_sync, lat_move = [], [], []
         cpu0 = server_cpu(proc.pid)
         for i in range(a.changes):
             k5 = 60.0 + 3.0 * i                                  # kN/m, a new value each time
@@ -131,6 +134,7 @@ def main():
             dt, status, body = post(conn, request(main_cb, values, ["input-k5.value"]))
             assert status == 200 and b"metric-az_wk_rms" in body, status
             lat_main.append(dt)
+            lat_move.append(lat_sync[-1] + dt)
 
         cpu = (server_cpu(proc.pid) - cpu0) / a.changes
 
@@ -176,7 +180,7 @@ def main():
                 "max_ms": 1e3 * x[-1], "under_100ms": sum(v < 0.1 for v in x), "n": len(x)}
     res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
            "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
-           "speed_move": summary(lat_speed), "front_at_start_ms": 1e3 * front_at_start,
+           "slider_move": summary(lat_move), "speed_move": summary(lat_speed), "front_at_start_ms": 1e3 * front_at_start,
            "front_after_last_speed_ms": 1e3 * front_after_speed,
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
            "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
@@ -185,16 +189,16 @@ def main():
         print(json.dumps(res))
         return
     print(f"explore, {a.suspension} mount, {a.changes} design changes in a row ({os.cpu_count()} cores):")
-    print(f"  first update: {res['first_update_ms']:.0f} ms (its Pareto front drawn {res['front_at_start_ms']:.0f} ms "
+    print(f"  first update: {res['first_update_ms']:.0f} ms (its trade-off plane drawn {res['front_at_start_ms']:.0f} ms "
           "later)")
-    for name in ("design_change", "slider_sync", "speed_move"):
+    for name in ("design_change", "slider_sync", "slider_move", "speed_move"):
         s = res[name]
         print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
               f"  under 100 ms: {s['under_100ms']}/{s['n']}")
     print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms; "
           f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
           f"{res['load_average_1min']:.1f})")
-    print(f"  speed_move: both callbacks of a speed slider move (a new speed: a new Pareto front, drawn "
+    print(f"  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move (a new speed: a new trade-off plane, drawn "
           f"{res['front_after_last_speed_ms']:.0f} ms after the last move)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
 

@@ -90,3 +90,33 @@ def option_message(option: str, exc: argparse.ArgumentTypeError) -> str:
     """The command line's one-line message for a value its argparse type refused
     ('--speed-kmh 500: must be a number >= 1.8 and <= 180'; cli._Parser.error's form)."""
     return f"{option} {exc}"
+
+
+MIN_WINDOW = 1.0     # s of record the metrics need: the MTVV's 1 s running rms, a spectrum's bins
+
+
+def ride_settle(duration: float, step: float, settle, random_road: bool) -> float:
+    """The settling time `truckcab ride` leaves out of the metrics: ``settle`` (--settle; None:
+    5 s on a random road, 0 on an event), checked against ``duration`` (--duration) and the
+    record the metrics need (MIN_WINDOW).  ValueError with the command line's message.
+
+    The explore page's ride uses this; cli._settle/_window say the same (they can call it)."""
+    given = settle is not None
+    if not given:                # a random road starts with a transient; an event is the whole point
+        settle = 5.0 if random_road else 0.0
+        if settle >= duration - 2 * step:
+            raise ValueError(f"--duration {duration:g}: a random road's first {settle:g} s are left out of "
+                             f"the metrics (its transient): use --duration > {settle + 2 * step:g} or give --settle")
+    elif settle >= duration - 2 * step:
+        raise ValueError(f"--settle {settle:g}: must be shorter than --duration {duration:g} "
+                         "(by at least two steps)")
+    left = duration - settle
+    if left >= MIN_WINDOW:
+        return settle
+    if not given or settle == 0.0:
+        raise ValueError(f"--duration {duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
+                         + (f" after the first {settle:g} s" if settle else "") +
+                         f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
+    raise ValueError(f"--settle {settle:g}: leaves {left:.3g} s of the {duration:g} s run for the metrics, "
+                     f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
+                     "or a longer --duration")

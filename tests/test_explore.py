@@ -109,6 +109,41 @@ def test_bad_value_message_is_the_cli_message(text, tmp_path):
     assert c.cli_message(str(err.value)) == p.stderr.strip()
 
 
+@pytest.mark.parametrize("text", ["abc", "500", "1", "nan"])
+def test_bad_speed_message_is_the_cli_message(text, tmp_path):
+    """A typed speed goes through --speed-kmh's own check: the same one-line message."""
+    from harness.explore import compute as c
+    with pytest.raises(c.DesignError) as err:
+        c.parse_design({"k5": "116", "k6": "69.6", "c5": "9.63", "c6": "5.8"}, "conventional", text, "paper",
+                       "stated")
+    p = cli("analyze", "--out", str(tmp_path / "a"), "--speed-kmh", text, check=False)
+    assert p.returncode == 2
+    assert c.cli_message(str(err.value)) == p.stderr.strip()
+    assert "--speed-kmh" in p.stderr and "180" in p.stderr
+
+
+def test_typed_speed_is_analyze_speed(tmp_path):
+    from harness.explore import compute as c
+    d = c.parse_design({"k5": "116", "k6": "69.6", "c5": "9.63", "c6": "5.8"}, "conventional", " 137.5 ", "paper",
+                       "stated")
+    assert d.speed_kmh == 137.5
+    assert c.metrics(d).metrics == analyze_json(tmp_path, "--speed-kmh", "137.5", "--set", "k5=116e3",
+                                                "--set", "k6=69.6e3", "--set", "c5=9.63e3", "--set", "c6=5.8e3")
+
+
+def test_plane_off_the_request_path_is_the_functions():
+    """plane_if_ready says None at first (the plane is being computed, here in a thread), then
+    gives trade_off_plane's numbers: the front and the Table 3 points of that key."""
+    from harness.explore import compute as c
+    key = ("eic", "iso8608:B", "paper", 63.0)
+    first = c.plane_if_ready(*key)
+    got = c.wait_plane(*key)
+    want = c.trade_off_plane(*key)
+    assert first is None or first is got
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and got[2] == want[2]
+    assert c.plane_if_ready(*key) is got
+
+
 def test_pareto_front_is_non_dominated():
     from harness.explore import compute as c
     d, a = c.pareto_front("conventional", "paper", "stated", 80.0)
@@ -149,6 +184,20 @@ def test_ride_job_is_truckcab_ride(tmp_path):
     assert job.csv() == (out / "ride.csv").read_text()
     with pytest.raises(c.DesignError, match="its features lie at"):
         c.RideJob(d, "bump:height=0.05,length=0.5,at=2000", 6.0).check()
+
+
+@pytest.mark.parametrize("road, duration", [("paper", 4.0), ("paper", 5.5), ("iso8608:C", 5.0)])
+def test_ride_duration_message_is_the_cli_message(road, duration, tmp_path):
+    """The page's ride refuses what `truckcab ride` refuses before running, with its message
+    (harness.options.ride_settle: the transient left out, the 1 s the metrics need)."""
+    from harness.explore import compute as c
+    d = c.parse_design({"k5": "116", "k6": "69.6", "c5": "9.63", "c6": "5.8"}, "conventional", 80, "paper",
+                       "stated")
+    with pytest.raises(c.DesignError) as err:
+        c.RideJob(d, road, duration).check()
+    p = cli("ride", "--road", road, "--duration", f"{duration:g}", "--out", str(tmp_path / "r"), check=False)
+    assert p.returncode == 2
+    assert c.cli_message(str(err.value), "ride") == p.stderr.strip()
 
 
 def test_port_taken_is_one_line(tmp_path):
@@ -322,6 +371,46 @@ def test_page_in_the_browser(server, browser, tmp_path):
     _quiet(b)
     assert b.find_element("id", "input-k6").get_attribute("value") == k6
     _assert_matches(b, tmp_path, "--set", f"k6={float(k6) * 1e3!r}", "--set", "c5=4500")
+
+    # type a speed: the slider follows, the metrics are --speed-kmh's; the plane's front comes
+    # from the server's worker and is pareto_front's for that speed
+    before = _snapshot(b)
+    _type(b, "speed", "97.5")
+    _settled(b, before)
+    _quiet(b)
+    sets = ("--set", f"k6={float(k6) * 1e3!r}", "--set", "c5=4500")
+    _assert_matches(b, tmp_path, "--speed-kmh", "97.5", *sets)
+    assert float(b.find_element("css selector", "#speed [role=slider]").get_attribute("aria-valuenow")) > 90
+    from harness.explore import compute as c
+    fd, fa = c.pareto_front("conventional", "paper", "stated", 97.5)
+    drawn = _wait(lambda: b.execute_script(
+        "const g = document.querySelector('#tradeoff-graph .js-plotly-plot');"
+        "return g && g.data[0].x.length ? [Array.from(g.data[0].x), Array.from(g.data[0].y)] : null;"),
+        what="the Pareto front at 97.5 km/h")
+    assert np.allclose(drawn[0], fd * 1e3, rtol=1e-12) and np.allclose(drawn[1], fa, rtol=1e-12)
+    # a bad speed: the CLI's message, the last valid design kept
+    before = _snapshot(b)
+    _type(b, "speed", "250")
+    msg = _wait(lambda: b.find_element("id", "message").text, what="the speed's error message")
+    want = cli("analyze", "--out", str(tmp_path / "bad"), "--speed-kmh", "250", check=False).stderr.strip()
+    assert msg.splitlines()[0] == want
+    assert _snapshot(b) == before
+    _type(b, "speed", "80")
+    _wait(lambda: not b.find_element("id", "message").text, what="the message to clear")
+    _settled(b, before)
+    _quiet(b)
+    _assert_matches(b, tmp_path, *sets)
+    # the speed slider moves the typed speed (a multiple of its 5 km/h step)
+    before = _snapshot(b)
+    handle = b.find_element("css selector", "#speed [role=slider]")
+    ActionChains(b).click_and_hold(handle).move_by_offset(-50, 0).release().perform()
+    _settled(b, before)
+    _quiet(b)
+    v = float(b.find_element("id", "input-speed").get_attribute("value"))
+    assert v < 80 and v % 5 == 0
+    _assert_matches(b, tmp_path, "--speed-kmh", f"{v:g}", *sets)
+    _type(b, "speed", "80")
+    _quiet(b)
 
     # switch the mount type: the series springs appear, the metrics are EIC's
     before = _snapshot(b)

@@ -25,7 +25,7 @@ from fmu_src import truckcab_model as tm
 from harness import frequency, iso2631 as iso, readings
 from harness.design import analyze_design, ride_metrics, ride_outputs
 from harness.optimize import BOUNDS, PAPER_TABLE3, design_variables
-from harness.options import SPEED_KMH, check_set_ranges, option_message, parse_sets
+from harness.options import SPEED_KMH, check_set_ranges, option_message, parse_sets, ride_settle
 from harness.tradeoff import variant_params
 
 KMH = 1 / 3.6
@@ -413,11 +413,8 @@ class RideJob:
         try:
             params = self.design.params()
             road = readings.road_from_spec(self.design.reading, self.road_spec, params["speed"])
-            self.settle = 5.0 if isinstance(road, RandomRoad) else 0.0   # as `ride` without --settle
-            if self.settle >= self.duration - 2 * self.step:
-                raise DesignError(f"--duration {self.duration:g}: a random road's first {self.settle:g} s are "
-                                  f"left out of the metrics (its transient): use --duration > "
-                                  f"{self.settle + 2 * self.step:g}")
+            # as `ride` without --settle (its checks and messages: harness.options.ride_settle)
+            self.settle = ride_settle(self.duration, self.step, None, isinstance(road, RandomRoad))
             road.check_run(params["speed"], self.duration, self.step, tm.axle_positions({**tm.DEFAULTS, **params}))
             check_run_size(self.duration, self.step, len(ride_outputs(self.design.suspension)))
         except DesignError:
