@@ -17,7 +17,9 @@ callbacks; /proc), which depends little on what else the machine runs, and the l
 
 Then the disconnects: clients that send a whole update request and close before reading the
 answer, and clients that close after half of the request body; the server must still
-answer a normal update afterwards, and its process be alive.
+answer a normal update afterwards, and its process be alive.  Last, 3 s of a pure-Python
+unit of work in this process alone: how long the machine itself stalls a thread (read the
+maxima beside it).
 """
 import argparse
 import http.client
@@ -93,6 +95,23 @@ def wait_front(conn, main_cb, values, interval=0.15, timeout=60.0):
         assert status == 204, status
         time.sleep(interval)
     raise SystemExit("the Pareto front never came")
+
+
+def machine_stalls(seconds=3.0):
+    """The machine's own hiccups, for reading the maxima: a ~2 ms pure-Python unit of work
+    timed over and over in this process alone (the server stopped); (median ms, max ms, units
+    over 20 ms).  On a shared machine a unit now and then takes ~100 ms: that is the machine."""
+    def unit():
+        s = 0
+        for i in range(40000):
+            s += i * i
+        return s
+    w, t_end = [], time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        t = time.perf_counter()
+        unit()
+        w.append(1e3 * (time.perf_counter() - t))
+    return statistics.median(w), max(w), sum(x > 20 for x in w), len(w)
 
 
 def main():
@@ -174,6 +193,8 @@ def main():
         except subprocess.TimeoutExpired:
             proc.kill()
 
+    stall = machine_stalls()
+
     def summary(x):
         x = sorted(x)
         return {"median_ms": 1e3 * statistics.median(x), "p90_ms": 1e3 * x[int(0.9 * (len(x) - 1))],
@@ -184,7 +205,9 @@ def main():
            "front_after_last_speed_ms": 1e3 * front_after_speed,
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
            "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
-           "after_30_disconnects": "answers" if alive else "DEAD"}
+           "after_30_disconnects": "answers" if alive else "DEAD",
+           "machine_unit_median_ms": stall[0], "machine_unit_max_ms": stall[1], "machine_units_over_20ms": stall[2],
+           "machine_units": stall[3]}
     if a.json:
         print(json.dumps(res))
         return
@@ -201,6 +224,8 @@ def main():
     print(f"  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move (a new speed: a new trade-off plane, drawn "
           f"{res['front_after_last_speed_ms']:.0f} ms after the last move)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
+    print(f"  the machine alone (server stopped): a {stall[0]:.1f} ms pure-Python unit took up to {stall[1]:.0f} ms "
+          f"({stall[2]} of {stall[3]} over 20 ms; load average {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":
