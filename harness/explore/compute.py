@@ -2,7 +2,8 @@
 
 Every number comes from the functions the commands use: the metrics from
 harness.design.analyze_design (`truckcab analyze`), the checks from tm.check_parameters and
-harness.options.parse_sets (the messages `--set` gives), the modes from tm.damped_modes
+harness.options.parse_sets (the messages `--set` gives; the speed by --speed-kmh's own type,
+harness.options.SPEED_KMH; the ride's duration by harness.options.ride_settle), the modes from tm.damped_modes
 (`truckcab modes`), the ride from harness.simulate.simulate and harness.design.ride_metrics
 (`truckcab ride`).  The page's units are a designer's: springs in kN/m, dampers in kN.s/m;
 they are converted to SI here and nowhere else.
@@ -268,8 +269,9 @@ def _front_worker_init(parent: int) -> None:
     import signal
     from harness.simulate import die_with_parent
     signal.signal(signal.SIGINT, signal.SIG_IGN)          # Ctrl-C is the server's; it ends us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)         # not the server's deferring handler (inherited)
     die_with_parent(parent)                              # a killed server does not leave us computing
-    os.nice(19)                 # the server's requests come first on a busy machine (measured: docs)
+    os.nice(19)                 # the server's requests come first on a busy machine
 
 
 def start_front_worker() -> bool:
