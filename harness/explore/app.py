@@ -347,6 +347,8 @@ def make_app(reading: str = "stated") -> Dash:
             design = c.parse_design(texts, sus, speed, road, reading_)
         except c.DesignError as exc:          # the last valid design stays on the page
             msg = c.cli_message(str(exc)) + "\n(the page keeps the last valid design)"
+            if ctx.triggered_id == "front-interval":
+                return keep + [no_update] * 8 + [True]   # no polling while the design is bad
             return keep + [msg] + [no_update] * 8
         plane = c.plane_if_ready(design.suspension, design.road, design.reading, design.speed_kmh)
         if ctx.triggered_id == "front-interval" and plane is None:
