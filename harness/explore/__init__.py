@@ -50,9 +50,8 @@ def warm(reading: str) -> None:
     against a request) started and asked for the default road's planes.
 
     Why the freeze: the page's imports (Dash, Flask, plotly, numpy, scipy) leave ~74 000
-    objects that every full (generation 2) collection walks; one such collection, which the
-    allocations of about 30 updates trigger, took 55-110 ms inside an update (measured with
-    gc.callbacks).  gc.freeze() after a gc.collect() moves them out of the collector's sight;
+    objects that every full (generation 2) collection walks; one such collection, once in a
+    run of 50 updates, took 55-110 ms inside an update (measured with gc.callbacks).  gc.freeze() after a gc.collect() moves them out of the collector's sight;
     done before the fork, the worker shares those pages instead of copying them."""
     import gc
     from harness.explore import compute as c
