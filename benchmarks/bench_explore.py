@@ -201,19 +201,20 @@ def main():
                 "max_ms": 1e3 * x[-1], "under_100ms": sum(v < 0.1 for v in x), "n": len(x)}
     res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
            "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
-           "slider_move": summary(lat_move), "speed_move": summary(lat_speed), "front_at_start_ms": 1e3 * front_at_start,
+           "slider_move": summary(lat_move), "speed_move": summary(lat_speed),
+           "front_at_start_ms": 1e3 * front_at_start,
            "front_after_last_speed_ms": 1e3 * front_after_speed,
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
            "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
            "after_30_disconnects": "answers" if alive else "DEAD",
-           "machine_unit_median_ms": stall[0], "machine_unit_max_ms": stall[1], "machine_units_over_20ms": stall[2],
-           "machine_units": stall[3]}
+           "machine_unit_median_ms": stall[0], "machine_unit_max_ms": stall[1],
+           "machine_units_over_20ms": stall[2], "machine_units": stall[3]}
     if a.json:
         print(json.dumps(res))
         return
     print(f"explore, {a.suspension} mount, {a.changes} design changes in a row ({os.cpu_count()} cores):")
-    print(f"  first update: {res['first_update_ms']:.0f} ms (its trade-off plane drawn {res['front_at_start_ms']:.0f} ms "
-          "later)")
+    print(f"  first update: {res['first_update_ms']:.0f} ms (its trade-off plane drawn "
+          f"{res['front_at_start_ms']:.0f} ms later)")
     for name in ("design_change", "slider_sync", "slider_move", "speed_move"):
         s = res[name]
         print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
@@ -221,11 +222,11 @@ def main():
     print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms; "
           f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
           f"{res['load_average_1min']:.1f})")
-    print(f"  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move (a new speed: a new trade-off plane, drawn "
-          f"{res['front_after_last_speed_ms']:.0f} ms after the last move)")
+    print("  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move")
+    print(f"  (a new speed: a new trade-off plane, drawn {res['front_after_last_speed_ms']:.0f} ms after the last move)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
-    print(f"  the machine alone (server stopped): a {stall[0]:.1f} ms pure-Python unit took up to {stall[1]:.0f} ms "
-          f"({stall[2]} of {stall[3]} over 20 ms; load average {os.getloadavg()[0]:.1f})")
+    print(f"  the machine alone (server stopped): a {stall[0]:.1f} ms pure-Python unit took up to "
+          f"{stall[1]:.0f} ms ({stall[2]} of {stall[3]} over 20 ms; load average {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ if __name__ == "__main__" or Path(sys.argv[0]).name == "truckcab":     # run as 
 
 import argparse
 import importlib
-import math
 from typing import Dict, List, Optional
 
 from harness import interrupts

@@ -51,8 +51,9 @@ def warm(reading: str) -> None:
 
     Why the freeze: the page's imports (Dash, Flask, plotly, numpy, scipy) leave ~74 000
     objects that every full (generation 2) collection walks; one such collection, once in a
-    run of 50 updates, took 55-110 ms inside an update (measured with gc.callbacks).  gc.freeze() after a gc.collect() moves them out of the collector's sight;
-    done before the fork, the worker shares those pages instead of copying them."""
+    run of 50 updates, took 55-110 ms inside an update (measured with gc.callbacks).
+    gc.freeze() after a gc.collect() moves them out of the collector's sight; done before the
+    fork, the worker shares those pages instead of copying them."""
     import gc
     from harness.explore import compute as c
     gc.collect()
