@@ -223,7 +223,7 @@ def main():
           f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
           f"{res['load_average_1min']:.1f})")
     print("  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move")
-    print(f"  (a new speed: a new trade-off plane, drawn {res['front_after_last_speed_ms']:.0f} ms after the last move)")
+    print(f"  (a new speed: a new trade-off plane, drawn {res['front_after_last_speed_ms']:.0f} ms after the last)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
     print(f"  the machine alone (server stopped): a {stall[0]:.1f} ms pure-Python unit took up to "
           f"{stall[1]:.0f} ms ({stall[2]} of {stall[3]} over 20 ms; load average {os.getloadavg()[0]:.1f})")
