@@ -7,14 +7,19 @@ callback graph (/_dash-dependencies) and sends, as the browser's Dash renderer d
 POST /_dash-update-component per design change: ``--changes`` changes in a row of k5 (a
 typed value, the main callback: metrics, PSD, trade-off, modes and mode shape) and as many
 slider moves (the slider-to-typed-value callback the browser calls first when a slider
-moves; a slider move costs both).  Each request's latency is the wall time from sending to
-the whole response read, on a kept-alive connection.  Target: each update < 100 ms on 2 cores.
-Also printed: the server's CPU time per slider move (both callbacks; /proc), which depends
-little on what else the machine runs, and the load average.
+moves; a slider move costs both, and is timed as their sum too).  Then 22 speed slider moves
+(both callbacks; each a new speed, so a new trade-off plane, which the server's worker process
+computes while the page shows the design: the poll that draws the plane, as the page's
+front-interval sends it every 150 ms, is timed from the last move).  Each request's latency is
+the wall time from sending to the whole response read, on a kept-alive connection.  Target:
+each update < 100 ms on 2 cores.  Also printed: the server's CPU time per slider move (both
+callbacks; /proc), which depends little on what else the machine runs, and the load average.
 
 Then the disconnects: clients that send a whole update request and close before reading the
 answer, and clients that close after half of the request body; the server must still
-answer a normal update afterwards, and its process be alive.
+answer a normal update afterwards, and its process be alive.  Last, 3 s of a pure-Python
+unit of work in this process alone: how long the machine itself stalls a thread (read the
+maxima beside it).
 """
 import argparse
 import http.client
@@ -79,6 +84,36 @@ def post(conn, body):
     return time.perf_counter() - t0, r.status, data
 
 
+def wait_front(conn, main_cb, values, interval=0.15, timeout=60.0):
+    """Poll as the page does (front-interval, every 150 ms) until the update draws the design's
+    trade-off plane (Pareto front, Table 3 points); seconds from the first poll (204: still computing)."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout:
+        dt, status, body = post(conn, request(main_cb, values, ["front-interval.n_intervals"]))
+        if status == 200:
+            return time.perf_counter() - t0
+        assert status == 204, status
+        time.sleep(interval)
+    raise SystemExit("the Pareto front never came")
+
+
+def machine_stalls(seconds=3.0):
+    """The machine's own hiccups, for reading the maxima: a ~2 ms pure-Python unit of work
+    timed over and over in this process alone (the server stopped); (median ms, max ms, units
+    over 20 ms).  On a shared machine a unit now and then takes ~100 ms: that is the machine."""
+    def unit():
+        s = 0
+        for i in range(40000):
+            s += i * i
+        return s
+    w, t_end = [], time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        t = time.perf_counter()
+        unit()
+        w.append(1e3 * (time.perf_counter() - t))
+    return statistics.median(w), max(w), sum(x > 20 for x in w), len(w)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--changes", type=int, default=50)
@@ -95,17 +130,18 @@ def main():
         main_cb = callback(deps, "metric-az_wk_rms.children")
         sync_cb = callback(deps, "input-k5.value")
         from fmu_src import truckcab_model as tm
-        values = {"suspension.value": a.suspension, "speed.value": 80, "road.value": "paper",
-                  "reading.value": "stated", "mode-select.value": 0, "preset.value": None,
-                  "design-store.data": None}
+        values = {"suspension.value": a.suspension, "speed.value": 80, "input-speed.value": "80",
+                  "road.value": "paper", "reading.value": "stated", "mode-select.value": 0, "preset.value": None,
+                  "design-store.data": None, "front-interval.n_intervals": None}
         for n in ("k5", "k6", "c5", "c6", "k55", "k66"):
             values[f"input-{n}.value"] = f"{tm.DEFAULTS[n] / 1e3:.4g}"
             values[f"slider-{n}.value"] = 0.0
-        # the first request computes the type's Pareto front (cached after): not timed
+        # the page's first update (the server asked its worker for the default fronts at start)
         dt, status, _ = post(conn, request(main_cb, values, ["suspension.value"]))
         first = dt
         assert status == 200, status
-        lat_main, lat_sync = [], []
+        front_at_start = wait_front(conn, main_cb, values)
+        lat_main, lat_sync, lat_move = [], [], []
         cpu0 = server_cpu(proc.pid)
         for i in range(a.changes):
             k5 = 60.0 + 3.0 * i                                  # kN/m, a new value each time
@@ -117,8 +153,22 @@ def main():
             dt, status, body = post(conn, request(main_cb, values, ["input-k5.value"]))
             assert status == 200 and b"metric-az_wk_rms" in body, status
             lat_main.append(dt)
+            lat_move.append(lat_sync[-1] + dt)
 
         cpu = (server_cpu(proc.pid) - cpu0) / a.changes
+
+        # speed slider moves: each a new speed, so a new Pareto front (computed by the server's
+        # worker process; the page draws it when its poll finds it): both callbacks timed
+        lat_speed = []
+        for v in list(range(85, 121, 5)) + list(range(75, 9, -5)):
+            values["speed.value"] = v
+            dt_s, status, _ = post(conn, request(sync_cb, values, ["speed.value"]))
+            assert status == 200, status
+            values["input-speed.value"] = f"{v:g}"
+            dt_m, status, body = post(conn, request(main_cb, values, ["input-speed.value"]))
+            assert status == 200 and b"metric-az_wk_rms" in body, status
+            lat_speed.append(dt_s + dt_m)
+        front_after_speed = wait_front(conn, main_cb, values)
 
         # disconnects mid-update
         body = request(main_cb, {**values, "input-k5.value": "123"}, ["input-k5.value"])
@@ -143,28 +193,40 @@ def main():
         except subprocess.TimeoutExpired:
             proc.kill()
 
+    stall = machine_stalls()
+
     def summary(x):
         x = sorted(x)
         return {"median_ms": 1e3 * statistics.median(x), "p90_ms": 1e3 * x[int(0.9 * (len(x) - 1))],
                 "max_ms": 1e3 * x[-1], "under_100ms": sum(v < 0.1 for v in x), "n": len(x)}
     res = {"suspension": a.suspension, "cpus": os.cpu_count(), "first_update_ms": 1e3 * first,
            "design_change": summary(lat_main), "slider_sync": summary(lat_sync),
+           "slider_move": summary(lat_move), "speed_move": summary(lat_speed),
+           "front_at_start_ms": 1e3 * front_at_start,
+           "front_after_last_speed_ms": 1e3 * front_after_speed,
            "slider_move_total_median_ms": 1e3 * (statistics.median(lat_main) + statistics.median(lat_sync)),
            "server_cpu_per_slider_move_ms": 1e3 * cpu, "load_average_1min": os.getloadavg()[0],
-           "after_30_disconnects": "answers" if alive else "DEAD"}
+           "after_30_disconnects": "answers" if alive else "DEAD",
+           "machine_unit_median_ms": stall[0], "machine_unit_max_ms": stall[1],
+           "machine_units_over_20ms": stall[2], "machine_units": stall[3]}
     if a.json:
         print(json.dumps(res))
         return
     print(f"explore, {a.suspension} mount, {a.changes} design changes in a row ({os.cpu_count()} cores):")
-    print(f"  first update (computes the Pareto front): {res['first_update_ms']:.0f} ms")
-    for name in ("design_change", "slider_sync"):
+    print(f"  first update: {res['first_update_ms']:.0f} ms (its trade-off plane drawn "
+          f"{res['front_at_start_ms']:.0f} ms later)")
+    for name in ("design_change", "slider_sync", "slider_move", "speed_move"):
         s = res[name]
         print(f"  {name:<14} median {s['median_ms']:6.1f} ms  p90 {s['p90_ms']:6.1f} ms  max {s['max_ms']:6.1f} ms"
               f"  under 100 ms: {s['under_100ms']}/{s['n']}")
     print(f"  a slider move (both callbacks), median: {res['slider_move_total_median_ms']:.1f} ms; "
           f"server CPU per move {res['server_cpu_per_slider_move_ms']:.1f} ms (load average "
           f"{res['load_average_1min']:.1f})")
+    print("  slider_move: both callbacks of a k5 slider move; speed_move: both callbacks of a speed slider move")
+    print(f"  (a new speed: a new trade-off plane, drawn {res['front_after_last_speed_ms']:.0f} ms after the last)")
     print(f"  after 30 clients disconnected mid-update the server {res['after_30_disconnects']}")
+    print(f"  the machine alone (server stopped): a {stall[0]:.1f} ms pure-Python unit took up to "
+          f"{stall[1]:.0f} ms ({stall[2]} of {stall[3]} over 20 ms; load average {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":
