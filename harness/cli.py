@@ -82,7 +82,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 # number(...) and SPEED_KMH live in harness.options (the explore page checks its typed speed with them)
-from harness.options import SPEED_KMH, number  # noqa: E402
+from harness.options import SPEED_KMH, number, ride_settle  # noqa: E402
 
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
@@ -100,35 +100,13 @@ def _parse_set(items: List[str]) -> Dict[str, float]:
 
 
 def _settle(args, road) -> float:
-    """--settle, its default (5 s on random roads, 0 on events), checked against --duration."""
+    """--settle, its default (5 s on random roads, 0 on events), checked against --duration and
+    the record the metrics need (harness.options.ride_settle, which the explore page's ride uses)."""
     from harness.road import RandomRoad
-    if args.settle is None:      # a random road starts with a transient; an event is the whole point
-        settle = 5.0 if isinstance(road, RandomRoad) else 0.0
-        if settle >= args.duration - 2 * args.step:
-            raise CLIError(f"--duration {args.duration:g}: a random road's first {settle:g} s are left out of "
-                           f"the metrics (its transient): use --duration > {settle + 2 * args.step:g} or give --settle")
-        return settle
-    if args.settle >= args.duration - 2 * args.step:
-        raise CLIError(f"--settle {args.settle:g}: must be shorter than --duration {args.duration:g} "
-                       "(by at least two steps)")
-    return args.settle
-
-
-MIN_WINDOW = 1.0     # s of record the metrics need: the MTVV's 1 s running rms, a spectrum's bins
-
-
-def _window(args, settle: float) -> None:
-    """Refuse a record too short for the metrics after the settling time is left out."""
-    left = args.duration - settle
-    if left >= MIN_WINDOW:
-        return
-    if args.settle is None or settle == 0.0:
-        raise CLIError(f"--duration {args.duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
-                       + (f" after the first {settle:g} s" if settle else "") +
-                       f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
-    raise CLIError(f"--settle {settle:g}: leaves {left:.3g} s of the {args.duration:g} s run for the metrics, "
-                   f"they need at least {MIN_WINDOW:g} s: use --settle <= {args.duration - MIN_WINDOW:g} "
-                   "or a longer --duration")
+    try:
+        return ride_settle(args.duration, args.step, args.settle, isinstance(road, RandomRoad))
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def _add_reading(p: argparse.ArgumentParser) -> None:
@@ -273,7 +251,6 @@ def cmd_ride(args) -> int:
     speed = params["speed"]
     road = _road(args, speed)
     settle = _settle(args, road)
-    _window(args, settle)
     try:
         warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
     except ValueError as exc:

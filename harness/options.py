@@ -100,7 +100,7 @@ def ride_settle(duration: float, step: float, settle, random_road: bool) -> floa
     5 s on a random road, 0 on an event), checked against ``duration`` (--duration) and the
     record the metrics need (MIN_WINDOW).  ValueError with the command line's message.
 
-    The explore page's ride uses this; cli._settle/_window say the same (they can call it)."""
+    `truckcab ride` (cli._settle) and the explore page's ride both call it."""
     given = settle is not None
     if not given:                # a random road starts with a transient; an event is the whole point
         settle = 5.0 if random_road else 0.0
