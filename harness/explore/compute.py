@@ -223,10 +223,13 @@ def pareto_front(suspension: str, road: str, reading: str, speed_kmh: float) -> 
         b = {**base, "k5": s * tm.DEFAULTS["k5"], "k6": s * tm.DEFAULTS["k6"]}
         for r in ratios:
             for z in FRONT_ZETA:
+                t0 = time.perf_counter()
                 p = variant_params(suspension, z, r, b)
                 vals = tuple((k, p[k]) for k in design_variables(suspension))
                 m = metrics(Design(suspension, vals, speed_kmh, road, reading)).metrics
                 pts.append((mean_deflection(m), m["az_wk_rms"]))
+                if _REST:
+                    time.sleep(_REST * (time.perf_counter() - t0))
     pts.sort()
     front, best = [], math.inf
     for d, a in pts:
@@ -262,6 +265,7 @@ _WANTED: Dict[FrontKey, None] = {}            # asked, not yet handed to the wor
 _FRONT_LOCK = threading.RLock()           # a done callback may run inside submit
 _front_worker = None                          # a concurrent.futures executor, made on first use
 _front_busy = False
+_REST = 0.0          # the worker's pause after each front point, as a fraction of its compute time
 
 
 def _front_worker_init(parent: int) -> None:
@@ -272,6 +276,12 @@ def _front_worker_init(parent: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)         # not the server's deferring handler (inherited)
     die_with_parent(parent)                              # a killed server does not leave us computing
     os.nice(19)                 # the server's requests come first on a busy machine
+    global _REST
+    # and the worker rests as long as it computes: with both cores busy for long, this 2-core
+    # machine (a VM) stalls every process now and then for ~100 ms (measured: a pure-Python
+    # loop beside a nice-19 process burning the other core, 2 gaps of 100 ms in 4.5 s; beside
+    # one computing half the time, none over 10 ms), and an update caught in one misses 100 ms
+    _REST = 1.0
 
 
 def start_front_worker() -> bool:
