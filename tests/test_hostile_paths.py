@@ -85,22 +85,9 @@ def test_a_full_disk_while_writing(capsys, monkeypatch, tmp_path, short_ride, vi
     assert _run(capsys, *short_ride, "--out", str(out))[0] == 0
     before = _snapshot(out)
     if victim == "write_csv":
-        class Filling:                      # the header fits, then the disk is full
-            def __init__(self, fh):
-                self.fh, self.writes = fh, 0
-
-            def __enter__(self):
-                return self
-
-            def __exit__(self, *exc):
-                self.fh.close()
-
-            def write(self, text):
-                self.writes += 1
-                if self.writes > 1:
-                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-                return self.fh.write(text)
-        monkeypatch.setattr(output, "open", lambda *a, **k: Filling(open(*a, **k)), raising=False)
+        def full(path, *a, **k):            # ride.csv on a full disk: its writes fail with ENOSPC
+            return open("/dev/full" if str(path).endswith("ride.csv") else path, *a, **k)
+        monkeypatch.setattr(output, "open", full, raising=False)
         name = "ride.csv"
     else:
         real_fdopen = output.os.fdopen
