@@ -780,4 +780,10 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
             bar.update(counter.value)
         results = pending.get()
         bar.update(counter.value)
+        # a normal end lets the workers take the pool's end-of-work marker and leave; the
+        # with's terminate (SIGTERM to every worker) is then only for errors and interrupts:
+        # an idle worker killed inside the task queue's read holds its lock for good, and a
+        # sibling waiting on that lock hung the pool's join (seen once, in a fresh-clone CI run)
+        pool.close()
+        pool.join()
         return results
