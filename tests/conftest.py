@@ -1,4 +1,26 @@
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
 import pytest
+
+C_HOSTS = Path(__file__).resolve().parent / "c_host"
+
+
+@pytest.fixture(scope="session")
+def build_c_host(tmp_path_factory):
+    """build_c_host(source, *cflags, libs=("-ldl",)) -> the executable compiled from
+    tests/c_host/<source> in a temporary folder; skips the test where there is no C compiler."""
+    def build(source: str, *cflags: str, libs=("-ldl",)) -> Path:
+        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+        if not cc:
+            pytest.skip("no C compiler (cc) to build the plain C host")
+        exe = tmp_path_factory.mktemp(Path(source).stem) / Path(source).stem
+        subprocess.run([cc, "-O1", "-g", "-Wall", *cflags, "-o", str(exe), str(C_HOSTS / source), *libs],
+                       check=True, capture_output=True)
+        return exe
+    return build
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,6 @@ runs in fresh processes, at least RUNS times each, two at a time.  pythonfmu
 some runs only (the heap layout decides), so a loop is backed by valgrind: the C
 host and one FMPy case run once under memcheck with --error-exitcode.
 """
-import math
 import os
 import shutil
 import subprocess
@@ -66,14 +65,8 @@ def model(fmu_path):
 
 
 @pytest.fixture(scope="module")
-def c_host(tmp_path_factory):
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        pytest.skip("no C compiler (cc) to build the plain C host")
-    exe = tmp_path_factory.mktemp("c_host") / "fmi_host"
-    subprocess.run([cc, "-O1", "-g", "-Wall", "-o", str(exe), str(HERE / "c_host" / "fmi_host.c"), "-ldl"],
-                   check=True)
-    return exe
+def c_host(build_c_host):
+    return build_c_host("fmi_host.c")
 
 
 def _bump(n_steps):
@@ -102,20 +95,27 @@ def _rel(a, b):
     return np.max(np.abs(a - b)) / np.max(np.abs(b))
 
 
+def _host_equals_fmpy(c_host, unzipped, model, session, tmp_path, steps, env, params=None, extra=(),
+                      timeout=300):
+    """The C host over the bump road under ``env``: exit 0 and each output equal to FMPy's
+    (the session's) to 1e-9 relative.  Returns (the host's rows, FMPy's result)."""
+    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=steps, params=params, extra=extra)
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert run.returncode == 0, run.stderr
+    got = np.loadtxt(tmp_path / "out.txt")
+    z, v = _bump(steps)
+    ref = session.run(z, v, DT, params=params, outputs=OUTS)
+    for i, o in enumerate(OUTS):
+        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+    return got, ref
+
+
 # ----------------------------------------------------- the plain C host
 def test_c_host_without_environment_equals_fmpy(c_host, unzipped, model, session, tmp_path):
     """No LD_PRELOAD, no venv on PATH, no PYTHONPATH: the FMU starts the Python it
     was built with and gives FMPy's result to 1e-9 relative."""
-    steps = 1500
-    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=steps, params={"k5": 130e3})
-    run = subprocess.run(cmd, env=BARE, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    got = np.loadtxt(tmp_path / "out.txt")
-    z, v = _bump(steps)
-    ref = session.run(z, v, DT, params={"k5": 130e3}, outputs=OUTS)
+    got, ref = _host_equals_fmpy(c_host, unzipped, model, session, tmp_path, 1500, BARE, params={"k5": 130e3})
     assert np.allclose(got[:, 0], ref["time"][1:], rtol=0, atol=1e-12)
-    for i, o in enumerate(OUTS):
-        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
     assert np.abs(ref["seat_az"]).max() > 0.1           # the bump did excite the cab
 
 
@@ -174,15 +174,7 @@ def test_moved_fmu_runs_on_python3_from_path(c_host, unzipped, model, session, t
     bindir = tmp_path / "their-bin"
     bindir.mkdir()
     (bindir / "python3").symlink_to(os.path.realpath(sys.executable))
-    steps = 500
-    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=steps)
-    run = subprocess.run(cmd, env={"PATH": f"{bindir}:/usr/bin:/bin"}, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    got = np.loadtxt(tmp_path / "out.txt")
-    z, v = _bump(steps)
-    ref = session.run(z, v, DT, outputs=OUTS)
-    for i, o in enumerate(OUTS):
-        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+    _, ref = _host_equals_fmpy(c_host, [moved], model, session, tmp_path, 500, {"PATH": f"{bindir}:/usr/bin:/bin"})
     assert np.abs(ref["seat_az"]).max() > 0.1
 
 
@@ -304,16 +296,8 @@ def test_other_python_versions(c_host, unzipped, model, session, tmp_path, pytho
     FMPy's result to 1e-9.  Which versions is the caller's choice (docs/hosts.md lists the
     ones run)."""
     moved, _ = _moved_copy(unzipped, tmp_path)
-    steps = 300
-    cmd = c_host_cmd(c_host, [moved], model, tmp_path, steps=steps)
-    run = subprocess.run(cmd, env={"PATH": str(tmp_path), "TRUCKCAB_PYTHON": python}, capture_output=True,
-                         text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    got = np.loadtxt(tmp_path / "out.txt")
-    z, v = _bump(steps)
-    ref = session.run(z, v, DT, outputs=OUTS)
-    for i, o in enumerate(OUTS):
-        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+    _host_equals_fmpy(c_host, [moved], model, session, tmp_path, 300,
+                      {"PATH": str(tmp_path), "TRUCKCAB_PYTHON": python})
 
 
 UNZIP_NAMES = {
@@ -332,15 +316,8 @@ def test_any_unzip_folder(c_host, unzipped, model, session, tmp_path, kind, raw_
     the resource URI (as FMI asks) or passes the path as it is."""
     d = tmp_path / UNZIP_NAMES[kind]
     shutil.copytree(unzipped[0], d)
-    steps = 200
-    cmd = c_host_cmd(c_host, [d], model, tmp_path, steps=steps, extra=["--raw-uri"] if raw_uri else [])
-    run = subprocess.run(cmd, env=BARE, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
-    got = np.loadtxt(tmp_path / "out.txt")
-    z, v = _bump(steps)
-    ref = session.run(z, v, DT, outputs=OUTS)
-    for i, o in enumerate(OUTS):
-        assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
+    _host_equals_fmpy(c_host, [d], model, session, tmp_path, 200, BARE, extra=["--raw-uri"] if raw_uri else [],
+                      timeout=120)
 
 
 @pytest.mark.parametrize("how", ["interpreter", "venv", "with TRUCKCAB_LIBPYTHON"])

@@ -9,7 +9,6 @@ valgrind, ecos).
 import ctypes
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -28,7 +27,6 @@ from test_dropin import BARE, OUTS, PY_CASES, assert_all_exit_zero, c_host_cmd, 
 
 SPEED = 80 / 3.6
 DT = 0.002
-HERE = Path(__file__).parent
 NAMES = ("TruckCab", "RoadProfile", "CabController")
 ROAD = [f"road_z_{i}" for i in range(1, 5)] + [f"road_v_{i}" for i in range(1, 5)]
 
@@ -425,16 +423,9 @@ def test_fmu_state_get_set_serialize(raw3):
 
 # -------------------------------------------------------- the plain C host (FMI 3.0)
 @pytest.fixture(scope="module")
-def c_host3(tmp_path_factory):
+def c_host3(build_c_host):
     import fmpy
-    cc_ = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc_:
-        pytest.skip("no C compiler (cc) to build the plain C host")
-    exe = tmp_path_factory.mktemp("c_host3") / "fmi3_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([cc_, "-O1", "-g", "-Wall", f"-I{headers}", "-o", str(exe), str(HERE / "c_host" / "fmi3_host.c"),
-                    "-ldl"], check=True)
-    return exe
+    return build_c_host("fmi3_host.c", f"-I{Path(fmpy.__file__).parent / 'c-code'}")     # the FMI 3.0 headers
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,11 @@ allowed state works (or says it is not supported), a call in any other state ret
 with a message naming the function and the state.  All three FMUs share the bridge; each is
 driven into the error state its own way (a parameter combination its initialization refuses)."""
 import os
-import shutil
 import subprocess
 import zipfile
-from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
 OK, ERROR = 0, 3
 I, N, S, T, E = "instantiated", "init", "step", "terminated", "error"
 LIVE = {I, N, S, T, E}
@@ -38,14 +35,8 @@ STATE_WORDS = {I: "instantiated", N: "initialization mode", S: "step mode", T: "
 
 
 @pytest.fixture(scope="module")
-def states_host(tmp_path_factory):
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("states") / "fmi2_states"
-    subprocess.run([cc, "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HERE / "c_host" / "fmi2_states.c"),
-                    "-ldl", "-lm"], check=True, capture_output=True)
-    return exe
+def states_host(build_c_host):
+    return build_c_host("fmi2_states.c", "-Wextra", "-Werror", libs=("-ldl", "-lm"))
 
 
 @pytest.fixture(scope="module")
