@@ -193,6 +193,11 @@ def _inputs_record(args, params, **more):
 # ---------------------------------------------------------------------------
 
 
+def _rows_until(res, t_end: float) -> int:
+    """How many rows of a run's record (its time column filled) are at t <= t_end."""
+    return int(res["time"].searchsorted(t_end, side="right"))
+
+
 def _ride_time_history(res, rows: int, path: str, title: str) -> str:
     """The first-20-s figure from rows 0..rows-1 of a ride (drawn in the helper process while
     the FMU loop goes on: see cmd_ride)."""
@@ -223,7 +228,7 @@ def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: Optio
     extras = {"vibration_total_value": a_v, "az_mtvv": iso.mtvv(aw_z, fs), "az_crest_factor": iso.crest_factor(aw_z)}
     del aw_z, aw_full
     if th_path is not None:
-        plots.time_history(res[res["time"] <= th_end], th_path, title)
+        _ride_time_history(res, _rows_until(res, th_end), th_path, title)
     sl = slice(i0, None)
     f, paz = iso.acceleration_psd(res["seat_az"][sl], fs, resolution=0.1)
     _, pax = iso.acceleration_psd(res["seat_ax"][sl], fs, resolution=0.1)
@@ -237,10 +242,9 @@ def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: Optio
 
 
 def cmd_ride(args) -> int:
-    from harness import readings
     from harness.background import Helper, shared_array
     from harness.simulate import (check_fmu_variables, check_run_size, ensure_fmu, ride_dtype, ride_outputs,
-                                  run_steps, simulate)
+                                  simulate)
 
     # everything is checked before the run: options, road, size, output folder, FMU
     control = None
@@ -266,7 +270,7 @@ def cmd_ride(args) -> int:
     th_path, th_end = str(folder / "time_history.png"), min(args.duration, settle + 20.0)
     # the passive run's record in memory shared with the helper (made before it forks): the
     # helper draws the first 20 s while the loop goes on, and takes the record without a copy
-    shared = shared_array(run_steps(args.duration, args.step), ride_dtype(outputs)) if control is None else None
+    shared = shared_array(rows, ride_dtype(outputs)) if control is None else None
     # the second core: imports what the end of the run needs while the FMU steps, draws the
     # time history once its rows exist, then computes the metrics and draws the PSD figure
     # while this process writes the CSV
@@ -279,7 +283,7 @@ def cmd_ride(args) -> int:
 
         def on_rows(done: int) -> None:
             if not drawn:
-                th_rows = int(shared["time"].searchsorted(th_end, side="right"))
+                th_rows = _rows_until(shared, th_end)
                 if done >= th_rows:
                     drawn.append(helper.submit(_ride_time_history, shared, th_rows, th_path, title))
         if control is None:
