@@ -250,7 +250,9 @@ class RandomRoad(Road):
         phase = np.random.default_rng(self.seed).uniform(0.0, 2 * np.pi, size=n.size)
         return n, amp, phase
 
-    def _profile_length(self):
+    def profile_length(self) -> float:
+        """The length (m) after which the profile repeats: its frequency grid is 1/length.
+        Set by ``axle_inputs`` (from the run's duration and speed) or ``with_length``."""
         if self._length is None:
             raise ValueError("RandomRoad: call axle_inputs first or set the profile length with with_length()")
         return self._length
@@ -260,11 +262,11 @@ class RandomRoad(Road):
         return self
 
     def elevation(self, x):
-        n, a, p = self.components(self._profile_length())
+        n, a, p = self.components(self.profile_length())
         return _cos_sum(np.asarray(x, dtype=float), n, a, p, derivative=False)
 
     def slope(self, x):
-        n, a, p = self.components(self._profile_length())
+        n, a, p = self.components(self.profile_length())
         return _cos_sum(np.asarray(x, dtype=float), n, a, p, derivative=True)
 
     def axle_inputs(self, speed, t, positions):

@@ -221,7 +221,9 @@ def neighbours_not_better(opt: Optimum, rel: float = 0.01, base=None, spatial_ps
 # ---------------------------------------------------------------------------
 
 
-def _row(o: Optimum) -> Dict:
+def optimum_row(o: Optimum) -> Dict:
+    """One optimum as a flat record: the keys `truckcab optimize --json` prints for it
+    (suspension, rho, J, the design variables, the metrics, the search's counts and flags)."""
     m = o.metrics
     return {"suspension": o.suspension, "rho": o.rho, "J": o.J, **{k: v for k, v in o.params.items()},
             **m, "evaluations": o.evaluations, "iterations": o.iterations, "converged": o.converged,
@@ -289,7 +291,7 @@ def cli(args, params: Dict[str, float]) -> int:
     if args.table3:
         results = table3(base, psd, args.method, x0, stroke, progress=True)
         if args.json:
-            print(strict_json({"command": "optimize", "table3": [_row(o) for o in results]}))
+            print(strict_json({"command": "optimize", "table3": [optimum_row(o) for o in results]}))
         else:
             print("Table 3: TruckCab optimum (the paper's value in brackets); J with sigma_aw in m/s2, y in m")
             print(format_table3(results))
@@ -298,7 +300,7 @@ def cli(args, params: Dict[str, float]) -> int:
         o = optimize(args.suspension, args.rho, base, psd, args.method, x0=x0, stroke=stroke)
     start = {k: float({**tm.DEFAULTS, **base, **x0}[k]) for k in o.params}
     if args.json:
-        print(strict_json({"command": "optimize", "optimum": _row(o), "start": start, "fixed": base,
+        print(strict_json({"command": "optimize", "optimum": optimum_row(o), "start": start, "fixed": base,
                            "log": o.log}))
         return 0
     print(f"{o.method} on J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2, rho = {o.rho:g} "

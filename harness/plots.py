@@ -10,16 +10,19 @@ from harness import iso2631 as iso
 
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display), imported on first use
+    (matplotlib takes a while to import, and a command without figures never pays it)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
 
 
-def _save(plt, fig, path: Path, title: str, margins: Optional[Mapping[str, float]] = None) -> Path:
-    """Title, layout, PNG.  margins: fixed subplots_adjust values (fast) instead of tight_layout,
-    which draws the figure once more to measure it."""
+def save_figure(plt, fig, path: Path, title: str, margins: Optional[Mapping[str, float]] = None) -> Path:
+    """A figure's title, layout and PNG file at ``path`` (the figure is closed); returns path.
+    margins: fixed subplots_adjust values (fast) instead of tight_layout, which draws the
+    figure once more to measure it."""
     fig.suptitle(title)
     if margins:
         fig.subplots_adjust(**margins)
@@ -49,7 +52,7 @@ def envelope(t: np.ndarray, y: np.ndarray, buckets: int = 2000):
 def time_history(res: np.ndarray, path: Path, title: str = "") -> Path:
     """Road, seat accelerations and cab mount deflections against time; with a controller in
     the loop (fields cab_force_front/rear, N) the actuator forces as a fourth panel."""
-    plt = _plt()
+    plt = pyplot()
     forces = [k for k in ("cab_force_front", "cab_force_rear") if k in (res.dtype.names or ())]
     fig, ax = plt.subplots(3 + bool(forces), 1, figsize=(9, 7 + 2 * bool(forces)), sharex=True)
     t = res["time"]
@@ -72,7 +75,7 @@ def time_history(res: np.ndarray, path: Path, title: str = "") -> Path:
     for a in ax:
         a.grid(True, alpha=0.3)
         a.legend(loc="upper right", fontsize=8)
-    return _save(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.07, top=0.93, hspace=0.12))
+    return save_figure(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.07, top=0.93, hspace=0.12))
 
 
 def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path, title: str = "",
@@ -80,7 +83,7 @@ def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path
     """Seat acceleration PSDs (vertical, longitudinal) against the older ISO 2631
     fatigue-decreased-proficiency boundaries, drawn as PSD (band rms^2 over the
     one-third-octave bandwidth), as in the paper's Figs 5-6."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     fb = np.logspace(np.log10(0.5), np.log10(40), 200)
     for ax, (key, axis, label) in zip(axes, [("seat_az", "z", "vertical"), ("seat_ax", "x", "longitudinal")]):
@@ -111,13 +114,13 @@ def psd_with_boundaries(f: np.ndarray, psd: Mapping[str, np.ndarray], path: Path
         ax.yaxis.set_minor_locator(NullLocator())    # decades only on the 6-decade PSD axis (fewer ticks)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="lower left", fontsize=8)      # a fixed place: "best" searches every point (slow)
-    return _save(plt, fig, path, title, dict(left=0.08, right=0.98, bottom=0.12, top=0.85, wspace=0.25))
+    return save_figure(plt, fig, path, title, dict(left=0.08, right=0.98, bottom=0.12, top=0.85, wspace=0.25))
 
 
 def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = "") -> Path:
     """Weighted rms acceleration (vertical, longitudinal) against the mean rms
     cab deflection, one line per suspension variant (the paper's Figs 3-4)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for name, c in curves.items():
         d = 0.5 * (c["defl_front_rms"] + c["defl_rear_rms"]) * 1e3
@@ -129,4 +132,4 @@ def tradeoff(curves: Dict[str, Dict[str, np.ndarray]], path: Path, title: str = 
         ax.set_ylabel("weighted rms acceleration,\nm/s$^2$ (older ISO weighting)")   # two lines: clear of the title
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    return _save(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.12, top=0.85, wspace=0.28))
+    return save_figure(plt, fig, path, title, dict(left=0.09, right=0.98, bottom=0.12, top=0.85, wspace=0.28))

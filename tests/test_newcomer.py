@@ -345,7 +345,7 @@ def figures(monkeypatch):
     from harness import background, plots
     monkeypatch.setattr(background, "ENABLED", False)
     seen = []
-    real = plots._save
+    real = plots.save_figure
 
     def capture(plt, fig, path, title, margins=None):
         seen.append({"title": title, "axes": [{"ylabel": a.get_ylabel(), "title": a.get_title(),
@@ -357,7 +357,7 @@ def figures(monkeypatch):
                      "size": fig.get_size_inches().tolist(),
                      "text_boxes": _overlaps(fig, margins)})
         return real(plt, fig, path, title, margins)
-    monkeypatch.setattr(plots, "_save", capture)
+    monkeypatch.setattr(plots, "save_figure", capture)
     import harness.sweep.plots as sp
     monkeypatch.setattr(sp, "_save", capture)
     return seen

@@ -228,9 +228,9 @@ def steady_state_metrics(model: tm.TruckModel, road, t: np.ndarray, settle: floa
     the frequency-domain truth for a finite record of one realization (no
     record-length spread).  model: a linear TruckModel or closed_loop_model().
     The components sit on the record's FFT bins, so each signal is one inverse FFT."""
-    n, amp, phase = road.components(road._profile_length())
+    n, amp, phase = road.components(road.profile_length())
     nt = t.size
-    m = np.rint(n * road._profile_length()).astype(int)
+    m = np.rint(n * road.profile_length()).astype(int)
     f = n * model.params["speed"]
     H = tm.frequency_response(model, f, list(fq.METRIC_SIGNALS))
     keep = t >= settle - 1e-12

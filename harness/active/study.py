@@ -177,7 +177,7 @@ def part_delay(out: Path, duration=15.0) -> None:
                 for k in err[law]:
                     err[law][k].append(m[k] / e[k] - 1)
     _save_json(out / "active_delay.json", {"steps": steps, "relative_error": err})
-    plt = plots._plt()
+    plt = plots.pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for law, d in err.items():
         for k, ls in zip(d, ("-", "--", ":")):
@@ -187,7 +187,7 @@ def part_delay(out: Path, duration=15.0) -> None:
     ax.set_ylabel("|co-simulation / exact closed loop - 1|, %")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    plots._save(plt, fig, out / "active_delay.png", f"the one-step coupling delay, paper road ({duration:g} s, seed 0)")
+    plots.save_figure(plt, fig, out / "active_delay.png", f"the one-step coupling delay, paper road ({duration:g} s, seed 0)")
     print("| step, ms | " + " | ".join(f"{law} {k}" for law in err for k in err[law]) + " |")
     print("|---|" + "---|" * sum(len(v) for v in err.values()))
     for i, h in enumerate(steps):

@@ -253,7 +253,7 @@ def run(out: Optional[Path] = None, quick: bool = False, seeds: int = 3, duratio
         stage(rd, "Table 3 optimizer")
         if not quick:
             from harness import optimize as op
-            opt = [op._row(o) for o in op.table3(base, psd, stroke=readings.get(rd).stroke)]
+            opt = [op.optimum_row(o) for o in op.table3(base, psd, stroke=readings.get(rd).stroke)]
             for o in opt:
                 o.pop("log", None)
         doc["table3_optimized"][rd] = opt

@@ -10,7 +10,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from harness.plots import _plt, _save
+from harness.plots import pyplot as _plt, save_figure as _save
 
 
 def columns(table) -> Dict[str, list]:
