@@ -63,8 +63,9 @@ I_AZ = _IDX["seat_az"]
 I_STATE = [_IDX[n] for n in tm.STATE_OUTPUTS]
 
 
-class ControlError(ValueError):
-    """A controller parameter or measurement is not acceptable; the message names it."""
+class ControlError(tm.ParameterError):
+    """A controller parameter or measurement is not acceptable; the message names it.  A
+    truckcab_model.ParameterError (so a ValueError): the harness reports it as a user's mistake."""
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ from fmu_src import cab_control as cc
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
 from harness import iso2631 as iso
+from harness.errors import BadOption
 from harness.road import paper_psd
 
 ACTIVE_KEYS = ("act_force_front_rms", "act_force_rear_rms", "act_force_front_peak", "act_force_rear_peak",
@@ -260,12 +261,12 @@ def ride_controller(args) -> dict:
     checked before any work; the controller.NAME=VALUE items are taken out of args.set
     (the rest are TruckCab parameters).  Returns the record the run's metrics.json keeps."""
     if not args.controller:
-        raise ValueError("--set controller.NAME=VALUE needs --controller LAW")
+        raise BadOption("--set controller.NAME=VALUE needs --controller LAW")
     cparams, args.set = split_controller_sets(args.set)
     try:
         cp = cc.check_parameters(args.controller, cparams)
     except cc.ControlError as exc:
-        raise ValueError(f"--controller {args.controller}: {exc}") from None
+        raise BadOption(f"--controller {args.controller}: {exc}") from None
     return {"law": args.controller, "parameters": cp, "coupling": "jacobi"}
 
 

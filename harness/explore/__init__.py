@@ -15,13 +15,15 @@ import logging
 import signal
 
 from harness import interrupts
+from harness.errors import UserError
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8050
 
 
-class ExploreError(ValueError):
-    """One line for the command line (it prints 'truckcab explore: error: ...', exit 2)."""
+class ExploreError(UserError, ValueError):
+    """A user's mistake the page cannot start with (dash not installed, --host/--port cannot be
+    bound): one line for the command line (it prints 'truckcab explore: error: ...', exit 2)."""
 
 
 def make_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, reading: str = "stated"):

@@ -24,6 +24,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency, iso2631 as iso, readings
+from harness.errors import BadOption
 from harness.design import analyze_design, ride_metrics, ride_outputs
 from harness.optimize import BOUNDS, PAPER_TABLE3, design_variables
 from harness.options import SPEED_KMH, check_set_ranges, option_message, parse_sets, ride_settle
@@ -45,8 +46,9 @@ PSD_POINTS = 240
 FDP_EXPOSURES = ("8h", "1h")
 
 
-class DesignError(ValueError):
-    """A typed value the command line would refuse; str() is the command line's message."""
+class DesignError(BadOption):
+    """A typed value the command line would refuse; str() is the command line's message
+    (a user's mistake: harness.errors.BadOption, so also a ValueError)."""
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy as np
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
 from harness import paper
+from harness.errors import BadOption
 from harness.linearize import mount_rms
 from harness.output import strict_json
 from harness.road import paper_psd
@@ -58,7 +59,7 @@ def spring_params(law: str, alpha: float, base: Optional[Mapping[str, float]] = 
         elif law == "linear-cube":
             out[f"kc{j}"] = (k_op - k_l) / y ** 2
         elif law != "linear":
-            raise ValueError(f"spring law {law!r} is unknown: linear, linear-square or linear-cube")
+            raise BadOption(f"spring law {law!r} is unknown: linear, linear-square or linear-cube")
     return {**(base or {}), **out}
 
 
