@@ -368,44 +368,59 @@ class RunFolder:
         with interrupts.deferred():
             try:
                 with _locked_dir(self.path.parent):
-                    written = set(os.listdir(self.tmp))
-                    # every name checked before the first one is replaced: whole or nothing
-                    check_names(self.path, [n for n in written if not (self.tmp / n).is_dir()],
-                                [n for n in written if (self.tmp / n).is_dir()])
-                    if self.path.is_dir() and not self._swappable():
-                        # a folder with subfolders, or the working directory: never swap it away;
-                        # each file is replaced atomically, under the lock (commits do not interleave)
-                        for name in sorted(written):
-                            src, dst = self.tmp / name, self.path / name
-                            if src.is_dir() and dst.is_dir() and not _exchange(src, dst):
-                                # a subfolder of the run (reproduce's figures/): the old one goes
-                                # into the temporary folder, which is removed below
-                                os.rename(dst, self.tmp / f".old-{name}")
-                                os.rename(src, dst)
-                            elif not src.is_dir() or not dst.exists():
-                                os.replace(src, dst)
-                    elif self.path.is_dir():
-                        for entry in os.scandir(self.path):      # keep what this run does not write
-                            if entry.name not in written and entry.is_file(follow_symlinks=False):
-                                try:
-                                    os.link(entry.path, self.tmp / entry.name)
-                                except OSError:
-                                    shutil.copy2(entry.path, self.tmp / entry.name)
-                        if not _exchange(self.tmp, self.path):
-                            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-{os.getpid()}-",
-                                                        dir=self.path.parent))
-                            os.rename(self.path, old / "x")
-                            os.rename(self.tmp, self.path)
-                            os.rename(old, self.tmp)
-                    else:
-                        os.rename(self.tmp, self.path)
-                    os.chmod(self.path, 0o777 & ~_umask())
+                    self._move_in()
             except OutputError:
                 raise
             except OSError as exc:
                 raise OutputError(self.path, _reason(exc)) from None
             self.committed = True
             shutil.rmtree(self.tmp, ignore_errors=True)       # now the previous files
+
+    def _move_in(self) -> None:
+        """Under the parent folder's lock: the run's files into ``path``, whole or nothing.
+
+        A new folder: the temporary one is renamed to it.  A folder of files only: swapped whole
+        (``_swap_whole``).  A folder with subfolders, or the working directory: never swapped
+        away, its files replaced one by one (``_replace_each``)."""
+        written = set(os.listdir(self.tmp))
+        # every name checked before the first one is replaced: whole or nothing
+        check_names(self.path, [n for n in written if not (self.tmp / n).is_dir()],
+                    [n for n in written if (self.tmp / n).is_dir()])
+        if not self.path.is_dir():
+            os.rename(self.tmp, self.path)
+        elif self._swappable():
+            self._swap_whole(written)
+        else:
+            self._replace_each(written)
+        os.chmod(self.path, 0o777 & ~_umask())
+
+    def _swap_whole(self, written) -> None:
+        """The files of ``path`` this run does not write are linked (or copied) into the temporary
+        folder, which then takes the place of ``path`` in one step; the old folder ends up at
+        ``self.tmp`` (removed after the commit)."""
+        for entry in os.scandir(self.path):      # keep what this run does not write
+            if entry.name not in written and entry.is_file(follow_symlinks=False):
+                _link_or_copy(entry.path, self.tmp / entry.name)
+        if _exchange(self.tmp, self.path):
+            return
+        # no RENAME_EXCHANGE on this file system: three renames, the old folder parked beside
+        old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-{os.getpid()}-", dir=self.path.parent))
+        os.rename(self.path, old / "x")
+        os.rename(self.tmp, self.path)
+        os.rename(old, self.tmp)
+
+    def _replace_each(self, written) -> None:
+        """Each file replaced atomically, under the lock (commits do not interleave); a subfolder
+        of the run (reproduce's figures/) replaces the old one whole, which goes into the
+        temporary folder (removed after the commit)."""
+        for name in sorted(written):
+            src, dst = self.tmp / name, self.path / name
+            if src.is_dir() and dst.is_dir():
+                if not _exchange(src, dst):
+                    os.rename(dst, self.tmp / f".old-{name}")
+                    os.rename(src, dst)
+            elif not src.is_dir() or not dst.exists():
+                os.replace(src, dst)
 
     def _swappable(self) -> bool:
         """The folder holds files only and is not (an ancestor of) the working directory."""
@@ -425,6 +440,14 @@ class RunFolder:
             # name the file the user asked for, not its temporary place
             raise OutputError(self.path / exc.path.relative_to(self.tmp), exc.reason) from None
         return False
+
+
+def _link_or_copy(src, dst) -> None:
+    """dst as a hard link to src, or a copy where a link cannot be made."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
 
 
 def _umask() -> int:
