@@ -263,13 +263,24 @@ def _ride_figure(res) -> dict:
 
 
 # ---------------------------------------------------------------------------
+# the app: server settings, then the callbacks of each part of the page
+# ---------------------------------------------------------------------------
 
 
 def make_app(reading: str = "stated") -> Dash:
+    """The page for ``reading`` (the reading selected first): the Dash app, its layout and
+    callbacks; ``app.server`` is the WSGI application harness.explore serves."""
     app = Dash(__name__, title="TruckCab explore", update_title=None)
     app.layout = layout(reading)
-    jobs: Dict[str, c.RideJob] = {}
-    jobs_lock = threading.Lock()
+    _sync_callbacks(app)
+    _design_callbacks(app)
+    _download_callbacks(app)
+    _ride_callbacks(app, _RideJobs())
+    return app
+
+
+def _sync_callbacks(app: Dash) -> None:
+    """The design's inputs kept consistent: sliders and typed values, presets, the series rows."""
     variables = c.VARIABLES
 
     @app.callback([Output(f"slider-{n}", "value") for n in variables] +
@@ -327,6 +338,11 @@ def make_app(reading: str = "stated") -> Dash:
         style = {"marginBottom": "6px", "display": "none" if sus == "conventional" else "block"}
         return style, style
 
+
+def _design_callbacks(app: Dash) -> None:
+    """The design's numbers and figures (metrics, comfort, PSDs, trade-off plane, modes) and
+    the store the downloads and the ride read."""
+    variables = c.VARIABLES
     metric_outputs = [Output(f"metric-{key}", "children") for key, *_ in METRIC_ROWS]
 
     @app.callback(metric_outputs + [Output("comfort", "children"), Output("message", "children"),
@@ -374,19 +390,50 @@ def make_app(reading: str = "stated") -> Dash:
                         table, options, _mode_figure(res.model.params, shapes[i]), store, design.set_line(),
                         plane is not None]
 
-    def _design(store) -> c.Design:
-        return c.Design(store["suspension"], tuple((k, float(v)) for k, v in store["values"]), store["speed_kmh"],
-                        store["road"], store["reading"])
+
+def _stored_design(store) -> c.Design:
+    """The design the page shows, from its store (design-store's data)."""
+    return c.Design(store["suspension"], tuple((k, float(v)) for k, v in store["values"]), store["speed_kmh"],
+                    store["road"], store["reading"])
+
+
+def _download_callbacks(app: Dash) -> None:
+    """The design as a --set line and as a study file."""
 
     @app.callback(Output("download-design", "data"), Input("btn-design", "n_clicks"), State("design-store", "data"),
                   prevent_initial_call=True)
     def download_design(_, store):
-        return dcc.send_string(_design(store).set_line() + "\n", "design.txt") if store else no_update
+        return dcc.send_string(_stored_design(store).set_line() + "\n", "design.txt") if store else no_update
 
     @app.callback(Output("download-toml", "data"), Input("btn-toml", "n_clicks"), State("design-store", "data"),
                   prevent_initial_call=True)
     def download_toml(_, store):
-        return dcc.send_string(_design(store).study_toml(), "design_study.toml") if store else no_update
+        return dcc.send_string(_stored_design(store).study_toml(), "design_study.toml") if store else no_update
+
+
+class _RideJobs:
+    """The page's ride jobs by id: the running ones and the last few finished (a server's
+    requests run in threads: adding and pruning under a lock)."""
+
+    KEEP_DONE = 2             # finished jobs kept besides the one added
+
+    def __init__(self):
+        self._jobs: Dict[str, c.RideJob] = {}
+        self._lock = threading.Lock()
+
+    def add(self, job: c.RideJob) -> None:
+        with self._lock:
+            for old in [k for k, j in self._jobs.items() if j.done][:-self.KEEP_DONE]:
+                self._jobs.pop(old, None)
+            self._jobs[job.id] = job
+
+    def get(self, job_id):
+        """The job of that id, or None (unknown, or pruned)."""
+        return self._jobs.get(job_id)
+
+
+def _ride_callbacks(app: Dash, jobs: _RideJobs) -> None:
+    """The time-domain ride through the FMU: start, progress and result, the CSV."""
 
     @app.callback([Output("ride-job", "data"), Output("ride-interval", "disabled", allow_duplicate=True),
                    Output("ride-message", "children", allow_duplicate=True), Output("btn-csv", "disabled",
@@ -402,13 +449,10 @@ def make_app(reading: str = "stated") -> Dash:
                 dur = float(duration)
             except (TypeError, ValueError):
                 raise c.DesignError(f"--duration {duration!r}: not a number") from None
-            job = c.RideJob(_design(store), str(road_spec or "").strip(), dur).start()
+            job = c.RideJob(_stored_design(store), str(road_spec or "").strip(), dur).start()
         except c.DesignError as exc:
             return no_update, True, c.cli_message(str(exc), "ride"), True
-        with jobs_lock:
-            for old in [k for k, j in jobs.items() if j.done][:-2]:      # keep the last few runs
-                jobs.pop(old, None)
-            jobs[job.id] = job
+        jobs.add(job)
         return job.id, False, "", True
 
     @app.callback([Output("ride-progress", "value"), Output("ride-status", "children"),
@@ -440,6 +484,3 @@ def make_app(reading: str = "stated") -> Dash:
         if job is None or not job.done or job.error:
             return no_update
         return dcc.send_string(job.csv(), "ride.csv")
-
-    app._truckcab_jobs = jobs            # for the tests
-    return app
