@@ -1,7 +1,7 @@
 """Active and semi-active cab suspension control laws (CabController.fmu).
 
 The equations only; the FMI view is cab_controller_fmu.py, the closed loop in
-the frequency domain harness/active.py.  Pure numpy/scipy.
+the frequency domain harness/active/__init__.py (over augmented_plant).  Pure numpy/scipy.
 
 Sign conventions (TruckCab's): the actuator force f_j (N) acts between cab and
 frame at mount j (front, rear), + pushes them apart; the deflection y_j is cab
@@ -152,27 +152,62 @@ def design_model(model: Optional["tm.TruckModel"] = None) -> "tm.TruckModel":
     return model if model is not None else tm.build_model()
 
 
-def lqr_design(p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) -> LinearLaw:
-    """State-feedback gain on the augmented model [x, f, x_w] (module docstring)."""
-    m = design_model(model)
-    if m.suspension != "conventional" or m.n_states != 2 * tm.N_Q:
-        raise ControlError("the lqr law is designed on the conventional-mount model (its state is TruckCab's "
-                           "outputs); use suspension = conventional")
-    Aw, Bw, Cw, Dw = weighting_ss()
-    n, nw = m.n_states, Aw.shape[0]
-    wa = 2 * math.pi * p["actuator_bandwidth"]
-    iaz = m.output_index("seat_az")
-    Caz, Daz = m.Cy[iaz][None, :], m.Df[iaz][None, :]
+@dataclass
+class AugmentedPlant:
+    """TruckCab's linear model with the actuator lags and the Wk weighting filter, the command
+    still open (a law closes the loop).  States X = [x (n, TruckCab's), f (2, the actuator
+    forces), x_w (nw, the filter's)]:
+
+        x'   = A x + Bf f + Bz u + Bv u'
+        f'   = 2 pi f_b (f_cmd - f)
+        x_w' = Aw x_w + Bw seat_az,    seat_az = its row of Cy x + Df f + Dz u + Dv u'
+
+    so X' = A X + B f_cmd + Bz u + Bv u' (u, u': the road inputs, truckcab_model.N_ROAD)."""
+
+    A: np.ndarray       # (N, N), N = n + 2 + nw
+    B: np.ndarray       # (N, 2): the command f_cmd
+    Bz: np.ndarray      # (N, N_ROAD)
+    Bv: np.ndarray      # (N, N_ROAD)
+    n: int
+    nw: int
+
+
+def augmented_plant(model: "tm.TruckModel", bandwidth_hz: float, Aw: np.ndarray, Bw: np.ndarray) -> AugmentedPlant:
+    """The plant [x, f, x_w] of ``model`` with actuators of corner frequency ``bandwidth_hz``
+    and the weighting filter (Aw, Bw) on the seat's vertical acceleration (nw = 0: none).
+    The LQR is designed on it; harness.active closes it with a law for the frequency domain."""
+    n, nw = model.n_states, Aw.shape[0]
+    wa = 2 * math.pi * bandwidth_hz
+    iaz = model.output_index("seat_az")
+    Caz, Daz = model.Cy[iaz][None, :], model.Df[iaz][None, :]
     N = n + 2 + nw
     A = np.zeros((N, N))
-    A[:n, :n] = m.A
-    A[:n, n:n + 2] = m.Bf
+    A[:n, :n] = model.A
+    A[:n, n:n + 2] = model.Bf
     A[n:n + 2, n:n + 2] = -wa * np.eye(2)
     A[n + 2:, :n] = Bw @ Caz
     A[n + 2:, n:n + 2] = Bw @ Daz
     A[n + 2:, n + 2:] = Aw
     B = np.zeros((N, 2))
     B[n:n + 2] = wa * np.eye(2)
+    Bz = np.zeros((N, tm.N_ROAD))
+    Bv = np.zeros((N, tm.N_ROAD))
+    Bz[:n], Bv[:n] = model.Bz, model.Bv
+    Bz[n + 2:], Bv[n + 2:] = Bw @ model.Dz[iaz][None, :], Bw @ model.Dv[iaz][None, :]
+    return AugmentedPlant(A=A, B=B, Bz=Bz, Bv=Bv, n=n, nw=nw)
+
+
+def lqr_design(p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) -> LinearLaw:
+    """State-feedback gain on the augmented model [x, f, x_w] (module docstring; augmented_plant)."""
+    m = design_model(model)
+    if m.suspension != "conventional" or m.n_states != 2 * tm.N_Q:
+        raise ControlError("the lqr law is designed on the conventional-mount model (its state is TruckCab's "
+                           "outputs); use suspension = conventional")
+    Aw, Bw, Cw, Dw = weighting_ss()
+    plant = augmented_plant(m, p["actuator_bandwidth"], Aw, Bw)
+    A, B, n, N = plant.A, plant.B, plant.n, plant.A.shape[0]
+    iaz = m.output_index("seat_az")
+    Caz, Daz = m.Cy[iaz][None, :], m.Df[iaz][None, :]
     # performance outputs: a_w / a_ref, y_j / y_ref
     Cz = np.zeros((3, N))
     Cz[0, :n] = (Dw @ Caz)[0]

@@ -53,25 +53,17 @@ def closed_loop_model(model: tm.TruckModel, law: str, cparams: Optional[Mapping[
     """
     p = cc.check_parameters(law, dict(cparams or {}))
     lin = cc.linear_law(law, p, design)
-    n, nw = model.n_states, lin.Aw.shape[0]
+    plant = cc.augmented_plant(model, p["actuator_bandwidth"], lin.Aw, lin.Bw)
+    n, N = plant.n, plant.A.shape[0]
     rows = [model.output_index(name) for name in cc.INPUTS]
     Cm, Dm, Dmz, Dmv = model.Cy[rows], model.Df[rows], model.Dz[rows], model.Dv[rows]
-    iaz = cc.INPUTS.index("seat_az")
     wa = 2 * np.pi * p["actuator_bandwidth"]
-    N = n + 2 + nw
-    A = np.zeros((N, N))
-    A[:n, :n] = model.A
-    A[:n, n:n + 2] = model.Bf
+    # the law closes the loop on the actuator rows: f' = wa (Ky y + Kf f + Kw x_w - f)
+    A, Bz, Bv = plant.A, plant.Bz, plant.Bv
     A[n:n + 2, :n] = wa * lin.Ky @ Cm
     A[n:n + 2, n:n + 2] = wa * (lin.Ky @ Dm + lin.Kf - np.eye(2))
     A[n:n + 2, n + 2:] = wa * lin.Kw
-    A[n + 2:, :n] = lin.Bw @ Cm[iaz][None, :]
-    A[n + 2:, n:n + 2] = lin.Bw @ Dm[iaz][None, :]
-    A[n + 2:, n + 2:] = lin.Aw
-    Bz = np.zeros((N, tm.N_ROAD)); Bv = np.zeros((N, tm.N_ROAD))
-    Bz[:n], Bv[:n] = model.Bz, model.Bv
     Bz[n:n + 2], Bv[n:n + 2] = wa * lin.Ky @ Dmz, wa * lin.Ky @ Dmv
-    Bz[n + 2:], Bv[n + 2:] = lin.Bw @ Dmz[iaz][None, :], lin.Bw @ Dmv[iaz][None, :]
     no = len(model.output_names)
     Cy = np.zeros((no + 2, N))
     Cy[:no, :n], Cy[:no, n:n + 2] = model.Cy, model.Df
