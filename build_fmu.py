@@ -39,7 +39,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 SRC = HERE / "fmu_src"
-MODEL_FILES = ["truckcab_model.py", "fmi_plumbing.py", "road_input.py"]
+MODEL_FILES = ["truckcab_model.py", "truckcab_stepping.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"

@@ -1,14 +1,15 @@
 """TruckCab: FMI 2.0 co-simulation facade over truckcab_model.
 
-Only the FMI view lives here: which variables exist, what a step does with
-them.  The equations are in truckcab_model.py, the FMI plumbing in
-fmi_plumbing.py, the single-road delay line in road_input.py.
+Only the FMI view lives here: which variables exist and how they map onto the
+stepping engine (registration, getters/setters, the set/get plans of the hot
+calls, validation, the FMU state).  The engine (the packed vector, the exact
+step, RK4, the outputs) is truckcab_stepping.py, the equations truckcab_model.py,
+the FMI plumbing fmi_plumbing.py, the single-road delay line road_input.py.
 """
 from __future__ import annotations
 
 import functools
 import math
-from collections import OrderedDict
 
 import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
@@ -16,7 +17,8 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 import truckcab_model as tm
 from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 from pythonfmu.variables import Real
-from road_input import FrontHistory, pieces
+from road_input import FrontHistory
+from truckcab_stepping import EQUILIBRIUM_TOL, MAX_SUBSTEP_DEFAULT, N_IN, NX_MAX, StepError, Stepper  # noqa: F401
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
@@ -26,9 +28,6 @@ ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
 ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
 ACTUATORS = ["cab_force_front", "cab_force_rear"]
 AXLE_NAMES = ["tractor front axle", "tractor rear axle", "semitrailer first axle", "semitrailer second axle"]
-MAX_SUBSTEP_DEFAULT = 1e-3
-N_IN = 2 * tm.N_ROAD + tm.N_ACT           # 10 inputs: road_z_*, road_v_*, cab_force_*
-NX_MAX = 2 * tm.N_Q + 2                   # largest state (EIC/ECD)
 
 
 @functools.lru_cache(maxsize=None)
@@ -49,26 +48,6 @@ def _output_dependencies():
     return {k: sorted(v, key=order.index) for k, v in deps.items()}
 
 
-def _mount_projection(m, na):
-    """(4, na) map of [u, v, f, x] to the mount deflections and deflection rates (front, rear)."""
-    P = np.zeros((4, na))
-    P[0:2, N_IN:N_IN + tm.N_Q] = m.mount_rows
-    P[2:4, N_IN + tm.N_Q:N_IN + 2 * tm.N_Q] = m.mount_rows
-    return P
-
-
-def _output_matrix(m, s_out):
-    """(n_out, 10 + n): y = Cy x + Dz (u + v s) + Dv v + Df f as one matrix over [u, v, f, x]
-    (s: time since the inputs were set; nonlinear mount forces not included)."""
-    return np.hstack((m.Dz, m.Dz * s_out + m.Dv, m.Df, m.Cy))
-
-
-def _law(p):
-    """Nonlinear mount coefficients (kq5, kq6, kc5, kc6, cn5, cn6): the force beyond the linear
-    one is kq y|y| + kc y^3 + cn y'|y'| (tm.TruckModel.nonlinear_force, with Python floats)."""
-    return p["kq5"], p["kq6"], p["kc5"], p["kc6"], p["cn5"], p["cn6"]
-
-
 class TruckCab(GuardedSlave):
     """Tractor-semitrailer with a suspended cab (9 DOF, planar)."""
 
@@ -84,38 +63,28 @@ class TruckCab(GuardedSlave):
         self.params = dict(tm.DEFAULTS)
         self.suspension = "conventional"
         self.cab_fore_aft = tm.STRUCTURE_DEFAULTS["cab_fore_aft"]
-        self.road_front_only = False
-        self.max_substep = MAX_SUBSTEP_DEFAULT
-        # one vector [u (4), v (4), f (2), x (n), nonlinear mount forces (2)], so that a step
-        # and the outputs are each one matrix product over it; u, v, f, x are views into it
-        self._z = np.zeros(N_IN + NX_MAX + 2)
-        self.u = self._z[0:4]         # road elevation inputs, m
-        self.v = self._z[4:8]         # road rate inputs, m/s
-        self.f = self._z[8:10]        # actuator forces, N
-        self.t = 0.0
-        self.x = None                 # state (a view into _z), built at initialization
-        self.s_out = 0.0              # time since the inputs were applied, for outputs
-        self.history = FrontHistory()
         self._model = None
-        self._disc = OrderedDict()
-        self._fastc = {}              # per-model fast-path matrices (see _fast_step_data/_fast_out_matrix)
-        self._y = None
-        self._f_at_x = None           # nonlinear mount forces at x, kept between fast RK4 steps
-        self._in_slot = {}            # input value reference -> index into _z
+        # time, state, inputs (u, v, f: views into its packed vector z), outputs, the step
+        self.stepper = Stepper(lambda: self.model)
+        self._in_slot = {}            # input value reference -> index into stepper.z
         self._out_row = {}            # output value reference -> output row
-        self._set_plan = {}           # tuple(vrs) -> where the values go in _z (False: not all inputs)
+        self._set_plan = {}           # tuple(vrs) -> where the values go in stepper.z (False: not all inputs)
         self._get_plan = {}           # tuple(vrs) -> output rows (False: not all outputs)
         self._register()
 
+    # the stepper's fields, read-only here (tests and benchmarks read them off the slave)
+    x = property(lambda self: self.stepper.x, doc="The state (a view into stepper.z), None before initialization.")
+    t = property(lambda self: self.stepper.t, doc="The current time, s.")
+    _fastc = property(lambda self: self.stepper.cache, doc="The stepper's step and output maps.")
+
     # -- variables ---------------------------------------------------------
     def _register(self):
-        def inp(slot, name, arr, i, **kw):      # an input: self.<arr>[i], a new value drops the outputs
-            var = self.add_real(name, item_getter(self, arr, i, float), item_setter(self, arr, i, self._inputs_changed),
+        st = self.stepper
+
+        def inp(slot, name, arr, i, **kw):      # an input: stepper.<arr>[i], a new value drops the outputs
+            var = self.add_real(name, item_getter(st, arr, i, float), item_setter(st, arr, i, st.inputs_changed),
                                 **kw)
             self._in_slot[var.value_reference] = slot
-
-        def fixed(attr):                       # a setting: a new value drops the cached step matrices
-            return attr_setter(self, attr, self._fastc.clear)
 
         for i in range(4):
             inp(i, ROAD_Z[i], "u", i, causality=IN, unit="m",
@@ -133,16 +102,18 @@ class TruckCab(GuardedSlave):
             var = self.add_real(name, self._output(k), causality=OUT, unit=unit, description=desc,
                                 depends_on=deps[name])
             self._out_row[var.value_reference] = k
-        self.add_string("suspension", lambda: self.suspension, fixed("suspension"),
+        # a new setting drops the stepper's step and output maps
+        self.add_string("suspension", lambda: self.suspension, attr_setter(self, "suspension", st.clear_caches),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
         self.add_string("cab_fore_aft", lambda: self.cab_fore_aft, attr_setter(self, "cab_fore_aft", self._forget_model),
                         description=tm.STRUCTURE_DESCRIPTIONS["cab_fore_aft"])
-        self.add_boolean("road_front_only", lambda: self.road_front_only, fixed("road_front_only"),
+        self.add_boolean("road_front_only", lambda: st.road_front_only,
+                         attr_setter(st, "road_front_only", st.clear_caches),
                          description="If true only road_z_1/road_v_1 are read; the other axles get them "
                          "delayed by distance/speed (eq. 3)")
-        self.add_real("max_substep", lambda: self.max_substep, fixed("max_substep"), causality=PAR,
-                      unit="s", min=1e-6, max=0.01, variability=Fmi2Variability.fixed,
+        self.add_real("max_substep", lambda: st.max_substep, attr_setter(st, "max_substep", st.clear_caches),
+                      causality=PAR, unit="s", min=1e-6, max=0.01, variability=Fmi2Variability.fixed,
                       description="Largest RK4 substep for nonlinear cab mounts (linear mounts are integrated "
                       "exactly and ignore it)")
         for p in tm.PARAMS:
@@ -151,22 +122,21 @@ class TruckCab(GuardedSlave):
                           unit=p.unit, description=p.description, start=p.default,
                           min=p.lower, max=p.upper)
 
-    def _inputs_changed(self):
-        self.s_out = 0.0
-        self._y = None
-
     def _forget_model(self):
-        self._f_at_x = None
         self._model = None
-        self._disc.clear()
-        self._fastc.clear()
-        self._y = None
+        self.stepper.forget_model()
+
+    def _outputs(self):
+        """All outputs (list) at the current time."""
+        return self.stepper.outputs() if self.fast else self.stepper.generic_outputs()
 
     def _output(self, k):
+        st = self.stepper
+
         def get():
-            if self._y is None:
-                self._y = self._outputs()
-            return float(self._y[k])
+            if st.y is None:
+                st.y = self._outputs()
+            return float(st.y[k])
         return get
 
     # -- fast paths for the hot calls -------------------------------------------
@@ -185,9 +155,10 @@ class TruckCab(GuardedSlave):
                 except TypeError:              # not numbers: the generic path reports it
                     total = math.nan
                 if total - total == 0.0:
-                    self._z[where] = values
-                    self.s_out = 0.0
-                    self._y = None
+                    st = self.stepper
+                    st.z[where] = values
+                    st.s_out = 0.0
+                    st.y = None
                     return
         self._set_values(Real, vrs, values, float)
 
@@ -212,10 +183,11 @@ class TruckCab(GuardedSlave):
             if rows is None:
                 rows = self._plan_get(key)
             if rows is not False:
-                y = self._y
+                st = self.stepper
+                y = st.y
                 if y is None:
                     try:
-                        y = self._y = self._outputs()
+                        y = st.y = st.outputs()
                     except Exception:
                         return super().get_real(vrs)     # reports the problem
                 return [y[i] for i in rows]
@@ -229,165 +201,19 @@ class TruckCab(GuardedSlave):
         return rows
 
     def do_step(self, current_time, step_size):
-        if self.fast and self.mode == "step" and not self.road_front_only:
-            d = self._fastc.get("step")
-            if d is None or d[0] != step_size:
-                d = self._fast_step_data(step_size)
-            t = self.t
-            if d is not None and abs(current_time - t) <= 1e-9 * max(1.0, abs(t)):
-                h, xs, S, zv, buf, xnew, n, rk4 = d
-                try:
-                    # the inputs were checked finite when set: no per-step input check
-                    if rk4 is None:
-                        # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
-                        S.dot(zv, out=buf)
-                        vals = buf.tolist()
-                        y = vals[n:]
-                    else:
-                        f_end = self._rk4_fast(rk4, xnew)
-                        vals = xnew.tolist()
-                    if not math.isfinite(sum(vals)) and not np.all(np.isfinite(xnew)):
-                        raise InputError(f"the state became non-finite in the step from t = {current_time} s; "
-                                         "reduce max_substep or check the parameters")
-                    self._z[xs] = xnew
-                    if rk4 is not None:
-                        # the mount forces at x+ (kept for the next step's first stage) and the outputs
-                        na = rk4[1]
-                        self._z[na], self._z[na + 1] = self._f_at_x = f_end
-                        y = rk4[7].dot(rk4[8]).tolist()
-                    self.t = current_time + h
-                    self.s_out = h
-                    self._y = y
-                except InputError as exc:
-                    self.report(f"fmi2DoStep: {exc}")
-                except Exception as exc:  # a bug must not take the host down
-                    self.report(f"fmi2DoStep: internal error {type(exc).__name__}: {exc}")
+        if self.fast and self.mode == "step":
+            try:
+                # the inputs were checked finite when set: no per-step input check
+                done = self.stepper.fast_step(current_time, step_size)
+            except StepError as exc:
+                self.report(f"fmi2DoStep: {exc}")
+                return True
+            except Exception as exc:  # a bug must not take the host down
+                self.report(f"fmi2DoStep: internal error {type(exc).__name__}: {exc}")
+                return True
+            if done:
                 return True
         return super().do_step(current_time, step_size)   # validation messages, front-only mode
-
-    def _fast_step_data(self, h):
-        """(h, state slice of _z, S, view of _z it multiplies, result buffer, its state part,
-        n states, RK4 data or None), cached per step size; None when h is not a valid step.
-        Linear: S = [Gamma | Phi; C_h] with the outputs y+ = C_h [u, v, f, x] after the step."""
-        if not (0.0 < h < math.inf):
-            return None
-        key = ("step", round(h * 1e12))
-        d = self._fastc.get(key)
-        if d is None:
-            try:
-                d = self._build_step_data(h)
-            except Exception:
-                return None                      # the generic path reports it
-            if len(self._fastc) > 256:
-                self._fastc.clear()
-            self._fastc[key] = d
-        self._fastc["step"] = d
-        return d
-
-    def _build_step_data(self, h):
-        m = self.model
-        n = m.n_states
-        na = N_IN + n
-        xs = slice(N_IN, na)
-        if not m.nonlinear:
-            phi, gamma = self._phi_gamma(h)
-            M = np.hstack((gamma, phi))
-            # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
-            C = _output_matrix(m, h)
-            Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
-            S = np.vstack((M, Cw + C[:, N_IN:] @ M))
-            buf = np.empty(S.shape[0])
-            return h, xs, S, self._z[:na], buf, buf[:n], n, None
-        # RK4 on the augmented linear system X = [u, v, f, x], X' = Aa X + Ga F(P X), whose
-        # u' = v makes every stage's road u0 + v0 s exact.  All stages are linear maps of
-        # Y = [X, F1, F2, F3, F4] (the stage forces, 2 each): precompute them once.
-        nsub = tm.rk4_substeps(m, h, self.max_substep)
-        hs = h / nsub
-        ny = na + 8
-        Aa = np.zeros((na, na))
-        Aa[0:4, 4:8] = np.eye(4)
-        Aa[N_IN:, 0:4], Aa[N_IN:, 4:8], Aa[N_IN:, 8:10], Aa[N_IN:, N_IN:] = m.Bz, m.Bv, m.Bf, m.A
-        Ga = np.zeros((na, 2))
-        Ga[N_IN:] = m.G
-        P = _mount_projection(m, na)
-        X = np.eye(na, ny)
-
-        def F(i):                                   # stage i's forces as a map of Y
-            e = np.zeros((2, ny))
-            e[:, na + 2 * i:na + 2 * i + 2] = np.eye(2)
-            return e
-
-        K1 = Aa @ X + Ga @ F(0)
-        X2 = X + 0.5 * hs * K1
-        K2 = Aa @ X2 + Ga @ F(1)
-        X3 = X + 0.5 * hs * K2
-        K3 = Aa @ X3 + Ga @ F(2)
-        X4 = X + hs * K3
-        K4 = Aa @ X4 + Ga @ F(3)
-        Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
-        stages = (P.copy(), (P @ X2)[:, :na + 2].copy(), (P @ X3)[:, :na + 4].copy(), (P @ X4)[:, :na + 6].copy())
-        work = np.zeros(ny)
-        Cout = np.hstack((_output_matrix(m, h), m.Hy))        # outputs after the step, over [u, v, f, x, F(x)]
-        rk4 = (nsub, na, work, np.empty(na), [(E, work[:na + 2 * i]) for i, E in enumerate(stages)], Xn,
-               _law(m.params), Cout, self._z[:na + 2])
-        return h, xs, None, None, None, np.empty(n), n, rk4
-
-    def _rk4_fast(self, rk4, xnew):
-        """RK4 substeps from _z into xnew; returns the mount forces (F5, F6) at xnew."""
-        nsub, na, w, tmp, stages, Xn, (kq5, kq6, kc5, kc6, cn5, cn6) = rk4[:7]
-        E1 = stages[0][0]
-        w[:na] = self._z[:na]
-        f1 = self._f_at_x                           # the forces at the current x, from the last step
-        for _ in range(nsub):
-            if f1 is None:
-                y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-                f1 = (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                      y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
-            w[na], w[na + 1] = f1
-            f1 = None
-            i = na + 2
-            for E, wv in stages[1:]:                # stage deflections/rates -> stage forces
-                y5, y6, d5, d6 = E.dot(wv).tolist()
-                w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-                w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
-                i += 2
-            Xn.dot(w, out=tmp)
-            w[:na] = tmp
-        xnew[:] = w[N_IN:na]
-        y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-        return (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
-
-    def _outputs(self):
-        """All outputs (list) at the current time."""
-        if not self.fast or self.road_front_only or self.x is None:
-            return self._compute_outputs().tolist()
-        last = self._fastc.get("out")
-        if last is None or last[0] != self.s_out:
-            key = ("out", round(self.s_out * 1e12))
-            last = self._fastc.get(key)
-            if last is None:
-                last = self._fastc[key] = self._build_out_data(self.s_out)
-            self._fastc["out"] = last
-        s_out, C, zv, law, P, i = last
-        if law is not None:               # nonlinear mount forces at x, into the slots after x
-            kq5, kq6, kc5, kc6, cn5, cn6 = law
-            y5, y6, d5, d6 = P.dot(zv[:i]).tolist()
-            self._z[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-            self._z[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
-        return C.dot(zv).tolist()
-
-    def _build_out_data(self, s_out):
-        # y = Cy x + Dz (u + v s) + Dv v + Df f (+ Hy F_nl(x)): one matrix over _z
-        m = self.model
-        na = N_IN + m.n_states
-        nl = m.nonlinear
-        C = np.hstack((_output_matrix(m, s_out),) + ((m.Hy,) if nl else ()))
-        if len(self._fastc) > 256:
-            self._fastc.clear()
-        if not nl:
-            return s_out, C, self._z[:na], None, None, na
-        return s_out, C, self._z[:na + 2], _law(m.params), _mount_projection(m, na), na
 
     # -- validation ----------------------------------------------------------
     def validate_set(self, name, value):
@@ -425,140 +251,59 @@ class TruckCab(GuardedSlave):
                 raise InputError(str(exc)) from None
         return self._model
 
-    def _delays(self):
-        return tm.axle_delays(self.params)
-
-    def _road_now(self):
-        """Road elevation and rate at every axle at the current time (4,), (4,)."""
-        if not self.road_front_only:
-            return self.u + self.v * self.s_out, self.v.copy()
-        z = np.empty(4); v = np.empty(4)
-        z[0], v[0] = self.u[0] + self.v[0] * self.s_out, self.v[0]
-        for j, d in enumerate(self._delays()[1:], start=1):
-            z[j], v[j] = self.history.at(self.t - d) if d > 0 else (z[0], v[0])
-        return z, v
-
-    def _compute_outputs(self):
-        if self.x is None:
-            return np.full(len(tm.OUTPUTS), math.nan)
-        z, v = self._road_now()
-        return self.model.outputs(self.x, z, v, self.f)
-
     def initialize(self):
         self.model   # raises InputError for an invalid combination
-        self.t = self.start_time
-        self.s_out = 0.0
-        z0 = self.u.copy()
-        if self.road_front_only:
-            z0[:] = self.u[0]
-            self.history = FrontHistory(z_flat=self.u[0])
-        self._put_state(self._equilibrium(z0))
-        self._y = None
-
-    def _put_state(self, x):
-        """Store the state in _z; self.x is the view."""
-        self._f_at_x = None                     # the mount forces cached for the fast RK4 step
-        if x is None:
-            self.x = None
-            return
-        n = len(x)
-        self._z[N_IN:N_IN + n] = x
-        self.x = self._z[N_IN:N_IN + n]
-
-    def _equilibrium(self, z0):
-        """Static equilibrium for road elevation z0 and actuator force f: x' = 0, velocities zero."""
-        m = self.model
-        rhs = -(m.Bz @ z0 + m.Bf @ self.f)
-        if not np.any(rhs):
-            return np.zeros(m.n_states)
-        # a purely nonlinear mount (k5 = 0, Table 4's first rows) leaves A singular
-        x = np.linalg.lstsq(m.A, rhs, rcond=None)[0]
-        if m.nonlinear:
-            import scipy.optimize
-            nq = tm.N_Q
-
-            def residual(q):      # static: accelerations zero with velocities zero
-                xx = np.concatenate((q, np.zeros(nq), x[2 * nq:]))
-                return m.derivative(xx, z0, np.zeros(4), self.f)[nq:2 * nq]
-
-            # Levenberg-Marquardt: the cube law's Jacobian is singular at zero deflection
-            sol = scipy.optimize.root(residual, x[:nq], method="lm", options={"xtol": 1e-14, "ftol": 1e-14})
-            x = np.concatenate((sol.x, np.zeros(nq), x[2 * nq:]))
-            left = float(np.abs(residual(sol.x)).max())
-            if left > 1e-3:       # m/s2 (rad/s2): far below what a seat would feel
-                self.report(f"the static equilibrium for the initial road was not found (residual "
-                            f"acceleration {left:.3g}); the run starts with a transient", Fmi2Status.warning)
-        return x
+        left = self.stepper.initialize(self.start_time)
+        if left > EQUILIBRIUM_TOL:
+            self.report(f"the static equilibrium for the initial road was not found (residual "
+                        f"acceleration {left:.3g}); the run starts with a transient", Fmi2Status.warning)
 
     # -- time stepping -------------------------------------------------------
-    def _phi_gamma(self, h):
-        key = round(h * 1e12)
-        hit = self._disc.get(key)
-        if hit is None:
-            hit = tm.step_matrices(self.model, h)
-            self._disc[key] = hit
-            if len(self._disc) > 256:
-                self._disc.popitem(last=False)
-        return hit
-
     def step(self, t, h):
-        if abs(t - self.t) > 1e-9 * max(1.0, abs(self.t)):
-            raise InputError(f"fmi2DoStep at t = {t!r} s but the FMU is at t = {self.t!r} s")
-        bad = [n for n, val in zip(ROAD_Z + ROAD_V + ACTUATORS, np.r_[self.u, self.v, self.f])
+        st = self.stepper
+        if abs(t - st.t) > 1e-9 * max(1.0, abs(st.t)):
+            raise InputError(f"fmi2DoStep at t = {t!r} s but the FMU is at t = {st.t!r} s")
+        bad = [n for n, val in zip(ROAD_Z + ROAD_V + ACTUATORS, np.r_[st.u, st.v, st.f])
                if not math.isfinite(val)]
         if bad:
             raise InputError(f"input {bad[0]} is not finite")
-        m = self.model
-        if self.road_front_only:
-            self.history.record(self.t, self.u[0], self.v[0])
-            delays = self._delays()
-            parts = pieces(self.t, h, delays, self.history)
-        else:
-            parts = [(h, self.u, self.v)]
-        x = self.x
-        for length, u0, v0 in parts:
-            if m.nonlinear:
-                x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
-            else:
-                phi, gamma = self._phi_gamma(length)
-                x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))
-        if not np.all(np.isfinite(x)):
-            raise InputError(f"the state became non-finite in the step from t = {t} s; "
-                             "reduce max_substep or check the parameters")
-        self._put_state(x)
-        self.t = t + h
-        self.s_out = h
-        self._y = None
-        if self.road_front_only:
-            self.history.prune(self.t - self._delays().max() - h)
+        try:
+            st.step(t, h)
+        except StepError as exc:
+            raise InputError(str(exc)) from None
 
     # -- FMU state -------------------------------------------------------
     def state_dict(self):
+        st = self.stepper
         return {"params": dict(self.params), "suspension": self.suspension, "cab_fore_aft": self.cab_fore_aft,
-                "road_front_only": self.road_front_only, "max_substep": self.max_substep,
-                "u": self.u.copy(), "v": self.v.copy(), "f": self.f.copy(), "t": self.t,
-                "x": None if self.x is None else self.x.copy(), "s_out": self.s_out,
-                "history": self.history.state()}
+                "road_front_only": st.road_front_only, "max_substep": st.max_substep,
+                "u": st.u.copy(), "v": st.v.copy(), "f": st.f.copy(), "t": st.t,
+                "x": None if st.x is None else st.x.copy(), "s_out": st.s_out,
+                "history": st.history.state()}
 
     def load_state_dict(self, s):
         validate_state(s)          # as strictly as fmi2Set*: nothing changes unless all of it is valid
+        st = self.stepper
         fore_aft = s.get("cab_fore_aft", tm.STRUCTURE_DEFAULTS["cab_fore_aft"])   # absent in older states
         rebuild = s["params"] != self.params or s["suspension"] != self.suspension or fore_aft != self.cab_fore_aft
+        substep = float(s["max_substep"])
         self.params = dict(s["params"])
         self.suspension = s["suspension"]
         self.cab_fore_aft = fore_aft
-        self.road_front_only = bool(s["road_front_only"])
-        self.max_substep = float(s["max_substep"])
+        st.road_front_only = bool(s["road_front_only"])
+        if substep != st.max_substep:
+            st.clear_caches()               # the RK4 maps hold the substep count
+        st.max_substep = substep
         # in place: the input variables' getters/setters hold these arrays
-        self.u[:] = s["u"]; self.v[:] = s["v"]; self.f[:] = s["f"]
-        self.t = float(s["t"])
-        self._put_state(None if s["x"] is None else np.array(s["x"], dtype=float))
-        self.s_out = float(s["s_out"])
-        self.history = FrontHistory.from_state(s["history"])
+        st.u[:] = s["u"]; st.v[:] = s["v"]; st.f[:] = s["f"]
+        st.t = float(s["t"])
+        st.put_state(None if s["x"] is None else np.array(s["x"], dtype=float))
+        st.s_out = float(s["s_out"])
+        st.history = FrontHistory.from_state(s["history"])
         if rebuild:
             self._forget_model()
-        self._fastc.pop("step", None)       # max_substep may differ
-        self._y = None
+        st.step_data = None
+        st.y = None
 
 
 STATE_KEYS = ("params", "suspension", "road_front_only", "max_substep", "u", "v", "f", "t", "x", "s_out",

@@ -1,0 +1,496 @@
+"""The stepping engine of TruckCab.fmu: one communication step and the outputs, pure numpy.
+
+The facade (truckcab_fmu.py) maps FMI variables onto a ``Stepper`` and calls it; this module
+knows nothing of FMI or pythonfmu (the native C FMU is to mirror it line by line).  The
+equations are truckcab_model.py's: x' = A x + Bz u + Bv u' + Bf f (+ G F_nl),
+y = Cy x + Dz u + Dv u' + Df f (+ Hy F_nl).
+
+The packed vector
+-----------------
+All the engine's inputs and its state live in one float vector ``z`` so that a step and the
+outputs are each one matrix product over a leading slice of it::
+
+    z = [ u (4) | v (4) | f (2) | x (n) | F_nl (2) | unused ]      len(z) = N_Z = 10 + NX_MAX + 2
+          0:4     4:8     8:10    10:na   na:na+2                  na = N_IN + n
+
+u: road elevation under each axle (m), v: its rate (m/s), both set at the start of a step;
+over the step the road is u + v s (s: time since the step began).  f: actuator forces (N),
+held.  x: the state (n = 18, or 20 for the EIC/ECD mounts, see tm.state_count).  F_nl: the
+nonlinear mount forces at x (front, rear), written only for nonlinear mounts.  ``u``, ``v``,
+``f`` and ``x`` are numpy views into ``z``: writing them writes ``z``.
+
+The exact step (linear mounts)
+------------------------------
+With the road linear in time over a step h the discretization is exact:
+x+ = Phi x + Gamma [u; v; f], (Phi, Gamma) = tm.step_matrices(model, h) (one expm of the
+augmented system, cached per h in ``disc``).  The outputs at the end of the step are
+y+ = Dz (u + v h) + Dv v + Df f + Cy x+, also linear in w = z[:na]; so one matrix
+
+    S = [ Gamma | Phi ]        (n rows: x+)
+        [ C_h           ]      (n_out rows: y+),   C_h = [Dz, Dz h + Dv, Df, 0] + Cy [Gamma | Phi]
+
+gives both: buf = S w (``LinearStep``).
+
+RK4 (nonlinear mounts)
+----------------------
+Classical RK4 in n_sub = tm.rk4_substeps(model, h, max_substep) substeps of hs = h / n_sub,
+on the augmented system X = [u, v, f, x] (na values), X' = Aa X + Ga F(P X), whose u' = v
+makes every stage's road u + v s exact.  F is the mount law per mount j,
+
+    F_j = y (kq_j |y| + kc_j y y) + cn_j d |d|      (y, d: the mount's deflection and its rate,
+                                                     (y5, y6, d5, d6) = P X)
+
+(that order of floating-point operations, everywhere).  Every stage is a linear map of
+Y = [X, F1, F2, F3, F4] (na + 8 values: the stage forces, 2 each), precomputed once per h
+(``RK4Step``): stage k's mount deflections are E_k Y[:na + 2 (k - 1)], and the substep's
+end is X+ = Xn Y.  Per substep: F1 = F(E1 X) (after the first substep: the forces at the end
+of the previous one; in a step's first substep the forces kept from the previous step,
+``f_at_x``), F2 = F(E2 Y[:na+2]), F3 = F(E3 Y[:na+4]), F4 = F(E4 Y[:na+6]), X = Xn Y.
+After the last substep x+ = X[10:], F(x+) goes to z[na:na+2] and y+ = C z[:na+2] with
+C = [Dz, Dz h + Dv, Df, Cy, Hy].
+
+The outputs between steps
+-------------------------
+At s_out seconds after the inputs were set (0 after a set, h after a step of h) the outputs
+are y = [Dz, Dz s + Dv, Df, Cy (, Hy)] z[:na (+2)] (``OutputMap``, cached per s_out); for
+nonlinear mounts F(x) is written to z[na:na+2] first.
+
+The generic path
+----------------
+``step`` and ``generic_outputs`` are the plain formulation the fast paths replace (and the
+only one for ``road_front_only``, where the rear axles see the front road delayed and a step
+is split into pieces with straight-line inputs, road_input.pieces): per piece x+ = Phi x +
+Gamma [u; v; f] or tm.rk4_step.  tests/test_fast_paths.py holds the two to 1e-12.
+
+Caches: ``disc`` (Phi, Gamma per h, least recently used of 256 dropped), ``cache`` (the
+LinearStep / RK4Step / OutputMap per h or s_out, cleared beyond 256 entries),
+``step_data`` / ``out_data`` (the ones last used).  ``clear_caches`` drops the step and
+output maps (a new max_substep, road_front_only or suspension), ``forget_model`` everything
+(new parameters).
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Callable, List, Optional, Tuple
+
+import numpy as np
+
+try:                                 # the harness and the tests: fmu_src.truckcab_stepping
+    from . import truckcab_model as tm
+    from .road_input import FrontHistory, pieces
+except ImportError:                  # TruckCab.fmu: flat in resources/, siblings by bare name
+    import truckcab_model as tm
+    from road_input import FrontHistory, pieces
+
+N_IN = 2 * tm.N_ROAD + tm.N_ACT           # 10: u (4), v (4), f (2) at the head of z
+NX_MAX = 2 * tm.N_Q + 2                   # the largest state (EIC/ECD)
+N_Z = N_IN + NX_MAX + 2                   # z: inputs, the largest state, F_nl (2)
+MAX_SUBSTEP_DEFAULT = 1e-3                # s, the largest RK4 substep
+CACHE_LIMIT = 256                         # entries of disc / cache
+EQUILIBRIUM_TOL = 1e-3                    # m/s2 (rad/s2): residual acceleration worth a warning
+
+Law = Tuple[float, float, float, float, float, float]
+
+
+class StepError(ValueError):
+    """A step the engine cannot take: the state became non-finite."""
+
+
+def mount_projection(m: tm.TruckModel, na: int) -> np.ndarray:
+    """(4, na) map of [u, v, f, x] to the mount deflections and deflection rates (front, rear)."""
+    P = np.zeros((4, na))
+    P[0:2, N_IN:N_IN + tm.N_Q] = m.mount_rows
+    P[2:4, N_IN + tm.N_Q:N_IN + 2 * tm.N_Q] = m.mount_rows
+    return P
+
+
+def output_matrix(m: tm.TruckModel, s_out: float) -> np.ndarray:
+    """(n_out, 10 + n): y = Cy x + Dz (u + v s) + Dv v + Df f as one matrix over [u, v, f, x]
+    (s: time since the inputs were set; nonlinear mount forces not included)."""
+    return np.hstack((m.Dz, m.Dz * s_out + m.Dv, m.Df, m.Cy))
+
+
+def mount_law(p) -> Law:
+    """Nonlinear mount coefficients (kq5, kq6, kc5, kc6, cn5, cn6): the force beyond the linear
+    one is kq y|y| + kc y^3 + cn y'|y'| (tm.TruckModel.nonlinear_force, with Python floats)."""
+    return p["kq5"], p["kq6"], p["kc5"], p["kc6"], p["cn5"], p["cn6"]
+
+
+# The per-step-size data.  Plain classes with __slots__ (Python 3.9 has no dataclass(slots=True)):
+# the hot loop reads their fields by name.
+
+@dataclass
+class LinearStep:
+    """The exact step over h for linear mounts: buf = S w, x+ = buf[:n], y+ = buf[n:]."""
+    __slots__ = ("h", "n", "x_slot", "S", "w", "buf", "x_new")
+    h: float
+    n: int                   # states
+    x_slot: slice            # x in z: N_IN:na
+    S: np.ndarray            # (n + n_out, na): [Gamma | Phi] over the outputs after the step C_h
+    w: np.ndarray            # view z[:na]: [u, v, f, x]
+    buf: np.ndarray          # (n + n_out,) the product
+    x_new: np.ndarray        # view buf[:n]
+
+
+@dataclass
+class RK4Step:
+    """RK4 over h for nonlinear mounts, every stage a precomputed linear map of Y (module doc)."""
+    __slots__ = ("h", "n", "x_slot", "n_sub", "na", "Y", "X_end", "E1", "stages", "Xn", "law", "C", "zv",
+                 "x_new")
+    h: float
+    n: int                   # states
+    x_slot: slice            # x in z: N_IN:na
+    n_sub: int               # substeps
+    na: int                  # N_IN + n: length of X, and where F_nl sits in z
+    Y: np.ndarray            # (na + 8,) work vector [X, F1, F2, F3, F4]
+    X_end: np.ndarray        # (na,) the substep's end, Xn Y
+    E1: np.ndarray           # (4, na) X -> (y5, y6, d5, d6): mount deflections and rates
+    stages: List[Tuple[np.ndarray, np.ndarray]]   # stages 2-4: (E_k, view Y[:na + 2 (k - 1)])
+    Xn: np.ndarray           # (na, na + 8) Y -> X after one substep
+    law: Law                 # (kq5, kq6, kc5, kc6, cn5, cn6)
+    C: np.ndarray            # (n_out, na + 2) outputs after the step over [u, v, f, x, F_nl]
+    zv: np.ndarray           # view z[:na + 2]
+    x_new: np.ndarray        # (n,) x after the step
+
+
+@dataclass
+class OutputMap:
+    """The outputs s_out after the inputs were set: y = C w (F_nl(x) written into z first)."""
+    __slots__ = ("s_out", "C", "w", "law", "P", "na")
+    s_out: float
+    C: np.ndarray            # (n_out, na) or (n_out, na + 2) with Hy
+    w: np.ndarray            # view z[:na] or z[:na + 2]
+    law: Optional[Law]       # None for linear mounts
+    P: Optional[np.ndarray]  # (4, na) mount projection, nonlinear mounts only
+    na: int
+
+
+class Stepper:
+    """Time, state, inputs and outputs of one TruckCab instance, and how a step advances them.
+
+    ``get_model`` returns the current tm.TruckModel (the owner builds and caches it, and calls
+    ``forget_model`` when it changes).  Fields: ``z`` (the packed vector, module doc) with its
+    views ``u``, ``v``, ``f``, ``x`` (None before initialization); ``t``; ``s_out`` (time since
+    the inputs were set); ``y`` (the outputs, a list, or None until computed); ``history``
+    (the front road for ``road_front_only``); ``max_substep``.
+    """
+
+    def __init__(self, get_model: Callable[[], tm.TruckModel]):
+        self._get_model = get_model
+        self.z = np.zeros(N_Z)
+        self.u = self.z[0:4]          # road elevation inputs, m
+        self.v = self.z[4:8]          # road rate inputs, m/s
+        self.f = self.z[8:10]         # actuator forces, N
+        self.x = None                 # the state (a view into z), from initialize
+        self.t = 0.0
+        self.s_out = 0.0
+        self.y = None
+        self.road_front_only = False
+        self.max_substep = MAX_SUBSTEP_DEFAULT
+        self.history = FrontHistory()
+        self.disc = OrderedDict()     # round(h * 1e12) -> (Phi, Gamma)
+        self.cache = {}               # ("step" | "out", round(h * 1e12)) -> LinearStep | RK4Step | OutputMap
+        self.step_data = None         # the LinearStep / RK4Step last used
+        self.out_data = None          # the OutputMap last used
+        self.f_at_x = None            # F_nl at x (front, rear), kept between RK4 steps
+
+    @property
+    def model(self) -> tm.TruckModel:
+        return self._get_model()
+
+    # -- caches ---------------------------------------------------------------
+    def clear_caches(self) -> None:
+        """Drop the step and output maps (max_substep, road_front_only or the suspension changed)."""
+        self.cache.clear()
+        self.step_data = self.out_data = None
+
+    def forget_model(self) -> None:
+        """Drop everything derived from the model (its parameters changed)."""
+        self.f_at_x = None
+        self.disc.clear()
+        self.clear_caches()
+        self.y = None
+
+    def inputs_changed(self) -> None:
+        """An input was set: the outputs are those s = 0 after it, not yet computed."""
+        self.s_out = 0.0
+        self.y = None
+
+    def step_matrices(self, h: float) -> Tuple[np.ndarray, np.ndarray]:
+        """(Phi, Gamma) of tm.step_matrices for the current model, cached per h."""
+        key = round(h * 1e12)
+        hit = self.disc.get(key)
+        if hit is None:
+            hit = tm.step_matrices(self.model, h)
+            self.disc[key] = hit
+            if len(self.disc) > CACHE_LIMIT:
+                self.disc.popitem(last=False)
+        return hit
+
+    # -- state ------------------------------------------------------------------
+    def put_state(self, x: Optional[np.ndarray]) -> None:
+        """Store the state in z; self.x is the view (None: not initialized)."""
+        self.f_at_x = None
+        if x is None:
+            self.x = None
+            return
+        n = len(x)
+        self.z[N_IN:N_IN + n] = x
+        self.x = self.z[N_IN:N_IN + n]
+
+    def initialize(self, t0: float) -> float:
+        """Start at t0 in the static equilibrium for the current inputs; returns the residual
+        acceleration that equilibrium leaves (0 for linear mounts; above EQUILIBRIUM_TOL the
+        owner warns that the run starts with a transient)."""
+        self.t = t0
+        self.s_out = 0.0
+        z0 = self.u.copy()
+        if self.road_front_only:
+            z0[:] = self.u[0]
+            self.history = FrontHistory(z_flat=self.u[0])
+        x, left = self.equilibrium(z0)
+        self.put_state(x)
+        self.y = None
+        return left
+
+    def equilibrium(self, z0: np.ndarray) -> Tuple[np.ndarray, float]:
+        """Static equilibrium for road elevation z0 and actuator force f (x' = 0, velocities
+        zero) and the residual acceleration it leaves."""
+        m = self.model
+        rhs = -(m.Bz @ z0 + m.Bf @ self.f)
+        if not np.any(rhs):
+            return np.zeros(m.n_states), 0.0
+        # a purely nonlinear mount (k5 = 0, Table 4's first rows) leaves A singular
+        x = np.linalg.lstsq(m.A, rhs, rcond=None)[0]
+        if not m.nonlinear:
+            return x, 0.0
+        import scipy.optimize
+        nq = tm.N_Q
+
+        def residual(q):      # static: accelerations zero with velocities zero
+            xx = np.concatenate((q, np.zeros(nq), x[2 * nq:]))
+            return m.derivative(xx, z0, np.zeros(4), self.f)[nq:2 * nq]
+
+        # Levenberg-Marquardt: the cube law's Jacobian is singular at zero deflection
+        sol = scipy.optimize.root(residual, x[:nq], method="lm", options={"xtol": 1e-14, "ftol": 1e-14})
+        x = np.concatenate((sol.x, np.zeros(nq), x[2 * nq:]))
+        return x, float(np.abs(residual(sol.x)).max())
+
+    # -- the fast step ------------------------------------------------------------
+    def fast_step(self, t: float, h: float) -> bool:
+        """The step from t to t + h by the precomputed maps; False (nothing changed) when they
+        do not apply: h not a valid step, its maps cannot be built, t not the current time,
+        or road_front_only (the caller takes ``step``).  The inputs are taken as finite (the
+        owner checks them when set).  Raises StepError (nothing changed) for a non-finite state."""
+        if self.road_front_only:
+            return False
+        d = self.step_data
+        if d is None or d.h != h:
+            d = self._step_data(h)
+            if d is None:
+                return False
+        t0 = self.t
+        if not abs(t - t0) <= 1e-9 * max(1.0, abs(t0)):
+            return False
+        z = self.z
+        xnew = d.x_new
+        linear = type(d) is LinearStep
+        if linear:
+            # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
+            d.S.dot(d.w, out=d.buf)
+            vals = d.buf.tolist()
+            y = vals[d.n:]
+        else:
+            f_end = self._rk4(d)
+            vals = xnew.tolist()
+        if not math.isfinite(sum(vals)) and not np.all(np.isfinite(xnew)):
+            raise StepError(f"the state became non-finite in the step from t = {t} s; "
+                            "reduce max_substep or check the parameters")
+        z[d.x_slot] = xnew
+        if not linear:
+            # the mount forces at x+ (kept for the next step's first stage) and the outputs
+            na = d.na
+            z[na], z[na + 1] = self.f_at_x = f_end
+            y = d.C.dot(d.zv).tolist()
+        self.t = t + h
+        self.s_out = h
+        self.y = y
+        return True
+
+    def _step_data(self, h: float):
+        """The LinearStep / RK4Step for h (cached), or None when h is not a valid step or the
+        maps cannot be built (the generic path then reports why)."""
+        if not (0.0 < h < math.inf):
+            return None
+        key = ("step", round(h * 1e12))
+        d = self.cache.get(key)
+        if d is None:
+            try:
+                d = self._build_step(h)
+            except Exception:
+                return None
+            if len(self.cache) > CACHE_LIMIT:
+                self.cache.clear()
+            self.cache[key] = d
+        self.step_data = d
+        return d
+
+    def _build_step(self, h: float):
+        m = self.model
+        n = m.n_states
+        na = N_IN + n
+        xs = slice(N_IN, na)
+        if not m.nonlinear:
+            phi, gamma = self.step_matrices(h)
+            M = np.hstack((gamma, phi))
+            # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
+            C = output_matrix(m, h)
+            Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
+            S = np.vstack((M, Cw + C[:, N_IN:] @ M))
+            buf = np.empty(S.shape[0])
+            return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n])
+        # RK4 on X = [u, v, f, x], X' = Aa X + Ga F(P X); the stages as maps of Y (module doc)
+        nsub = tm.rk4_substeps(m, h, self.max_substep)
+        hs = h / nsub
+        ny = na + 8
+        Aa = np.zeros((na, na))
+        Aa[0:4, 4:8] = np.eye(4)
+        Aa[N_IN:, 0:4], Aa[N_IN:, 4:8], Aa[N_IN:, 8:10], Aa[N_IN:, N_IN:] = m.Bz, m.Bv, m.Bf, m.A
+        Ga = np.zeros((na, 2))
+        Ga[N_IN:] = m.G
+        P = mount_projection(m, na)
+        X = np.eye(na, ny)
+
+        def F(i):                                   # stage i's forces as a map of Y
+            e = np.zeros((2, ny))
+            e[:, na + 2 * i:na + 2 * i + 2] = np.eye(2)
+            return e
+
+        K1 = Aa @ X + Ga @ F(0)
+        X2 = X + 0.5 * hs * K1
+        K2 = Aa @ X2 + Ga @ F(1)
+        X3 = X + 0.5 * hs * K2
+        K3 = Aa @ X3 + Ga @ F(2)
+        X4 = X + hs * K3
+        K4 = Aa @ X4 + Ga @ F(3)
+        Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+        Y = np.zeros(ny)
+        stages = [((P @ X2)[:, :na + 2].copy(), Y[:na + 2]), ((P @ X3)[:, :na + 4].copy(), Y[:na + 4]),
+                  ((P @ X4)[:, :na + 6].copy(), Y[:na + 6])]
+        C = np.hstack((output_matrix(m, h), m.Hy))    # outputs after the step, over [u, v, f, x, F(x)]
+        return RK4Step(h=h, n=n, x_slot=xs, n_sub=nsub, na=na, Y=Y, X_end=np.empty(na), E1=P.copy(),
+                       stages=stages, Xn=Xn, law=mount_law(m.params), C=C, zv=self.z[:na + 2],
+                       x_new=np.empty(n))
+
+    def _rk4(self, d: RK4Step) -> Tuple[float, float]:
+        """d.n_sub RK4 substeps from z into d.x_new; returns the mount forces (F5, F6) there."""
+        na, w, tmp, E1, Xn = d.na, d.Y, d.X_end, d.E1, d.Xn
+        kq5, kq6, kc5, kc6, cn5, cn6 = d.law
+        stages = d.stages
+        w[:na] = self.z[:na]
+        f1 = self.f_at_x                            # the forces at the current x, from the last step
+        for _ in range(d.n_sub):
+            if f1 is None:
+                y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
+                f1 = (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
+                      y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+            w[na], w[na + 1] = f1
+            f1 = None
+            i = na + 2
+            for E, wv in stages:                    # stage deflections/rates -> stage forces
+                y5, y6, d5, d6 = E.dot(wv).tolist()
+                w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
+                w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+                i += 2
+            Xn.dot(w, out=tmp)
+            w[:na] = tmp
+        d.x_new[:] = w[N_IN:na]
+        y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
+        return (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
+                y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+
+    # -- the generic step ---------------------------------------------------------
+    def delays(self) -> np.ndarray:
+        """Road delay of each axle behind the front one, s (4,)."""
+        return tm.axle_delays(self.model.params)
+
+    def step(self, t: float, h: float) -> None:
+        """The step from t to t + h, piece by piece (road_front_only) by the exact step or
+        tm.rk4_step.  The owner has checked t and the inputs; raises StepError (nothing
+        changed) for a non-finite state."""
+        m = self.model
+        if self.road_front_only:
+            self.history.record(self.t, self.u[0], self.v[0])
+            parts = pieces(self.t, h, self.delays(), self.history)
+        else:
+            parts = [(h, self.u, self.v)]
+        x = self.x
+        for length, u0, v0 in parts:
+            if m.nonlinear:
+                x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
+            else:
+                phi, gamma = self.step_matrices(length)
+                x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))
+        if not np.all(np.isfinite(x)):
+            raise StepError(f"the state became non-finite in the step from t = {t} s; "
+                            "reduce max_substep or check the parameters")
+        self.put_state(x)
+        self.t = t + h
+        self.s_out = h
+        self.y = None
+        if self.road_front_only:
+            self.history.prune(self.t - self.delays().max() - h)
+
+    # -- outputs ------------------------------------------------------------------
+    def outputs(self) -> list:
+        """All outputs (a list, tm.OUTPUTS' order) at the current time, by the OutputMap for
+        s_out (the generic formulation for road_front_only or before initialization)."""
+        if self.road_front_only or self.x is None:
+            return self.generic_outputs()
+        o = self.out_data
+        if o is None or o.s_out != self.s_out:
+            key = ("out", round(self.s_out * 1e12))
+            o = self.cache.get(key)
+            if o is None:
+                o = self.cache[key] = self._build_outputs(self.s_out)
+            self.out_data = o
+        law = o.law
+        if law is not None:               # nonlinear mount forces at x, into the slots after x
+            kq5, kq6, kc5, kc6, cn5, cn6 = law
+            i = o.na
+            y5, y6, d5, d6 = o.P.dot(o.w[:i]).tolist()
+            self.z[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
+            self.z[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+        return o.C.dot(o.w).tolist()
+
+    def _build_outputs(self, s_out: float) -> OutputMap:
+        # y = Cy x + Dz (u + v s) + Dv v + Df f (+ Hy F_nl(x)): one matrix over z
+        m = self.model
+        na = N_IN + m.n_states
+        nl = m.nonlinear
+        C = np.hstack((output_matrix(m, s_out),) + ((m.Hy,) if nl else ()))
+        if len(self.cache) > CACHE_LIMIT:
+            self.cache.clear()
+        if not nl:
+            return OutputMap(s_out=s_out, C=C, w=self.z[:na], law=None, P=None, na=na)
+        return OutputMap(s_out=s_out, C=C, w=self.z[:na + 2], law=mount_law(m.params),
+                         P=mount_projection(m, na), na=na)
+
+    def road_now(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Road elevation and rate at every axle at the current time (4,), (4,)."""
+        if not self.road_front_only:
+            return self.u + self.v * self.s_out, self.v.copy()
+        z = np.empty(4); v = np.empty(4)
+        z[0], v[0] = self.u[0] + self.v[0] * self.s_out, self.v[0]
+        for j, d in enumerate(self.delays()[1:], start=1):
+            z[j], v[j] = self.history.at(self.t - d) if d > 0 else (z[0], v[0])
+        return z, v
+
+    def generic_outputs(self) -> list:
+        """All outputs (a list) by tm.TruckModel.outputs; NaN before initialization."""
+        if self.x is None:
+            return [math.nan] * len(tm.OUTPUTS)
+        z, v = self.road_now()
+        return self.model.outputs(self.x, z, v, self.f).tolist()
