@@ -122,7 +122,8 @@ def run_rk4(max_substep, h=2e-3, steps=100, seed=4):
         set_inputs(st, w)
         set_inputs(plain, w)
         u0, v0, f0 = w[:4], w[4:8], w[8:]
-        sol = scipy.integrate.solve_ivp(lambda s, x: m.derivative(x, u0 + v0 * s, v0, f0), (0.0, h), x_ref,
+        sol = scipy.integrate.solve_ivp(lambda s, x, u0=u0, v0=v0, f0=f0: m.derivative(x, u0 + v0 * s, v0, f0),
+                                        (0.0, h), x_ref,
                                         method="DOP853", rtol=1e-13, atol=1e-16)
         x_ref = sol.y[:, -1]
         assert st.fast_step(t, h)
