@@ -18,7 +18,7 @@ import truckcab_model as tm
 from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 from pythonfmu.variables import Real
 from road_input import FrontHistory
-from truckcab_stepping import EQUILIBRIUM_TOL, MAX_SUBSTEP_DEFAULT, N_IN, NX_MAX, StepError, Stepper  # noqa: F401
+from truckcab_stepping import EQUILIBRIUM_TOL, StepError, Stepper
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
