@@ -410,7 +410,7 @@ def cmd_modes(args) -> int:
 
 
 def cmd_build(args) -> int:
-    import build_fmu
+    from harness import build as build_fmu
     from harness.progress import Progress
     with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
         build_fmu.build(args.dest, with_reference=not args.no_reference)

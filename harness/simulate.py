@@ -35,7 +35,7 @@ from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-import build_fmu
+from harness import build as build_fmu
 from fmu_src import truckcab_model as tm
 from harness import interrupts
 from harness.progress import Progress      # the one progress mechanism (harness.active.cosim uses it from here)
