@@ -15,33 +15,44 @@ answers the FMI 2.0 names the harness uses (``FMU3Session``); ``step_loop``
 calls fmi3SetFloat64/fmi3DoStep/fmi3GetFloat64 directly for it.
 
 All pythonfmu instances in one process share one interpreter: run parallel
-work in processes (``run_many``), not threads.
+work in processes (``run_many``, over harness.pool's workers), not threads.
+
+This module is the session and the stepping loop; beside it, each with its own concern:
+harness.fmu_file (which FMU: ``ensure_fmu``, the file checks, ``FMUError``),
+harness.resources (CPUs, memory, ``check_run_size``) and harness.pool (the worker
+processes).  Their public names are re-exported here as the same objects, so
+``harness.simulate`` keeps every path scripts use.
 """
 from __future__ import annotations
 
-import fcntl
 import itertools
 import math
 import os
 import shutil
-import sys
 import tempfile
-import time
-import zipfile
-from contextlib import contextmanager
 from ctypes import byref
 from pathlib import Path
 from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from harness import build as build_fmu
 from fmu_src import truckcab_model as tm
 from harness import interrupts
-from harness.progress import Progress      # the one progress mechanism (harness.active.cosim uses it from here)
+from harness.errors import BadFile, BadOption, OutOfRange
+# the FMU file (FMUError, ensure_fmu, the checks), the machine's resources and the worker
+# pool have their own modules; their names are re-exported here, the same objects, since
+# harness.simulate is the path scripts use (docs/architecture.md, "Stable Python paths")
+from harness.fmu_file import FMUError, check_fmu_file, check_fmu_variables, ensure_fmu  # noqa: F401
+from harness.pool import die_with_parent, run_pool  # noqa: F401
+from harness.progress import Progress
+from harness.resources import (BASE_BYTES, BYTES_PER_OUTPUT, BYTES_PER_STEP_FIXED,  # noqa: F401
+                               RIDE_OUTPUT_COUNT, available_memory, cgroup_memory_left,
+                               check_inputs_memory, check_run_size, max_workers, memory_needed,
+                               run_steps, usable_cpus)
 from harness.road import Road
 
 RIDE_OUTPUTS = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear")
+assert len(RIDE_OUTPUTS) == RIDE_OUTPUT_COUNT       # memory_needed's default count of outputs
 STROKE_OUTPUTS = tm.STROKE_OUTPUTS
 ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
 ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
@@ -57,222 +68,6 @@ def ride_outputs(suspension: str) -> tuple:
     for EIC/ECD the strokes (for a conventional mount they are the deflections).  Here, beside
     the FMU loop, so that a ride's start imports neither scipy nor the frequency domain."""
     return RIDE_OUTPUTS + (STROKE_OUTPUTS if suspension != "conventional" else ())
-
-
-class FMUError(RuntimeError):
-    """The FMU reported an error; the message is the FMU's own log text."""
-
-
-def check_fmu_file(path: Path) -> Path:
-    """Raise FMUError unless ``path`` is a readable FMU archive (a zip with a modelDescription.xml)."""
-    path = Path(path)
-    if path.is_dir():
-        raise FMUError(f"FMU {path} is a folder, not an .fmu file")
-    if not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
-    from harness.road import regular_file
-    try:
-        regular_file(path, "FMU")              # a FIFO or a device would block the zip reader
-    except ValueError as exc:
-        raise FMUError(str(exc)) from None
-    try:
-        with zipfile.ZipFile(path) as z:
-            if "modelDescription.xml" not in z.namelist():
-                raise FMUError(f"FMU {path} is not an FMU: the archive has no modelDescription.xml")
-    except zipfile.BadZipFile:
-        raise FMUError(f"FMU {path} is not an FMU: not a zip archive") from None
-    except OSError as exc:
-        raise FMUError(f"FMU {path}: cannot read it: {exc.strerror or exc}") from None
-    return path
-
-
-def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu") -> None:
-    """Raise FMUError unless the FMU at ``path`` has the variables ``names`` (an FMU of
-    another model is named as such, before it is run)."""
-    from fmpy import read_model_description
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:
-        raise FMUError(f"{option} {path}: cannot read its model description: {exc}") from None
-    have = {v.name for v in md.modelVariables}
-    missing = [n for n in names if n not in have]
-    if missing:
-        raise FMUError(f"{option} {path}: not a TruckCab FMU (model {md.modelName!r} has no "
-                       f"{', '.join(missing)}): give TruckCab.fmu (python build_fmu.py)")
-
-
-@contextmanager
-def _build_lock(fmu: Path):
-    """Exclusive lock on ``<fmu>.lock`` beside the FMU: one process builds, the others wait
-    (polling, so that an interrupt is still acted on) and then use its build."""
-    fmu.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(fmu.with_name(fmu.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        while True:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                interrupts.check()
-                time.sleep(0.05)
-        yield
-    finally:
-        os.close(fd)          # releases the lock
-
-
-def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool = True) -> Path:
-    """Path of a built FMU.  rebuild: 'auto' builds when missing or when the
-    sources changed since it was built, 'never' only checks, 'always' builds.
-    Builds take a lock beside the FMU, so concurrent runs build it once.  A command
-    resolves its FMU once: a later call for the same, unchanged file returns at once."""
-    path = Path(path) if path else build_fmu.default_fmu_path()
-    state = _file_state(path)
-    if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
-        return path
-    here = path.absolute()          # dist/fmi3/TruckCab.fmu is built with dist/TruckCab.fmu: one build, one lock
-    default = here in (build_fmu.default_fmu_path().absolute(), build_fmu.default_fmu3_path().absolute())
-    target = build_fmu.default_fmu_path() if here == build_fmu.default_fmu3_path().absolute() else path
-    if rebuild == "always" or (rebuild == "auto" and default and build_fmu.is_stale(path)):
-        with _build_lock(target):
-            if rebuild == "always" or build_fmu.is_stale(path):     # another process may have built it
-                with Progress(None, f"building {target} (sources changed or first run, about 10 s)"):
-                    build_fmu.build(target, quiet=quiet)
-    elif not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
-    elif default and build_fmu.is_stale(path):
-        print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
-    check_fmu_file(path)
-    _RESOLVED[str(path.absolute())] = _file_state(path)
-    return path
-
-
-_RESOLVED: Dict[str, tuple] = {}       # FMU path -> its file's state when ensure_fmu last checked it
-
-
-def _file_state(path: Path):
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return (st.st_ino, st.st_size, st.st_mtime_ns)
-
-
-# memory of a run, per communication step (bytes): the result (time and 4 road columns, 40)
-# plus 8 per output; a random road's elevation and rate under 4 axles (64), its half
-# spectrum (8) and the inverse FFT's work space, up to 152 for a record length with a large
-# prime factor (numpy's pocketfft then uses Bluestein's algorithm; 24 for a smooth length)
-BYTES_PER_STEP_FIXED = 40 + 64 + 8 + 152
-BYTES_PER_OUTPUT = 8
-BASE_BYTES = 300e6          # interpreter, numpy/scipy/matplotlib, the FMU's own copy of them
-
-
-def usable_cpus() -> int:
-    """CPUs this process may run on (its affinity mask, else the machine's count)."""
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def max_workers() -> int:
-    """Worker processes the machine can hold: four per usable CPU, and no more than
-    available memory over one worker's base memory (interpreter, numpy, the FMU)."""
-    by_memory = available_memory() / BASE_BYTES
-    return max(1, int(min(4 * usable_cpus(), by_memory if math.isfinite(by_memory) else 1e9)))
-
-
-def run_steps(duration: float, step: float) -> int:
-    """Number of rows (communication points, the initial one included) of a run."""
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration = {duration!r} s: must be > 0")
-    if not (step > 0 and step < duration):
-        raise ValueError(f"step = {step!r} s: must be > 0 and shorter than the duration {duration} s")
-    return int(round(duration / step)) + 1
-
-
-def memory_needed(rows: int, n_outputs: int = len(RIDE_OUTPUTS)) -> float:
-    """Estimated peak memory (bytes) of a run with ``rows`` points and ``n_outputs`` outputs."""
-    return BASE_BYTES + rows * (BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs)
-
-
-def cgroup_memory_left(proc: str = "/proc/self/cgroup", fs: str = "/sys/fs/cgroup") -> float:
-    """Memory the process's cgroup and its ancestors still allow, bytes: the least over them
-    of limit - usage (cgroup v2: memory.max - memory.current; v1: memory.limit_in_bytes -
-    memory.usage_in_bytes); inf without a limit."""
-    left = math.inf
-    try:
-        with open(proc) as fh:
-            entries = [line.rstrip("\n").split(":", 2) for line in fh]
-    except OSError:
-        return left
-    for _, controllers, rel in (e for e in entries if len(e) == 3):
-        if controllers == "":
-            root, files = Path(fs), ("memory.max", "memory.current")
-        elif "memory" in controllers.split(","):
-            root, files = Path(fs) / "memory", ("memory.limit_in_bytes", "memory.usage_in_bytes")
-        else:
-            continue
-        here = root / rel.lstrip("/")
-        if not here.is_dir():
-            here = root                  # a container sees its own group as the root
-        while True:
-            try:
-                limit = (here / files[0]).read_text().strip()
-                if limit != "max" and float(limit) < 2 ** 60:
-                    used = float((here / files[1]).read_text().strip() or 0)
-                    left = min(left, float(limit) - used)
-            except (OSError, ValueError):
-                pass
-            if here == root or root not in here.parents:
-                break
-            here = here.parent
-    return max(left, 0.0)
-
-
-def available_memory() -> float:
-    """Memory this process may still use, bytes: MemAvailable, capped by the cgroup's
-    memory.max (what the container allows) and by RLIMIT_AS."""
-    avail = cgroup_memory_left()
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    avail = min(avail, float(line.split()[1]) * 1024)
-    except OSError:
-        pass
-    try:
-        import resource
-        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-        if soft != resource.RLIM_INFINITY:
-            avail = min(avail, float(soft))
-    except (ImportError, ValueError, OSError):
-        pass
-    return avail
-
-
-def check_inputs_memory(need: float, what: str) -> None:
-    """Refuse (ValueError) an input that would not fit in memory (what: the option and value)."""
-    have = available_memory()
-    if BASE_BYTES + need > 0.9 * have:
-        raise ValueError(f"{what} needs about {(BASE_BYTES + need) / 1e9:.3g} GB of memory to read, "
-                         f"{have / 1e9:.3g} GB are available: use a shorter or coarser profile")
-
-
-def check_run_size(duration: float, step: float, n_outputs: int = len(RIDE_OUTPUTS),
-                   extra_bytes: float = 0.0) -> int:
-    """Refuse (ValueError, one line) a run whose memory estimate (plus ``extra_bytes``, the
-    inputs held during the run, e.g. a CSV profile) does not fit; returns its rows."""
-    rows = run_steps(duration, step)
-    need, have = memory_needed(rows, n_outputs) + extra_bytes, available_memory()
-    if need > 0.9 * have:
-        per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
-        fit = max(0.0, (0.9 * have - BASE_BYTES - extra_bytes) / per)
-        raise ValueError(f"--duration {duration:g} s at --step {step:g} s is {rows:.3g} steps and needs about "
-                         f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available: shorten --duration "
-                         f"or use a larger --step (at most {fit:.3g} steps, e.g. --duration "
-                         f"{fit * step:.3g} at this step)")
-    return rows
-
 
 
 class _Report:
@@ -327,6 +122,29 @@ def fmi_major(md) -> int:
     return 3 if str(md.fmiVersion).startswith("3") else 2
 
 
+def fmi2_callbacks(messages: list):
+    """fmpy's fmi2CallbackFunctions for fmi2Instantiate whose logger appends each message of
+    the FMU, as (status, category, text) with the printf-style arguments formatted (fmpy's
+    logger proxy), to ``messages``; memory from calloc/free.  Keep the returned structure
+    as long as the instance lives (it holds the C callbacks).  FMUSession's instances use it,
+    and so can a test driving an FMU2Slave of its own."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    def logger(component, instance, status, category, message):
+        messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))     # formats the FMU's printf-style messages
+    cb.python_logger = logger     # kept with the structure (the C proxy now holds the logger's pointer)
+    return cb
+
+
 class FMUSession:
     """One extracted TruckCab FMU (FMI 2.0 or 3.0) and one reusable instance.
 
@@ -367,7 +185,7 @@ class FMUSession:
                     fmu.instantiate(logMessage=self._log3)
                 else:
                     from fmpy.fmi2 import FMU2Slave
-                    self._callbacks = self._make_callbacks()
+                    self._callbacks = fmi2_callbacks(self.messages)
                     fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir, modelIdentifier=ident,
                                     instanceName=instance_name)
                     fmu.instantiate(callbacks=self._callbacks)
@@ -377,29 +195,15 @@ class FMUSession:
             self.close()
             raise
 
-    def _make_callbacks(self):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
-
-        def logger(component, instance, status, category, message):
-            self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))     # formats the FMU's printf-style messages
-        self._logger_ref = logger
-        return cb
-
     def _log3(self, env, status, category, message):
         """FMI 3.0 log callback (the message is complete text, no printf arguments)."""
         self.messages.append((status, (category or b"").decode(errors="replace"),
                               (message or b"").decode(errors="replace")))
 
-    def _call(self, fn, *args):
+    def call(self, fn, *args):
+        """``fn(*args)``: a method of this session's fmpy instance (``self.fmu.setReal``, ...),
+        with an error of the FMU raised as FMUError carrying the error messages the FMU
+        logged during the call (fmpy's own exception only names the function)."""
         n0 = len(self.messages)
         try:
             return fn(*args)
@@ -412,10 +216,10 @@ class FMUSession:
         start_time (s), fmi2EnterInitializationMode.  Start values go in next, then
         fmi2ExitInitializationMode; ``run`` and ``cosim.System.run`` both start here."""
         if not self._fresh:
-            self._call(self.fmu.reset)
+            self.call(self.fmu.reset)
         self._fresh = False
-        self._call(self.fmu.setupExperiment, None, start_time)
-        self._call(self.fmu.enterInitializationMode)
+        self.call(self.fmu.setupExperiment, None, start_time)
+        self.call(self.fmu.enterInitializationMode)
 
     def set(self, names: Sequence[str], values: Sequence) -> None:
         """Set variables of any FMI type by name, one call per type (Real, Integer,
@@ -423,7 +227,7 @@ class FMUSession:
         groups: Dict[str, List[int]] = {}
         for i, n in enumerate(names):
             if n not in self.vars:
-                raise ValueError(f"{self.path.name} has no variable {n!r}")
+                raise BadOption(f"{self.path.name} has no variable {n!r}")
             groups.setdefault(self.vars[n].type, []).append(i)
         f = self.fmu
         fns = {"Real": (f.setReal, float), "Integer": (f.setInteger, int), "Boolean": (f.setBoolean, bool),
@@ -431,7 +235,7 @@ class FMUSession:
                "Float64": (f.setReal, float), "Int32": (f.setInteger, int)}      # FMI 3.0 type names
         for t, idx in groups.items():
             fn, conv = fns[t]
-            self._call(fn, [self.vr[names[i]] for i in idx], [conv(values[i]) for i in idx])
+            self.call(fn, [self.vr[names[i]] for i in idx], [conv(values[i]) for i in idx])
 
     # -- one run -------------------------------------------------------------
     def run(self, z: np.ndarray, v: np.ndarray, dt: float, params: Optional[Mapping[str, float]] = None,
@@ -471,15 +275,15 @@ class FMUSession:
         if it has one) or a new array.  on_rows(k) after each piece: rows 0..k-1 of the
         outputs are complete.  Interrupts are acted on between steps."""
         if not (dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"step = {dt!r} s: must be > 0")
+            raise OutOfRange(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
         if missing:
-            raise ValueError(f"FMU {self.path} has no output(s) {', '.join(missing)} (is it a TruckCab FMU? "
+            raise BadFile(f"FMU {self.path} has no output(s) {', '.join(missing)} (is it a TruckCab FMU? "
                              f"its outputs: {', '.join(n for n, var in self.vars.items() if var.causality == 'output')})")
         if params:
             unknown = [k for k in params if k not in self.vr]
             if unknown:
-                raise ValueError(f"unknown parameter(s) {', '.join(unknown)}")
+                raise BadOption(f"unknown parameter(s) {', '.join(unknown)}")
         if out is None:
             out = np.empty(n, dtype=[("time", float)] + [(o, float) for o in outputs])
         if "time" in (out.dtype.names or ()):
@@ -491,16 +295,16 @@ class FMUSession:
             first = next(it)
             f = self.fmu
             self.begin(start_time)
-            self._call(f.setString, [self.vr["suspension"]], [suspension])
-            self._call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
+            self.call(f.setString, [self.vr["suspension"]], [suspension])
+            self.call(f.setBoolean, [self.vr["road_front_only"]], [bool(road_front_only)])
             if params:
                 # structural choices (tm.STRUCTURES, e.g. cab_fore_aft) are String variables
                 strings = {k: v for k, v in params.items() if k in tm.STRUCTURES}
                 reals = {k: v for k, v in params.items() if k not in tm.STRUCTURES}
                 if strings:
-                    self._call(f.setString, [self.vr[k] for k in strings], [str(x) for x in strings.values()])
+                    self.call(f.setString, [self.vr[k] for k in strings], [str(x) for x in strings.values()])
                 if reals:
-                    self._call(f.setReal, [self.vr[k] for k in reals], [float(x) for x in reals.values()])
+                    self.call(f.setReal, [self.vr[k] for k in reals], [float(x) for x in reals.values()])
             in_vr = [self.vr[k] for k in (ROAD_Z[:ncol] + ROAD_V[:ncol])]
             if first[2] is not None:              # one batch of inputs per step
                 in_vr += [self.vr["cab_force_front"], self.vr["cab_force_rear"]]
@@ -512,8 +316,8 @@ class FMUSession:
                 return np.ascontiguousarray(np.hstack(cols))
 
             first_in = batch(*first)
-            self._call(f.setReal, in_vr, first_in[0].tolist())
-            self._call(f.exitInitializationMode)
+            self.call(f.setReal, in_vr, first_in[0].tolist())
+            self.call(f.exitInitializationMode)
             out_vr = [self.vr[o] for o in outputs]
             # progress: True (a line on stderr) or a callable(steps done) (run_many's workers report so)
             bar = _Report(progress) if callable(progress) else \
@@ -547,7 +351,7 @@ class FMUSession:
                 bar.close()
             if row != n - 1:
                 raise ValueError(f"the road inputs have {row + 1} rows: need {n}")
-            self._call(f.terminate)
+            self.call(f.terminate)
         return out
 
     def close(self):
@@ -570,11 +374,12 @@ class FMUSession:
 
 def _raw(fmu, name: str, *argtypes):
     """The FMU's own C function ``name`` with plain argument types (addresses as integers),
-    bypassing fmpy's per-call wrapper."""
+    bypassing fmpy's per-call wrapper: bound here from the FMU's shared library, which fmpy
+    loads as the public ``fmu.dll`` (a ctypes.CDLL); nothing of fmpy's private bindings
+    (``fmu._functions``) is used."""
     import ctypes
-    fn = fmu._functions[name]          # fmpy's ctypes binding of the FMU's symbol
     proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, *argtypes)
-    return proto(ctypes.cast(fn, ctypes.c_void_p).value)
+    return proto((name, fmu.dll))
 
 
 def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[int], out: np.ndarray,
@@ -604,7 +409,7 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
     nin, nout = len(in_vr), len(out_vr)
     a_in, a_out = inputs.ctypes.data, out.ctypes.data
     row_in, row_out = inputs.strides[0], out.strides[0]
-    if "fmi3DoStep" in fmu._functions:
+    if hasattr(fmu, "fmi3DoStep"):              # fmpy's FMU3Slave (FMU2Slave has fmi2DoStep)
         _step_loop3(fmu, comp, vin, nin, a_in, row_in, vout, nout, a_out, row_out, n, start_time, dt, progress)
         return
     set_real = _raw(fmu, "fmi2SetReal", c_void_p, c_size_t, c_void_p)
@@ -691,64 +496,11 @@ def simulate(road: Road, speed: float, duration: float, step: float = 0.001,
     return out
 
 
-_in_job = False        # a pool worker is running a job (else it waits for one)
-
-
-_steps_done = None      # a pool worker's shared step counter (run_many's progress)
-
-
-def die_with_parent(parent: int, signum: int = 15) -> None:
-    """Ask Linux to send ``signum`` to this process when its parent dies
-    (prctl PR_SET_PDEATHSIG), and leave at once if ``parent`` is already gone."""
-    import ctypes
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signum, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):                                    # not Linux
-        pass
-    if os.getppid() != parent:
-        os._exit(128 + signum)
-
-
-def _worker_init(parent: Optional[int] = None, counter=None):
-    """Pool workers: SIGTERM (the pool's terminate, or the parent's death) during a job is
-    acted on between steps, so the worker's FMU extraction folder is removed; an idle worker
-    just leaves (the pool terminates its idle workers at every normal end, too); SIGINT is
-    left to the parent.  counter: the shared step count of run_many's progress."""
-    import signal
-    global _steps_done
-    _steps_done = counter
-    interrupts.install()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def on_term(signum, frame):
-        if _in_job:
-            interrupts._handler(signum, frame)
-        else:
-            os._exit(128 + signum)
-    signal.signal(signal.SIGTERM, on_term)
-    if parent is not None:
-        die_with_parent(parent)        # a killed parent (SIGKILL) does not leave us computing
-
-
-def _worker(job):
-    global _in_job
+def _run_job(job, report=None):
+    """One of run_many's jobs in a worker: its own session of the FMU, ``simulate(**kwargs)``."""
     kwargs, fmu = job
-    _in_job = True
-    try:
-        report = None
-        if _steps_done is not None:
-            last = [0]
-
-            def report(done):
-                with _steps_done.get_lock():
-                    _steps_done.value += done - last[0]
-                last[0] = done
-        with FMUSession(fmu, rebuild="never") as s:
-            return simulate(session=s, progress=report or False, **kwargs)
-    except interrupts.Interrupted as exc:     # cleaned up above; leave without a traceback
-        os._exit(exc.exit_status)
-    finally:
-        _in_job = False
+    with FMUSession(fmu, rebuild="never") as s:
+        return simulate(session=s, progress=report or False, **kwargs)
 
 
 def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Optional[int] = None,
@@ -761,29 +513,11 @@ def run_many(jobs: Iterable[Dict], fmu: Optional[Path] = None, processes: Option
     process, which must see the FMU at the same path (shared file system) or have
     its own build (``TRUCKCAB_FMU``).
     progress: a progress line (harness.progress) over the steps of all local jobs.
+    The workers are harness.pool's.
     """
     path = ensure_fmu(fmu)
     jobs = [(dict(j), path) for j in jobs]
     if client is not None:
-        futures = client.map(_worker, jobs, pure=False)
-        return client.gather(futures)
-    import multiprocessing as mp
-    ctx = mp.get_context("spawn")
-    counter = ctx.Value("q", 0)
+        return run_pool(_run_job, jobs, client=client)
     total = sum(run_steps(j["duration"], j.get("step", 0.001)) - 1 for j, _ in jobs)
-    processes = processes or min(len(jobs), usable_cpus()) or 1
-    with Progress(total, label, unit="steps", enabled=progress) as bar, \
-            ctx.Pool(processes, initializer=_worker_init, initargs=(os.getpid(), counter)) as pool:
-        pending = pool.map_async(_worker, jobs)
-        while not pending.ready():
-            pending.wait(0.2)
-            bar.update(counter.value)
-        results = pending.get()
-        bar.update(counter.value)
-        # a normal end lets the workers take the pool's end-of-work marker and leave; the
-        # with's terminate (SIGTERM to every worker) is then only for errors and interrupts:
-        # an idle worker killed inside the task queue's read holds its lock for good, and a
-        # sibling waiting on that lock hung the pool's join (seen once, in a fresh-clone CI run)
-        pool.close()
-        pool.join()
-        return results
+    return run_pool(_run_job, jobs, processes, progress=progress, label=label, total=total)

@@ -44,12 +44,12 @@ class RawFMU:
     def __init__(self, fmu_path, name="raw"):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
-        from harness.simulate import FMUSession
+        from harness.simulate import fmi2_callbacks
         self.md = read_model_description(str(fmu_path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.dir = extract(str(fmu_path))
         self.messages = []
-        self._cb = FMUSession._make_callbacks(self)
+        self._cb = fmi2_callbacks(self.messages)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=name)
         self.fmu.instantiate(callbacks=self._cb)

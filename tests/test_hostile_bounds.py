@@ -15,6 +15,7 @@ import pytest
 import scipy.signal
 
 from harness import iso2631 as iso
+from harness import resources
 from harness import simulate as sim
 from harness.cli import main
 
@@ -113,7 +114,7 @@ def test_chunked_welch_and_mtvv_equal_scipy_and_the_running_rms():
 ])
 def test_runs_that_would_not_fit_are_refused_up_front(capsys, monkeypatch, tmp_path, argv, fake_gb):
     if fake_gb is not None:
-        monkeypatch.setattr(sim, "available_memory", lambda: fake_gb * 1e9)
+        monkeypatch.setattr(resources, "available_memory", lambda: fake_gb * 1e9)
     code = main(["ride", *argv, "--out", str(tmp_path / "o")])
     out, err = capsys.readouterr()
     assert code == 2 and out == "" and err.count("\n") == 1
@@ -167,7 +168,7 @@ def test_a_csv_profile_counts_in_the_memory_estimate_before_it_is_read(capsys, t
     read = []
     import harness.road
     monkeypatch.setattr(harness.road.MeasuredRoad, "from_csv", classmethod(lambda cls, path: read.append(path)))
-    monkeypatch.setattr(sim, "available_memory", lambda: sim.BASE_BYTES + 1e6)   # 1 MB beyond the base
+    monkeypatch.setattr(resources, "available_memory", lambda: sim.BASE_BYTES + 1e6)   # 1 MB beyond the base
     assert main(["ride", "--road", f"csv:{p}", "--duration", "3"]) == 2
     err = capsys.readouterr().err
     assert f"--road csv:{p} needs about" in err and "GB of memory to read" in err and not read
@@ -193,7 +194,7 @@ def test_the_cgroup_limit_is_the_memory_available(tmp_path):
 
 
 def test_a_run_that_does_not_fit_the_cgroup_is_refused_up_front(capsys, monkeypatch):
-    monkeypatch.setattr(sim, "cgroup_memory_left", lambda: 350e6)
+    monkeypatch.setattr(resources, "cgroup_memory_left", lambda: 350e6)
     assert main(["ride", "--road", "bump:at=10", "--duration", "3000", "--step", "0.001"]) == 2
     err = capsys.readouterr().err
     assert "GB of memory" in err and "0.35 GB are available" in err

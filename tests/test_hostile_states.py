@@ -117,13 +117,13 @@ def test_road_profile_refuses_a_negative_seed_when_it_is_set(all_fmus, tmp_path)
     from fmpy import extract, read_model_description
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave
-    from harness.simulate import FMUSession
+    from harness.simulate import fmi2_callbacks
     fmu = all_fmus / "RoadProfile.fmu"
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     holder = type("H", (), {})()
     holder.messages = []
-    cb = FMUSession._make_callbacks(holder)
+    cb = fmi2_callbacks(holder.messages)
     d = extract(str(fmu), unzipdir=str(tmp_path / "rp"))
     f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="rp")
     f.instantiate(callbacks=cb)

@@ -87,7 +87,7 @@ def test_the_walker_sees_a_circle():
     g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert cycles(g) == [["a", "b", "c"]]
     real = import_graph()
-    assert "harness.simulate" in real["harness.sweep"] and "harness.build" in real["build_fmu"]
+    assert "harness.simulate" in real["harness.sweep"] and "harness.build" in real["harness.fmu_file"]
     assert "harness.sweep.study" in real["harness.sweep"]                # a package's own submodule
     assert "fmu_src.truckcab_model" in real["fmu_src.truckcab_fmu"]      # a bare sibling import
 

@@ -36,7 +36,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from harness import interrupts
-from harness.simulate import FMUError, FMUSession, Progress
+from harness.progress import Progress
+from harness.simulate import FMUError, FMUSession
 
 
 def _deferred(fn):
@@ -175,11 +176,11 @@ class System:
                 s.set(list(start), list(start.values()))
             if c.name in ext:
                 vrs, arr = ext[c.name]
-                s._call(s.fmu.setReal, vrs, arr[0].tolist())
+                s.call(s.fmu.setReal, vrs, arr[0].tolist())
         for c in self.components:
             s = self.sessions[c.name]
             self._transfer(c.name)
-            s._call(s.fmu.exitInitializationMode)
+            s.call(s.fmu.exitInitializationMode)
 
         sessions = list(self.sessions.values())
 
@@ -231,7 +232,7 @@ class System:
         finally:
             bar.close()
         for s in sessions:
-            s._call(s.fmu.terminate)
+            s.call(s.fmu.terminate)
         out = {"time": {"t": start_time + step * np.arange(n_steps + 1)}}
         for cname, names in record.items():
             out[cname] = {n: data[cname][:, i] for i, n in enumerate(names)}

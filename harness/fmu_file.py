@@ -1,0 +1,120 @@
+"""Which FMU file a run uses, and whether it can be used.
+
+``ensure_fmu`` resolves a command's FMU once: the default (dist/TruckCab.fmu, or
+``TRUCKCAB_FMU``) is built by harness.build when it is missing or older than its sources,
+under a lock beside it so that concurrent runs build it once; any FMU is checked to be a
+readable FMU archive (``check_fmu_file``) and, where a command needs TruckCab's variables,
+to have them (``check_fmu_variables``).  ``FMUError``: the FMU (or its file) failed.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import sys
+import time
+import zipfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Dict, Optional, Sequence
+
+from harness import build
+from harness import interrupts
+from harness.progress import Progress
+
+
+class FMUError(RuntimeError):
+    """The FMU reported an error; the message is the FMU's own log text."""
+
+
+def check_fmu_file(path: Path) -> Path:
+    """Raise FMUError unless ``path`` is a readable FMU archive (a zip with a modelDescription.xml)."""
+    path = Path(path)
+    if path.is_dir():
+        raise FMUError(f"FMU {path} is a folder, not an .fmu file")
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    from harness.road import regular_file
+    try:
+        regular_file(path, "FMU")              # a FIFO or a device would block the zip reader
+    except ValueError as exc:
+        raise FMUError(str(exc)) from None
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "modelDescription.xml" not in z.namelist():
+                raise FMUError(f"FMU {path} is not an FMU: the archive has no modelDescription.xml")
+    except zipfile.BadZipFile:
+        raise FMUError(f"FMU {path} is not an FMU: not a zip archive") from None
+    except OSError as exc:
+        raise FMUError(f"FMU {path}: cannot read it: {exc.strerror or exc}") from None
+    return path
+
+
+def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu") -> None:
+    """Raise FMUError unless the FMU at ``path`` has the variables ``names`` (an FMU of
+    another model is named as such, before it is run)."""
+    from fmpy import read_model_description
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise FMUError(f"{option} {path}: cannot read its model description: {exc}") from None
+    have = {v.name for v in md.modelVariables}
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise FMUError(f"{option} {path}: not a TruckCab FMU (model {md.modelName!r} has no "
+                       f"{', '.join(missing)}): give TruckCab.fmu (python build_fmu.py)")
+
+
+@contextmanager
+def _build_lock(fmu: Path):
+    """Exclusive lock on ``<fmu>.lock`` beside the FMU: one process builds, the others wait
+    (polling, so that an interrupt is still acted on) and then use its build."""
+    fmu.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(fmu.with_name(fmu.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                interrupts.check()
+                time.sleep(0.05)
+        yield
+    finally:
+        os.close(fd)          # releases the lock
+
+
+def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool = True) -> Path:
+    """Path of a built FMU.  rebuild: 'auto' builds when missing or when the
+    sources changed since it was built, 'never' only checks, 'always' builds.
+    Builds take a lock beside the FMU, so concurrent runs build it once.  A command
+    resolves its FMU once: a later call for the same, unchanged file returns at once."""
+    path = Path(path) if path else build.default_fmu_path()
+    state = _file_state(path)
+    if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
+        return path
+    here = path.absolute()          # dist/fmi3/TruckCab.fmu is built with dist/TruckCab.fmu: one build, one lock
+    default = here in (build.default_fmu_path().absolute(), build.default_fmu3_path().absolute())
+    target = build.default_fmu_path() if here == build.default_fmu3_path().absolute() else path
+    if rebuild == "always" or (rebuild == "auto" and default and build.is_stale(path)):
+        with _build_lock(target):
+            if rebuild == "always" or build.is_stale(path):     # another process may have built it
+                with Progress(None, f"building {target} (sources changed or first run, about 10 s)"):
+                    build.build(target, quiet=quiet)
+    elif not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+    elif default and build.is_stale(path):
+        print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
+    check_fmu_file(path)
+    _RESOLVED[str(path.absolute())] = _file_state(path)
+    return path
+
+
+_RESOLVED: Dict[str, tuple] = {}       # FMU path -> its file's state when ensure_fmu last checked it
+
+
+def _file_state(path: Path):
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_size, st.st_mtime_ns)
