@@ -31,11 +31,12 @@ import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from harness import interrupts
+from harness.errors import BadOption, OutOfRange
 from harness.progress import Progress
 from harness.simulate import FMUError, FMUSession
 
@@ -71,7 +72,7 @@ class System:
     def __init__(self, components: Sequence[Component], connections: Sequence[Connection]):
         names = [c.name for c in components]
         if len(set(names)) != len(names):
-            raise ValueError(f"component names must be unique: {names}")
+            raise BadOption(f"component names must be unique: {names}")
         self.components = list(components)
         self.connections = list(connections)
         self.sessions: Dict[str, FMUSession] = {}
@@ -86,12 +87,12 @@ class System:
             for comp, var, causality in ((src, out, "output"), (dst, inp, "input")):
                 s = self.sessions.get(comp)
                 if s is None:
-                    raise ValueError(f"connection {src}.{out} -> {dst}.{inp}: no component {comp!r}")
+                    raise BadOption(f"connection {src}.{out} -> {dst}.{inp}: no component {comp!r}")
                 v = s.vars.get(var)
                 if v is None or v.causality != causality:
-                    raise ValueError(f"connection {src}.{out} -> {dst}.{inp}: {comp}.{var} is not an {causality}")
+                    raise BadOption(f"connection {src}.{out} -> {dst}.{inp}: {comp}.{var} is not an {causality}")
             if (dst, inp) in seen:
-                raise ValueError(f"{dst}.{inp} is connected twice")
+                raise BadOption(f"{dst}.{inp} is connected twice")
             seen.add((dst, inp))
         # per destination: (source name, source vrs, destination vrs), Real only
         self._links = []
@@ -149,15 +150,23 @@ class System:
         inputs: {component: {input: (n_steps + 1,) array}}, row k set before the step from t_k.
         record: {component: [variables]}.  Returns {"time": {"t": (n+1,)}, component: {variable: (n+1,)}}.
         """
-        if sample not in ("step", "transfer"):
-            raise ValueError(f"sample = {sample!r}: use step or transfer")
-        late = order == "consistent" or sample == "transfer"
-        if order not in ORDERS:
-            raise ValueError(f"order = {order!r}: use one of {', '.join(ORDERS)}")
-        if not (step > 0 and math.isfinite(step)) or n_steps < 1:
-            raise ValueError(f"step = {step!r} s and n_steps = {n_steps!r}: need step > 0 and n_steps >= 1")
-        inputs = {k: dict(v) for k, v in (inputs or {}).items()}
+        late = _check_run(step, n_steps, order, sample)
         record = {k: list(v) for k, v in (record or {}).items()}
+        ext, rec = self._value_references(n_steps, inputs or {}, record)
+        self._initialize(start_time, params or {}, ext)
+        data = self._step_all(step, n_steps, start_time, order, late, ext, rec, progress)
+        for s in self.sessions.values():
+            s.call(s.fmu.terminate)
+        out = {"time": {"t": start_time + step * np.arange(n_steps + 1)}}
+        for cname, names in record.items():
+            out[cname] = {n: data[cname][:, i] for i, n in enumerate(names)}
+        return out
+
+    def _value_references(self, n_steps: int, inputs: Mapping[str, Mapping[str, np.ndarray]],
+                          record: Mapping[str, Sequence[str]]):
+        """run's external inputs as {component: (value references, (n_steps + 1, k) array)}
+        (an input of another length refused) and its recorded variables as {component:
+        value references}."""
         for comp, cols in inputs.items():
             for name, arr in cols.items():
                 if np.shape(arr) != (n_steps + 1,):
@@ -165,13 +174,16 @@ class System:
         ext = {c: ([self.sessions[c].vr[n] for n in cols], np.column_stack(list(cols.values())))
                for c, cols in inputs.items()}
         rec = {c: [self.sessions[c].vr[n] for n in names] for c, names in record.items()}
-        data = {c: np.empty((n_steps + 1, len(names))) for c, names in record.items()}
+        return ext, rec
 
-        # -- initialization ---------------------------------------------------
+    def _initialize(self, start_time: float, params: Mapping[str, Mapping[str, Any]], ext) -> None:
+        """Initialization (the module docstring): every component begins, gets its start
+        values and row 0 of its external inputs; then the components leave initialization
+        mode in the listed order, each after its connected inputs were set."""
         for c in self.components:
             s = self.sessions[c.name]
             s.begin(start_time)
-            start = {**c.params, **(params or {}).get(c.name, {})}
+            start = {**c.params, **params.get(c.name, {})}
             if start:
                 s.set(list(start), list(start.values()))
             if c.name in ext:
@@ -182,6 +194,24 @@ class System:
             self._transfer(c.name)
             s.call(s.fmu.exitInitializationMode)
 
+    def _couple(self, order: str) -> None:
+        """The transfer before a step: one jacobi transfer, or consistent sweeps until no
+        input changes (FMUError after as many sweeps as an acyclic system could need)."""
+        if order == "jacobi":
+            self._transfer()
+            return
+        for _ in range(2 * len(self.components) + 2):
+            if not self._transfer(detect=True):
+                return
+        raise FMUError("the connections did not become consistent: an algebraic loop")
+
+    def _step_all(self, step: float, n_steps: int, start_time: float, order: str, late: bool,
+                  ext, rec, progress: bool) -> Dict[str, np.ndarray]:
+        """The n_steps steps from initialization: per step the external inputs, the coupling,
+        every FMU's doStep; the recorded rows ({component: (n_steps + 1, k)}), read after
+        each step or (late) after the following transfer.  An error of any FMU is FMUError
+        with the last error message an FMU logged."""
+        data = {c: np.empty((n_steps + 1, len(vrs))) for c, vrs in rec.items()}
         sessions = list(self.sessions.values())
 
         def read(k):
@@ -192,15 +222,6 @@ class System:
             for cname, (vrs, arr) in ext.items():
                 self.sessions[cname].fmu.setReal(vrs, arr[k].tolist())
 
-        def couple():
-            if order == "jacobi":
-                self._transfer()
-                return
-            for _ in range(2 * len(self.components) + 2):
-                if not self._transfer(detect=True):
-                    return
-            raise FMUError("the connections did not become consistent: an algebraic loop")
-
         bar = Progress(n_steps, "co-simulating", unit="steps", enabled=progress)
         t = start_time
         try:
@@ -208,7 +229,7 @@ class System:
                 read(0)
             for k in range(n_steps):
                 set_external(k)
-                couple()
+                self._couple(order)
                 if late:
                     read(k)
                 for s in sessions:
@@ -221,7 +242,7 @@ class System:
                     bar.update(k + 1)
             if late:
                 set_external(n_steps)
-                couple()
+                self._couple(order)
                 read(n_steps)
             bar.update(n_steps)
         except FMUError:
@@ -231,9 +252,17 @@ class System:
             raise FMUError(errors[-1] if errors else str(exc)) from None
         finally:
             bar.close()
-        for s in sessions:
-            s.call(s.fmu.terminate)
-        out = {"time": {"t": start_time + step * np.arange(n_steps + 1)}}
-        for cname, names in record.items():
-            out[cname] = {n: data[cname][:, i] for i, n in enumerate(names)}
-        return out
+        return data
+
+
+def _check_run(step: float, n_steps: int, order: str, sample: str) -> bool:
+    """Refuse a bad sample, order, step or step count (System.run's arguments); returns
+    whether outputs are read late (after the transfer that follows a step, at the
+    communication point) rather than right after the step."""
+    if sample not in ("step", "transfer"):
+        raise BadOption(f"sample = {sample!r}: use step or transfer")
+    if order not in ORDERS:
+        raise BadOption(f"order = {order!r}: use one of {', '.join(ORDERS)}")
+    if not (step > 0 and math.isfinite(step)) or n_steps < 1:
+        raise OutOfRange(f"step = {step!r} s and n_steps = {n_steps!r}: need step > 0 and n_steps >= 1")
+    return order == "consistent" or sample == "transfer"
