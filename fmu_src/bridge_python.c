@@ -768,3 +768,41 @@ PyObject *bp_boot(const char *name) { return boot ? py.Dict_GetItemString(boot, 
 /* The file system's bytes (UTF-8 in our own interpreter's UTF-8 mode; the host
    interpreter's encoding in a Python host), undecodable bytes kept as surrogates. */
 PyObject *bp_path_object(const char *path) { return py.Unicode_DecodeFSDefault(path); }
+
+/* ------------------- the serialized FMU state's cache ------------------- */
+void bp_serial_clear(BpSerialCache *cache) {
+    bp_xdecref(&cache->state);
+    bp_xdecref(&cache->bytes);
+}
+
+void bp_serial_forget(BpSerialCache *cache, PyObject *state) {
+    if (cache->state == state) bp_serial_clear(cache);
+}
+
+/* The current Python exception reported as BP_ERROR "<what>: <exception>" (as the
+   fronts report one); clears it. */
+static void report_exception(bp_report_fn report, void *ctx, const char *what) {
+    char text[900], msg[1200];
+    bp_exception_text(text, sizeof text);
+    snprintf(msg, sizeof msg, "%s: %s", what, text);
+    report(ctx, BP_ERROR, NULL, msg);
+}
+
+PyObject *bp_serial_bytes(BpSerialCache *cache, PyObject *to_bytes, PyObject *state, bp_report_fn report,
+                          void *ctx, const char *what) {
+    if (!state) {
+        char msg[300];
+        snprintf(msg, sizeof msg, "%s: NULL state", what);
+        report(ctx, BP_ERROR, NULL, msg);
+        return NULL;
+    }
+    if (cache->state == state && cache->bytes) return cache->bytes;
+    bp_serial_clear(cache);
+    PyObject *r = bp_call(to_bytes, state, NULL, NULL);
+    if (!r) { report_exception(report, ctx, what); return NULL; }
+    if (py.Bytes_Size(r) < 0) { report_exception(report, ctx, what); py.DecRef(r); return NULL; }
+    py.IncRef(state);                                  /* so its address cannot be reused */
+    cache->state = state;
+    cache->bytes = r;
+    return r;
+}

@@ -127,4 +127,34 @@ void bp_uri_to_path(const char *uri, char *out, size_t n);
 /* A file-system path as a Python str, NULL on failure. */
 PyObject *bp_path_object(const char *path);
 
+/* ---- the serialized FMU state, kept between FMI's two serialization calls ----
+   The host asks for the size (fmi2SerializedFMUstateSize, fmi3SerializedFMUStateSize)
+   and then for the bytes (fmi2SerializeFMUstate, fmi3SerializeFMUState) of the same
+   state: the bytes computed for the first call are kept for the second.  One cache
+   per instance, zero-initialized; the state is held (IncRef) while cached so that
+   its address cannot be reused by another object meanwhile. */
+typedef struct {
+    PyObject *state;                 /* the state whose bytes these are (a reference held) */
+    PyObject *bytes;                 /* to_bytes(state): a bytes object */
+} BpSerialCache;
+
+/* The bytes of state: the cached ones if they are state's, else to_bytes(state)
+   (which replaces what was cached).  A borrowed reference, valid until the cache
+   changes; NULL on failure, reported as BP_ERROR "<what>: ..." (a NULL state,
+   or the Python exception when the call failed or did not return bytes). */
+PyObject *bp_serial_bytes(BpSerialCache *cache, PyObject *to_bytes, PyObject *state, bp_report_fn report,
+                          void *ctx, const char *what);
+
+/* Drop what is cached. */
+void bp_serial_clear(BpSerialCache *cache);
+
+/* Drop what is cached if it is state's (before the host frees state). */
+void bp_serial_forget(BpSerialCache *cache, PyObject *state);
+
+/* Marks a parameter a function takes (its signature is the standard's) and does
+   not use, for -Wextra's -Wunused-parameter: UNUSED const fmi3Float64 x[]. */
+#ifndef UNUSED
+#define UNUSED __attribute__((unused))
+#endif
+
 #endif

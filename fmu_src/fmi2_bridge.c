@@ -128,7 +128,7 @@ typedef struct {
     PyObject *log_queue;             /* obj's log list (pythonfmu creates it once per instance) */
     char **strings;                  /* fmi2GetString results, valid until the next call */
     size_t n_strings;
-    PyObject *ser_state, *ser_bytes; /* fmi2SerializedFMUstateSize result, for fmi2SerializeFMUstate */
+    BpSerialCache ser;               /* fmi2SerializedFMUstateSize's bytes, for fmi2SerializeFMUstate */
 } Bridge;
 
 /* ------------------------------ logging ------------------------------ */
@@ -247,8 +247,7 @@ static int bind_methods(Bridge *b) {
 static void drop_instance(Bridge *b) {
     for (int i = 0; i < N_METHODS; i++) bp_xdecref(&b->m[i]);
     bp_xdecref(&b->log_queue);
-    bp_xdecref(&b->ser_state);
-    bp_xdecref(&b->ser_bytes);
+    bp_serial_clear(&b->ser);
     bp_xdecref(&b->obj);
 }
 
@@ -392,16 +391,20 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, si
     return fmi2OK;
 }
 
+/* After fmi2Fatal every call but fmi2FreeInstance is refused. */
+static fmi2Status dead_instance(Bridge *b, const char *fn) {
+    char msg[300];
+    snprintf(msg, sizeof msg, "%s: the instance is in state fatal (unusable after a fatal error); free it", fn);
+    host_log(b, fmi2Fatal, "logStatusFatal", msg);
+    return fmi2Fatal;
+}
+
 /* Every call: refuse after fatal, refuse if the host's interpreter is gone,
    take the GIL, run, forward the log, return the worst status seen. */
 #define BEGIN_IN(c, FN, ALLOWED, BAD_ARGS)                                               \
     Bridge *b = (Bridge *)(c);                                                           \
     if (!b) return fmi2Error;                                                            \
-    if (b->dead) {                                                                       \
-        host_log(b, fmi2Fatal, "logStatusFatal",                                         \
-                 FN ": the instance is in state fatal (unusable after a fatal error); free it"); \
-        return fmi2Fatal;                                                                \
-    }                                                                                    \
+    if (b->dead) return dead_instance(b, FN);                                            \
     b->worst = fmi2OK;                                                                   \
     if (refused_in_state(b, FN, ALLOWED) || (BAD_ARGS)) return fmi2Error;               \
     if (!bp_python_alive() || !b->obj) {                                                 \
@@ -500,12 +503,20 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     END_STATE(fresh ? S_INSTANTIATED : -1, 0);
 }
 
-/* Read n values of a sequence the slave returned; checks the length. */
+/* ------------------------- typed getters/setters ------------------------ */
+/* The four FMI 2 types and the slave's getter and setter of each. */
+enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
+static const int GETTER[] = {M_GET_REAL, M_GET_INTEGER, M_GET_BOOLEAN, M_GET_STRING};
+static const int SETTER[] = {M_SET_REAL, M_SET_INTEGER, M_SET_BOOLEAN, M_SET_STRING};
+
+/* Item i of a sequence the slave returned: borrowed from a list, else new. */
 static PyObject *seq_item(PyObject *seq, Py_ssize_t i, int *is_list) {
     if (*is_list) return py.List_GetItem(seq, i);       /* borrowed */
     return py.Sequence_GetItem(seq, i);                  /* new */
 }
 
+/* getter(vrs): the n values the slave returned (a sequence of length n; is_list
+   says whether it is a list), or NULL (reported). */
 static PyObject *get_values(Bridge *b, int m, const char *what, const fmi2ValueReference vr[], size_t n,
                             int *is_list) {
     PyObject *vrs = vr_list(vr, n);
@@ -525,109 +536,65 @@ static PyObject *get_values(Bridge *b, int m, const char *what, const fmi2ValueR
     return r;
 }
 
-EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    BEGIN_IN(c, "fmi2GetReal", A_GET, NULL_ARRAYS("fmi2GetReal", vr, n, v, n));
-    int is_list;
-    PyObject *r = get_values(b, M_GET_REAL, "fmi2GetReal", vr, n, &is_list);
-    for (size_t i = 0; r && i < n; i++) {
-        PyObject *x = seq_item(r, (Py_ssize_t)i, &is_list);
-        v[i] = x ? py.Float_AsDouble(x) : -1.0;
-        if (!is_list && x) py.DecRef(x);
-        if (v[i] == -1.0 && py.Err_Occurred()) { python_failed(b, "fmi2GetReal"); break; }
+/* One value the slave returned (x; NULL: reading it failed, the exception is set)
+   -> v[i] of the kind; 0 on failure (reported).  A string is kept in b->strings. */
+static int put_value(Bridge *b, int kind, PyObject *x, void *v, size_t i, const char *fn) {
+    switch (kind) {
+    case K_REAL: {
+        double d = x ? py.Float_AsDouble(x) : -1.0;
+        ((fmi2Real *)v)[i] = d;
+        if (d == -1.0 && py.Err_Occurred()) break;
+        return 1;
     }
-    if (r) py.DecRef(r);
-    END();
-}
-
-EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    BEGIN_IN(c, "fmi2GetInteger", A_GET, NULL_ARRAYS("fmi2GetInteger", vr, n, v, n));
-    int is_list;
-    PyObject *r = get_values(b, M_GET_INTEGER, "fmi2GetInteger", vr, n, &is_list);
-    for (size_t i = 0; r && i < n; i++) {
-        PyObject *x = seq_item(r, (Py_ssize_t)i, &is_list);
-        long val = x ? py.Long_AsLong(x) : -1;
-        if (!is_list && x) py.DecRef(x);
-        if (val == -1 && py.Err_Occurred()) { python_failed(b, "fmi2GetInteger"); break; }
-        if (val < INT32_MIN || val > INT32_MAX) {
-            reportf(b, fmi2Error, "fmi2GetInteger: value %ld does not fit in fmi2Integer", val);
-            break;
+    case K_INTEGER: {
+        long l = x ? py.Long_AsLong(x) : -1;
+        if (l == -1 && py.Err_Occurred()) break;
+        if (l < INT32_MIN || l > INT32_MAX) {
+            reportf(b, fmi2Error, "%s: value %ld does not fit in fmi2Integer", fn, l);
+            return 0;
         }
-        v[i] = (fmi2Integer)val;
+        ((fmi2Integer *)v)[i] = (fmi2Integer)l;
+        return 1;
     }
-    if (r) py.DecRef(r);
-    END();
-}
-
-EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
-    BEGIN_IN(c, "fmi2GetBoolean", A_GET, NULL_ARRAYS("fmi2GetBoolean", vr, n, v, n));
-    int is_list;
-    PyObject *r = get_values(b, M_GET_BOOLEAN, "fmi2GetBoolean", vr, n, &is_list);
-    for (size_t i = 0; r && i < n; i++) {
-        PyObject *x = seq_item(r, (Py_ssize_t)i, &is_list);
+    case K_BOOLEAN: {
         int t = x ? py.Object_IsTrue(x) : -1;
-        if (!is_list && x) py.DecRef(x);
-        if (t < 0) { python_failed(b, "fmi2GetBoolean"); break; }
-        v[i] = t ? fmi2True : fmi2False;
+        if (t < 0) break;
+        ((fmi2Boolean *)v)[i] = t ? fmi2True : fmi2False;
+        return 1;
     }
-    if (r) py.DecRef(r);
-    END();
+    default: {
+        PyObject *u = x ? py.Unicode_AsUTF8String(x) : NULL;
+        if (!u) break;
+        b->strings[i] = strdup(py.Bytes_AsString(u));
+        py.DecRef(u);
+        ((fmi2String *)v)[i] = b->strings[i];
+        return 1;
+    }
+    }
+    python_failed(b, fn);
+    return 0;
 }
 
-EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
-    BEGIN_IN(c, "fmi2GetString", A_GET, NULL_ARRAYS("fmi2GetString", vr, n, v, n));
+/* fmi2Get<T> for every type: one getter call, then one conversion per value. */
+static fmi2Status get_typed(fmi2Component c, int kind, const char *fn, const fmi2ValueReference vr[], size_t n,
+                            void *v) {
+    BEGIN_IN(c, fn, A_GET, NULL_ARRAYS(fn, vr, n, v, n));
     int is_list;
-    PyObject *r = get_values(b, M_GET_STRING, "fmi2GetString", vr, n, &is_list);
-    if (r) {
+    PyObject *r = get_values(b, GETTER[kind], fn, vr, n, &is_list);
+    int room = 1;
+    if (r && kind == K_STRING) {
         free_strings(b);                      /* the previous call's strings */
         b->strings = (char **)calloc(n ? n : 1, sizeof(char *));
         b->n_strings = b->strings ? n : 0;
-        for (size_t i = 0; b->strings && i < n; i++) {
-            PyObject *x = seq_item(r, (Py_ssize_t)i, &is_list);
-            PyObject *u = x ? py.Unicode_AsUTF8String(x) : NULL;
-            if (!is_list && x) py.DecRef(x);
-            if (!u) { python_failed(b, "fmi2GetString"); break; }
-            b->strings[i] = strdup(py.Bytes_AsString(u));
-            py.DecRef(u);
-            v[i] = b->strings[i];
-        }
-        py.DecRef(r);
+        room = b->strings != NULL;
     }
-    END();
-}
-
-/* Build the values list with make(i); NULL (and the error reported) on failure. */
-#define SET_VALUES(METHOD, WHAT, MAKE)                                                   \
-    do {                                                                                 \
-        PyObject *vrs_ = vr_list(vr, n), *vals_ = py.List_New((Py_ssize_t)n);            \
-        int okv_ = vrs_ && vals_;                                                        \
-        for (size_t i = 0; okv_ && i < n; i++) {                                         \
-            PyObject *x_ = (MAKE);                                                       \
-            if (!x_) okv_ = 0; else py.List_SetItem(vals_, (Py_ssize_t)i, x_);           \
-        }                                                                                \
-        if (!okv_) {                                                                     \
-            if (vrs_) py.DecRef(vrs_);                                                   \
-            if (vals_) py.DecRef(vals_);                                                 \
-            if (py.Err_Occurred()) python_failed(b, WHAT);                               \
-        } else {                                                                         \
-            call_discard(b, METHOD, WHAT, vrs_, vals_, NULL);                            \
-        }                                                                                \
-    } while (0)
-
-EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    BEGIN_IN(c, "fmi2SetReal", A_SET, NULL_ARRAYS("fmi2SetReal", vr, n, v, n));
-    SET_VALUES(M_SET_REAL, "fmi2SetReal", py.Float_FromDouble(v[i]));
-    END();
-}
-
-EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-    BEGIN_IN(c, "fmi2SetInteger", A_SET, NULL_ARRAYS("fmi2SetInteger", vr, n, v, n));
-    SET_VALUES(M_SET_INTEGER, "fmi2SetInteger", py.Long_FromLong((long)v[i]));
-    END();
-}
-
-EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
-    BEGIN_IN(c, "fmi2SetBoolean", A_SET, NULL_ARRAYS("fmi2SetBoolean", vr, n, v, n));
-    SET_VALUES(M_SET_BOOLEAN, "fmi2SetBoolean", py.Bool_FromLong(v[i] ? 1 : 0));
+    for (size_t i = 0; r && room && i < n; i++) {
+        PyObject *x = seq_item(r, (Py_ssize_t)i, &is_list);
+        int ok = put_value(b, kind, x, v, i, fn);
+        if (!is_list && x) py.DecRef(x);
+        if (!ok) break;
+    }
+    if (r) py.DecRef(r);
     END();
 }
 
@@ -654,14 +621,52 @@ static PyObject *decode_string(Bridge *b, fmi2ValueReference vr, const char *s) 
     return NULL;
 }
 
-EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
-    BEGIN_IN(c, "fmi2SetString", A_SET, NULL_ARRAYS("fmi2SetString", vr, n, v, n));
-    SET_VALUES(M_SET_STRING, "fmi2SetString", decode_string(b, vr[i], v[i]));
+/* v[i] of the kind -> a new Python value; NULL on failure (a string's reported
+   here, the others leave the Python exception set). */
+static PyObject *take_value(Bridge *b, int kind, const void *v, size_t i, fmi2ValueReference vr) {
+    switch (kind) {
+    case K_REAL: return py.Float_FromDouble(((const fmi2Real *)v)[i]);
+    case K_INTEGER: return py.Long_FromLong((long)((const fmi2Integer *)v)[i]);
+    case K_BOOLEAN: return py.Bool_FromLong(((const fmi2Boolean *)v)[i] ? 1 : 0);
+    default: return decode_string(b, vr, ((const fmi2String *)v)[i]);
+    }
+}
+
+/* fmi2Set<T> for every type: the whole batch converted first, then one setter
+   call (the slave validates the whole batch before it sets anything). */
+static fmi2Status set_typed(fmi2Component c, int kind, const char *fn, const fmi2ValueReference vr[], size_t n,
+                            const void *v) {
+    BEGIN_IN(c, fn, A_SET, NULL_ARRAYS(fn, vr, n, v, n));
+    PyObject *vrs = vr_list(vr, n), *vals = py.List_New((Py_ssize_t)n);
+    int ok = vrs && vals;
+    for (size_t i = 0; ok && i < n; i++) {
+        PyObject *x = take_value(b, kind, v, i, vr[i]);
+        if (!x) ok = 0;
+        else py.List_SetItem(vals, (Py_ssize_t)i, x);
+    }
+    if (ok) call_discard(b, SETTER[kind], fn, vrs, vals, NULL);
+    else {
+        if (vrs) py.DecRef(vrs);
+        if (vals) py.DecRef(vals);
+        if (py.Err_Occurred()) python_failed(b, fn);
+    }
     END();
 }
 
-EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
-    (void)noSetPrior;
+/* The exported fmi2Get<T> and fmi2Set<T> of the four types. */
+#define ACCESSORS(T, CT, KIND)                                                                            \
+    EXPORT fmi2Status fmi2Get##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, CT v[]) {       \
+        return get_typed(c, KIND, "fmi2Get" #T, vr, n, v);                                                \
+    }                                                                                                     \
+    EXPORT fmi2Status fmi2Set##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CT v[]) { \
+        return set_typed(c, KIND, "fmi2Set" #T, vr, n, v);                                                \
+    }
+ACCESSORS(Real, fmi2Real, K_REAL)
+ACCESSORS(Integer, fmi2Integer, K_INTEGER)
+ACCESSORS(Boolean, fmi2Boolean, K_BOOLEAN)
+ACCESSORS(String, fmi2String, K_STRING)
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, UNUSED fmi2Boolean noSetPrior) {
     BEGIN_IN(c, "fmi2DoStep", A_DO_STEP,
              bad_argument(b, !isfinite(t), "fmi2DoStep", "currentCommunicationPoint = %g: must be finite", t) ||
              bad_argument(b, !(isfinite(h) && h > 0), "fmi2DoStep",
@@ -723,25 +728,16 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     BEGIN_IN(c, "fmi2FreeFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2FreeFMUstate", "FMUstate is a NULL pointer"));
     if (state && *state) {
-        if (b->ser_state == (PyObject *)*state) { bp_xdecref(&b->ser_state); bp_xdecref(&b->ser_bytes); }
+        bp_serial_forget(&b->ser, (PyObject *)*state);
         py.DecRef((PyObject *)*state);
         *state = NULL;
     }
     END();
 }
 
+/* The state's serialized bytes (kept from fmi2SerializedFMUstateSize for fmi2SerializeFMUstate). */
 static PyObject *state_bytes(Bridge *b, fmi2FMUstate state, const char *what) {
-    if (!state) { reportf(b, fmi2Error, "%s: NULL state", what); return NULL; }
-    if (b->ser_state == (PyObject *)state && b->ser_bytes) return b->ser_bytes;
-    bp_xdecref(&b->ser_state);
-    bp_xdecref(&b->ser_bytes);
-    PyObject *r = bp_call(b->m[M_TO_BYTES], (PyObject *)state, NULL, NULL);
-    if (!r) { python_failed(b, what); return NULL; }
-    if (py.Bytes_Size(r) < 0) { python_failed(b, what); py.DecRef(r); return NULL; }
-    py.IncRef((PyObject *)state);                        /* so its address cannot be reused */
-    b->ser_state = (PyObject *)state;
-    b->ser_bytes = r;
-    return r;
+    return bp_serial_bytes(&b->ser, b->m[M_TO_BYTES], (PyObject *)state, report_cb, b, what);
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
@@ -762,8 +758,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
         size_t len = (size_t)py.Bytes_Size(r);
         if (len > size) reportf(b, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, %zu needed", size, len);
         else memcpy(bytes, py.Bytes_AsString(r), len);
-        bp_xdecref(&b->ser_state);
-        bp_xdecref(&b->ser_bytes);
+        bp_serial_clear(&b->ser);
     }
     END();
 }
@@ -795,28 +790,28 @@ static fmi2Status unsupported_in(fmi2Component c, const char *fn, int allowed, c
     return fmi2Error;
 }
 
-EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                               const fmi2ValueReference z[], size_t nz,
-                                               const fmi2Real dv[], fmi2Real dz[]) {
-    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+/* The stubs below take the standard's parameters and use none but the instance (UNUSED). */
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, UNUSED const fmi2ValueReference u[], UNUSED size_t nu,
+                                               UNUSED const fmi2ValueReference z[], UNUSED size_t nz,
+                                               UNUSED const fmi2Real dv[], UNUSED fmi2Real dz[]) {
     return unsupported_in(c, "fmi2GetDirectionalDerivative", A_DIRECTIONAL, "fmi2GetDirectionalDerivative");
 }
-EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                              const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)n; (void)order; (void)value;
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, UNUSED const fmi2ValueReference vr[], UNUSED size_t n,
+                                              UNUSED const fmi2Integer order[], UNUSED const fmi2Real value[]) {
     return unsupported_in(c, "fmi2SetRealInputDerivatives", A_INPUT_DER,
                           "fmi2SetRealInputDerivatives (pass road_v_* instead)");
 }
-EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                               const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr; (void)n; (void)order; (void)value;
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, UNUSED const fmi2ValueReference vr[], UNUSED size_t n,
+                                               UNUSED const fmi2Integer order[], UNUSED fmi2Real value[]) {
     return unsupported_in(c, "fmi2GetRealOutputDerivatives", A_OUTPUT_DER, "fmi2GetRealOutputDerivatives");
 }
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported_in(c, "fmi2CancelStep", A_CANCEL, "fmi2CancelStep"); }
-EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
-    (void)k; (void)v;
-    return unsupported_in(c, "fmi2GetStatus", A_STATUS, "fmi2GetStatus");
-}
+/* fmi2Get<T>Status: no status kind is supported but fmi2GetRealStatus's last successful time (T empty: fmi2GetStatus). */
+#define NO_STATUS(T, CT)                                                                                \
+    EXPORT fmi2Status fmi2Get##T##Status(fmi2Component c, UNUSED const fmi2StatusKind k, UNUSED CT *v) { \
+        return unsupported_in(c, "fmi2Get" #T "Status", A_STATUS, "fmi2Get" #T "Status");              \
+    }
+NO_STATUS(, fmi2Status)
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
     Bridge *b = (Bridge *)c;
     if (!b) return fmi2Error;
@@ -828,15 +823,6 @@ EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi
     if (k == fmi2LastSuccessfulTime) { *v = b->last_time; return fmi2OK; }
     return unsupported_in(c, "fmi2GetRealStatus", A_STATUS, "fmi2GetRealStatus for this status kind");
 }
-EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
-    (void)k; (void)v;
-    return unsupported_in(c, "fmi2GetIntegerStatus", A_STATUS, "fmi2GetIntegerStatus");
-}
-EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
-    (void)k; (void)v;
-    return unsupported_in(c, "fmi2GetBooleanStatus", A_STATUS, "fmi2GetBooleanStatus");
-}
-EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
-    (void)k; (void)v;
-    return unsupported_in(c, "fmi2GetStringStatus", A_STATUS, "fmi2GetStringStatus");
-}
+NO_STATUS(Integer, fmi2Integer)
+NO_STATUS(Boolean, fmi2Boolean)
+NO_STATUS(String, fmi2String)

@@ -94,7 +94,7 @@ typedef struct {
     PyObject *log_queue;
     char **strings;                  /* fmi3GetString results, valid until the next call */
     size_t n_strings;
-    PyObject *ser_state, *ser_bytes; /* fmi3SerializedFMUStateSize's bytes, for fmi3SerializeFMUState */
+    BpSerialCache ser;               /* fmi3SerializedFMUStateSize's bytes, for fmi3SerializeFMUState */
 } Inst;
 
 static void emit(Inst *x, fmi3Status status, const char *category, const char *msg) {
@@ -140,8 +140,9 @@ static void py_error(Inst *x, const char *what) {
 
 static void release_slave(Inst *x) {
     for (int i = 0; i < N_METHODS; i++) bp_xdecref(&x->m[i]);
-    PyObject **refs[] = {&x->log_queue, &x->ser_state, &x->ser_bytes, &x->obj};
-    for (size_t i = 0; i < sizeof refs / sizeof refs[0]; i++) bp_xdecref(refs[i]);
+    bp_xdecref(&x->log_queue);
+    bp_serial_clear(&x->ser);
+    bp_xdecref(&x->obj);
 }
 
 /* A new slave object from cls(**kwargs), its methods and log list; 0 (reported) on failure. */
@@ -666,7 +667,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(instance, ANY_STATE);
     if (FMUState && *FMUState) {
-        if (x->ser_state == (PyObject *)*FMUState) { bp_xdecref(&x->ser_state); bp_xdecref(&x->ser_bytes); }
+        bp_serial_forget(&x->ser, (PyObject *)*FMUState);
         py.DecRef((PyObject *)*FMUState);
         *FMUState = NULL;
     }
@@ -675,18 +676,7 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 
 /* The serialized bytes of a state, kept from fmi3SerializedFMUStateSize for fmi3SerializeFMUState. */
 static PyObject *serialized(Inst *x, fmi3FMUState state, const char *fn) {
-    if (!state) { notef(x, fmi3Error, "%s: NULL state", fn); return NULL; }
-    if (x->ser_state == (PyObject *)state && x->ser_bytes) return x->ser_bytes;
-    bp_xdecref(&x->ser_state);
-    bp_xdecref(&x->ser_bytes);
-    py.IncRef((PyObject *)state);
-    PyObject *r = invoke(x, M_TO_BYTES, fn, 1, (PyObject *)state, NULL, NULL);
-    if (r && py.Bytes_Size(r) < 0) { py_error(x, fn); bp_xdecref(&r); }
-    if (!r) return NULL;
-    py.IncRef((PyObject *)state);                 /* so that its address is not reused meanwhile */
-    x->ser_state = (PyObject *)state;
-    x->ser_bytes = r;
-    return r;
+    return bp_serial_bytes(&x->ser, x->m[M_TO_BYTES], (PyObject *)state, note, x, fn);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
@@ -704,8 +694,7 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
         size_t len = (size_t)py.Bytes_Size(r);
         if (len > size) notef(x, fmi3Error, "fmi3SerializeFMUState: a buffer of %zu bytes, %zu needed", size, len);
         else memcpy(serializedState, py.Bytes_AsString(r), len);
-        bp_xdecref(&x->ser_state);
-        bp_xdecref(&x->ser_bytes);
+        bp_serial_clear(&x->ser);
     }
     END();
 }
