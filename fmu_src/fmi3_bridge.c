@@ -453,16 +453,14 @@ static int instantiate_slave(Inst *x, const char *res, int visible) {
     return make_slave(x) && x->worst < fmi3Error;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, UNUSED fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
-                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         fmi3Boolean eventModeUsed, UNUSED fmi3Boolean earlyReturnAllowed,
+                                         UNUSED const fmi3ValueReference requiredIntermediateVariables[],
                                          size_t nRequiredIntermediateVariables,
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
-                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)instantiationToken; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
-    (void)intermediateUpdate;
+                                         UNUSED fmi3IntermediateUpdateCallback intermediateUpdate) {
     Inst *x = (Inst *)calloc(1, sizeof(Inst));
     if (!x) return NULL;
     x->log_message = logMessage;
@@ -498,24 +496,22 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     return (fmi3Instance)x;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
+fmi3Instance fmi3InstantiateModelExchange(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
+                                          UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
+                                          UNUSED fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                                MODEL_IDENTIFIER " supports co-simulation only");
     return NULL;
 }
 
-fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
-                                               fmi3String resourcePath, fmi3Boolean visible,
-                                               fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
-                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
-                                               fmi3LockPreemptionCallback lockPreemption,
-                                               fmi3UnlockPreemptionCallback unlockPreemption) {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+fmi3Instance fmi3InstantiateScheduledExecution(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
+                                               UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
+                                               UNUSED fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage,
+                                               UNUSED fmi3ClockUpdateCallback clockUpdate,
+                                               UNUSED fmi3LockPreemptionCallback lockPreemption,
+                                               UNUSED fmi3UnlockPreemptionCallback unlockPreemption) {
     if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                                MODEL_IDENTIFIER " supports co-simulation only");
     return NULL;
@@ -593,10 +589,9 @@ ACCESSORS(Int32, fmi3Int32, K_INT32)
 ACCESSORS(Boolean, fmi3Boolean, K_BOOLEAN)
 ACCESSORS(String, fmi3String, K_STRING)
 
-fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
-                      fmi3Float64 *lastSuccessfulTime) {
-    (void)noSetFMUStatePriorToCurrentPoint;
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
+                      UNUSED fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     BEGIN(instance, S_STEP);
     PyObject *r = invoke(x, M_DO_STEP, __func__, 2, py.Float_FromDouble(t), py.Float_FromDouble(h), NULL);
     if (r) {
@@ -733,13 +728,16 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *fn, const fmi3
     return fmi3Error;
 }
 
-#define NO_TYPE(T, CT)                                                                                   \
-    fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, CT v[], size_t nv) { \
-        return no_such_type(i, __func__, vr, nvr);                                                       \
-    }                                                                                                    \
-    fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const CT v[],      \
-                          size_t nv) {                                                                   \
-        return no_such_type(i, __func__, vr, nvr);                                                       \
+/* The stubs from here on take the standard's parameters and use only the instance
+   (and the value references); the others are marked UNUSED (bridge_python.h). */
+#define NO_TYPE(T, CT)                                                                                    \
+    fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED CT v[],       \
+                          UNUSED size_t nv) {                                                             \
+        return no_such_type(i, __func__, vr, nvr);                                                        \
+    }                                                                                                     \
+    fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const CT v[], \
+                          UNUSED size_t nv) {                                                             \
+        return no_such_type(i, __func__, vr, nvr);                                                        \
     }
 NO_TYPE(Float32, fmi3Float32)
 NO_TYPE(Int8, fmi3Int8)
@@ -750,96 +748,117 @@ NO_TYPE(UInt32, fmi3UInt32)
 NO_TYPE(Int64, fmi3Int64)
 NO_TYPE(UInt64, fmi3UInt64)
 
-fmi3Status fmi3GetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, size_t sizes[],
-                         fmi3Binary v[], size_t nv) {
+fmi3Status fmi3GetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED size_t sizes[],
+                         UNUSED fmi3Binary v[], UNUSED size_t nv) {
     return no_such_type(i, __func__, vr, nvr);
 }
-fmi3Status fmi3SetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
-                         const fmi3Binary v[], size_t nv) {
+fmi3Status fmi3SetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const size_t sizes[],
+                         UNUSED const fmi3Binary v[], UNUSED size_t nv) {
     return no_such_type(i, __func__, vr, nvr);
 }
-fmi3Status fmi3GetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Clock v[]) {
+fmi3Status fmi3GetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED fmi3Clock v[]) {
     return no_such_type(i, __func__, vr, nvr);
 }
-fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock v[]) {
+fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const fmi3Clock v[]) {
     return no_such_type(i, __func__, vr, nvr);
 }
 
-/* Parameters are left unnamed-unused on purpose: these only say why not (-Wall has no -Wunused-parameter). */
 #define WHY_EVENTS "it has no event mode"
 #define WHY_CLOCKS "it has no clocks"
 #define WHY_ME "it is a co-simulation FMU"
+#define WHY_STRUCTURAL "it has no structural parameters"
+#define WHY_DEPENDENCIES "the model description lists the dependencies"
 fmi3Status fmi3EnterEventMode(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, "it has no structural parameters"); }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, "it has no structural parameters"); }
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance i, fmi3ValueReference vr, size_t *n) {
-    return unsupported(i, __func__, "the model description lists the dependencies");
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, WHY_STRUCTURAL); }
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, WHY_STRUCTURAL); }
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance i, UNUSED fmi3ValueReference vr, UNUSED size_t *n) {
+    return unsupported(i, __func__, WHY_DEPENDENCIES);
 }
-fmi3Status fmi3GetVariableDependencies(fmi3Instance i, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
-                                       fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
-                                       fmi3DependencyKind dependencyKinds[], size_t nDependencies) {
-    return unsupported(i, __func__, "the model description lists the dependencies");
+fmi3Status fmi3GetVariableDependencies(fmi3Instance i, UNUSED fmi3ValueReference dependent,
+                                       UNUSED size_t elementIndicesOfDependent[],
+                                       UNUSED fmi3ValueReference independents[],
+                                       UNUSED size_t elementIndicesOfIndependents[],
+                                       UNUSED fmi3DependencyKind dependencyKinds[], UNUSED size_t nDependencies) {
+    return unsupported(i, __func__, WHY_DEPENDENCIES);
 }
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance i, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance i, UNUSED const fmi3ValueReference unknowns[],
+                                        UNUSED size_t nUnknowns, UNUSED const fmi3ValueReference knowns[],
+                                        UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[], UNUSED size_t nSeed,
+                                        UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity) {
     return unsupported(i, __func__, NULL);
 }
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance i, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance i, UNUSED const fmi3ValueReference unknowns[],
+                                    UNUSED size_t nUnknowns, UNUSED const fmi3ValueReference knowns[],
+                                    UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[], UNUSED size_t nSeed,
+                                    UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity) {
     return unsupported(i, __func__, NULL);
 }
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 intervals[],
-                                  fmi3IntervalQualifier qualifiers[]) { return unsupported(i, __func__, WHY_CLOCKS); }
-fmi3Status fmi3GetIntervalFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
-                                   fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                  UNUSED fmi3Float64 intervals[], UNUSED fmi3IntervalQualifier qualifiers[]) {
     return unsupported(i, __func__, WHY_CLOCKS);
 }
-fmi3Status fmi3GetShiftDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[]) {
+fmi3Status fmi3GetIntervalFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                   UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[],
+                                   UNUSED fmi3IntervalQualifier qualifiers[]) {
     return unsupported(i, __func__, WHY_CLOCKS);
 }
-fmi3Status fmi3GetShiftFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
-                                fmi3UInt64 resolutions[]) { return unsupported(i, __func__, WHY_CLOCKS); }
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[]) { return unsupported(i, __func__, WHY_CLOCKS); }
-fmi3Status fmi3SetIntervalFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+fmi3Status fmi3GetShiftDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                               UNUSED fmi3Float64 shifts[]) {
     return unsupported(i, __func__, WHY_CLOCKS);
 }
-fmi3Status fmi3SetShiftDecimal(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 shifts[]) {
+fmi3Status fmi3GetShiftFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[]) {
     return unsupported(i, __func__, WHY_CLOCKS);
 }
-fmi3Status fmi3SetShiftFraction(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                  UNUSED const fmi3Float64 intervals[]) {
+    return unsupported(i, __func__, WHY_CLOCKS);
+}
+fmi3Status fmi3SetIntervalFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                   UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]) {
+    return unsupported(i, __func__, WHY_CLOCKS);
+}
+fmi3Status fmi3SetShiftDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                               UNUSED const fmi3Float64 shifts[]) {
+    return unsupported(i, __func__, WHY_CLOCKS);
+}
+fmi3Status fmi3SetShiftFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]) {
     return unsupported(i, __func__, WHY_CLOCKS);
 }
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, fmi3Boolean *discreteStatesNeedUpdate, fmi3Boolean *terminateSimulation,
-                                    fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged,
-                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, UNUSED fmi3Boolean *discreteStatesNeedUpdate,
+                                    UNUSED fmi3Boolean *terminateSimulation,
+                                    UNUSED fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    UNUSED fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    UNUSED fmi3Boolean *nextEventTimeDefined, UNUSED fmi3Float64 *nextEventTime) {
     return unsupported(i, __func__, WHY_EVENTS);
 }
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance i) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance i, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
-    return unsupported(i, __func__, WHY_ME);
-}
-fmi3Status fmi3SetTime(fmi3Instance i, fmi3Float64 time) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3SetContinuousStates(fmi3Instance i, const fmi3Float64 c[], size_t n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance i, fmi3Float64 d[], size_t n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetEventIndicators(fmi3Instance i, fmi3Float64 e[], size_t n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetContinuousStates(fmi3Instance i, fmi3Float64 c[], size_t n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance i, fmi3Float64 v[], size_t n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance i, size_t *n) { return unsupported(i, __func__, WHY_ME); }
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance i, size_t *n) { return unsupported(i, __func__, WHY_ME); }
+
+/* Model exchange only: this is a co-simulation FMU. */
+#define ME_ONLY(NAME, PARAMS) \
+    fmi3Status NAME PARAMS { return unsupported(i, __func__, WHY_ME); }
+ME_ONLY(fmi3EnterContinuousTimeMode, (fmi3Instance i))
+ME_ONLY(fmi3CompletedIntegratorStep, (fmi3Instance i, UNUSED fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                      UNUSED fmi3Boolean *enterEventMode, UNUSED fmi3Boolean *terminateSimulation))
+ME_ONLY(fmi3SetTime, (fmi3Instance i, UNUSED fmi3Float64 time))
+ME_ONLY(fmi3SetContinuousStates, (fmi3Instance i, UNUSED const fmi3Float64 c[], UNUSED size_t n))
+ME_ONLY(fmi3GetContinuousStateDerivatives, (fmi3Instance i, UNUSED fmi3Float64 d[], UNUSED size_t n))
+ME_ONLY(fmi3GetEventIndicators, (fmi3Instance i, UNUSED fmi3Float64 e[], UNUSED size_t n))
+ME_ONLY(fmi3GetContinuousStates, (fmi3Instance i, UNUSED fmi3Float64 c[], UNUSED size_t n))
+ME_ONLY(fmi3GetNominalsOfContinuousStates, (fmi3Instance i, UNUSED fmi3Float64 v[], UNUSED size_t n))
+ME_ONLY(fmi3GetNumberOfEventIndicators, (fmi3Instance i, UNUSED size_t *n))
+ME_ONLY(fmi3GetNumberOfContinuousStates, (fmi3Instance i, UNUSED size_t *n))
+
 fmi3Status fmi3EnterStepMode(fmi3Instance i) {
     return unsupported(i, __func__, WHY_EVENTS " (fmi3ExitInitializationMode enters Step Mode)");
 }
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 orders[],
-                                    fmi3Float64 values[], size_t nValues) {
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+                                    UNUSED const fmi3Int32 orders[], UNUSED fmi3Float64 values[],
+                                    UNUSED size_t nValues) {
     return unsupported(i, __func__, "maxOutputDerivativeOrder = 0");
 }
-fmi3Status fmi3ActivateModelPartition(fmi3Instance i, fmi3ValueReference clockReference, fmi3Float64 activationTime) {
+fmi3Status fmi3ActivateModelPartition(fmi3Instance i, UNUSED fmi3ValueReference clockReference,
+                                      UNUSED fmi3Float64 activationTime) {
     return unsupported(i, __func__, "scheduled execution is not supported");
 }
