@@ -109,7 +109,8 @@ def _compile_bridge(out: Path, identifier: str, front: str = BRIDGE, defines=())
                          "(apt-get install gcc)")
     # libdl.so.2 by its soname: glibc >= 2.34 has no libdl.so for -ldl (dlopen is in libc), but an
     # older glibc has dlopen@GLIBC_2.2.5 only there; --no-as-needed keeps it NEEDED
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall",
+    # -Wall -Wextra: the sources are clean under both (tests/test_c_warnings.py fails on a warning)
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra",
            "-Wno-format-truncation", f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', *defines,
            str(SRC / front), str(SRC / BRIDGE_PYTHON[0]), "-Wl,--no-as-needed", "-l:libdl.so.2", "-o", str(out)]
     subprocess.run(cmd, check=True)

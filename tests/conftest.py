@@ -17,7 +17,7 @@ def build_c_host(tmp_path_factory):
         if not cc:
             pytest.skip("no C compiler (cc) to build the plain C host")
         exe = tmp_path_factory.mktemp(Path(source).stem) / Path(source).stem
-        subprocess.run([cc, "-O1", "-g", "-Wall", *cflags, "-o", str(exe), str(C_HOSTS / source), *libs],
+        subprocess.run([cc, "-O1", "-g", "-Wall", "-Wextra", *cflags, "-o", str(exe), str(C_HOSTS / source), *libs],
                        check=True, capture_output=True)
         return exe
     return build
