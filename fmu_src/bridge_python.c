@@ -1,8 +1,10 @@
 /*
  * The FMI-version-independent half of the project's FMU binary: finding and
  * starting Python, binding its C API with dlsym, the bootstrap code that
- * loads the slave class from resources/, and the helpers every FMI call uses
- * (calls, exception text, draining pythonfmu's log queue, URI to path).
+ * loads the slave class from resources/, the helpers every FMI call uses
+ * (calls, exception text, draining pythonfmu's log queue, URI to path) and
+ * the serialized FMU state's cache both fronts keep between the size query
+ * and the serialization.
  * No FMI type appears here: the FMI 2 front (fmi2_bridge.c) and an FMI 3
  * front include bridge_python.h and report through a bp_report_fn callback
  * with the status numbers both standards share (OK 0 ... Fatal 4).

@@ -806,7 +806,8 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, UNUSED const fmi
     return unsupported_in(c, "fmi2GetRealOutputDerivatives", A_OUTPUT_DER, "fmi2GetRealOutputDerivatives");
 }
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported_in(c, "fmi2CancelStep", A_CANCEL, "fmi2CancelStep"); }
-/* fmi2Get<T>Status: no status kind is supported but fmi2GetRealStatus's last successful time (T empty: fmi2GetStatus). */
+/* fmi2Get<T>Status: no status kind is supported but fmi2GetRealStatus's last successful
+   time (T empty: fmi2GetStatus). */
 #define NO_STATUS(T, CT)                                                                                \
     EXPORT fmi2Status fmi2Get##T##Status(fmi2Component c, UNUSED const fmi2StatusKind k, UNUSED CT *v) { \
         return unsupported_in(c, "fmi2Get" #T "Status", A_STATUS, "fmi2Get" #T "Status");              \

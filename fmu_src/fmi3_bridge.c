@@ -507,7 +507,8 @@ fmi3Instance fmi3InstantiateModelExchange(UNUSED fmi3String instanceName, UNUSED
 
 fmi3Instance fmi3InstantiateScheduledExecution(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
                                                UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
-                                               UNUSED fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                               UNUSED fmi3Boolean loggingOn,
+                                               fmi3InstanceEnvironment instanceEnvironment,
                                                fmi3LogMessageCallback logMessage,
                                                UNUSED fmi3ClockUpdateCallback clockUpdate,
                                                UNUSED fmi3LockPreemptionCallback lockPreemption,
