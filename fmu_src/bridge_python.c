@@ -777,8 +777,11 @@ void bp_serial_clear(BpSerialCache *cache) {
     bp_xdecref(&cache->bytes);
 }
 
-void bp_serial_forget(BpSerialCache *cache, PyObject *state) {
-    if (cache->state == state) bp_serial_clear(cache);
+void bp_free_state(BpSerialCache *cache, void **state) {
+    if (!state || !*state) return;
+    if (cache->state == (PyObject *)*state) bp_serial_clear(cache);
+    py.DecRef((PyObject *)*state);
+    *state = NULL;
 }
 
 /* The current Python exception reported as BP_ERROR "<what>: <exception>" (as the

@@ -148,8 +148,9 @@ PyObject *bp_serial_bytes(BpSerialCache *cache, PyObject *to_bytes, PyObject *st
 /* Drop what is cached. */
 void bp_serial_clear(BpSerialCache *cache);
 
-/* Drop what is cached if it is state's (before the host frees state). */
-void bp_serial_forget(BpSerialCache *cache, PyObject *state);
+/* fmi2FreeFMUstate/fmi3FreeFMUState: release *state (a state object of the slave,
+   or NULL) and set it to NULL, dropping what is cached if it is that state's. */
+void bp_free_state(BpSerialCache *cache, void **state);
 
 /* Marks a parameter a function takes (its signature is the standard's) and does
    not use, for -Wextra's -Wunused-parameter: UNUSED const fmi3Float64 x[]. */

@@ -727,11 +727,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     BEGIN_IN(c, "fmi2FreeFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2FreeFMUstate", "FMUstate is a NULL pointer"));
-    if (state && *state) {
-        bp_serial_forget(&b->ser, (PyObject *)*state);
-        py.DecRef((PyObject *)*state);
-        *state = NULL;
-    }
+    bp_free_state(&b->ser, state);
     END();
 }
 

@@ -662,11 +662,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(instance, ANY_STATE);
-    if (FMUState && *FMUState) {
-        bp_serial_forget(&x->ser, (PyObject *)*FMUState);
-        py.DecRef((PyObject *)*FMUState);
-        *FMUState = NULL;
-    }
+    bp_free_state(&x->ser, FMUState);
     END();
 }
 
@@ -764,102 +760,84 @@ fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nv
     return no_such_type(i, __func__, vr, nvr);
 }
 
+/* A function this FMU does not support: fmi3Error saying why (WHY may be NULL).
+   PARAMS: the standard's parameter list, the instance named i. */
+#define NOT_SUPPORTED(NAME, WHY, PARAMS) \
+    fmi3Status NAME PARAMS { return unsupported(i, __func__, WHY); }
 #define WHY_EVENTS "it has no event mode"
 #define WHY_CLOCKS "it has no clocks"
 #define WHY_ME "it is a co-simulation FMU"
 #define WHY_STRUCTURAL "it has no structural parameters"
 #define WHY_DEPENDENCIES "the model description lists the dependencies"
-fmi3Status fmi3EnterEventMode(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, WHY_STRUCTURAL); }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) { return unsupported(i, __func__, WHY_STRUCTURAL); }
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance i, UNUSED fmi3ValueReference vr, UNUSED size_t *n) {
-    return unsupported(i, __func__, WHY_DEPENDENCIES);
-}
-fmi3Status fmi3GetVariableDependencies(fmi3Instance i, UNUSED fmi3ValueReference dependent,
-                                       UNUSED size_t elementIndicesOfDependent[],
-                                       UNUSED fmi3ValueReference independents[],
-                                       UNUSED size_t elementIndicesOfIndependents[],
-                                       UNUSED fmi3DependencyKind dependencyKinds[], UNUSED size_t nDependencies) {
-    return unsupported(i, __func__, WHY_DEPENDENCIES);
-}
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance i, UNUSED const fmi3ValueReference unknowns[],
-                                        UNUSED size_t nUnknowns, UNUSED const fmi3ValueReference knowns[],
-                                        UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[], UNUSED size_t nSeed,
-                                        UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity) {
-    return unsupported(i, __func__, NULL);
-}
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance i, UNUSED const fmi3ValueReference unknowns[],
-                                    UNUSED size_t nUnknowns, UNUSED const fmi3ValueReference knowns[],
-                                    UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[], UNUSED size_t nSeed,
-                                    UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity) {
-    return unsupported(i, __func__, NULL);
-}
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                  UNUSED fmi3Float64 intervals[], UNUSED fmi3IntervalQualifier qualifiers[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3GetIntervalFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                   UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[],
-                                   UNUSED fmi3IntervalQualifier qualifiers[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3GetShiftDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                               UNUSED fmi3Float64 shifts[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3GetShiftFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                  UNUSED const fmi3Float64 intervals[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3SetIntervalFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                   UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3SetShiftDecimal(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                               UNUSED const fmi3Float64 shifts[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3SetShiftFraction(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]) {
-    return unsupported(i, __func__, WHY_CLOCKS);
-}
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance i) { return unsupported(i, __func__, WHY_EVENTS); }
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, UNUSED fmi3Boolean *discreteStatesNeedUpdate,
-                                    UNUSED fmi3Boolean *terminateSimulation,
-                                    UNUSED fmi3Boolean *nominalsOfContinuousStatesChanged,
-                                    UNUSED fmi3Boolean *valuesOfContinuousStatesChanged,
-                                    UNUSED fmi3Boolean *nextEventTimeDefined, UNUSED fmi3Float64 *nextEventTime) {
-    return unsupported(i, __func__, WHY_EVENTS);
-}
 
-/* Model exchange only: this is a co-simulation FMU. */
-#define ME_ONLY(NAME, PARAMS) \
-    fmi3Status NAME PARAMS { return unsupported(i, __func__, WHY_ME); }
-ME_ONLY(fmi3EnterContinuousTimeMode, (fmi3Instance i))
-ME_ONLY(fmi3CompletedIntegratorStep, (fmi3Instance i, UNUSED fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                      UNUSED fmi3Boolean *enterEventMode, UNUSED fmi3Boolean *terminateSimulation))
-ME_ONLY(fmi3SetTime, (fmi3Instance i, UNUSED fmi3Float64 time))
-ME_ONLY(fmi3SetContinuousStates, (fmi3Instance i, UNUSED const fmi3Float64 c[], UNUSED size_t n))
-ME_ONLY(fmi3GetContinuousStateDerivatives, (fmi3Instance i, UNUSED fmi3Float64 d[], UNUSED size_t n))
-ME_ONLY(fmi3GetEventIndicators, (fmi3Instance i, UNUSED fmi3Float64 e[], UNUSED size_t n))
-ME_ONLY(fmi3GetContinuousStates, (fmi3Instance i, UNUSED fmi3Float64 c[], UNUSED size_t n))
-ME_ONLY(fmi3GetNominalsOfContinuousStates, (fmi3Instance i, UNUSED fmi3Float64 v[], UNUSED size_t n))
-ME_ONLY(fmi3GetNumberOfEventIndicators, (fmi3Instance i, UNUSED size_t *n))
-ME_ONLY(fmi3GetNumberOfContinuousStates, (fmi3Instance i, UNUSED size_t *n))
+NOT_SUPPORTED(fmi3EnterEventMode, WHY_EVENTS, (fmi3Instance i))
+NOT_SUPPORTED(fmi3EnterConfigurationMode, WHY_STRUCTURAL, (fmi3Instance i))
+NOT_SUPPORTED(fmi3ExitConfigurationMode, WHY_STRUCTURAL, (fmi3Instance i))
+NOT_SUPPORTED(fmi3GetNumberOfVariableDependencies, WHY_DEPENDENCIES,
+              (fmi3Instance i, UNUSED fmi3ValueReference vr, UNUSED size_t *n))
+NOT_SUPPORTED(fmi3GetVariableDependencies, WHY_DEPENDENCIES,
+              (fmi3Instance i, UNUSED fmi3ValueReference dependent, UNUSED size_t elementIndicesOfDependent[],
+               UNUSED fmi3ValueReference independents[], UNUSED size_t elementIndicesOfIndependents[],
+               UNUSED fmi3DependencyKind dependencyKinds[], UNUSED size_t nDependencies))
+NOT_SUPPORTED(fmi3GetDirectionalDerivative, NULL,
+              (fmi3Instance i, UNUSED const fmi3ValueReference unknowns[], UNUSED size_t nUnknowns,
+               UNUSED const fmi3ValueReference knowns[], UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[],
+               UNUSED size_t nSeed, UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity))
+NOT_SUPPORTED(fmi3GetAdjointDerivative, NULL,
+              (fmi3Instance i, UNUSED const fmi3ValueReference unknowns[], UNUSED size_t nUnknowns,
+               UNUSED const fmi3ValueReference knowns[], UNUSED size_t nKnowns, UNUSED const fmi3Float64 seed[],
+               UNUSED size_t nSeed, UNUSED fmi3Float64 sensitivity[], UNUSED size_t nSensitivity))
 
-fmi3Status fmi3EnterStepMode(fmi3Instance i) {
-    return unsupported(i, __func__, WHY_EVENTS " (fmi3ExitInitializationMode enters Step Mode)");
-}
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
-                                    UNUSED const fmi3Int32 orders[], UNUSED fmi3Float64 values[],
-                                    UNUSED size_t nValues) {
-    return unsupported(i, __func__, "maxOutputDerivativeOrder = 0");
-}
-fmi3Status fmi3ActivateModelPartition(fmi3Instance i, UNUSED fmi3ValueReference clockReference,
-                                      UNUSED fmi3Float64 activationTime) {
-    return unsupported(i, __func__, "scheduled execution is not supported");
-}
+/* clocks */
+NOT_SUPPORTED(fmi3GetIntervalDecimal, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED fmi3Float64 intervals[], UNUSED fmi3IntervalQualifier qualifiers[]))
+NOT_SUPPORTED(fmi3GetIntervalFraction, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[],
+               UNUSED fmi3IntervalQualifier qualifiers[]))
+NOT_SUPPORTED(fmi3GetShiftDecimal, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr, UNUSED fmi3Float64 shifts[]))
+NOT_SUPPORTED(fmi3GetShiftFraction, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED fmi3UInt64 counters[], UNUSED fmi3UInt64 resolutions[]))
+NOT_SUPPORTED(fmi3SetIntervalDecimal, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED const fmi3Float64 intervals[]))
+NOT_SUPPORTED(fmi3SetIntervalFraction, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]))
+NOT_SUPPORTED(fmi3SetShiftDecimal, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED const fmi3Float64 shifts[]))
+NOT_SUPPORTED(fmi3SetShiftFraction, WHY_CLOCKS,
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED const fmi3UInt64 counters[], UNUSED const fmi3UInt64 resolutions[]))
+NOT_SUPPORTED(fmi3ActivateModelPartition, "scheduled execution is not supported",
+              (fmi3Instance i, UNUSED fmi3ValueReference clockReference, UNUSED fmi3Float64 activationTime))
+
+/* event mode */
+NOT_SUPPORTED(fmi3EvaluateDiscreteStates, WHY_EVENTS, (fmi3Instance i))
+NOT_SUPPORTED(fmi3UpdateDiscreteStates, WHY_EVENTS,
+              (fmi3Instance i, UNUSED fmi3Boolean *discreteStatesNeedUpdate, UNUSED fmi3Boolean *terminateSimulation,
+               UNUSED fmi3Boolean *nominalsOfContinuousStatesChanged,
+               UNUSED fmi3Boolean *valuesOfContinuousStatesChanged, UNUSED fmi3Boolean *nextEventTimeDefined,
+               UNUSED fmi3Float64 *nextEventTime))
+NOT_SUPPORTED(fmi3EnterStepMode, WHY_EVENTS " (fmi3ExitInitializationMode enters Step Mode)", (fmi3Instance i))
+
+/* model exchange only */
+NOT_SUPPORTED(fmi3EnterContinuousTimeMode, WHY_ME, (fmi3Instance i))
+NOT_SUPPORTED(fmi3CompletedIntegratorStep, WHY_ME,
+              (fmi3Instance i, UNUSED fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+               UNUSED fmi3Boolean *enterEventMode, UNUSED fmi3Boolean *terminateSimulation))
+NOT_SUPPORTED(fmi3SetTime, WHY_ME, (fmi3Instance i, UNUSED fmi3Float64 time))
+NOT_SUPPORTED(fmi3SetContinuousStates, WHY_ME, (fmi3Instance i, UNUSED const fmi3Float64 c[], UNUSED size_t n))
+NOT_SUPPORTED(fmi3GetContinuousStateDerivatives, WHY_ME, (fmi3Instance i, UNUSED fmi3Float64 d[], UNUSED size_t n))
+NOT_SUPPORTED(fmi3GetEventIndicators, WHY_ME, (fmi3Instance i, UNUSED fmi3Float64 e[], UNUSED size_t n))
+NOT_SUPPORTED(fmi3GetContinuousStates, WHY_ME, (fmi3Instance i, UNUSED fmi3Float64 c[], UNUSED size_t n))
+NOT_SUPPORTED(fmi3GetNominalsOfContinuousStates, WHY_ME, (fmi3Instance i, UNUSED fmi3Float64 v[], UNUSED size_t n))
+NOT_SUPPORTED(fmi3GetNumberOfEventIndicators, WHY_ME, (fmi3Instance i, UNUSED size_t *n))
+NOT_SUPPORTED(fmi3GetNumberOfContinuousStates, WHY_ME, (fmi3Instance i, UNUSED size_t *n))
+NOT_SUPPORTED(fmi3GetOutputDerivatives, "maxOutputDerivativeOrder = 0",
+              (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
+               UNUSED const fmi3Int32 orders[], UNUSED fmi3Float64 values[], UNUSED size_t nValues))
