@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from helpers import RawFMU
+
 C_HOSTS = Path(__file__).resolve().parent / "c_host"
 
 
@@ -38,52 +40,6 @@ def session(fmu_path):
     s.close()
 
 
-class RawFMU:
-    """fmpy's FMU2Slave with the log captured, for tests of FMI behaviour."""
-
-    def __init__(self, fmu_path, name="raw"):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-        from harness.simulate import FMUSession
-        self.md = read_model_description(str(fmu_path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.dir = extract(str(fmu_path))
-        self.messages = []
-        self._cb = FMUSession._make_callbacks(self)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self.fmu.instantiate(callbacks=self._cb)
-
-    def setup(self, params=None, strings=None, booleans=None, inputs=None):
-        f = self.fmu
-        f.setupExperiment(startTime=0.0)
-        f.enterInitializationMode()
-        for k, val in (strings or {}).items():
-            f.setString([self.vr[k]], [val])
-        for k, val in (booleans or {}).items():
-            f.setBoolean([self.vr[k]], [val])
-        if params:
-            f.setReal([self.vr[k] for k in params], list(params.values()))
-        if inputs:
-            f.setReal([self.vr[k] for k in inputs], list(inputs.values()))
-        f.exitInitializationMode()
-
-    def set(self, **values):
-        self.fmu.setReal([self.vr[k] for k in values], list(values.values()))
-
-    def get(self, *names):
-        return self.fmu.getReal([self.vr[n] for n in names])
-
-    def close(self):
-        import shutil
-        try:
-            self.fmu.terminate()        # refused (fmi2Error) in the states the standard does not allow it in
-        except Exception:
-            pass
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
-
-
 @pytest.fixture
 def raw_fmu(fmu_path):
     made = []
@@ -94,7 +50,4 @@ def raw_fmu(fmu_path):
         return r
     yield make
     for r in made:
-        try:
-            r.close()
-        except Exception:
-            pass
+        r.close()

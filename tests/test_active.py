@@ -5,17 +5,15 @@ steady-state response to the same road cosines (frequency domain, eq. (4)
 with the controller composed in), the law's own bounds (saturation, a damper
 only dissipates), the Riccati design's eigenvalues, and the other FMI hosts.
 """
-import subprocess
-
 import numpy as np
 import pytest
 
 from fmu_src import cab_control as cc
 from fmu_src import truckcab_model as tm
-from harness import active, frequency as fq, hosts
-from harness.active import ssp
+from harness import active, frequency as fq
 from harness.road import road_from_spec
-from test_hosts import _ecospy, _libcosimpy, _read_ecos_csv
+from helpers import (HOST_N, HOST_OUTS, HOST_STEP, RawFMU, active_host_case, check_active_ssp_in_the_ecos_command_line,
+                     ecospy_or_skip, fmpy_master, libcosimpy_or_skip)
 
 SPEED = 80 / 3.6
 # docs/active.md, paper road, 80 km/h, exact (frequency domain): passive and skyhook c_sky = 10 kN.s/m
@@ -151,36 +149,19 @@ def test_coupling_delay_error_is_first_order_in_the_step(cab_system):
     assert err[0] / err[1] == pytest.approx(2.0, rel=0.2)
 
 
-def _host_case(fmu_path, tmp_path, law, cparams):
-    cases = {"case": ssp.case(law, cparams, road="paper", seed=2)}
-    path = ssp.write_ssp(tmp_path / "active.ssp", cases, fmu=fmu_path)
-    c = cases["case"]
-    truck = {k: v for k, v in c["truck"].items() if k != "suspension"}
-    return path, c, truck
-
-
-HOST_STEP, HOST_N = 0.002, 400
-HOST_OUTS = ["seat_az", "cab_defl_front", "cab_defl_rate_rear"]
-
-
-def _fmpy_master(fmu_path, c, truck, law, cparams, sample):
-    with active.system(law, cparams, truck, road_params=c["road"], fmu=fmu_path) as s:
-        return s.run(HOST_STEP, HOST_N, record={"truck": HOST_OUTS, "controller": list(cc.FORCES)}, sample=sample)
-
-
 @pytest.mark.parametrize("law, cparams", [("lqr", {}), ("semi-active", {"c_sky": 15e3})])
 def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, law, cparams):
     """Both hosts couple as the master's jacobi order; libcosim's observer samples
     outputs right after the step, ecos after the next transfer (differs for
     seat_az, which has feedthrough from the actuator force): test both."""
     from fmpy import read_model_description
-    path, c, truck = _host_case(fmu_path, tmp_path, law, cparams)
-    refs = {s: _fmpy_master(fmu_path, c, truck, law, cparams, s) for s in ("step", "transfer")}
+    path, c, truck = active_host_case(fmu_path, tmp_path, law, cparams)
+    refs = {s: fmpy_master(fmu_path, c, truck, law, cparams, s) for s in ("step", "transfer")}
     assert _rel(refs["step"]["truck"]["seat_az"], refs["transfer"]["truck"]["seat_az"]) > 1e-3
     vr = {k: {v.name: v.valueReference for v in read_model_description(str(p)).modelVariables}
           for k, p in active.fmu_paths(fmu_path).items()}
 
-    _libcosimpy()
+    libcosimpy_or_skip()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
     ex = CosimExecution.from_ssp_file(str(path), int(round(HOST_STEP * 1e9)))
@@ -200,7 +181,7 @@ def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, 
     for o in cc.FORCES:
         assert _rel(np.array(got[o]), ref["controller"][o][1:]) < 1e-6, ("libcosim", o)
 
-    _ecospy()
+    ecospy_or_skip()
     from ecospy.EcosSimulation import EcosSimulation
     got = {o: [] for o in HOST_OUTS + list(cc.FORCES)}
     with EcosSimulation(step_size=HOST_STEP, ssp_path=str(path)) as sim:
@@ -223,20 +204,7 @@ def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, 
 def test_ssp_in_the_ecos_command_line(fmu_path, tmp_path):
     """The C++ ecos executable loads the .ssp (host environment from harness.hosts);
     its CSV has six decimals, so the match is to that precision."""
-    binaries = _ecospy()
-    law, cparams = "lqr", {}
-    path, c, truck = _host_case(fmu_path, tmp_path, law, cparams)
-    ref = _fmpy_master(fmu_path, c, truck, law, cparams, "transfer")
-    cmd = [str(binaries / "ecos"), "simulate", "--path", str(path), "--stopTime", str(HOST_N * HOST_STEP),
-           "--stepSize", str(HOST_STEP), "--parameterSet", "case", "-l", "warn"]
-    run = subprocess.run(cmd, cwd=tmp_path, env=hosts.host_environment(), capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 0, run.stdout + run.stderr
-    res = _read_ecos_csv(tmp_path / "active.csv")
-    k = np.rint(res["time"] / HOST_STEP).astype(int)
-    for comp, o in [("truck", "seat_az"), ("truck", "cab_defl_front"), ("controller", "cab_force_front")]:
-        got, want = res[f"{comp}::{o}[REAL]"], ref[comp][o][k]
-        assert np.max(np.abs(got - want)) <= 1e-6 * np.abs(want).max() + 6e-7, o
+    check_active_ssp_in_the_ecos_command_line(fmu_path, tmp_path)
 
 
 @pytest.mark.parametrize("name", ["TruckCab.fmu", "CabController.fmu"])
@@ -246,12 +214,16 @@ def test_fmus_pass_fmpy_validate(fmu_path, name):
 
 
 def test_controller_fmu_reports_bad_values_as_fmi2error(fmu_path):
-    from conftest import RawFMU
+    """Each bad value is refused by the FMI call that carries it (fmi2Error, FMPy's
+    FMICallException naming that call) with a log message naming the variable and the rule."""
+    from fmpy.fmi1 import FMICallException
     r = RawFMU(fmu_path.parent / "CabController.fmu", "controller")
     try:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match=r"^fmi2SetReal failed with status 3 \(error\)") as exc:
             r.setup(params={"f_max": -1.0})
+        assert exc.value.status == 3
         assert any("f_max" in m and ">= 0" in m for _, _, m in r.messages)
+        assert r.messages[-1][2].startswith("fmi2SetReal: f_max = -1.0 N is out of range")
         r.fmu.reset()
         r.setup(strings={"law": "skyhook"}, params={"c_sky": 1e4})
         r.set(cab_vz_front=0.1)
@@ -259,19 +231,21 @@ def test_controller_fmu_reports_bad_values_as_fmi2error(fmu_path):
         r.fmu.doStep(0.001, 0.001)
         f = r.get("cab_force_front")[0]
         assert -1e4 * 0.1 < f < 0                       # skyhook pushes against the upward motion, lagged
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match=r"^fmi2SetReal failed with status 3 \(error\)"):
             r.set(cab_vz_rear=float("nan"))
         assert "cab_vz_rear" in r.messages[-1][2] and "not finite" in r.messages[-1][2]
         assert r.get("cab_force_front")[0] == f         # nothing changed, the instance is usable
         r.fmu.doStep(0.002, 0.001)
         r.fmu.reset()
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match=r"^fmi2SetString failed with status 3 \(error\)"):
             r.setup(strings={"law": "bang-bang"})
         assert "passive, skyhook" in r.messages[-1][2]
+        assert r.messages[-1][2].startswith("fmi2SetString: law = 'bang-bang' is not allowed")
         r.fmu.reset()
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException, match=r"^fmi2ExitInitializationMode failed with status 3 \(error\)"):
             r.setup(strings={"law": "semi-active"}, params={"c_min": 2e4, "c_max": 1e4})
         assert "c_min" in r.messages[-1][2]
+        assert r.messages[-1][2].startswith("fmi2ExitInitializationMode: c_min = 20000 N.s/m must not exceed")
     finally:
         r.close()
 
@@ -301,7 +275,6 @@ def test_ride_controller_command(capsys, tmp_path, fmu_path):
 def test_controller_fmu_state_round_trip(fmu_path, law):
     """Get/set and serialization of the controller's whole state (actuator, valve,
     weighting filter): a continuation from a restored state is bit-identical."""
-    from conftest import RawFMU
     r = RawFMU(fmu_path.parent / "CabController.fmu", "state")
     f = r.fmu
     try:

@@ -12,36 +12,18 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fmu_src import truckcab_model as tm
-from harness.road import Bump
+from helpers import (BARE, DT, OUTS, PY_CASES, ROAD, assert_all_exit_zero, bump, c_host_cmd,
+                     check_c_host_exits_cleanly, check_c_host_under_valgrind, check_ecos_command_line_exits_cleanly,
+                     host_available_or_skip, memcheck, memcheck_reports, memcheck_summary, needs_valgrind,
+                     printed_outputs, run_processes)
 
-RUNS = 20                     # fresh processes per case
-PARALLEL = 2                  # the machine has 2 cores
-DT = 0.002
-SPEED = 80 / 3.6
 HERE = Path(__file__).parent
-BARE = {"PATH": "/usr/bin:/bin"}          # env -i PATH=/usr/bin:/bin
-OUTS = ["seat_az", "cab_defl_front"]
-ROAD = [f"road_z_{i}" for i in range(1, 5)] + [f"road_v_{i}" for i in range(1, 5)]
-
-def run_processes(cmd, n=RUNS, **kw):
-    """Run cmd in n fresh processes, PARALLEL at a time; returns the CompletedProcess list."""
-    kw.setdefault("timeout", 300)
-    with ThreadPoolExecutor(PARALLEL) as pool:
-        return list(pool.map(lambda _: subprocess.run(cmd, capture_output=True, text=True, **kw), range(n)))
-
-
-def assert_all_exit_zero(runs, label):
-    bad = [r for r in runs if r.returncode != 0]
-    print(f"exit-matrix | {label} | {len(runs)} | {len(bad)}")
-    assert not bad, (f"{label}: {len(bad)} of {len(runs)} processes exited non-zero "
-                     f"({sorted({r.returncode for r in bad})}); first stderr:\n{bad[0].stderr[-3000:]}")
 
 
 # ----------------------------------------------------------------- fixtures
@@ -69,28 +51,6 @@ def c_host(build_c_host):
     return build_c_host("fmi_host.c")
 
 
-def _bump(n_steps):
-    t = DT * np.arange(n_steps + 1)
-    z, v = Bump(height=0.05, length=1.0, at=8.0).axle_inputs(SPEED, t, tm.axle_positions(tm.DEFAULTS))
-    return z, v
-
-
-def c_host_cmd(c_host, unzipped, model, tmp_path, steps=200, params=None, extra=()):
-    """The C host over the bump road; writes inputs to tmp_path/in.txt, outputs to out.txt."""
-    guid, vr = model
-    z, v = _bump(steps)
-    np.savetxt(tmp_path / "in.txt", np.hstack([z, v])[:steps], fmt="%.17g")
-    cmd = [str(c_host), "--fmu", str(unzipped[0]), "--id", "TruckCab", "--guid", guid, "--steps", str(steps),
-           "--dt", repr(DT), "--inputs", str(tmp_path / "in.txt"), "--out", str(tmp_path / "out.txt")]
-    for name in ROAD:
-        cmd += ["--input", str(vr[name])]
-    for name in OUTS:
-        cmd += ["--output", str(vr[name])]
-    for k, val in (params or {}).items():
-        cmd += ["--param", f"{vr[k]}={val!r}"]
-    return cmd + list(extra)
-
-
 def _rel(a, b):
     return np.max(np.abs(a - b)) / np.max(np.abs(b))
 
@@ -103,7 +63,7 @@ def _host_equals_fmpy(c_host, unzipped, model, session, tmp_path, steps, env, pa
     run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     assert run.returncode == 0, run.stderr
     got = np.loadtxt(tmp_path / "out.txt")
-    z, v = _bump(steps)
+    z, v = bump(steps)
     ref = session.run(z, v, DT, params=params, outputs=OUTS)
     for i, o in enumerate(OUTS):
         assert _rel(got[:, 1 + i], ref[o][1:]) < 1e-9, o
@@ -127,13 +87,7 @@ def test_c_host_without_environment_equals_fmpy(c_host, unzipped, model, session
     ("two unzip folders loaded", ["--fmu2", None]),
 ])
 def test_c_host_exits_cleanly(c_host, unzipped, model, tmp_path, variant, extra):
-    extra = [str(unzipped[1]) if x is None else x for x in extra]
-    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=100, extra=extra)
-    runs = run_processes(cmd, env=BARE)
-    assert_all_exit_zero(runs, f"C host (env -i) | {variant}")
-    if "--fmu2" in extra:                                # both copies computed the same thing
-        out = np.loadtxt(tmp_path / "out.txt")
-        assert np.array_equal(out[:, 1:3], out[:, 3:5])
+    check_c_host_exits_cleanly(c_host, unzipped, model, tmp_path, f"C host (env -i) | {variant}", extra)
 
 
 # ------------------------------------------- the FMU on another machine (issue 18)
@@ -346,111 +300,11 @@ def test_override_names_a_working_interpreter(c_host, unzipped, model, tmp_path,
 
 
 # ----------------------------------------------------------- Python hosts
-PY_CASES = {
-    "FMPy | simulate_fmu": '''
-import sys
-from fmpy import simulate_fmu
-r = simulate_fmu(sys.argv[1], stop_time=0.1, output_interval=0.01)
-assert len(r) == 11
-''',
-    "FMPy | FMU2Slave, two instances": '''
-import sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-md = read_model_description(sys.argv[1])
-vr = {v.name: v.valueReference for v in md.modelVariables}
-d = extract(sys.argv[1])
-out = []
-for name, k5 in (("a", 1.0e5), ("b", 1.5e5)):
-    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TruckCab", instanceName=name)
-    f.instantiate()
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.setReal([vr["k5"]], [k5])
-    f.exitInitializationMode()
-    out.append(f)
-for k in range(50):
-    for f in out:
-        f.setReal([vr["road_z_1"], vr["road_v_1"]], [0.01, 0.0])
-        f.doStep(k * 0.002, 0.002)
-a, b = (f.getReal([vr["seat_az"]])[0] for f in out)
-assert a != b
-for f in out:
-    f.terminate()
-    f.freeInstance()
-''',
-    "FMPy | load and free, no simulation": '''
-import sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-md = read_model_description(sys.argv[1])
-f = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier="TruckCab")
-f.instantiate()
-f.freeInstance()
-''',
-    "FMPy | error path (k5 = -1 rejected)": '''
-import sys
-from fmpy import simulate_fmu
-from fmpy.fmi1 import FMICallException
-try:
-    simulate_fmu(sys.argv[1], stop_time=0.1, output_interval=0.01, start_values={"k5": -1.0})
-except FMICallException as e:
-    assert e.status == 3
-else:
-    raise SystemExit("k5 = -1 was accepted")
-''',
-    "libcosimpy | 50 steps": '''
-import sys
-from libcosimpy.CosimExecution import CosimExecution
-from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-from libcosimpy.CosimSlave import CosimLocalSlave
-log_output_level(CosimLogLevel.WARNING)
-ex = CosimExecution.from_step_size(2_000_000)
-ex.add_local_slave(CosimLocalSlave(fmu_path=sys.argv[1], instance_name="truck"))
-assert ex.simulate_until(100_000_000)
-''',
-    "ecospy in process | 50 steps": '''
-import sys
-from ecospy.EcosSimulation import EcosSimulation
-from ecospy.EcosSimulationStructure import EcosSimulationStructure
-ss = EcosSimulationStructure()
-ss.add_model("truck", sys.argv[1])
-with EcosSimulation(structure=ss, step_size=0.002) as sim:
-    sim.init()
-    for _ in range(50):
-        sim.step()
-    sim.terminate()
-''',
-    "proxyfmu (from ecospy) | 50 steps": '''
-import sys
-from ecospy.EcosSimulation import EcosSimulation
-from ecospy.EcosSimulationStructure import EcosSimulationStructure
-ss = EcosSimulationStructure()
-ss.add_model("truck", "proxyfmu://localhost?file=" + sys.argv[1])
-with EcosSimulation(structure=ss, step_size=0.002) as sim:
-    sim.init()
-    for _ in range(50):
-        sim.step()
-    k5 = sim.get_real("truck::k5")
-    sim.terminate()
-assert k5 == 116e3, k5          # the child process did load the FMU
-''',
-}
-
-
-def _host_available(case):
-    if "libcosimpy" in case:
-        from test_hosts import _libcosimpy
-        _libcosimpy()
-    if "ecospy" in case:
-        from test_hosts import _ecospy
-        _ecospy()
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(PY_CASES))
 def test_python_hosts_exit_cleanly(case, fmu_path, tmp_path):
-    _host_available(case)
+    """Every fresh process exits 0, and those that compute something all print the same outputs."""
+    host_available_or_skip(case)
     script = tmp_path / "host.py"
     script.write_text(PY_CASES[case])
     if "error path" in case:
@@ -459,53 +313,20 @@ def test_python_hosts_exit_cleanly(case, fmu_path, tmp_path):
     else:
         runs = run_processes([sys.executable, str(script), str(fmu_path)], cwd=tmp_path)
     assert_all_exit_zero(runs, case)
+    outs = [printed_outputs(r) for r in runs]
+    if outs[0] is not None:
+        for o in outs[1:]:
+            assert o is not None and o.keys() == outs[0].keys(), case
+            assert all(np.array_equal(o[k], outs[0][k]) for k in o), case
 
 
 @pytest.mark.slow
 def test_ecos_command_line_exits_cleanly(fmu_path, tmp_path):
     """`ecos simulate` (C++, no Python) on the SSP, under env -i, RUNS times."""
-    from test_hosts import _ecospy, _ssp
-    binaries = _ecospy()
-    ssp = _ssp(tmp_path, fmu_path, "bump:height=0.05,length=1,at=8")
-    cmd = [str(binaries / "ecos"), "simulate", "--path", str(ssp), "--stopTime", "0.1", "--stepSize", str(DT),
-           "--parameterSet", "case", "-l", "warn", "--noCsv"]
-    runs = run_processes(cmd, env=BARE, cwd=tmp_path)
-    assert_all_exit_zero(runs, "ecos CLI (env -i) | RoadProfile + TruckCab SSP")
+    check_ecos_command_line_exits_cleanly(fmu_path, tmp_path, "ecos CLI (env -i) | RoadProfile + TruckCab SSP")
 
 
 # -------------------------------------------------------------- valgrind
-VALGRIND = shutil.which("valgrind")
-needs_valgrind = pytest.mark.skipif(VALGRIND is None, reason="valgrind is not installed")
-
-
-def _memcheck(cmd, log, **kw):
-    vg = [VALGRIND, "--error-exitcode=99", f"--suppressions={HERE / 'c_host' / 'valgrind.supp'}",
-          f"--log-file={log}", "--num-callers=30"]
-    return subprocess.run(vg + cmd, capture_output=True, text=True, timeout=900, **kw)
-
-
-def _reports(log):
-    """The memcheck log as one string per error report (the ==pid== prefixes removed)."""
-    text = Path(log).read_text()
-    lines = [line.split("== ", 1)[1] if line.startswith("==") and "== " in line else line
-             for line in text.splitlines()]
-    blocks, cur = [], []
-    for line in lines + [""]:
-        if line.strip():
-            cur.append(line)
-        elif cur:
-            blocks.append("\n".join(cur))
-            cur = []
-    errors = [b for b in blocks if b.startswith(("Invalid", "Conditional jump", "Use of uninitialised",
-                                                  "Mismatched free", "Syscall param", "Source and destination"))]
-    return errors, text
-
-
-def _summary(text):
-    lines = [line for line in text.splitlines() if "ERROR SUMMARY" in line]
-    return lines[-1].split("== ", 1)[-1] if lines else "no summary"
-
-
 FMU_LIB = "TruckCab.so"
 
 
@@ -514,13 +335,7 @@ FMU_LIB = "TruckCab.so"
 def test_c_host_under_valgrind(c_host, unzipped, model, tmp_path):
     """The C host, no environment: memcheck finds nothing at all (glibc's loader and
     CPython's allocator suppressed), exit at status 0."""
-    cmd = c_host_cmd(c_host, unzipped, model, tmp_path, steps=200)
-    log = tmp_path / "memcheck.txt"
-    run = _memcheck(cmd, log, env=BARE)
-    errors, text = _reports(log)
-    print(f"valgrind | C host (env -i), 200 steps, free + dlclose | {_summary(text)}")
-    assert not errors, errors[0]
-    assert run.returncode == 0, text[-4000:]
+    check_c_host_under_valgrind(c_host, unzipped, model, tmp_path, "C host (env -i), 200 steps, free + dlclose")
 
 
 @pytest.mark.slow
@@ -534,12 +349,12 @@ def test_fmpy_under_valgrind(fmu_path, tmp_path):
     script = tmp_path / "host.py"
     script.write_text(PY_CASES["FMPy | error path (k5 = -1 rejected)"] + "print('script done')\n")
     log = tmp_path / "memcheck.txt"
-    run = _memcheck([sys.executable, str(script), str(fmu_path)], log, cwd=tmp_path,
+    run = memcheck([sys.executable, str(script), str(fmu_path)], log, cwd=tmp_path,
                     env={**os.environ, "PYTHONMALLOC": "malloc"})
-    errors, text = _reports(log)
+    errors, text = memcheck_reports(log)
     ours = [e for e in errors if FMU_LIB in e]
     invalid = [e for e in errors if not e.startswith(("Conditional jump", "Use of uninitialised"))]
-    print(f"valgrind | FMPy error path, PYTHONMALLOC=malloc | {_summary(text)}; "
+    print(f"valgrind | FMPy error path, PYTHONMALLOC=malloc | {memcheck_summary(text)}; "
           f"{len(ours)} with a frame in {FMU_LIB}, {len(invalid)} invalid read/write/free")
     assert not ours, ours[0]
     assert not invalid, invalid[0]

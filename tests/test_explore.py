@@ -269,11 +269,14 @@ def browser():
 
 
 def _wait(cond, timeout=30.0, what="condition"):
+    """cond()'s first true value; the page not there yet (an element missing or replaced, a
+    script failing on a half-drawn graph: selenium's WebDriverException) counts as not yet."""
+    from selenium.common.exceptions import WebDriverException
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         try:
             v = cond()
-        except Exception:
+        except WebDriverException:
             v = None
         if v:
             return v

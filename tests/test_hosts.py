@@ -5,9 +5,7 @@ proxyfmu (the FMU in its own process).
 Every host is compared with the FMPy run of the same case.  A host that cannot be
 installed here skips with its reason; none passes silently.
 """
-import csv
 import os
-import stat
 import subprocess
 import threading
 import zipfile
@@ -19,35 +17,12 @@ import pytest
 from fmu_src import truckcab_model as tm
 from harness import hosts, reference
 from harness.road import Bump
+from helpers import ecospy_or_skip, libcosimpy_or_skip, read_ecos_csv, road_truck_ssp
 
 SPEED = 80 / 3.6
 POS = tm.axle_positions(tm.DEFAULTS)
 DT = 0.002
 OUTS = ["seat_az", "cab_defl_front"]
-
-
-def _libcosimpy():
-    try:
-        from libcosimpy.CosimExecution import CosimExecution  # noqa: F401
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        log_output_level(CosimLogLevel.WARNING)
-    except Exception as exc:  # ImportError, or the wheel's library failing to load
-        pytest.skip(f"libcosimpy is not usable here: {exc}")
-
-
-def _ecospy():
-    try:
-        import ecospy
-        from ecospy import lib  # noqa: F401  (loads libecosc.so: needs libtbb12)
-    except Exception as exc:
-        pytest.skip(f"ecospy is not usable here (it needs the Debian package libtbb12): {exc}")
-    binaries = Path(ecospy.__file__).parent / "binaries"
-    for name in ("ecos", "proxyfmu"):
-        f = binaries / name
-        if f.exists() and not os.access(f, os.X_OK):
-            # the wheel installs its executables without the execute bit
-            f.chmod(f.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
-    return binaries
 
 
 def _bump_case(duration=3.0):
@@ -110,7 +85,7 @@ def run_libcosim(fmu_path, z, v, n_steps, params_per_slave):
 def test_libcosim_matches_fmpy_two_slaves(session, fmu_path):
     """libcosim steps slaves on its own worker threads; two instances with different
     parameters in one execution each equal their FMPy run to 1e-9."""
-    _libcosimpy()
+    libcosimpy_or_skip()
     t, z, v = _bump_case()
     n = t.size - 1
     cases = {"stiff": {"k5": 150e3, "k6": 90e3}, "soft": {"k5": 80e3, "c5": 6e3}}
@@ -123,7 +98,7 @@ def test_libcosim_matches_fmpy_two_slaves(session, fmu_path):
 
 
 def test_libcosim_refuses_a_zero_nanosecond_step():
-    _libcosimpy()
+    libcosimpy_or_skip()
     with pytest.raises(ValueError, match="positive integer nanosecond step"):
         cosim_execution(1e-10)
 
@@ -160,7 +135,7 @@ def test_fmpy_replays_reference_results(fmu_path, reference_files):
 
 
 def test_libcosim_replays_reference_results(fmu_path, reference_files):
-    _libcosimpy()
+    libcosimpy_or_skip()
     inp, ref, rtol = reference_files
     z = np.column_stack([inp[f"road_z_{i}"] for i in range(1, 5)])
     v = np.column_stack([inp[f"road_v_{i}"] for i in range(1, 5)])
@@ -193,7 +168,7 @@ def _ecos_run(uri, z, v, n, params=None):
 
 
 def test_ecos_in_process_matches_fmpy(session, fmu_path):
-    _ecospy()
+    ecospy_or_skip()
     t, z, v = _bump_case(2.0)
     got = _ecos_run(fmu_path, z, v, t.size - 1, {"k5": 130e3})
     ref = session.run(z, v, DT, params={"k5": 130e3}, outputs=OUTS)
@@ -204,7 +179,7 @@ def test_ecos_in_process_matches_fmpy(session, fmu_path):
 def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, tmp_path, monkeypatch):
     """proxyfmu runs the FMU in a separate (non-Python) process; nothing is set up for it.
     It writes logs/ into its working folder: run it in a temporary one."""
-    _ecospy()
+    ecospy_or_skip()
     monkeypatch.chdir(tmp_path)
     for k in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME"):
         monkeypatch.delenv(k, raising=False)
@@ -213,49 +188,6 @@ def test_proxyfmu_own_process_matches_fmpy(session, fmu_path, tmp_path, monkeypa
     ref = session.run(z, v, DT, outputs=OUTS)
     for o in OUTS:
         assert _rel(got[o][1:], ref[o][1:]) < 1e-9, o
-
-
-def _ssp(tmp_path, fmu_path, road_spec):
-    """An SSP with RoadProfile.fmu feeding TruckCab.fmu's eight road inputs."""
-    conns = "".join(f'<ssd:Connection startElement="road" startConnector="{n}_{i}" endElement="truck" '
-                    f'endConnector="{n}_{i}"/>' for n in ("road_z", "road_v") for i in range(1, 5))
-    con = lambda kind: "".join(f'<ssd:Connector name="{n}_{i}" kind="{kind}"><ssc:Real/></ssd:Connector>'  # noqa
-                               for n in ("road_z", "road_v") for i in range(1, 5))
-    ssd = f'''<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
-  xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
-  xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" name="truckcab" version="1.0">
- <ssd:System name="truckcab">
-  <ssd:Elements>
-   <ssd:Component name="road" source="resources/RoadProfile.fmu"><ssd:Connectors>{con("output")}</ssd:Connectors>
-    <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
-     <ssv:ParameterSet version="1.0" name="case"><ssv:Parameters>
-      <ssv:Parameter name="road"><ssv:String value="{road_spec}"/></ssv:Parameter>
-     </ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
-   </ssd:Component>
-   <ssd:Component name="truck" source="resources/TruckCab.fmu"><ssd:Connectors>{con("input")}</ssd:Connectors>
-   </ssd:Component>
-  </ssd:Elements>
-  <ssd:Connections>{conns}</ssd:Connections>
- </ssd:System>
-</ssd:SystemStructureDescription>'''
-    path = tmp_path / "truckcab.ssp"
-    with zipfile.ZipFile(path, "w") as z:
-        z.writestr("SystemStructure.ssd", ssd)
-        z.write(fmu_path, "resources/TruckCab.fmu")
-        z.write(Path(fmu_path).parent / "RoadProfile.fmu", "resources/RoadProfile.fmu")
-    return path
-
-
-def _read_ecos_csv(path):
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    head = [h.strip() for h in rows[0]]
-    cols = {}
-    for i, h in enumerate(head):
-        if h == "time" or h.endswith("[REAL]"):
-            cols[h] = np.array([float(r[i]) for r in rows[1:] if r])
-    return cols
 
 
 def _printed_like(value, printed, rel=1e-9):
@@ -269,14 +201,14 @@ def test_ecos_command_line_non_python_host(session, fmu_path, tmp_path):
     no PYTHONPATH) it loads both FMUs (RoadProfile driving TruckCab) and every value
     it prints is FMPy's value to 1e-9 relative, printed the way ecos prints it (its
     CSV carries six decimals, so that is all a comparison can see)."""
-    binaries = _ecospy()
-    ssp = _ssp(tmp_path, fmu_path, "bump:height=0.05,length=1,at=8")
+    binaries = ecospy_or_skip()
+    ssp = road_truck_ssp(tmp_path, fmu_path, "bump:height=0.05,length=1,at=8")
     cmd = [str(binaries / "ecos"), "simulate", "--path", str(ssp), "--stopTime", "2", "--stepSize", str(DT),
            "--parameterSet", "case", "-l", "warn"]
     run = subprocess.run(cmd, cwd=tmp_path, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
                          timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
-    res = _read_ecos_csv(tmp_path / "truckcab.csv")
+    res = read_ecos_csv(tmp_path / "truckcab.csv")
     t, z, v = _bump_case(2.0)
     ref = session.run(z, v, DT, outputs=OUTS)
     k = np.rint(res["time"] / DT).astype(int)
