@@ -23,7 +23,10 @@ from harness import active
 from harness.active import ssp
 from harness.road import Bump, road_from_spec
 from harness.simulate import FMUSession, simulate
-from test_dropin import BARE, OUTS, PY_CASES, assert_all_exit_zero, c_host_cmd, needs_valgrind, run_processes
+from helpers import (BARE, OUTS, PY_CASES, assert_all_exit_zero, assert_outputs_agree, c_host_cmd,
+                     check_active_ssp_in_the_ecos_command_line, check_c_host_exits_cleanly, check_c_host_under_valgrind,
+                     check_ecos_command_line_exits_cleanly, ecospy_or_skip, host_available_or_skip, needs_valgrind,
+                     printed_outputs, run_processes)
 
 SPEED = 80 / 3.6
 DT = 0.002
@@ -504,51 +507,64 @@ def test_c_host3_moved_fmu_says_what_was_looked_for(c_host3, unzipped3, model3, 
 ])
 def test_c_host3_exits_cleanly(c_host3, unzipped3, model3, tmp_path, variant, extra):
     """test_dropin's case (RUNS fresh processes under env -i) with the FMI 3.0 host and FMU."""
-    from test_dropin import test_c_host_exits_cleanly as case
-    case(c_host3, unzipped3, model3, tmp_path, f"FMI 3.0 | {variant}", extra)
+    check_c_host_exits_cleanly(c_host3, unzipped3, model3, tmp_path, f"FMI 3.0 | {variant}", extra)
 
 
 @pytest.mark.slow
 @needs_valgrind
 def test_c_host3_under_valgrind(c_host3, unzipped3, model3, tmp_path):
     """test_dropin's memcheck case (nothing at all found, exit 0) with the FMI 3.0 host and FMU."""
-    from test_dropin import test_c_host_under_valgrind as case
-    print("valgrind | the next line is the FMI 3.0 C host")
-    case(c_host3, unzipped3, model3, tmp_path)
+    check_c_host_under_valgrind(c_host3, unzipped3, model3, tmp_path, "FMI 3.0 C host (env -i), 200 steps")
 
 
 # ---------------------------------------------- Python hosts in fresh processes
+# {case: (the FMI 3.0 script, the FMI 2.0 script whose outputs it must give)}; the scripts
+# print what they computed (helpers.PY_CASES), so every run is compared, not only its exit
+_FMU3SLAVE = PY_CASES["FMPy | FMU2Slave, two instances"].replace(
+    "fmpy.fmi2 import FMU2Slave", "fmpy.fmi3 import FMU3Slave").replace("FMU2Slave(", "FMU3Slave(").replace(
+    "f.setupExperiment(startTime=0.0)\n    f.enterInitializationMode()", "f.enterInitializationMode(startTime=0.0)"
+).replace("setReal(", "setFloat64(").replace("getReal(", "getFloat64(")
+_ECOSPY = PY_CASES["proxyfmu (from ecospy) | 50 steps"].replace('"proxyfmu://localhost?file=" + ', "")
 PY3_CASES = {
-    "FMPy | simulate_fmu": PY_CASES["FMPy | simulate_fmu"],        # simulate_fmu reads the version itself
+    # simulate_fmu reads the version itself: the same script on both FMUs
+    "FMPy | simulate_fmu": (PY_CASES["FMPy | simulate_fmu"], PY_CASES["FMPy | simulate_fmu"]),
     # test_dropin's FMU2Slave script in FMI 3.0 calls: the start time goes with entering initialization
-    "FMPy | FMU3Slave, two instances": PY_CASES["FMPy | FMU2Slave, two instances"].replace(
-        "fmpy.fmi2 import FMU2Slave", "fmpy.fmi3 import FMU3Slave").replace("FMU2Slave(", "FMU3Slave(").replace(
-        "f.setupExperiment(startTime=0.0)\n    f.enterInitializationMode()", "f.enterInitializationMode(startTime=0.0)"
-    ).replace("setReal(", "setFloat64(").replace("getReal(", "getFloat64("),
-    "FMPy | error path (k5 = -1 rejected)": PY_CASES["FMPy | error path (k5 = -1 rejected)"],
-    "proxyfmu (from ecospy) | 50 steps": PY_CASES["proxyfmu (from ecospy) | 50 steps"],
-    "ecospy in process | 50 steps": PY_CASES["proxyfmu (from ecospy) | 50 steps"].replace(
-        '"proxyfmu://localhost?file=" + ', ""),     # ecos's own loader (fmi4c) in this process
+    "FMPy | FMU3Slave, two instances": (_FMU3SLAVE, PY_CASES["FMPy | FMU2Slave, two instances"]),
+    "FMPy | error path (k5 = -1 rejected)": (PY_CASES["FMPy | error path (k5 = -1 rejected)"],) * 2,
+    "proxyfmu (from ecospy) | 50 steps": (PY_CASES["proxyfmu (from ecospy) | 50 steps"],) * 2,
+    "ecospy in process | 50 steps": (_ECOSPY, _ECOSPY),     # ecos's own loader (fmi4c) in this process
 }
+PY3_PEAK = {"FMPy | simulate_fmu": ("seat_az", 0.5), "FMPy | FMU3Slave, two instances": ("a", 1.0),
+            "FMPy | error path (k5 = -1 rejected)": ("status", 3.0), "proxyfmu (from ecospy) | 50 steps": ("seat_az", 1.0),
+            "ecospy in process | 50 steps": ("seat_az", 1.0)}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(PY3_CASES))
-def test_fmi3_python_hosts_exit_cleanly(case, fmu3, tmp_path):
-    if "ecospy" in case:
-        from test_hosts import _ecospy
-        _ecospy()
-    script = tmp_path / "host.py"
-    script.write_text(PY3_CASES[case])
-    assert not any(w in PY3_CASES[case] for w in ("FMU2Slave", "setupExperiment", "setReal", "getReal"))
-    runs = run_processes([sys.executable, str(script), str(fmu3)], cwd=tmp_path)
+def test_fmi3_python_hosts_exit_cleanly(case, fmu_path, fmu3, tmp_path):
+    """RUNS fresh processes of each host on the FMI 3.0 FMU: every one exits 0 and prints the
+    outputs the FMI 2.0 FMU gives in the same host (one run of the FMI 2.0 script) to 1e-12 of
+    each output's peak."""
+    host_available_or_skip(case)
+    script3, script2 = PY3_CASES[case]
+    assert not any(w in script3 for w in ("FMU2Slave", "setupExperiment", "setReal", "getReal"))
+    (tmp_path / "host2.py").write_text(script2)
+    (tmp_path / "host3.py").write_text(script3)
+    ref = subprocess.run([sys.executable, str(tmp_path / "host2.py"), str(fmu_path)], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr
+    want = printed_outputs(ref)
+    name, least = PY3_PEAK[case]
+    assert np.abs(want[name]).max() >= least, (case, want)       # the case computes something
+    runs = run_processes([sys.executable, str(tmp_path / "host3.py"), str(fmu3)], cwd=tmp_path)
     assert_all_exit_zero(runs, f"FMI 3.0 | {case}")
+    for i, r in enumerate(runs):
+        assert_outputs_agree(printed_outputs(r), want, 1e-12, f"FMI 3.0 | {case} | run {i}")
 
 
 def test_ecospy_hosts_the_fmi3_fmu_like_the_fmi2_one(fmu_path, fmu3):
     """ecos (fmi4c inside) is an FMI 3.0 host from PyPI: the same bump road, the same result."""
-    from test_hosts import _ecospy
-    _ecospy()
+    ecospy_or_skip()
     from ecospy.EcosSimulation import EcosSimulation
     from ecospy.EcosSimulationStructure import EcosSimulationStructure
     z, v = _bump(300)
@@ -573,13 +589,11 @@ def test_ecospy_hosts_the_fmi3_fmu_like_the_fmi2_one(fmu_path, fmu3):
 def test_ecos_command_line_runs_the_fmi3_ssp(fmu3, tmp_path):
     """`ecos simulate` (C++, no Python) on RoadProfile + TruckCab, both FMI 3.0, under env -i, RUNS
     times: test_dropin's case on the FMI 3.0 FMUs."""
-    from test_dropin import test_ecos_command_line_exits_cleanly as case
-    print("exit-matrix | the next line is FMI 3.0")
-    case(fmu3, tmp_path)
+    check_ecos_command_line_exits_cleanly(fmu3, tmp_path, "FMI 3.0 | ecos CLI (env -i) | RoadProfile + TruckCab SSP")
+
 
 def test_active_ssp_with_fmi3_fmus_in_the_ecos_command_line(fmu3, tmp_path):
     """The SSP written with the FMI 3.0 FMUs (RoadProfile + CabController + TruckCab, LQR) in the
     C++ ecos executable gives the FMPy master's result: test_active's case on the FMI 3.0 files
     (the master's own FMI 3.0 = FMI 2.0 agreement is tested above)."""
-    from test_active import test_ssp_in_the_ecos_command_line as ecos_case
-    ecos_case(fmu3, tmp_path)
+    check_active_ssp_in_the_ecos_command_line(fmu3, tmp_path)
