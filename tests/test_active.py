@@ -55,6 +55,7 @@ def test_frequency_domain_passive_law_is_the_passive_model():
     assert got["act_force_front_rms"] == 0 and got["act_power_mean"] == 0
 
 
+@pytest.mark.slow
 def test_skyhook_lowers_the_weighted_rms_by_the_studys_numbers(cab_system, paper_road):
     exact = active.analyze(law="skyhook", cparams={"c_sky": 10e3})
     assert exact["az_wk_rms"] == pytest.approx(SKYHOOK_AZ_WK, abs=1e-3)
@@ -83,6 +84,7 @@ def test_saturation_holds_at_every_step(cab_system, paper_road):
     assert np.abs(lqr["cab_force_front"]).max() <= 300.0 < 1.01 * np.abs(lqr["cab_force_front"]).max()
 
 
+@pytest.mark.slow
 def test_semi_active_damper_never_injects_energy(cab_system, paper_road):
     """Consistent coupling: the damper's force -c y' uses the rate at the same
     communication point; force * deflection rate <= 0 at every step and
@@ -122,6 +124,7 @@ def test_lqr_design_is_stable_and_better_than_passive():
     assert m["az_wk_rms"] < 0.6 * PASSIVE_AZ_WK
 
 
+@pytest.mark.slow
 def test_lqr_cosimulation_matches_the_frequency_domain(cab_system):
     """The road cosines of one realization through the co-simulation (0.5 ms:
     the coupling delay is small) and through the exact closed loop: within 1 %."""
@@ -135,6 +138,7 @@ def test_lqr_cosimulation_matches_the_frequency_domain(cab_system):
         assert got[k] == pytest.approx(exact[k], rel=0.01), k
 
 
+@pytest.mark.slow
 def test_coupling_delay_error_is_first_order_in_the_step(cab_system):
     """The co-simulation's deviation from the exact closed loop halves with the step:
     it is the one-step coupling delay (and hold), not a modelling difference."""
@@ -149,6 +153,7 @@ def test_coupling_delay_error_is_first_order_in_the_step(cab_system):
     assert err[0] / err[1] == pytest.approx(2.0, rel=0.2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law, cparams", [("lqr", {}), ("semi-active", {"c_sky": 15e3})])
 def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, law, cparams):
     """Both hosts couple as the master's jacobi order; libcosim's observer samples
@@ -201,6 +206,7 @@ def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, 
     assert np.abs(ref["controller"]["cab_force_front"]).max() > 100.0
 
 
+@pytest.mark.slow
 def test_ssp_in_the_ecos_command_line(fmu_path, tmp_path):
     """The C++ ecos executable loads the .ssp (host environment from harness.hosts);
     its CSV has six decimals, so the match is to that precision."""

@@ -173,6 +173,7 @@ def test_fmi3_equals_fmi2_in_the_closed_loop(fmu_path, fmu3, law, cparams):
     assert np.abs(res["2"]["cab_force_front"]).max() > 50.0
 
 
+@pytest.mark.slow
 def test_fmi3_road_profile_in_the_loop_and_front_only_road(fmu_path, fmu3):
     """RoadProfile.fmu (Int32 seed, String road) feeding TruckCab, and TruckCab's own delay line
     (road_front_only, a Boolean), both versions alike."""
@@ -193,6 +194,7 @@ def test_fmi3_road_profile_in_the_loop_and_front_only_road(fmu_path, fmu3):
     assert _rel(outs["3"], outs["2"]) <= 1e-12 and np.abs(outs["2"]).max() > 0.5
 
 
+@pytest.mark.slow
 def test_ride_command_takes_the_fmi3_fmu(capsys, tmp_path, fmu_path, fmu3):
     from harness.cli import main
     docs = {}
@@ -592,6 +594,7 @@ def test_ecos_command_line_runs_the_fmi3_ssp(fmu3, tmp_path):
     check_ecos_command_line_exits_cleanly(fmu3, tmp_path, "FMI 3.0 | ecos CLI (env -i) | RoadProfile + TruckCab SSP")
 
 
+@pytest.mark.slow
 def test_active_ssp_with_fmi3_fmus_in_the_ecos_command_line(fmu3, tmp_path):
     """The SSP written with the FMI 3.0 FMUs (RoadProfile + CabController + TruckCab, LQR) in the
     C++ ecos executable gives the FMPy master's result: test_active's case on the FMI 3.0 files

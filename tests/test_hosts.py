@@ -196,6 +196,7 @@ def _printed_like(value, printed, rel=1e-9):
     return any(float(f"{x:.6f}") == printed for x in (value, value * (1 - rel), value * (1 + rel)))
 
 
+@pytest.mark.slow
 def test_ecos_command_line_non_python_host(session, fmu_path, tmp_path):
     """`ecos simulate` is a C++ executable.  Under env -i (no LD_PRELOAD, no venv,
     no PYTHONPATH) it loads both FMUs (RoadProfile driving TruckCab) and every value
