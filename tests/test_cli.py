@@ -31,6 +31,7 @@ def test_ride_json_table_and_files(capsys, tmp_path, fmu_path):
     assert code == 0 and "az_wk_rms" in out and "comfort" in out
 
 
+@pytest.mark.slow
 def test_set_and_suspension_change_the_result(capsys, tmp_path, fmu_path):
     base = json.loads(run(capsys, "ride", "--duration", "15", "--json", "--out", str(tmp_path),
                           "--fmu", str(fmu_path))[1])["metrics"]
@@ -74,6 +75,7 @@ def test_modes_command(capsys):
     assert [round(m["frequency_hz"], 3) for m in doc["undamped"]][:2] == [1.142, 1.326]
 
 
+@pytest.mark.slow
 def test_ride_on_event_and_measured_roads(capsys, tmp_path, fmu_path):
     profile = tmp_path / "road.csv"
     x = np.linspace(0, 400, 4001)

@@ -166,6 +166,7 @@ def test_study_toml_loads(tmp_path):
     assert dict(case.params) == pytest.approx(dict(d.values), rel=1e-15)
 
 
+@pytest.mark.slow
 def test_ride_job_is_truckcab_ride(tmp_path):
     """The page's ride (background thread, progress) gives `truckcab ride --json`'s metrics
     and its ride.csv."""
@@ -351,6 +352,7 @@ def test_server_survives_clients_that_leave(server):
     assert b"TruckCab explore" in opener.open(server, timeout=30).read()
 
 
+@pytest.mark.slow
 def test_page_in_the_browser(server, browser, tmp_path):
     from selenium.webdriver.common.action_chains import ActionChains
     b = browser
@@ -454,6 +456,7 @@ def test_page_in_the_browser(server, browser, tmp_path):
             shutil.copy(f, dest / f.name)
 
 
+@pytest.mark.slow
 def test_preset_sets_the_table3_design(server, browser, tmp_path):
     b = browser
     b.get(server)

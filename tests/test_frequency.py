@@ -56,6 +56,7 @@ def test_sum_of_sines_through_fmu_equals_frequency_domain_sum(session, suspensio
     assert fdm["defl_front_rms"] == pytest.approx(fd[0])
 
 
+@pytest.mark.slow
 def test_paper_road_600s_ride_agrees_with_analyze(capsys, tmp_path, fmu_path):
     """(b) The random paper road, 600 s, seed 0, through `truckcab ride` agrees with
     `truckcab analyze` within 5 % for all six metrics."""

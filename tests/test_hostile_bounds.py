@@ -40,6 +40,7 @@ def _child(code: str, tmp_path, timeout=300):
     return "\n".join(lines[:-1]), float(lines[-1].split()[1])
 
 
+@pytest.mark.slow
 def test_a_long_ride_stays_within_a_few_hundred_mb(tmp_path, fmu_path):
     """20000 s of road at a 1 s step: the old code weighted all of it at 4 kHz in one piece
     (8e7 samples; measured 3.9 GB peak for 40000 s, so ~2 GB here plus the second weighting);
@@ -59,6 +60,7 @@ def test_a_long_ride_stays_within_a_few_hundred_mb(tmp_path, fmu_path):
     assert peak * 1e6 < sim.memory_needed(rows)
 
 
+@pytest.mark.slow
 def test_random_road_beyond_17000_s_uses_the_fft_and_bounded_memory(tmp_path):
     """np.allclose(diff(t), dt, atol=1e-12) turned False beyond ~17000 s and sent the road to the
     O(n x 256) cosine sum (13 GB here).  The grid check is now relative to the step."""

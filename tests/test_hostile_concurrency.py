@@ -10,6 +10,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,6 +26,7 @@ def _start(argv, cwd, env):
                             stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow
 def test_two_rides_on_one_folder_leave_one_complete_output(tmp_path, fmu_path):
     runs = {}
     for trial in range(2):
@@ -49,6 +51,7 @@ def test_two_rides_on_one_folder_leave_one_complete_output(tmp_path, fmu_path):
     assert set(runs.values()) <= {3.0, 4.0}
 
 
+@pytest.mark.slow
 def test_stale_fmu_is_built_once_by_two_processes(tmp_path):
     """TRUCKCAB_FMU names the default FMU; it does not exist, so both processes find it stale.
     Each counts its builds in a log: one build in all, both end with the same valid FMU."""

@@ -220,6 +220,7 @@ def test_signal_during_the_co_simulation_loop_never_lands_in_the_fmu(prepared, s
     _check_untouched(_signal_once_stepping(ride, sig, work, tmp, fmus=2, wait=2.0), expect, work, tmp, before)
 
 
+@pytest.mark.slow
 def test_sigterm_during_a_sweep_is_one_line_and_leaves_no_dask_folder(tmp_path, fmu_path):
     study = tmp_path / "s.toml"
     study.write_text('name = "t"\nmethod = "time"\nroads = ["iso8608:C"]\nseeds = { range = [0, 40] }\n'

@@ -175,6 +175,7 @@ def test_eic_series_spring_static_stiffness():
         assert F / y[0] == pytest.approx(expect(m.params["k5"], m.params["k55"]), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_nonlinear_rk4_accuracy():
     """RK4 with 1 ms substeps against DOP853 at rtol 1e-12 over 2 s of road."""
     m = tm.build_model({"kc5": 2e9, "kc6": 1e9, "kq5": 5e6, "cn5": 4e4, "cn6": 2e4})

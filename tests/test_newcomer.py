@@ -136,6 +136,7 @@ def test_constants_the_parser_keeps_match_the_model():
 # -- 3: the README's Python snippet -----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_readme_python_snippet_is_true(tmp_path, fmu_path):
     readme = (ROOT / "README.md").read_text()
     block = readme.split("From Python, the same functions")[1].split("```python\n")[1].split("```")[0]
@@ -252,6 +253,7 @@ def test_progress_without_a_count_reports_elapsed_time():
     assert re.match(r"building: .* elapsed$", lines[0]) and re.match(r"building, done in ", lines[-1])
 
 
+@pytest.mark.slow
 def test_ride_progress_quiet_and_json(capsys, tmp_path, fmu_path, monkeypatch):
     monkeypatch.setattr(progress, "LOG_EVERY", 0.0)      # a line at every update
     code, out, err = run(capsys, "ride", "--duration", "8", "--json", "--out", str(tmp_path / "a"),
@@ -312,6 +314,7 @@ def test_sweep_warns_nothing_when_8787_is_taken(tmp_path, capfd):
 # -- 12: files --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_ride_with_a_controller_writes_its_own_folder(capsys, tmp_path, fmu_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, out, _ = run(capsys, "ride", "--duration", "7", "--json", "--fmu", str(fmu_path))
@@ -376,6 +379,7 @@ def _overlaps(fig, margins):
     return any(a.yaxis.label.get_window_extent(r).overlaps(top) for a in fig.axes)
 
 
+@pytest.mark.slow
 def test_figures_of_a_bump_ride_and_a_controller_run(figures, tmp_path, fmu_path, capsys):
     code, _, _ = run(capsys, "ride", "--road", "bump:height=0.05,length=0.5,at=10", "--duration", "4",
                      "--out", str(tmp_path / "b"), "--fmu", str(fmu_path))
@@ -538,6 +542,7 @@ def test_following_the_readme_leaves_the_checkout_clean(tmp_path, fmu_path):
 # -- the notebook -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fmpy_notebook_runs_and_has_no_outputs(tmp_path, fmu_path, monkeypatch):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")

@@ -131,6 +131,7 @@ def test_ride_record_and_the_figure_drawn_during_the_loop(capsys, tmp_path, fmu_
         np.testing.assert_allclose(drawn[name], data[name][:drawn.size], rtol=1e-8, atol=1e-14)
 
 
+@pytest.mark.slow
 def test_ride_main_process_imports_neither_scipy_signal_nor_matplotlib(tmp_path, fmu_path):
     """The second core does the end of the run: the main process stays light (imports are a
     second of a 3 s ride)."""

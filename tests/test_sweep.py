@@ -182,6 +182,7 @@ def one_by_one(session, tmp_path_factory):
     return cols
 
 
+@pytest.mark.slow
 def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_path, one_by_one):
     distributed = pytest.importorskip("distributed")
     s = _study(tmp_path)
@@ -242,6 +243,7 @@ settle = 1.0
 """
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_losing_or_recomputing(tmp_path, fmu_path):
     s = _study(tmp_path, KILLABLE)
     n = len(s.cases())
@@ -371,6 +373,7 @@ def test_spread_by_duration(tmp_path):
         spread_by_duration({k: v[1:] for k, v in t.items()}, "az_w85_rms")
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
     import dask
     s = Study(method="frequency")
