@@ -166,6 +166,7 @@ def test_study_toml_loads(tmp_path):
     assert dict(case.params) == pytest.approx(dict(d.values), rel=1e-15)
 
 
+@pytest.mark.slow
 def test_ride_job_is_truckcab_ride(tmp_path):
     """The page's ride (background thread, progress) gives `truckcab ride --json`'s metrics
     and its ride.csv."""
@@ -269,11 +270,14 @@ def browser():
 
 
 def _wait(cond, timeout=30.0, what="condition"):
+    """cond()'s first true value; the page not there yet (an element missing or replaced, a
+    script failing on a half-drawn graph: selenium's WebDriverException) counts as not yet."""
+    from selenium.common.exceptions import WebDriverException
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         try:
             v = cond()
-        except Exception:
+        except WebDriverException:
             v = None
         if v:
             return v
@@ -348,6 +352,7 @@ def test_server_survives_clients_that_leave(server):
     assert b"TruckCab explore" in opener.open(server, timeout=30).read()
 
 
+@pytest.mark.slow
 def test_page_in_the_browser(server, browser, tmp_path):
     from selenium.webdriver.common.action_chains import ActionChains
     b = browser
@@ -451,6 +456,7 @@ def test_page_in_the_browser(server, browser, tmp_path):
             shutil.copy(f, dest / f.name)
 
 
+@pytest.mark.slow
 def test_preset_sets_the_table3_design(server, browser, tmp_path):
     b = browser
     b.get(server)
