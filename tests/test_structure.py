@@ -204,7 +204,10 @@ def test_fmu_structure_variable_and_state_round_trip(raw_fmu):
 # stated unchanged; mount-plane is the former paper reading
 # ---------------------------------------------------------------------------
 
-# computed on the project before cab_fore_aft and the strokes existed (frequency.analyze, default rule)
+# computed on the project before cab_fore_aft and the strokes existed (frequency.analyze, default rule).
+# Compared to 1e-12 relative, not bit for bit: the last digits follow the BLAS build and the CPU's
+# kernels (OpenBLAS 0.3.31 on this machine differs from the one the numbers came from by up to 1.3e-13).
+PINNED_RTOL = 1e-12
 PINNED_STATED = {
     "conventional": {"az_wk_rms": 2.059596872612222, "ax_wd_rms": 0.7694702483640342,
                      "az_w85_rms": 2.0445452652555103, "ax_w85_rms": 0.7907093413535793,
@@ -225,7 +228,7 @@ def test_stated_reproduces_the_numbers_before_the_change_exactly(suspension):
     base, psd = readings.setup("stated")
     got = fq.analyze(base, suspension, psd)
     for k, v in PINNED_STATED[suspension].items():
-        assert got[k] == v, k
+        assert got[k] == pytest.approx(v, rel=PINNED_RTOL, abs=0), k
     with_strokes = fq.analyze(base, suspension, psd, strokes=True)
     assert {k: with_strokes[k] for k in fq.METRIC_KEYS} == got
     m = tm.build_model(base, suspension)
@@ -239,7 +242,7 @@ def test_mount_plane_reading_is_the_former_paper_reading_exactly(suspension):
     base, psd = readings.setup("mount-plane")
     got = fq.analyze(base, suspension, psd)
     for k, v in PINNED_FORMER_PAPER[suspension].items():
-        assert got[k] == v, k
+        assert got[k] == pytest.approx(v, rel=PINNED_RTOL, abs=0), k
 
 
 # ---------------------------------------------------------------------------
