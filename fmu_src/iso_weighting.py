@@ -17,10 +17,15 @@ _PARAMS = {
     "Wd": dict(f1=0.4, f2=100.0, q1=1 / math.sqrt(2), f3=2.0, f4=2.0, q4=0.63, f5=None, q5=None, f6=None, q6=None),
 }
 
+
+class WeightingError(ValueError):
+    """A frequency weighting other than Wk and Wd was asked for; the message says which exist."""
+
+
 def _check_name(name: str) -> str:
     key = {"wk": "Wk", "wd": "Wd"}.get(str(name).lower())
     if key is None:
-        raise ValueError(f"weighting {name!r} is unknown: use 'Wk' (vertical) or 'Wd' (horizontal)")
+        raise WeightingError(f"weighting {name!r} is unknown: use 'Wk' (vertical) or 'Wd' (horizontal)")
     return key
 
 

@@ -47,8 +47,18 @@ CSV_BYTES_PER_ROW = 120
 CSV_BLOCK_ROWS = 1 << 16
 
 
+class RoadError(ValueError):
+    """A road that cannot be used as given (its spec, an option of it, a road CSV's content,
+    a run it cannot drive); the message names the road and what is allowed."""
+
+
+class UnreadableFile(ValueError):
+    """A file the user named is missing, a folder, not a regular file or not readable
+    (regular_file); the message names what it was for and the path."""
+
+
 def regular_file(path, what: str) -> int:
-    """Size (bytes) of ``path`` if it is a regular, readable file; else ValueError naming
+    """Size (bytes) of ``path`` if it is a regular, readable file; else UnreadableFile naming
     ``what`` and the path.  A FIFO, a device or a socket is refused without opening it
     (reading one would block or never end)."""
     import os
@@ -57,17 +67,17 @@ def regular_file(path, what: str) -> int:
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise ValueError(f"{what} {path} does not exist") from None
+        raise UnreadableFile(f"{what} {path} does not exist") from None
     except OSError as exc:
-        raise ValueError(f"{what} {path}: cannot read it: {exc.strerror or exc}") from None
+        raise UnreadableFile(f"{what} {path}: cannot read it: {exc.strerror or exc}") from None
     if stat.S_ISDIR(st.st_mode):
-        raise ValueError(f"{what} {path} is a folder, not a file")
+        raise UnreadableFile(f"{what} {path} is a folder, not a file")
     if not stat.S_ISREG(st.st_mode):
         kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else \
             "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a regular file"
-        raise ValueError(f"{what} {path} is {kind}: give a regular file")
+        raise UnreadableFile(f"{what} {path} is {kind}: give a regular file")
     if not os.access(path, os.R_OK):
-        raise ValueError(f"{what} {path}: cannot read it: permission denied")
+        raise UnreadableFile(f"{what} {path}: cannot read it: permission denied")
     return st.st_size
 
 
@@ -115,7 +125,7 @@ def iso8608_psd(n, road_class: str = "C", waviness: float = 2.0):
     """ISO 8608 displacement PSD Gd(n), m^3, of class A..H at n (c/m, > 0)."""
     cls = str(road_class).upper()
     if cls not in ISO8608_GD0:
-        raise ValueError(f"road class {road_class!r} is unknown: use one of {', '.join(ISO8608_GD0)}")
+        raise RoadError(f"road class {road_class!r} is unknown: use one of {', '.join(ISO8608_GD0)}")
     n = np.asarray(n, dtype=float)
     return ISO8608_GD0[cls] * (n / N0_ISO) ** (-waviness)
 
@@ -143,7 +153,7 @@ def temporal_psd(spatial_psd: Callable, f, speed: float):
 
 def _check_speed(speed):
     if not (speed > 0 and math.isfinite(speed)):
-        raise ValueError(f"speed = {speed!r} m/s: must be > 0")
+        raise RoadError(f"speed = {speed!r} m/s: must be > 0")
 
 
 # ---------------------------------------------------------------------------
@@ -195,7 +205,7 @@ class Road:
         return True
 
     def check_run(self, speed: float, duration: float, step: float, positions: Sequence[float]) -> List[str]:
-        """Refuse (ValueError) a run that this road would make meaningless: the truck never
+        """Refuse (RoadError) a run that this road would make meaningless: the truck never
         reaches the road's features, or the step cannot resolve them.  Returns warnings."""
         warnings = []
         sup = self.support()
@@ -205,16 +215,16 @@ class Road:
             rear = -float(np.max(positions))
             if a > reach or b < rear:
                 need = max(0.0, a) / speed
-                raise ValueError(f"road {self.name}: its features lie at x = {a:g}..{b:g} m, but in --duration "
-                                 f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:.4g}..{reach:.4g} m; "
-                                 f"use --duration > {need:.3g} s or move the feature (at=)")
+                raise RoadError(f"road {self.name}: its features lie at x = {a:g}..{b:g} m, but in --duration "
+                                f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:.4g}..{reach:.4g} m; "
+                                f"use --duration > {need:.3g} s or move the feature (at=)")
         period = self.shortest_period(speed)
         if period is None:
             return warnings
         if self.exact_content() and step > period / MIN_STEPS_PER_PERIOD * (1 + 1e-9):
-            raise ValueError(f"road {self.name}: --step {step:g} s under-resolves its shortest period "
-                             f"{period:.3g} s at {speed * 3.6:g} km/h (needs >= {MIN_STEPS_PER_PERIOD} steps per "
-                             f"period): use --step {_round_down(period / MIN_STEPS_PER_PERIOD)} or smaller")
+            raise RoadError(f"road {self.name}: --step {step:g} s under-resolves its shortest period "
+                            f"{period:.3g} s at {speed * 3.6:g} km/h (needs >= {MIN_STEPS_PER_PERIOD} steps per "
+                            f"period): use --step {_round_down(period / MIN_STEPS_PER_PERIOD)} or smaller")
         if not self.exact_content() and step > period / 2 * (1 + 1e-9):
             warnings.append(f"warning: road {self.name}: --step {step:g} s skips points of the measured profile "
                             f"(they pass every {period / 2:.3g} s at {speed * 3.6:g} km/h); use --step "
@@ -243,8 +253,8 @@ class RandomRoad(Road):
         dn = 1.0 / length
         i = np.arange(max(1, math.ceil(self.n_min / dn - 1e-9)), math.floor(self.n_max / dn + 1e-9) + 1)
         if i.size == 0:
-            raise ValueError(f"no frequency of the grid dn = {dn:g} c/m falls in [{self.n_min:g}, {self.n_max:g}] "
-                             "c/m: make the run longer or the band wider")
+            raise RoadError(f"no frequency of the grid dn = {dn:g} c/m falls in [{self.n_min:g}, {self.n_max:g}] "
+                            "c/m: make the run longer or the band wider")
         n = i * dn
         amp = np.sqrt(2.0 * self.psd(n) * dn)
         phase = np.random.default_rng(self.seed).uniform(0.0, 2 * np.pi, size=n.size)
@@ -295,8 +305,8 @@ class RandomRoad(Road):
         n, a, p = self.components(self._length)
         m = np.rint(n * self._length).astype(int)        # FFT bin of each component
         if m.max() >= nt / 2:
-            raise ValueError(f"road band up to {self.n_max * speed:g} Hz exceeds the Nyquist frequency "
-                             f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
+            raise RoadError(f"road band up to {self.n_max * speed:g} Hz exceeds the Nyquist frequency "
+                            f"{0.5 / dt:g} Hz of the step {dt:g} s: use a smaller step or a lower band")
         x0 = speed * t0
         if nt > 1 << 18:
             # long records: one real inverse FFT per axle and quantity keeps the memory at the
@@ -329,13 +339,13 @@ class RandomRoad(Road):
     def check_run(self, speed, duration, step, positions):
         f_max = self.n_max * speed
         if step >= 0.5 / f_max:
-            raise ValueError(f"road {self.name}: its band reaches {f_max:g} Hz, above the Nyquist frequency "
-                             f"{0.5 / step:g} Hz of --step {step:g} s: use --step {_round_down(0.5 / f_max)} "
-                             "or smaller")
+            raise RoadError(f"road {self.name}: its band reaches {f_max:g} Hz, above the Nyquist frequency "
+                            f"{0.5 / step:g} Hz of --step {step:g} s: use --step {_round_down(0.5 / f_max)} "
+                            "or smaller")
         length = speed * step * (int(round(duration / step)) + 1)
         if math.floor(self.n_max * length + 1e-9) < max(1, math.ceil(self.n_min * length - 1e-9)):
-            raise ValueError(f"road {self.name}: --duration {duration:g} s is too short for its band "
-                             f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
+            raise RoadError(f"road {self.name}: --duration {duration:g} s is too short for its band "
+                            f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
         return []
 
 
@@ -461,8 +471,8 @@ class Step(Road):
 
     def __post_init__(self):
         if not (math.isfinite(self.height) and 0 < abs(self.height) <= 1.0):
-            raise ValueError(f"road step: height = {self.height!r} m is out of range: must be nonzero, "
-                             "between -1 and 1 m")
+            raise RoadError(f"road step: height = {self.height!r} m is out of range: must be nonzero, "
+                            "between -1 and 1 m")
         _in_range("step", "at", self.at, 0.0, 1e9)
 
     def support(self):
@@ -493,7 +503,7 @@ class SineSweep(Road):
         _in_range("sweep", "f0", self.f0, 0.0, 1e4, lo_open=True)
         _in_range("sweep", "f1", self.f1, 0.0, 1e4, lo_open=True)
         if not (self.f0 < self.f1):
-            raise ValueError(f"road sweep: needs f0 < f1, got f0 = {self.f0!r}, f1 = {self.f1!r} Hz")
+            raise RoadError(f"road sweep: needs f0 < f1, got f0 = {self.f0!r}, f1 = {self.f1!r} Hz")
         _in_range("sweep", "length", self.length, 0.0, 1e9, lo_open=True)
         _in_range("sweep", "at", self.at, 0.0, 1e9)
 
@@ -534,18 +544,18 @@ class MeasuredRoad(Road):
         d = np.asarray(distance, dtype=float)
         z = np.asarray(elevation, dtype=float)
         if d.size < 2:
-            raise ValueError("a measured profile needs at least 2 points (distance, elevation)")
+            raise RoadError("a measured profile needs at least 2 points (distance, elevation)")
         if not np.all(np.isfinite(d)) or not np.all(np.isfinite(z)):
-            raise ValueError(f"road {name}: the measured profile has non-finite values")
+            raise RoadError(f"road {name}: the measured profile has non-finite values")
         big = np.flatnonzero(np.abs(z) > MAX_ELEVATION)
         if big.size:
-            raise ValueError(f"road {name}: elevation {z[big[0]]:g} m at distance {d[big[0]]:g} m is out of "
-                             f"range: a road's elevation must be within +-{MAX_ELEVATION:g} m (metres, not mm?)")
+            raise RoadError(f"road {name}: elevation {z[big[0]]:g} m at distance {d[big[0]]:g} m is out of "
+                            f"range: a road's elevation must be within +-{MAX_ELEVATION:g} m (metres, not mm?)")
         if np.any(np.diff(d) <= 0):
-            raise ValueError("the measured profile's distances must increase strictly")
+            raise RoadError("the measured profile's distances must increase strictly")
         if np.ptp(z) == 0:
-            raise ValueError(f"road {name}: the measured profile is flat (every elevation {z[0]:g} m): "
-                             "it would not excite the truck")
+            raise RoadError(f"road {name}: the measured profile is flat (every elevation {z[0]:g} m): "
+                            "it would not excite the truck")
         self.name = name
         self._spacing = float(np.median(np.diff(d)))
         self._d0, self._d1 = d[0], d[-1]
@@ -580,16 +590,16 @@ class MeasuredRoad(Road):
             with path.open(newline="", encoding="utf-8-sig") as fh:   # -sig: a byte-order mark is not data
                 d, z = cls._read_rows(fh, path)
         except UnicodeDecodeError as exc:
-            raise ValueError(f"road CSV {path}: not UTF-8 text (byte {exc.start})") from None
+            raise RoadError(f"road CSV {path}: not UTF-8 text (byte {exc.start})") from None
         except OSError as exc:
-            raise ValueError(f"road CSV {path}: cannot read it: {exc.strerror or exc}") from None
+            raise RoadError(f"road CSV {path}: cannot read it: {exc.strerror or exc}") from None
         if not d.size:
-            raise ValueError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
+            raise RoadError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
         try:
             return cls(d, z, name=f"csv:{path.name}")
-        except ValueError as exc:
+        except RoadError as exc:
             msg = str(exc).replace(f"road csv:{path.name}: ", "")
-            raise ValueError(f"road CSV {path}: {msg}") from None
+            raise RoadError(f"road CSV {path}: {msg}") from None
 
     @staticmethod
     def _read_rows(fh, path):
@@ -629,10 +639,10 @@ class MeasuredRoad(Road):
             try:
                 float(row[0]), float(row[1])
             except (ValueError, IndexError):
-                raise ValueError(f"road CSV {path}, line {line0 + k + 1}: expected 'distance, elevation' "
-                                 f"numbers, got {row!r}") from None
-        raise ValueError(f"road CSV {path}, lines {line0 + 1}..{line0 + len(lines)}: expected rows of "
-                         "'distance, elevation' numbers")
+                raise RoadError(f"road CSV {path}, line {line0 + k + 1}: expected 'distance, elevation' "
+                                f"numbers, got {row!r}") from None
+        raise RoadError(f"road CSV {path}, lines {line0 + 1}..{line0 + len(lines)}: expected rows of "
+                        "'distance, elevation' numbers")
 
 
 # ---------------------------------------------------------------------------
@@ -656,23 +666,23 @@ def _kv(text: str, allowed: Sequence[str], what: str) -> Dict[str, float]:
         key, sep, val = item.partition("=")
         key = key.strip()
         if not sep or key not in allowed:
-            raise ValueError(f"road {what}: unknown option {item!r}; allowed: {', '.join(allowed)}")
+            raise RoadError(f"road {what}: unknown option {item!r}; allowed: {', '.join(allowed)}")
         if key in out:
-            raise ValueError(f"road {what}: {key} is given twice")
+            raise RoadError(f"road {what}: {key} is given twice")
         try:
             out[key] = float(val)
         except ValueError:
-            raise ValueError(f"road {what}: {key} = {val!r} is not a number") from None
+            raise RoadError(f"road {what}: {key} = {val!r} is not a number") from None
         if not math.isfinite(out[key]):
-            raise ValueError(f"road {what}: {key} = {val.strip()} is not finite")
+            raise RoadError(f"road {what}: {key} = {val.strip()} is not finite")
     return out
 
 
 def _in_range(what: str, key: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
     ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
-        raise ValueError(f"road {what}: {key} = {value!r} is out of range: must be "
-                         f"{'>' if lo_open else '>='} {lo:g} and <= {hi:g}")
+        raise RoadError(f"road {what}: {key} = {value!r} is out of range: must be "
+                        f"{'>' if lo_open else '>='} {lo:g} and <= {hi:g}")
 
 
 def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, float] = (0.1, 40.0)) -> Road:
@@ -683,16 +693,16 @@ def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, 
     n_min, n_max = band_for(speed, *f_band)
     if kind == "paper":
         if rest.strip():
-            raise ValueError(f"road {spec!r}: paper takes no options (use --road paper)")
+            raise RoadError(f"road {spec!r}: paper takes no options (use --road paper)")
         return RandomRoad(paper_psd, n_min, n_max, seed, name="paper")
     if kind == "iso8608":
         cls = rest.strip().upper()
         if cls not in ISO8608_GD0:
-            raise ValueError(f"road class {rest!r} is unknown: use iso8608:A .. iso8608:H")
+            raise RoadError(f"road class {rest!r} is unknown: use iso8608:A .. iso8608:H")
         return RandomRoad(ISO8608PSD(cls), n_min, n_max, seed, name=f"iso8608:{cls}")
     if kind == "csv":
         if not rest:
-            raise ValueError("road csv: give a path, csv:PATH")
+            raise RoadError("road csv: give a path, csv:PATH")
         return MeasuredRoad.from_csv(rest)
     if kind == "bump":
         return Bump(**_kv(rest, ("height", "length", "at"), "bump"))
@@ -703,4 +713,4 @@ def road_from_spec(spec: str, speed: float, seed: int = 0, f_band: Tuple[float, 
         return Step(**_kv(rest, ("height", "at"), "step"))
     if kind == "sweep":
         return SineSweep(speed=speed, **_kv(rest, ("amplitude", "f0", "f1", "length", "at"), "sweep"))
-    raise ValueError(f"road {spec!r} is unknown: use {ROAD_SPEC_HELP}")
+    raise RoadError(f"road {spec!r} is unknown: use {ROAD_SPEC_HELP}")

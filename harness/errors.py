@@ -13,6 +13,9 @@ working for scripts written before these classes existed.
 
 from __future__ import annotations
 
+from fmu_src.cab_control import ControlError
+from fmu_src.iso_weighting import WeightingError
+from fmu_src.road_profiles import RoadError, UnreadableFile
 from fmu_src.truckcab_model import ParameterError
 
 EXIT_USER = 2          # a user's mistake (argparse's own code for a usage error)
@@ -39,8 +42,16 @@ class MissingExtra(UserError, ImportError):
     """An optional part is not installed; the message says which ``pip install`` brings it."""
 
 
-# Raised by the model itself (fmu_src cannot import this module): a parameter out of range.
-USER_ERRORS = (UserError, ParameterError)
+# The user's mistakes that fmu_src reports with its own classes (it cannot import this
+# module: it ships flat inside the FMUs): a model parameter out of range (ParameterError), a
+# road spec or road CSV that cannot be used (RoadError), a file the user named that is
+# missing or not a readable regular file (UnreadableFile), an unknown ISO weighting
+# (WeightingError), a controller law or parameter that is not allowed (ControlError).
+FMU_SRC_ERRORS = (ParameterError, RoadError, UnreadableFile, WeightingError, ControlError)
 
-__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "ParameterError",
-           "USER_ERRORS", "EXIT_USER", "EXIT_INTERNAL"]
+# What `truckcab` reports as the user's mistake: one line, exit EXIT_USER.
+USER_ERRORS = (UserError,) + FMU_SRC_ERRORS
+
+__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "ParameterError", "RoadError",
+           "UnreadableFile", "WeightingError", "ControlError", "FMU_SRC_ERRORS", "USER_ERRORS", "EXIT_USER",
+           "EXIT_INTERNAL"]
