@@ -9,14 +9,14 @@ command line is a bug in TruckCab: one line saying so, the traceback, exit
 Each class also derives from the built-in exception a caller would catch without knowing
 TruckCab (``ValueError``, ``OSError``, ``ImportError``), so ``except ValueError`` keeps
 working for scripts written before these classes existed.
+
+Importing this module imports no numpy (`truckcab --help` and the option types use it): the
+fmu_src classes below (and the tuples holding them) are imported on first use.
 """
 
 from __future__ import annotations
 
-from fmu_src.cab_control import ControlError
-from fmu_src.iso_weighting import WeightingError
-from fmu_src.road_profiles import RoadError, UnreadableFile
-from fmu_src.truckcab_model import ParameterError
+import importlib
 
 EXIT_USER = 2          # a user's mistake (argparse's own code for a usage error)
 EXIT_INTERNAL = 70     # a bug (EX_SOFTWARE of sysexits.h)
@@ -47,11 +47,26 @@ class MissingExtra(UserError, ImportError):
 # road spec or road CSV that cannot be used (RoadError), a file the user named that is
 # missing or not a readable regular file (UnreadableFile), an unknown ISO weighting
 # (WeightingError), a controller law or parameter that is not allowed (ControlError).
-FMU_SRC_ERRORS = (ParameterError, RoadError, UnreadableFile, WeightingError, ControlError)
+_FMU_SRC = {"ParameterError": "fmu_src.truckcab_model", "RoadError": "fmu_src.road_profiles",
+            "UnreadableFile": "fmu_src.road_profiles", "WeightingError": "fmu_src.iso_weighting",
+            "ControlError": "fmu_src.cab_control"}
 
-# What `truckcab` reports as the user's mistake: one line, exit EXIT_USER.
-USER_ERRORS = (UserError,) + FMU_SRC_ERRORS
 
-__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "ParameterError", "RoadError",
-           "UnreadableFile", "WeightingError", "ControlError", "FMU_SRC_ERRORS", "USER_ERRORS", "EXIT_USER",
-           "EXIT_INTERNAL"]
+def __getattr__(name: str):
+    """ParameterError, RoadError, UnreadableFile, WeightingError, ControlError (the fmu_src
+    classes themselves, not copies), FMU_SRC_ERRORS (a tuple of them) and USER_ERRORS (what
+    `truckcab` reports as the user's mistake: one line, exit EXIT_USER), imported on first use."""
+    if name in _FMU_SRC:
+        value = getattr(importlib.import_module(_FMU_SRC[name]), name)
+    elif name == "FMU_SRC_ERRORS":
+        value = tuple(__getattr__(n) for n in _FMU_SRC)
+    elif name == "USER_ERRORS":
+        value = (UserError,) + __getattr__("FMU_SRC_ERRORS")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+_LAZY = (*_FMU_SRC, "FMU_SRC_ERRORS", "USER_ERRORS")       # by __getattr__
+__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "EXIT_USER", "EXIT_INTERNAL", *_LAZY]
