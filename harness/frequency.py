@@ -25,6 +25,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import iso2631 as iso
+from harness.errors import OutOfRange
 from harness.road import paper_psd, temporal_psd
 
 # the ride metrics shared by `truckcab ride` (time domain) and `truckcab analyze`
@@ -291,7 +292,7 @@ def time_metrics(res: np.ndarray, step: float, settle: float = 10.0,
     fs = 1.0 / step
     i0 = int(round(settle * fs))
     if res.size - i0 < 2:
-        raise ValueError(f"the run is not longer than the settling time {settle} s")
+        raise OutOfRange(f"the run is not longer than the settling time {settle} s")
     az_w = (iso.weight_signal(res["seat_az"], fs, "Wk") if az_wk is None else az_wk)[i0:]
     ax_w = iso.weight_signal(res["seat_ax"], fs, "Wd")[i0:]
     az = res["seat_az"][i0:]

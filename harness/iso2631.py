@@ -24,6 +24,7 @@ from typing import Dict, Sequence, Tuple
 import numpy as np
 
 from fmu_src.iso_weighting import weighting, weighting_sos, weighting_zpk  # noqa: F401 (public here too)
+from harness.errors import BadOption, OutOfRange
 
 AXIS_WEIGHTING = {"z": "Wk", "x": "Wd", "y": "Wd"}
 # axis multiplying factors k for a seated person (ISO 2631-1 clause 7.2.3 / 8.2.3)
@@ -59,7 +60,7 @@ def weight_signal(a, fs: float, name: str) -> np.ndarray:
     import scipy.signal          # here: importing this module (metric names, tables) stays light
     a = np.asarray(a, dtype=float)
     if not (fs > 0):
-        raise ValueError(f"fs = {fs!r} Hz: must be > 0")
+        raise OutOfRange(f"fs = {fs!r} Hz: must be > 0")
     up = max(1, int(math.ceil(MIN_FILTER_RATE / fs)))
     sos = weighting_sos(name, fs * up)
     if up == 1:
@@ -171,14 +172,14 @@ def weighting_1985(f, axis: str = "z") -> np.ndarray:
         return np.where(f < 4.0, np.sqrt(np.maximum(f, 0) / 4.0), np.where(f <= 8.0, 1.0, 8.0 / np.maximum(f, 1e-300)))
     if axis in ("x", "y"):
         return np.where(f <= 2.0, 1.0, 2.0 / np.maximum(f, 1e-300))
-    raise ValueError(f"axis {axis!r} is unknown: use 'z', 'x' or 'y'")
+    raise BadOption(f"axis {axis!r} is unknown: use 'z', 'x' or 'y'")
 
 
 def fdp_boundary(f, exposure: str = "8h", axis: str = "z") -> np.ndarray:
     """Fatigue-decreased-proficiency boundary, rms m/s2 per one-third-octave
     band at centre frequency f (Hz): flat-band value / weighting_1985."""
     if exposure not in FDP_EXPOSURES:
-        raise ValueError(f"exposure {exposure!r} is unknown: use one of {', '.join(FDP_EXPOSURES)}")
+        raise BadOption(f"exposure {exposure!r} is unknown: use one of {', '.join(FDP_EXPOSURES)}")
     flat = _FDP_FLAT["z" if axis == "z" else "x"][FDP_EXPOSURES.index(exposure)]
     return flat / weighting_1985(f, axis)
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
+from harness.errors import BadOption, OutOfRange
 from harness.output import print_table, strict_json
 from harness.road import paper_psd
 
@@ -164,7 +165,7 @@ def optimize(suspension: str = "conventional", rho: float = 1e6, base: Optional[
     Search in log space from ``x0`` (default: the model defaults), within BOUNDS.
     """
     if not (rho >= 0 and math.isfinite(rho)):
-        raise ValueError(f"rho = {rho!r}: must be >= 0 and finite")
+        raise OutOfRange(f"rho = {rho!r}: must be >= 0 and finite")
     names = design_variables(suspension)
     base = dict(base or {})
     start = {**tm.DEFAULTS, **base, **(x0 or {})}
@@ -184,7 +185,7 @@ def optimize(suspension: str = "conventional", rho: float = 1e6, base: Optional[
         r = minimize_scipy(fun, z0, lo, hi, tol)
         z, evals, its, conv, log = r.x, r.nfev, r.nit, bool(r.success), []
     else:
-        raise ValueError(f"method {method!r} is unknown: use hooke-jeeves or scipy")
+        raise BadOption(f"method {method!r} is unknown: use hooke-jeeves or scipy")
     seconds = time.perf_counter() - t0
     best = {**base, **dict(zip(names, np.exp(z)))}
     J, metrics = objective(best, suspension, rho, spatial_psd, stroke=stroke)
@@ -275,7 +276,7 @@ def split_set(params: Mapping[str, float], suspension: str, table3: bool = False
         lo, hi = BOUNDS[k]
         if not (lo <= v <= hi):
             unit = "N.s/m" if k.startswith("c") else "N/m"
-            raise ValueError(f"--set {k}={v:g}: a start point of the search must lie in its box "
+            raise OutOfRange(f"--set {k}={v:g}: a start point of the search must lie in its box "
                              f"{lo:g}..{hi:g} {unit}")
     return {k: v for k, v in params.items() if k not in names}, x0
 

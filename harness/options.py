@@ -12,26 +12,28 @@ import argparse
 import math
 from typing import Collection, Dict, List, Mapping, Sequence, Tuple
 
+from harness.errors import BadOption, OutOfRange
+
 
 def parse_sets(items: Sequence[str], known: Collection[str], prefix: str = "", what: str = "parameter",
                example: str = "k5=120e3") -> Dict[str, float]:
     """{name: float} from ``[prefix]NAME=VALUE`` items (the prefix taken off the name).
 
-    Raises ValueError naming the item and the fix: no '=', an unknown name (the known
+    Raises BadOption naming the item and the fix: no '=', an unknown name (the known
     ones listed), a value that is not a number."""
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         name = name.strip()
         if not sep:
-            raise ValueError(f"--set {item!r}: use {prefix}NAME=VALUE, e.g. --set {prefix}{example}")
+            raise BadOption(f"--set {item!r}: use {prefix}NAME=VALUE, e.g. --set {prefix}{example}")
         key = name[len(prefix):] if prefix and name.startswith(prefix) else name
         if key not in known:
-            raise ValueError(f"--set {prefix}{key}: unknown {what}; known: {', '.join(known)}")
+            raise BadOption(f"--set {prefix}{key}: unknown {what}; known: {', '.join(known)}")
         try:
             out[key] = float(value)
         except ValueError:
-            raise ValueError(f"--set {prefix}{key}={value!r}: not a number") from None
+            raise BadOption(f"--set {prefix}{key}={value!r}: not a number") from None
     return out
 
 
@@ -45,14 +47,14 @@ def split_sets(items: Sequence[str], prefix: str) -> Tuple[List[str], List[str]]
 
 def check_set_ranges(sets: Mapping[str, float]) -> None:
     """Each ``--set NAME=VALUE`` within its parameter's range (truckcab_model.PARAMS, the FMU's
-    min/max); raises ValueError naming the item, the range and what the parameter is."""
+    min/max); raises OutOfRange naming the item, the range and what the parameter is."""
     from fmu_src import truckcab_model as tm
     for name, value in sets.items():
         try:
             tm.check_ranges({name: value})
         except tm.ParameterError:
             spec = tm.PARAM_BY_NAME[name]
-            raise ValueError(f"--set {name}={value:g}: {name} = {value!r} {spec.unit} is out of range: must be "
+            raise OutOfRange(f"--set {name}={value:g}: {name} = {value!r} {spec.unit} is out of range: must be "
                              f"{spec.range_text()} ({spec.description.lower()})") from None
 
 
@@ -98,25 +100,25 @@ MIN_WINDOW = 1.0     # s of record the metrics need: the MTVV's 1 s running rms,
 def ride_settle(duration: float, step: float, settle, random_road: bool) -> float:
     """The settling time `truckcab ride` leaves out of the metrics: ``settle`` (--settle; None:
     5 s on a random road, 0 on an event), checked against ``duration`` (--duration) and the
-    record the metrics need (MIN_WINDOW).  ValueError with the command line's message.
+    record the metrics need (MIN_WINDOW).  BadOption with the command line's message.
 
     `truckcab ride` (cli._settle) and the explore page's ride both call it."""
     given = settle is not None
     if not given:                # a random road starts with a transient; an event is the whole point
         settle = 5.0 if random_road else 0.0
         if settle >= duration - 2 * step:
-            raise ValueError(f"--duration {duration:g}: a random road's first {settle:g} s are left out of "
-                             f"the metrics (its transient): use --duration > {settle + 2 * step:g} or give --settle")
+            raise BadOption(f"--duration {duration:g}: a random road's first {settle:g} s are left out of "
+                            f"the metrics (its transient): use --duration > {settle + 2 * step:g} or give --settle")
     elif settle >= duration - 2 * step:
-        raise ValueError(f"--settle {settle:g}: must be shorter than --duration {duration:g} "
-                         "(by at least two steps)")
+        raise BadOption(f"--settle {settle:g}: must be shorter than --duration {duration:g} "
+                        "(by at least two steps)")
     left = duration - settle
     if left >= MIN_WINDOW:
         return settle
     if not given or settle == 0.0:
-        raise ValueError(f"--duration {duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
-                         + (f" after the first {settle:g} s" if settle else "") +
-                         f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
-    raise ValueError(f"--settle {settle:g}: leaves {left:.3g} s of the {duration:g} s run for the metrics, "
-                     f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
-                     "or a longer --duration")
+        raise BadOption(f"--duration {duration:g}: the metrics need at least {MIN_WINDOW:g} s of record"
+                        + (f" after the first {settle:g} s" if settle else "") +
+                        f" (the MTVV's 1 s running rms): use --duration >= {settle + MIN_WINDOW:g}")
+    raise BadOption(f"--settle {settle:g}: leaves {left:.3g} s of the {duration:g} s run for the metrics, "
+                    f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
+                    "or a longer --duration")

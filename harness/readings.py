@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Mapping, Optional, Tuple
 
+from harness.errors import BadOption
 from harness.road import RandomRoad, Road, paper_psd, road_from_spec as _road_from_spec
 
 READINGS = ("stated", "paper", "mount-plane")
@@ -102,7 +103,7 @@ def get(name: str = DEFAULT_READING) -> Reading:
     try:
         return _READINGS[name]
     except KeyError:
-        raise ValueError(f"reading {name!r} is unknown: use one of {', '.join(READINGS)}") from None
+        raise BadOption(f"reading {name!r} is unknown: use one of {', '.join(READINGS)}") from None
 
 
 def params(name: str = DEFAULT_READING, overrides: Optional[Mapping[str, float]] = None) -> Dict[str, object]:
@@ -154,5 +155,5 @@ def psd_from_spec(name: str, spec: str, option: str = "--road-psd") -> Callable:
     from fmu_src.truckcab_model import DEFAULTS
     road = road_from_spec(name, spec, DEFAULTS["speed"])
     if not isinstance(road, RandomRoad):
-        raise ValueError(f"{option} {spec!r}: use paper or iso8608:A..H")
+        raise BadOption(f"{option} {spec!r}: use paper or iso8608:A..H")
     return road.psd

@@ -18,6 +18,7 @@ import numpy as np
 
 from fmu_src import truckcab_model as tm
 from harness import frequency as fq
+from harness.errors import BadOption, OutOfRange
 from harness.road import paper_psd
 
 
@@ -87,10 +88,10 @@ def _parse_zeta(text: str) -> np.ndarray:
         lo, hi, n = text.split(":")
         lo, hi, n = float(lo), float(hi), int(n)
     except ValueError:
-        raise ValueError(f"--zeta {text!r}: use lo:hi:count, e.g. 0.1:0.8:8") from None
+        raise BadOption(f"--zeta {text!r}: use lo:hi:count, e.g. 0.1:0.8:8") from None
     a, b = ZETA_RANGE
     if not all(math.isfinite(x) and a < x <= b for x in (lo, hi)) or not (lo < hi) or not (2 <= n <= MAX_POINTS):
-        raise ValueError(f"--zeta {text!r}: damping ratios lo < hi, each > {a:g} and <= {b:g}, "
+        raise OutOfRange(f"--zeta {text!r}: damping ratios lo < hi, each > {a:g} and <= {b:g}, "
                          f"count 2..{MAX_POINTS}")
     return np.linspace(lo, hi, n)
 
@@ -99,10 +100,10 @@ def _parse_ratios(text: str):
     try:
         ratios = [float(r) for r in text.split(",") if r.strip()]
     except ValueError:
-        raise ValueError(f"--ratios {text!r}: use comma-separated numbers, e.g. 2,5,10") from None
+        raise BadOption(f"--ratios {text!r}: use comma-separated numbers, e.g. 2,5,10") from None
     a, b = RATIO_RANGE
     if not ratios or not all(math.isfinite(r) and a < r <= b for r in ratios):
-        raise ValueError(f"--ratios {text!r}: stiffness ratios k_s/k must be > {a:g} and <= {b:g}")
+        raise OutOfRange(f"--ratios {text!r}: stiffness ratios k_s/k must be > {a:g} and <= {b:g}")
     return ratios
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 from harness import interrupts
+from harness.errors import BadFile, BadOption, OutOfRange
 from harness.output import atomic_write_text, strict_json
 from harness.progress import Progress
 from harness.sweep.study import ALL_METRICS, Case, Study
@@ -64,7 +65,7 @@ def evaluate(case: Case, session=None) -> Dict[str, float]:
     if case.method == "frequency":
         nl = [k for k in NONLINEAR if params.get(k)]
         if nl:
-            raise ValueError(f"{', '.join(nl)} > 0: the frequency domain is linear, use method = \"time\"")
+            raise BadOption(f"{', '.join(nl)} > 0: the frequency domain is linear, use method = \"time\"")
         # analyze's numbers: defl_*_rms as the reading takes the paper's deflection
         return analyze_design(params, case.suspension, road.psd, reading=case.reading).metrics
     if session is None:
@@ -207,28 +208,28 @@ def finished_ids(parts: Path) -> set:
 
 def read_part(part: Path, case: Case, fingerprint: str) -> Dict[str, Any]:
     """The row of a part file, checked: readable, of this study (its fingerprint), and holding
-    this case (its inputs hash to the case id).  ValueError naming the file and the fix."""
+    this case (its inputs hash to the case id).  BadFile naming the file and the fix."""
     import pyarrow.parquet as pq
     fix = "delete it (the case is then computed again with --resume) or choose another --out"
     try:
         rows = pq.read_table(part).to_pylist()
     except Exception as exc:           # pyarrow's own errors say nothing of what to do
-        raise ValueError(f"--resume: {part} is not a readable part file ({type(exc).__name__}): {fix}") from None
+        raise BadFile(f"--resume: {part} is not a readable part file ({type(exc).__name__}): {fix}") from None
     if len(rows) != 1:
-        raise ValueError(f"--resume: {part} holds {len(rows)} rows, a part holds one: {fix}")
+        raise BadFile(f"--resume: {part} holds {len(rows)} rows, a part holds one: {fix}")
     row = rows[0]
     theirs = row.get("study")
     if theirs and theirs != fingerprint:
-        raise ValueError(f"--resume: {part} was written by another study (fingerprint {theirs}; this "
-                         f"study's is {fingerprint}): {fix}")
+        raise BadFile(f"--resume: {part} was written by another study (fingerprint {theirs}; this "
+                      f"study's is {fingerprint}): {fix}")
     try:
         same = Case.from_inputs({**{k: row.get(k) for k in INPUT_COLUMNS},
                                  "params": {k: row[k] for k, _ in case.params}}).case_id == case.case_id
     except (KeyError, TypeError, ValueError):
         same = False
     if row.get("case_id") != case.case_id or not same:
-        raise ValueError(f"--resume: {part} holds another case (case_id {row.get('case_id')!r}, inputs not "
-                         f"those of case {case.case_id}): {fix}")
+        raise BadFile(f"--resume: {part} holds another case (case_id {row.get('case_id')!r}, inputs not "
+                      f"those of case {case.case_id}): {fix}")
     return row
 
 
@@ -331,15 +332,15 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
     out = Path(out)
     parts = out / "parts"
     if workers is not None and (workers < 1 or (scheduler or client) is not None):
-        raise ValueError(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
+        raise BadOption(f"--workers {workers}: must be >= 1, and only for a local cluster (not with --scheduler)")
     if workers is not None and workers > max_workers():
-        raise ValueError(f"--workers {workers}: this machine can hold at most {max_workers()} worker processes "
+        raise OutOfRange(f"--workers {workers}: this machine can hold at most {max_workers()} worker processes "
                          "(4 per CPU, and the memory of each)")
     cases = study.cases()
     try:
         check_folder(out)
     except OSError as exc:
-        raise ValueError(f"--out {out}: {exc}") from None
+        raise BadOption(f"--out {out}: {exc}") from None
     # what can fail before the folder is touched fails first: the FMU, the cluster's address
     fmu_data = _fmu_bytes(fmu) if any(c.method == "time" for c in cases) else None
     own = None
@@ -348,7 +349,7 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
         try:
             client = own = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
         except (OSError, ValueError, TypeError) as exc:
-            raise ValueError(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
+            raise BadOption(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
     try:
         out.mkdir(parents=True, exist_ok=True)
         clean_output_leftovers(out)
@@ -374,7 +375,7 @@ def _exclusive(out: Path):
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise ValueError(f"--out {out}: another sweep is running in this folder") from None
+            raise BadOption(f"--out {out}: another sweep is running in this folder") from None
         yield
     finally:
         os.close(fd)
@@ -383,8 +384,8 @@ def _exclusive(out: Path):
 def _run(study, out, parts, cases, workers, scheduler, resume, fmu_data, client, progress) -> SweepResult:
     done = finished_ids(parts)
     if done and not resume:
-        raise ValueError(f"--out {out} already holds results of a sweep: pass --resume to continue it, "
-                         "or choose another folder")
+        raise BadOption(f"--out {out} already holds results of a sweep: pass --resume to continue it, "
+                        "or choose another folder")
     fp = study_fingerprint(study)
     for case in cases:                  # every part reused is checked before anything is computed
         if case.case_id in done:

@@ -10,6 +10,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from harness.errors import BadOption
 from harness.plots import _plt, _save
 
 
@@ -55,7 +56,7 @@ def metric_vs_parameter(table, metric: str, parameter: str, path, by: Sequence[s
     cols = columns(table)
     for c in (metric, parameter):
         if c not in cols:
-            raise ValueError(f"no column {c!r} in the results; columns: {', '.join(cols)}")
+            raise BadOption(f"no column {c!r} in the results; columns: {', '.join(cols)}")
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     x, y = _num(cols[parameter]), _num(cols[metric])
@@ -102,7 +103,7 @@ def spread_by_duration(table, metric: str) -> Tuple[Dict[float, np.ndarray], flo
     c = columns(table)
     exact = [v for m, v in zip(c["method"], c[metric]) if m == "frequency"]
     if len(exact) != 1:
-        raise ValueError(f"the table needs exactly one frequency-domain case, it has {len(exact)}")
+        raise BadOption(f"the table needs exactly one frequency-domain case, it has {len(exact)}")
     out: Dict[float, list] = {}
     for m, d, v in zip(c["method"], c["duration"], c[metric]):
         if m == "time":

@@ -58,6 +58,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from fmu_src import truckcab_model as tm
+from harness.errors import BadFile
 from harness.frequency import METRIC_KEYS
 
 METHODS = ("frequency", "time")
@@ -77,8 +78,9 @@ MAX_STUDY_BYTES = 1 << 20     # a study file is a page of TOML
 MAX_CASES = 100_000          # a study is refused up front beyond this many cases (or grid points)
 
 
-class StudyError(ValueError):
-    """The study definition is invalid; the message names the key and what is allowed."""
+class StudyError(BadFile):
+    """The study definition is invalid; the message names the key and what is allowed.
+    (A BadFile: `truckcab sweep` reports it as the user's mistake, one line, exit 2.)"""
 
 
 # ---------------------------------------------------------------------------
@@ -131,11 +133,11 @@ class Case:
         if zeta is not None:
             from harness.tradeoff import variant_params
             if self.suspension != "conventional" and ratio is None:
-                raise ValueError(f"zeta on an {self.suspension.upper()} mount needs ks_ratio")
+                raise StudyError(f"zeta on an {self.suspension.upper()} mount needs ks_ratio")
             if not (zeta > 0 and math.isfinite(zeta)):
-                raise ValueError(f"zeta = {zeta!r}: the damping ratio must be > 0")
+                raise StudyError(f"zeta = {zeta!r}: the damping ratio must be > 0")
             if ratio is not None and not (ratio > 0 and math.isfinite(ratio)):
-                raise ValueError(f"ks_ratio = {ratio!r}: the stiffness ratio must be > 0")
+                raise StudyError(f"ks_ratio = {ratio!r}: the stiffness ratio must be > 0")
             p = variant_params(self.suspension, zeta, ratio, p)
         p = {k: float(v) for k, v in p.items()}
         p["speed"] = self.speed_kmh * KMH
@@ -341,7 +343,7 @@ class Study:
                              "use fewer seeds, grid points or sample points")
 
     def _check_roads(self) -> None:
-        from harness.road import RandomRoad, road_from_spec
+        from harness.road import RandomRoad, RoadError, UnreadableFile, road_from_spec
         positions = tm.axle_positions(tm.DEFAULTS)
         for spec in self.roads:
             kind, _, rest = spec.partition(":")
@@ -354,7 +356,7 @@ class Study:
                     raise _err("roads", str(exc)) from None
             try:
                 road = road_from_spec(spec, 80 * KMH)
-            except (ValueError, OSError) as exc:
+            except (RoadError, UnreadableFile, OSError) as exc:
                 raise _err("roads", f"{spec!r}: {exc}") from None
             if "frequency" in self.method and not isinstance(road, RandomRoad):
                 raise _err("roads", f"{spec!r} is not a random road: method = \"frequency\" needs paper or "
@@ -366,7 +368,7 @@ class Study:
                 try:
                     here = road_from_spec(spec, speed * KMH) if isinstance(road, RandomRoad) else road
                     here.check_run(speed * KMH, duration, self.step, positions)
-                except ValueError as exc:
+                except RoadError as exc:
                     msg = str(exc).replace("--duration", "duration").replace("--step", "step")
                     raise _err("roads", f"{spec!r} at {speed:g} km/h, duration = {duration:g} s, "
                                         f"step = {self.step:g} s: {msg}") from None
@@ -507,13 +509,13 @@ def load_study(path) -> Study:
         import tomllib
     else:                                   # pragma: no cover - Python < 3.11
         import tomli as tomllib
-    from harness.road import regular_file
+    from harness.road import UnreadableFile, regular_file
     path = Path(path)
     if not path.exists() and not path.is_symlink():
         raise StudyError(f"{path}: no such study file")
     try:
         size = regular_file(path, "study file")      # a FIFO would block; sizes before content
-    except ValueError as exc:
+    except UnreadableFile as exc:
         raise StudyError(str(exc)) from None
     if size > MAX_STUDY_BYTES:
         raise StudyError(f"study file {path} is {size} bytes: a study is at most {MAX_STUDY_BYTES} bytes of TOML")
