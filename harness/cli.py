@@ -22,9 +22,12 @@ if __name__ == "__main__" or Path(sys.argv[0]).name == "truckcab":     # run as 
 
 import argparse
 import importlib
-from typing import Dict, List, Optional
+import traceback
+from dataclasses import dataclass
+from typing import Callable, Dict, List, Optional
 
-from harness import interrupts
+from harness import errors, interrupts
+from harness.errors import EXIT_INTERNAL, EXIT_USER, BadFile, BadOption
 
 
 class _Module:
@@ -60,9 +63,7 @@ SUSPENSION_TYPES = ("conventional", "eic", "ecd")       # tm.SUSPENSION_TYPES (t
 READINGS = ("stated", "paper", "mount-plane")          # harness.readings.READINGS (checked there too)
 CAB_FORE_AFT = ("mount_plane", "tractor_cg")            # tm.STRUCTURES["cab_fore_aft"] (checked there too)
 
-
-class CLIError(Exception):
-    pass
+CLIError = BadOption        # the command line's error class before harness.errors (old imports keep working)
 
 
 # ---------------------------------------------------------------------------
@@ -93,20 +94,14 @@ RHO = number(0.0, 1e12)
 
 def _parse_set(items: List[str]) -> Dict[str, float]:
     from harness.options import parse_sets
-    try:
-        return parse_sets(items, tm.PARAM_BY_NAME)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
+    return parse_sets(items, tm.PARAM_BY_NAME)         # BadOption naming the item
 
 
 def _settle(args, road) -> float:
     """--settle, its default (5 s on random roads, 0 on events), checked against --duration and
     the record the metrics need (harness.options.ride_settle, which the explore page's ride uses)."""
     from harness.road import RandomRoad
-    try:
-        return ride_settle(args.duration, args.step, args.settle, isinstance(road, RandomRoad))
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
+    return ride_settle(args.duration, args.step, args.settle, isinstance(road, RandomRoad))
 
 
 def _add_reading(p: argparse.ArgumentParser) -> None:
@@ -143,12 +138,9 @@ def _params(args) -> Dict[str, float]:
     from harness import readings
     sets = _parse_set(args.set)
     if "speed" in sets:
-        raise CLIError("give the speed with --speed-kmh, not --set speed")
+        raise BadOption("give the speed with --speed-kmh, not --set speed")
     from harness.options import check_set_ranges
-    try:                                  # the range of truckcab_model.PARAMS, as the FMU's min/max
-        check_set_ranges(sets)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
+    check_set_ranges(sets)                # the range of truckcab_model.PARAMS, as the FMU's min/max (OutOfRange)
     params = readings.params(args.reading, sets)   # --set on top of the reading (no reading sets the speed)
     params["speed"] = args.speed_kmh * KMH
     if getattr(args, "cab_fore_aft", None):                       # over the reading's structure
@@ -162,22 +154,22 @@ def _road(args, speed: float, check_memory: bool = True):
     A CSV profile's memory is checked from its size before it is read."""
     import re
     from harness import readings
-    from harness.road import spec_input_bytes
+    from harness.road import RoadError, UnreadableFile, spec_input_bytes
     from harness.simulate import check_inputs_memory
     try:
         need = spec_input_bytes(args.road) if check_memory else 0.0
         args.road_bytes = need
-    except ValueError as exc:
-        raise CLIError(f"--road {args.road}: {exc}") from None
+    except (RoadError, UnreadableFile) as exc:
+        raise (BadFile if isinstance(exc, UnreadableFile) else BadOption)(f"--road {args.road}: {exc}") from None
     try:
         check_inputs_memory(need, f"--road {args.road}")
     except ValueError as exc:
-        raise CLIError(str(exc)) from None
+        raise BadOption(str(exc)) from None
     try:
         return readings.road_from_spec(args.reading, args.road, speed, seed=args.seed)
-    except ValueError as exc:
+    except (RoadError, UnreadableFile) as exc:
         msg = re.sub(r"^road (?:[a-z0-9]+|'[^']*'|\"[^\"]*\"): ", "", str(exc))
-        raise CLIError(f"--road {args.road}: {msg}") from None
+        raise (BadFile if isinstance(exc, UnreadableFile) else BadOption)(f"--road {args.road}: {msg}") from None
 
 
 def _inputs_record(args, params, **more):
@@ -189,8 +181,100 @@ def _inputs_record(args, params, **more):
 
 
 # ---------------------------------------------------------------------------
-# commands
+# the help texts several commands share
 # ---------------------------------------------------------------------------
+
+
+ROAD_HELP = ("road: paper (the paper's random road) | iso8608:A..H (ISO 8608 class) | csv:PATH (a measured "
+             "profile: rows 'distance_m, elevation_m') | bump:height=0.05,length=0.5,at=20 | "
+             "pothole:depth=0.05,length=0.5,at=20 | step:height=0.02,at=20 | "
+             "sweep:amplitude=0.005,f0=0.5,f1=20,length=1000,at=0. Units: height, depth, amplitude in m; "
+             "length and at in m along the road (at: where the event starts, the front axle starts at 0); "
+             "f0, f1 in Hz at the run's speed (default paper)")
+
+DESCRIPTION = ("TruckCab: ride dynamics of a tractor-semitrailer with a suspended cab, as an FMI 2.0 "
+               "co-simulation FMU (dist/TruckCab.fmu) and this harness on FMPy: ISO 2631-1 ride metrics, the "
+               "paper's frequency-domain solution, trade-offs, optimization, design studies.")
+
+EPILOG = """`truckcab COMMAND --help` gives a command's options. Progress lines go to stderr (a live
+line on a terminal, a line every few seconds in a log); --quiet silences them. Results go to
+stdout (--json: one JSON object). Documentation: README.md, docs/."""
+
+STUDY_HELP = """\
+A study file (TOML) says what to vary; every key is checked before anything runs:
+
+  name = "damping"                       # the default --out is truckcab_out/sweep/<name>
+  method = "frequency"                   # "frequency" (exact, linear) | "time" (the FMU) | a list of both
+  suspension = ["conventional", "eic", "ecd"]
+  roads = ["paper"]                      # road specs as `truckcab ride --road`
+  speeds_kmh = [80]
+  reading = "stated"                     # stated | paper | mount-plane (--reading overrides it)
+  seeds = [0, 1, 2]                      # or { range = [0, 20] }; time cases only
+  duration = [60.0]                      # s, time cases only
+  step = 0.001                           # s, communication step of time cases
+  settle = 5.0                           # s left out of the metrics (default 5 on random roads, 0 on events)
+  metrics = ["az_w85_rms", "defl_front_rms", "defl_rear_rms"]
+
+  [parameters]                           # model parameters (SI) or the design variables zeta, ks_ratio
+  zeta = { grid = [0.1, 0.8, 8] }        # lo, hi, count; scale = "log" for a geometric grid
+  ks_ratio = [2, 5, 10, 20]              # a list; a single value fixes a parameter
+
+  [sample]                               # jointly sampled points (scipy.stats.qmc), crossed with the rest
+  method = "lhs"                         # lhs | random
+  n = 16
+  seed = 1
+  bounds = { k5 = [5e4, 2e5], c5 = { lo = 1e3, hi = 1e5, scale = "log" } }
+
+Examples: examples/damping_sweep.toml, examples/montecarlo_seeds.toml; the README's "Design
+studies" section says what the results folder holds (results.parquet, results.csv, study.json,
+parts/ for --resume)."""
+
+
+# ---------------------------------------------------------------------------
+# the commands: each declared in one place (its name, help, options and handler)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Command:
+    """A `truckcab` command: ``help`` is its line in `truckcab --help`, ``description`` the
+    text of `truckcab NAME --help`, ``options(parser)`` adds its options (it may import what
+    they need: only the command being run gets them), ``run(args)`` does it (exit status)."""
+    name: str
+    help: str
+    description: str
+    options: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+_COMMANDS: Dict[str, Command] = {}          # in the order of `truckcab --help`
+
+
+def command(name: str, options: Callable[[argparse.ArgumentParser], None], help: str, description: str):
+    """Declare the decorated function as the handler of command ``name``."""
+    def register(run: Callable[[argparse.Namespace], int]):
+        _COMMANDS[name] = Command(name, help, description, options, run)
+        return run
+    return register
+
+
+def _quiet_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                   help="no progress lines on stderr (errors and warnings are still printed)")
+
+
+# -- ride --------------------------------------------------------------------
+
+
+def _ride_options(p):
+    _vehicle_options(p)
+    p.add_argument("--settle", type=SETTLE, default=None,
+                   help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
+    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+    p.add_argument("--controller", default=None, metavar="LAW",
+                   help="co-simulate with CabController.fmu: passive | skyhook | groundhook | semi-active | lqr; "
+                        "its parameters by --set controller.NAME=VALUE (docs/active.md); default --out "
+                        "truckcab_out/ride-LAW")
 
 
 def _rows_until(res, t_end: float) -> int:
@@ -241,12 +325,25 @@ def _ride_tail(res, step: float, settle: float, controlled: bool, th_path: Optio
     return metrics, extras, units, iso.comfort_reaction(a_v), deflection
 
 
-def cmd_ride(args) -> int:
-    from harness.background import Helper, shared_array
-    from harness.simulate import (check_fmu_variables, check_run_size, ensure_fmu, ride_dtype, ride_outputs,
-                                  simulate)
+@dataclass
+class _RidePlan:
+    """What `truckcab ride` checked before the run: the model, the road, the record's size
+    and the output folder (nothing has run yet)."""
+    control: Optional[dict]          # the controller of --controller (harness.active), or None
+    params: Dict[str, float]
+    road: object
+    settle: float
+    warnings: List[str]
+    outputs: List[str]
+    rows: int
+    folder: object                   # harness.output's run folder
+    title: str
+    th_path: str
+    th_end: float
 
-    # everything is checked before the run: options, road, size, output folder, FMU
+
+def _ride_plan(args) -> _RidePlan:
+    """Every check of a ride before the run: options, road, size, output folder."""
     control = None
     if args.controller or any(item.startswith("controller.") for item in args.set):
         from harness import active      # CabController.fmu in the loop (harness/active/cosim.py)
@@ -257,8 +354,9 @@ def cmd_ride(args) -> int:
     settle = _settle(args, road)
     try:
         warnings = road.check_run(speed, args.duration, args.step, tm.axle_positions({**tm.DEFAULTS, **params}))
-    except ValueError as exc:
-        raise CLIError(f"--road {args.road}: {str(exc).split(': ', 1)[-1]}") from None
+    except errors.RoadError as exc:
+        raise BadOption(f"--road {args.road}: {str(exc).split(': ', 1)[-1]}") from None
+    from harness.simulate import check_run_size, ride_outputs
     outputs = ride_outputs(args.suspension)
     rows = check_run_size(args.duration, args.step, len(outputs), extra_bytes=args.road_bytes)
     # a controller run has its own default folder: it must not replace the passive run's files
@@ -267,74 +365,131 @@ def cmd_ride(args) -> int:
                         files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
     title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
         f", road {args.road}, {args.speed_kmh:g} km/h"
-    th_path, th_end = str(folder / "time_history.png"), min(args.duration, settle + 20.0)
+    return _RidePlan(control, params, road, settle, warnings, outputs, rows, folder, title,
+                     str(folder / "time_history.png"), min(args.duration, settle + 20.0))
+
+
+def _ride_record(args, plan: _RidePlan, helper, shared):
+    """The FMU run (CabController.fmu beside it with --controller): the record, and the
+    helper's job drawing the first 20 s as soon as their rows exist (passive runs: the record
+    is ``shared``, the helper reads it while the loop goes on), if one was started."""
+    from harness.simulate import check_fmu_variables, ensure_fmu, simulate
+    fmu = ensure_fmu(args.fmu)
+    check_fmu_variables(fmu, plan.outputs, "--fmu")
+    for w in plan.warnings:
+        print(w, file=sys.stderr)
+    drawn = []
+
+    def on_rows(done: int) -> None:
+        if not drawn:
+            th_rows = _rows_until(shared, plan.th_end)
+            if done >= th_rows:
+                drawn.append(helper.submit(_ride_time_history, shared, th_rows, plan.th_path, plan.title))
+    speed = plan.params["speed"]
+    if plan.control is None:
+        res = simulate(plan.road, speed, args.duration, args.step, plan.params, args.suspension,
+                       outputs=plan.outputs, fmu=fmu, progress=True, out=shared, on_rows=on_rows)
+    else:
+        from harness import active
+        res = active.simulate(plan.road, speed, args.duration, args.step, plan.params, args.suspension,
+                              plan.control["law"], plan.control["parameters"], fmu=fmu, progress=True)
+    return res, (drawn[0] if drawn else None)
+
+
+def _ride_document(args, plan: _RidePlan, metrics, extras, units, deflection) -> dict:
+    """metrics.json of a ride (and its --json)."""
+    out = plan.folder.path
+    more = {"deflection": deflection} if plan.control is None else {"controller": plan.control}
+    return {"command": "ride", "metrics": metrics, "extra": extras,
+            "units": {**{k: units[k] for k in metrics},
+                      "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
+            "inputs": _inputs_record(args, plan.params, duration=args.duration, step=args.step, settle=plan.settle,
+                                     **more),
+            "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
+                      "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
+
+
+def _ride_print(args, plan: _RidePlan, doc: dict, comfort: str) -> None:
+    """A ride's results on stdout: the JSON object (--json) or the tables."""
+    if args.json:
+        print(strict_json(doc))
+        return
+    metrics, extras, control = doc["metrics"], doc["extra"], plan.control
+    if control is not None:
+        from harness import active
+    print_table({k: v for k, v in metrics.items() if control is None or k not in active.ACTIVE_KEYS}, {
+        "vibration total value a_v (comfort, seated)": f"{extras['vibration_total_value']:.3f} m/s2 -> {comfort} "
+                                                        "(ISO 2631-1 Annex C)",
+        "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
+    if control is not None:
+        active.print_actuator_table(metrics, control, args.step)
+    print(f"wrote {plan.folder.path}/: ride.csv, time_history.png, psd.png, metrics.json")
+
+
+@command("ride", _ride_options,
+         "drive the FMU over a road and report ISO 2631 ride metrics",
+         "Drive dist/TruckCab.fmu (built on first use) over a road at constant speed and report the\n"
+         "seat's ISO 2631-1 weighted rms accelerations, the cab mount deflections, VDV, MTVV and the\n"
+         "comfort reaction. Writes OUT/ride.csv (time histories), time_history.png, psd.png (seat\n"
+         "acceleration spectra against the ISO 2631 fatigue-decreased-proficiency boundaries) and\n"
+         "metrics.json; default OUT is truckcab_out/ride (truckcab_out/ride-LAW with --controller).\n"
+         "With --controller, CabController.fmu is co-simulated in the loop (docs/active.md).")
+def cmd_ride(args) -> int:
+    from harness.background import Helper, shared_array
+    from harness.simulate import ride_dtype
+
+    # everything is checked before the run: options, road, size, output folder (the FMU: first thing inside)
+    plan = _ride_plan(args)
     # the passive run's record in memory shared with the helper (made before it forks): the
     # helper draws the first 20 s while the loop goes on, and takes the record without a copy
-    shared = shared_array(rows, ride_dtype(outputs)) if control is None else None
+    shared = shared_array(plan.rows, ride_dtype(plan.outputs)) if plan.control is None else None
     # the second core: imports what the end of the run needs while the FMU steps, draws the
     # time history once its rows exist, then computes the metrics and draws the PSD figure
     # while this process writes the CSV
+    folder = plan.folder
     with folder, Helper(["matplotlib.pyplot", "harness.plots", "scipy.signal", "harness.frequency"]) as helper:
-        fmu = ensure_fmu(args.fmu)
-        check_fmu_variables(fmu, outputs, "--fmu")
-        for w in warnings:
-            print(w, file=sys.stderr)
-        drawn = []
-
-        def on_rows(done: int) -> None:
-            if not drawn:
-                th_rows = _rows_until(shared, th_end)
-                if done >= th_rows:
-                    drawn.append(helper.submit(_ride_time_history, shared, th_rows, th_path, title))
-        if control is None:
-            res = simulate(road, speed, args.duration, args.step, params, args.suspension,
-                           outputs=outputs, fmu=fmu, progress=True, out=shared, on_rows=on_rows)
-        else:
-            res = active.simulate(road, speed, args.duration, args.step, params, args.suspension,
-                                  control["law"], control["parameters"], fmu=fmu, progress=True)
-        tail = helper.submit(_ride_tail, res, args.step, settle, control is not None,
-                             None if drawn else th_path, th_end, str(folder / "psd.png"), title,
-                             args.suspension, args.reading)
+        res, drawn = _ride_record(args, plan, helper, shared)
+        tail = helper.submit(_ride_tail, res, args.step, plan.settle, plan.control is not None,
+                             plan.th_path if drawn is None else None, plan.th_end, str(folder / "psd.png"),
+                             plan.title, args.suspension, args.reading)
         write_csv(folder / "ride.csv", res)
-        for job in drawn:
-            job.result()
+        if drawn is not None:
+            drawn.result()
         metrics, extras, units, comfort, deflection = tail.result()
-        a_v = extras["vibration_total_value"]
-        out = folder.path
-        more = {"deflection": deflection} if control is None else {"controller": control}
-        doc = {"command": "ride", "metrics": metrics, "extra": extras,
-               "units": {**{k: units[k] for k in metrics},
-                         "vibration_total_value": "m/s2", "az_mtvv": "m/s2", "az_crest_factor": "1"},
-               "inputs": _inputs_record(args, params, duration=args.duration, step=args.step, settle=settle,
-                                        **more),
-               "files": {"csv": str(out / "ride.csv"), "time_history": str(out / "time_history.png"),
-                         "psd": str(out / "psd.png"), "json": str(out / "metrics.json")}}
+        doc = _ride_document(args, plan, metrics, extras, units, deflection)
         atomic_write_text(folder / "metrics.json", strict_json(doc, indent=2))
         folder.commit()
-    if args.json:
-        print(strict_json(doc))
-    else:
-        print_table({k: v for k, v in metrics.items() if control is None or k not in active.ACTIVE_KEYS}, {
-            "vibration total value a_v (comfort, seated)": f"{a_v:.3f} m/s2 -> {comfort} "
-                                                            "(ISO 2631-1 Annex C)",
-            "az MTVV / crest factor": f"{extras['az_mtvv']:.3f} m/s2 / {extras['az_crest_factor']:.2f}"})
-        if control is not None:
-            active.print_actuator_table(metrics, control, args.step)
-        print(f"wrote {out}/: ride.csv, time_history.png, psd.png, metrics.json")
+    _ride_print(args, plan, doc, comfort)
     return 0
 
 
+# -- analyze -----------------------------------------------------------------
+
+
+def _analyze_options(p):
+    _vehicle_options(p, duration=False)
+
+
+@command("analyze", _analyze_options,
+         "the ride metrics exactly, in the frequency domain",
+         "The same six metrics as ride, exactly, from the model's frequency response and the road\n"
+         "spectrum (the paper's eq. (4)-(5)): no time record, so no --duration, --step, --settle,\n"
+         "--fmu or --controller (the FMU is not run; the active cab's exact check: docs/active.md).\n"
+         "Random roads only (paper, iso8608:A..H). Nonlinear mounts (--set kq5=... kc6=... cn5=...)\n"
+         "by equivalent linearization, printing k_eq and c_eq. --seed is accepted for a ride's\n"
+         "options and has no effect (a spectrum has no seed). Writes OUT/psd.png and spectra.csv\n"
+         "(default OUT truckcab_out/analyze).")
 def cmd_analyze(args) -> int:
-    from harness import frequency, plots, readings
+    from harness import frequency, plots
     from harness.design import analyze_design
     from harness.road import RandomRoad
 
     params = _params(args)
     if args.road.partition(":")[0].strip().lower() not in ("paper", "iso8608"):
-        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+        raise BadOption(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
     road = _road(args, params["speed"])
     if not isinstance(road, RandomRoad):
-        raise CLIError(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
+        raise BadOption(f"--road {args.road}: analyze needs a random road (paper or iso8608:A..H)")
     folder = run_folder(args.out, "analyze", 5e6, files=("psd.png", "spectra.csv"))
     with folder:
         # the metrics by harness.design (the function the explore page shows too; nonlinear
@@ -367,15 +522,126 @@ def cmd_analyze(args) -> int:
         print(f"wrote {out}/: psd.png, spectra.csv")
     return 0
 
+# -- tradeoff, optimize: the frequency-domain studies ------------------------
 
+
+def _tradeoff_options(p):
+    _vehicle_options(p, road=False, duration=False)
+    p.add_argument("--zeta", default="0.1:0.8:8", help="damping ratios lo:hi:count (default 0.1:0.8:8)")
+    p.add_argument("--ratios", default="2,5,10,20", help="stiffness ratios k_s/k for EIC and ECD (default 2,5,10,20)")
+    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
+
+
+@command("tradeoff", _tradeoff_options,
+         "ride/deflection trade-off curves (Figs 3-4)",
+         "Weighted rms acceleration against the mean rms cab deflection as the damping ratio varies,\n"
+         "for the conventional mount and EIC/ECD at several stiffness ratios k_s/k (the paper's\n"
+         "Figs 3-4, Table 2's definitions), in the frequency domain. Writes OUT/tradeoff.png and\n"
+         "tradeoff.csv (default OUT truckcab_out/tradeoff).")
+def cmd_tradeoff(args) -> int:
+    from harness import tradeoff
+    return tradeoff.cli(args, _params(args))
+
+
+def _optimize_options(p):
+    _vehicle_options(p, road=False, duration=False)
+    p.add_argument("--rho", type=RHO, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
+    p.add_argument("--method", default="hooke-jeeves", choices=["hooke-jeeves", "scipy"],
+                   help="pattern search as the paper, or scipy's Powell for comparison")
+    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
+    p.add_argument("--table3", action="store_true", help="reproduce all of Table 3 beside the paper's numbers")
+
+
+@command("optimize", _optimize_options,
+         "minimise the performance index J (Table 3)",
+         "Hooke-Jeeves pattern search (as the paper) or scipy's Powell on\n"
+         "J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 in the frequency domain, over the mount's\n"
+         "springs and dampers in a stated box. --set of a design variable sets the start point, any\n"
+         "other --set is held fixed. --table3 runs all six optimizations of the paper's Table 3.")
+def cmd_optimize(args) -> int:
+    from harness import optimize
+    return optimize.cli(args, _params(args))
+
+
+# -- nonlinear, reproduce: the paper (harness/paper) -------------------------
+
+
+def _nonlinear_options(p):
+    p.add_argument("--duration", type=number(10.0, 1e6, lo_open=True), default=120.0,
+                   help="road per case, s (default 120)")
+    p.add_argument("--step", type=number(0.0, 0.0125, lo_open=True), default=0.001,
+                   help="communication step, s (default 0.001)")
+    p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    _add_reading(p)
+
+
+@command("nonlinear", _nonlinear_options,
+         "nonlinear springs and square-law dampers by FMU runs (Tables 4-5)",
+         "Each nonlinear law of the paper's Tables 4-5, sized to the rho = 1e6 optimum, run through\n"
+         "the FMU (RK4) on the paper road in parallel processes; prints the tables beside the paper's\n"
+         "numbers with the equivalent stiffness and damping. About 45 s with the defaults on 2 cores.")
+def cmd_nonlinear(args) -> int:
+    from harness.paper import nonlinear
+    return nonlinear.cli(args)
+
+
+def _reproduce_options(p):
+    p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
+    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (about 5 s)")
+    p.add_argument("--seeds", type=number(1, 100, integer=True), default=3,
+                   help="road seeds of the FMU runs (default 3)")
+    p.add_argument("--duration", type=number(10.0, 1e5, lo_open=True), default=120.0,
+                   help="FMU run per case and seed, s (default 120)")
+    p.add_argument("--json", action="store_true", help="print the tables as one JSON object")
+
+
+@command("reproduce", _reproduce_options,
+         "every table and figure of the paper, beside the paper's, readings stated and paper",
+         "Tables 3-5, the trade-off curves, the spectra, the modes and the paper's six findings under\n"
+         "the readings stated and paper (the fit to the printed numbers under every reading), with the optimizer and FMU runs over several road seeds; writes\n"
+         "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
+         "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s.")
+def cmd_reproduce(args) -> int:
+    from harness.paper import reproduce
+    return reproduce.cli(args)
+
+
+# -- modes -------------------------------------------------------------------
+
+
+def _modes_options(p):
+    _add_reading(p)
+    p.add_argument("--suspension", default="conventional", choices=SUSPENSION_TYPES,
+                   help="cab suspension type (default conventional)")
+    p.add_argument("--cab-fore-aft", default=None, choices=CAB_FORE_AFT,
+                   help="how the cab is held fore-aft: mount_plane or tractor_cg (default: the reading's); "
+                        "see docs/model.md")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--plot", action="store_true",
+                   help="also draw the mode shapes as the deformed truck: mode_shapes.png under --out "
+                        "(default truckcab_out/modes)")
+    p.add_argument("--out", default=None, help="output folder of --plot (default truckcab_out/modes)")
+    for opt in ("--speed-kmh", "--seed"):     # refused with the reason (cmd_modes), not ignored
+        p.add_argument(opt, default=None, help=argparse.SUPPRESS)
+
+
+@command("modes", _modes_options,
+         "natural frequencies, damping ratios and mode labels",
+         "The damped modes of the linear model (frequency, damping ratio, dominant motion by kinetic\n"
+         "energy share) and, for the conventional mount, the undamped ones. The modes depend on the\n"
+         "parameters and the mount only: not on the speed, the road or a seed. --plot draws the mode\n"
+         "shapes as the deformed truck (OUT/mode_shapes.png, default OUT truckcab_out/modes).")
 def cmd_modes(args) -> int:
     for opt, value in (("--speed-kmh", args.speed_kmh), ("--seed", args.seed)):
         if value is not None:
-            raise CLIError(f"{opt} {value}: modes does not take it (the modes depend on the parameters and the "
-                           "mount only); options: --reading, --suspension, --cab-fore-aft, --set, --json, "
-                           "--plot [--out]")
+            raise BadOption(f"{opt} {value}: modes does not take it (the modes depend on the parameters and the "
+                            "mount only); options: --reading, --suspension, --cab-fore-aft, --set, --json, "
+                            "--plot [--out]")
     if args.out is not None and not args.plot:
-        raise CLIError(f"--out {args.out}: modes does not take it without --plot (it writes nothing else)")
+        raise BadOption(f"--out {args.out}: modes does not take it without --plot (it writes nothing else)")
     args.speed_kmh = 80.0           # the speed enters the road input only, never M, K, C
     params = _params(args)
     model = tm.build_model(params, args.suspension)
@@ -409,224 +675,7 @@ def cmd_modes(args) -> int:
     return 0
 
 
-def cmd_build(args) -> int:
-    import build_fmu
-    from harness.progress import Progress
-    with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
-        build_fmu.build(args.dest, with_reference=not args.no_reference)
-    return 0
-
-
-def cmd_tradeoff(args) -> int:
-    from harness import tradeoff
-    return tradeoff.cli(args, _params(args))
-
-
-def cmd_optimize(args) -> int:
-    from harness import optimize
-    return optimize.cli(args, _params(args))
-
-
-def cmd_sweep(args) -> int:
-    from harness import sweep
-    return sweep.cli(args)
-
-
-def cmd_reproduce(args) -> int:
-    from harness.paper import reproduce
-    return reproduce.cli(args)
-
-
-def cmd_nonlinear(args) -> int:
-    from harness.paper import nonlinear
-    return nonlinear.cli(args)
-
-
-def cmd_explore(args) -> int:
-    from harness import explore
-    try:
-        return explore.cli(args)
-    except explore.ExploreError as exc:
-        raise CLIError(str(exc)) from None
-
-
-# ---------------------------------------------------------------------------
-
-
-ROAD_HELP = ("road: paper (the paper's random road) | iso8608:A..H (ISO 8608 class) | csv:PATH (a measured "
-             "profile: rows 'distance_m, elevation_m') | bump:height=0.05,length=0.5,at=20 | "
-             "pothole:depth=0.05,length=0.5,at=20 | step:height=0.02,at=20 | "
-             "sweep:amplitude=0.005,f0=0.5,f1=20,length=1000,at=0. Units: height, depth, amplitude in m; "
-             "length and at in m along the road (at: where the event starts, the front axle starts at 0); "
-             "f0, f1 in Hz at the run's speed (default paper)")
-
-DESCRIPTION = ("TruckCab: ride dynamics of a tractor-semitrailer with a suspended cab, as an FMI 2.0 "
-               "co-simulation FMU (dist/TruckCab.fmu) and this harness on FMPy: ISO 2631-1 ride metrics, the "
-               "paper's frequency-domain solution, trade-offs, optimization, design studies.")
-
-EPILOG = """`truckcab COMMAND --help` gives a command's options. Progress lines go to stderr (a live
-line on a terminal, a line every few seconds in a log); --quiet silences them. Results go to
-stdout (--json: one JSON object). Documentation: README.md, docs/."""
-
-STUDY_HELP = """\
-A study file (TOML) says what to vary; every key is checked before anything runs:
-
-  name = "damping"                       # the default --out is truckcab_out/sweep/<name>
-  method = "frequency"                   # "frequency" (exact, linear) | "time" (the FMU) | a list of both
-  suspension = ["conventional", "eic", "ecd"]
-  roads = ["paper"]                      # road specs as `truckcab ride --road`
-  speeds_kmh = [80]
-  reading = "stated"                     # stated | paper | mount-plane (--reading overrides it)
-  seeds = [0, 1, 2]                      # or { range = [0, 20] }; time cases only
-  duration = [60.0]                      # s, time cases only
-  step = 0.001                           # s, communication step of time cases
-  settle = 5.0                           # s left out of the metrics (default 5 on random roads, 0 on events)
-  metrics = ["az_w85_rms", "defl_front_rms", "defl_rear_rms"]
-
-  [parameters]                           # model parameters (SI) or the design variables zeta, ks_ratio
-  zeta = { grid = [0.1, 0.8, 8] }        # lo, hi, count; scale = "log" for a geometric grid
-  ks_ratio = [2, 5, 10, 20]              # a list; a single value fixes a parameter
-
-  [sample]                               # jointly sampled points (scipy.stats.qmc), crossed with the rest
-  method = "lhs"                         # lhs | random
-  n = 16
-  seed = 1
-  bounds = { k5 = [5e4, 2e5], c5 = { lo = 1e3, hi = 1e5, scale = "log" } }
-
-Examples: examples/damping_sweep.toml, examples/montecarlo_seeds.toml; the README's "Design
-studies" section says what the results folder holds (results.parquet, results.csv, study.json,
-parts/ for --resume)."""
-
-# name: (one-line help, description)
-COMMANDS = {
-    "ride": ("drive the FMU over a road and report ISO 2631 ride metrics",
-             "Drive dist/TruckCab.fmu (built on first use) over a road at constant speed and report the\n"
-             "seat's ISO 2631-1 weighted rms accelerations, the cab mount deflections, VDV, MTVV and the\n"
-             "comfort reaction. Writes OUT/ride.csv (time histories), time_history.png, psd.png (seat\n"
-             "acceleration spectra against the ISO 2631 fatigue-decreased-proficiency boundaries) and\n"
-             "metrics.json; default OUT is truckcab_out/ride (truckcab_out/ride-LAW with --controller).\n"
-             "With --controller, CabController.fmu is co-simulated in the loop (docs/active.md)."),
-    "analyze": ("the ride metrics exactly, in the frequency domain",
-                "The same six metrics as ride, exactly, from the model's frequency response and the road\n"
-                "spectrum (the paper's eq. (4)-(5)): no time record, so no --duration, --step, --settle,\n"
-                "--fmu or --controller (the FMU is not run; the active cab's exact check: docs/active.md).\n"
-                "Random roads only (paper, iso8608:A..H). Nonlinear mounts (--set kq5=... kc6=... cn5=...)\n"
-                "by equivalent linearization, printing k_eq and c_eq. --seed is accepted for a ride's\n"
-                "options and has no effect (a spectrum has no seed). Writes OUT/psd.png and spectra.csv\n"
-                "(default OUT truckcab_out/analyze)."),
-    "tradeoff": ("ride/deflection trade-off curves (Figs 3-4)",
-                 "Weighted rms acceleration against the mean rms cab deflection as the damping ratio varies,\n"
-                 "for the conventional mount and EIC/ECD at several stiffness ratios k_s/k (the paper's\n"
-                 "Figs 3-4, Table 2's definitions), in the frequency domain. Writes OUT/tradeoff.png and\n"
-                 "tradeoff.csv (default OUT truckcab_out/tradeoff)."),
-    "optimize": ("minimise the performance index J (Table 3)",
-                 "Hooke-Jeeves pattern search (as the paper) or scipy's Powell on\n"
-                 "J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2 in the frequency domain, over the mount's\n"
-                 "springs and dampers in a stated box. --set of a design variable sets the start point, any\n"
-                 "other --set is held fixed. --table3 runs all six optimizations of the paper's Table 3."),
-    "nonlinear": ("nonlinear springs and square-law dampers by FMU runs (Tables 4-5)",
-                  "Each nonlinear law of the paper's Tables 4-5, sized to the rho = 1e6 optimum, run through\n"
-                  "the FMU (RK4) on the paper road in parallel processes; prints the tables beside the paper's\n"
-                  "numbers with the equivalent stiffness and damping. About 45 s with the defaults on 2 cores."),
-    "reproduce": ("every table and figure of the paper, beside the paper's, readings stated and paper",
-                  "Tables 3-5, the trade-off curves, the spectra, the modes and the paper's six findings under\n"
-                  "the readings stated and paper (the fit to the printed numbers under every reading), with the optimizer and FMU runs over several road seeds; writes\n"
-                  "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
-                  "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s."),
-    "modes": ("natural frequencies, damping ratios and mode labels",
-              "The damped modes of the linear model (frequency, damping ratio, dominant motion by kinetic\n"
-              "energy share) and, for the conventional mount, the undamped ones. The modes depend on the\n"
-              "parameters and the mount only: not on the speed, the road or a seed. --plot draws the mode\n"
-              "shapes as the deformed truck (OUT/mode_shapes.png, default OUT truckcab_out/modes)."),
-    "explore": ("a live design page for the cab suspension (local web server)",
-                "Start a local web server with a design page: mount type, springs and dampers on sliders,\n"
-                "road, speed and reading; the six metrics, the seat spectra against the ISO boundaries, the\n"
-                "design on the trade-off plane beside Table 3's optima and the type's Pareto front, the modes\n"
-                "(drawn), and on request a time-domain ride through the FMU. Every number is analyze's for\n"
-                "the same inputs. Listens on 127.0.0.1 unless --host says otherwise; needs the [explore]\n"
-                "extra (pip install -e \".[explore]\")."),
-    "sweep": ("run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV",
-              STUDY_HELP),
-    "build": ("build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
-              "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
-              "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
-              "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
-              "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute."),
-}
-
-
-def _quiet_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
-                   help="no progress lines on stderr (errors and warnings are still printed)")
-
-
-def _ride_options(p):
-    _vehicle_options(p)
-    p.add_argument("--settle", type=SETTLE, default=None,
-                   help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
-    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
-    p.add_argument("--controller", default=None, metavar="LAW",
-                   help="co-simulate with CabController.fmu: passive | skyhook | groundhook | semi-active | lqr; "
-                        "its parameters by --set controller.NAME=VALUE (docs/active.md); default --out "
-                        "truckcab_out/ride-LAW")
-
-
-def _analyze_options(p):
-    _vehicle_options(p, duration=False)
-
-
-def _tradeoff_options(p):
-    _vehicle_options(p, road=False, duration=False)
-    p.add_argument("--zeta", default="0.1:0.8:8", help="damping ratios lo:hi:count (default 0.1:0.8:8)")
-    p.add_argument("--ratios", default="2,5,10,20", help="stiffness ratios k_s/k for EIC and ECD (default 2,5,10,20)")
-    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
-
-
-def _optimize_options(p):
-    _vehicle_options(p, road=False, duration=False)
-    p.add_argument("--rho", type=RHO, default=1e6, help="deflection weight rho in J, 1/s^4 (default 1e6)")
-    p.add_argument("--method", default="hooke-jeeves", choices=["hooke-jeeves", "scipy"],
-                   help="pattern search as the paper, or scipy's Powell for comparison")
-    p.add_argument("--road-psd", default="paper", help="road spectrum: paper | iso8608:A..H (default paper)")
-    p.add_argument("--table3", action="store_true", help="reproduce all of Table 3 beside the paper's numbers")
-
-
-def _nonlinear_options(p):
-    p.add_argument("--duration", type=number(10.0, 1e6, lo_open=True), default=120.0,
-                   help="road per case, s (default 120)")
-    p.add_argument("--step", type=number(0.0, 0.0125, lo_open=True), default=0.001,
-                   help="communication step, s (default 0.001)")
-    p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
-    _add_reading(p)
-
-
-def _reproduce_options(p):
-    p.add_argument("--out", default=None, help="output folder (default truckcab_out/reproduce)")
-    p.add_argument("--quick", action="store_true", help="no optimizer, no FMU runs, coarser grid (about 5 s)")
-    p.add_argument("--seeds", type=number(1, 100, integer=True), default=3,
-                   help="road seeds of the FMU runs (default 3)")
-    p.add_argument("--duration", type=number(10.0, 1e5, lo_open=True), default=120.0,
-                   help="FMU run per case and seed, s (default 120)")
-    p.add_argument("--json", action="store_true", help="print the tables as one JSON object")
-
-
-def _modes_options(p):
-    _add_reading(p)
-    p.add_argument("--suspension", default="conventional", choices=SUSPENSION_TYPES,
-                   help="cab suspension type (default conventional)")
-    p.add_argument("--cab-fore-aft", default=None, choices=CAB_FORE_AFT,
-                   help="how the cab is held fore-aft: mount_plane or tractor_cg (default: the reading's); "
-                        "see docs/model.md")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a model parameter in SI units, repeatable (e.g. --set k5=120e3)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    p.add_argument("--plot", action="store_true",
-                   help="also draw the mode shapes as the deformed truck: mode_shapes.png under --out "
-                        "(default truckcab_out/modes)")
-    p.add_argument("--out", default=None, help="output folder of --plot (default truckcab_out/modes)")
-    for opt in ("--speed-kmh", "--seed"):     # refused with the reason (cmd_modes), not ignored
-        p.add_argument(opt, default=None, help=argparse.SUPPRESS)
+# -- explore, sweep, build ---------------------------------------------------
 
 
 def _explore_options(p):
@@ -637,12 +686,36 @@ def _explore_options(p):
     _add_reading(p)
 
 
+@command("explore", _explore_options,
+         "a live design page for the cab suspension (local web server)",
+         "Start a local web server with a design page: mount type, springs and dampers on sliders,\n"
+         "road, speed and reading; the six metrics, the seat spectra against the ISO boundaries, the\n"
+         "design on the trade-off plane beside Table 3's optima and the type's Pareto front, the modes\n"
+         "(drawn), and on request a time-domain ride through the FMU. Every number is analyze's for\n"
+         "the same inputs. Listens on 127.0.0.1 unless --host says otherwise; needs the [explore]\n"
+         "extra (pip install -e \".[explore]\").")
+def cmd_explore(args) -> int:
+    from harness import explore
+    try:
+        return explore.cli(args)
+    except explore.ExploreError as exc:
+        raise BadOption(str(exc)) from None
+
+
 def _sweep_options(p):
     from harness.sweep import add_arguments
     add_arguments(p)
     p.add_argument("--reading", default=None, choices=READINGS,
                    help="reading of the paper for every case: stated | paper | mount-plane (default: the study's "
                         "`reading` key, else stated); see docs/paper-reading.md")
+
+
+@command("sweep", _sweep_options,
+         "run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV",
+         STUDY_HELP)
+def cmd_sweep(args) -> int:
+    from harness import sweep
+    return sweep.cli(args)
 
 
 def _build_options(p):
@@ -652,10 +725,27 @@ def _build_options(p):
                         "TruckCab_ref.opt beside the FMU; a few seconds)")
 
 
-_OPTIONS = {"ride": _ride_options, "analyze": _analyze_options, "tradeoff": _tradeoff_options,
-            "optimize": _optimize_options, "nonlinear": _nonlinear_options, "reproduce": _reproduce_options,
-            "modes": _modes_options, "explore": _explore_options, "sweep": _sweep_options,
-            "build": _build_options}
+@command("build", _build_options,
+         "build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
+         "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
+         "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
+         "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
+         "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute.")
+def cmd_build(args) -> int:
+    import build_fmu
+    from harness.progress import Progress
+    with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
+        build_fmu.build(args.dest, with_reference=not args.no_reference)
+    return 0
+
+
+# name: (one-line help, description), for scripts and tests (the declarations above are the source)
+COMMANDS = {name: (c.help, c.description) for name, c in _COMMANDS.items()}
+
+
+# ---------------------------------------------------------------------------
+# parsing and running
+# ---------------------------------------------------------------------------
 
 
 def build_parser(only: Optional[str] = "") -> argparse.ArgumentParser:
@@ -666,16 +756,13 @@ def build_parser(only: Optional[str] = "") -> argparse.ArgumentParser:
                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
     _quiet_option(ap)
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    funcs = {"ride": cmd_ride, "analyze": cmd_analyze, "tradeoff": cmd_tradeoff, "optimize": cmd_optimize,
-             "nonlinear": cmd_nonlinear, "reproduce": cmd_reproduce, "modes": cmd_modes, "explore": cmd_explore,
-             "sweep": cmd_sweep, "build": cmd_build}
-    for name, (short, description) in COMMANDS.items():
-        p = sub.add_parser(name, help=short, description=description,
+    for name, cmd in _COMMANDS.items():
+        p = sub.add_parser(name, help=cmd.help, description=cmd.description,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         if only == "" or only == name:
-            _OPTIONS[name](p)
+            cmd.options(p)
             _quiet_option(p)
-        p.set_defaults(func=funcs[name])
+        p.set_defaults(func=cmd.run)
     return ap
 
 
@@ -709,9 +796,22 @@ def _one_line(exc: BaseException) -> str:
     return "; ".join(line.strip() for line in text.splitlines() if line.strip())
 
 
+def _internal_error(command: str, exc: BaseException) -> int:
+    """A bug (any exception that is not the user's mistake): one line saying so, then the
+    traceback, on stderr; exit EXIT_INTERNAL."""
+    print(f"truckcab {command}: internal error (a bug in TruckCab): {type(exc).__name__}: {_one_line(exc)}",
+          file=sys.stderr)
+    traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    sys.stderr.flush()
+    return EXIT_INTERNAL
+
+
 def main(argv=None) -> int:
-    """Run a command.  Errors: one line on stderr, exit 2.  SIGINT/SIGTERM: the line
-    "interrupted", exit 130/143, outputs and temporary files as before the run."""
+    """Run a command.  A user's mistake (harness.errors.USER_ERRORS), the FMU's report of a
+    bad value (FMUError), a file or memory the system refused (OSError, MemoryError): one line
+    on stderr, exit 2 (EXIT_USER).  Anything else is a bug: one line saying so and the
+    traceback, exit 70 (EXIT_INTERNAL).  SIGINT/SIGTERM: the line "interrupted", exit 130/143,
+    outputs and temporary files as before the run."""
     previous = interrupts.install()
     try:
         try:
@@ -724,9 +824,11 @@ def main(argv=None) -> int:
         from harness.simulate import FMUError      # after parsing: --help needs none of it
         try:
             return args.func(args)
-        except (CLIError, ValueError, FMUError, OSError, MemoryError) as exc:
+        except (*errors.USER_ERRORS, FMUError, OSError, MemoryError) as exc:
             print(f"truckcab {args.command}: error: {_one_line(exc)}", file=sys.stderr)
-            return 2
+            return EXIT_USER
+        except Exception as exc:                    # a bug: said so, with its traceback
+            return _internal_error(args.command, exc)
         finally:
             progress.set_quiet(was_quiet)         # main() called again in one process starts afresh
     except interrupts.Interrupted as exc:
