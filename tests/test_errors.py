@@ -68,7 +68,8 @@ def test_importing_the_errors_imports_no_numerics():
 
 @pytest.mark.parametrize("call, cls, message", [
     (lambda: road_profiles.road_from_spec("gravel", 20.0), road_profiles.RoadError, "road 'gravel' is unknown"),
-    (lambda: road_profiles.road_from_spec("bump:height=x", 20.0), road_profiles.RoadError, "height = 'x' is not a number"),
+    (lambda: road_profiles.road_from_spec("bump:height=x", 20.0), road_profiles.RoadError,
+     "height = 'x' is not a number"),
     (lambda: road_profiles.regular_file("/no/such/road.csv", "road CSV"), road_profiles.UnreadableFile,
      "road CSV /no/such/road.csv does not exist"),
     (lambda: iso_weighting.weighting_zpk("Wz"), iso_weighting.WeightingError, "weighting 'Wz' is unknown"),
