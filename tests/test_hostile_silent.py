@@ -13,7 +13,8 @@ from fmu_src import truckcab_model as tm
 from harness import optimize as opt
 from harness.cli import main
 from harness.output import jsonable, strict_json
-from harness.road import MeasuredRoad, road_from_spec
+from harness.errors import BadFile
+from harness.road import MeasuredRoad, RoadError, road_from_spec
 
 V = 80 / 3.6
 POS = tm.axle_positions(tm.DEFAULTS)
@@ -52,7 +53,7 @@ def test_road_specs_are_validated_completely(spec, words):
     if words is None:
         assert road_from_spec(spec, V).name == "paper"
         return
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(RoadError) as exc:
         road_from_spec(spec, V)
     assert words in str(exc.value)
 
@@ -65,7 +66,7 @@ def test_road_specs_are_validated_completely(spec, words):
 ])
 def test_a_road_never_reached_is_refused_with_the_duration_needed(spec, duration, need):
     road = road_from_spec(spec, V)
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(RoadError) as exc:
         road.check_run(V, duration, 0.001, POS)
     msg = str(exc.value)
     assert "use --duration >" in msg
@@ -76,11 +77,11 @@ def test_a_road_never_reached_is_refused_with_the_duration_needed(spec, duration
 def test_a_csv_profile_outside_the_track_or_flat_is_refused(tmp_path):
     far = tmp_path / "far.csv"
     far.write_text("\n".join(f"{5000 + x},{0.01 * math.sin(x)}" for x in range(100)))
-    with pytest.raises(ValueError, match="never|cover"):
+    with pytest.raises(RoadError, match="never|cover"):
         MeasuredRoad.from_csv(far).check_run(V, 10.0, 0.001, POS)
     flat = tmp_path / "flat.csv"
     flat.write_text("0,0.1\n10,0.1\n20,0.1\n")
-    with pytest.raises(ValueError, match="flat"):
+    with pytest.raises(RoadError, match="flat"):
         MeasuredRoad.from_csv(flat)
 
 
@@ -92,7 +93,7 @@ def test_a_csv_profile_outside_the_track_or_flat_is_refused(tmp_path):
 ])
 def test_an_under_resolved_event_is_refused_with_the_step_needed(spec, step, need):
     road = road_from_spec(spec, V)
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(RoadError) as exc:
         road.check_run(V, 30.0, step, POS)
     msg = str(exc.value)
     assert f"use --step {need:.2g} or smaller" in msg, msg
@@ -101,7 +102,7 @@ def test_an_under_resolved_event_is_refused_with_the_step_needed(spec, step, nee
 
 def test_random_roads_name_the_step_for_their_band():
     road = road_from_spec("iso8608:B", V)
-    with pytest.raises(ValueError, match=r"use --step 0.012 or smaller"):
+    with pytest.raises(RoadError, match=r"use --step 0.012 or smaller"):
         road.check_run(V, 60.0, 0.0125, POS)
     assert road.check_run(V, 60.0, 0.012, POS) == []
 
@@ -127,7 +128,7 @@ def test_bom_keeps_the_first_row(tmp_path):
         assert np.array_equal(MeasuredRoad.from_csv(p).elevation(x), ref)
     latin = tmp_path / "d.csv"
     latin.write_bytes(b"0,0.001\n1,0.0\xe9\n")
-    with pytest.raises(ValueError, match="not UTF-8"):
+    with pytest.raises(RoadError, match="not UTF-8"):
         MeasuredRoad.from_csv(latin)
 
 
@@ -241,7 +242,7 @@ def test_a_time_case_itself_applies_the_road_checks():
 def test_csv_elevations_outside_a_road_range_are_refused_with_the_path(tmp_path):
     p = tmp_path / "huge.csv"
     p.write_text("\n".join(f"{x},{1e200 * (x % 2)}" for x in range(50)))
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(RoadError) as exc:
         MeasuredRoad.from_csv(p)
     assert str(p) in str(exc.value) and "within +-10000 m" in str(exc.value)
     ok = tmp_path / "alpine.csv"                       # a profile that carries its altitude is fine
@@ -261,14 +262,14 @@ def test_resume_refuses_a_part_of_another_study_and_a_part_renamed(tmp_path):
     # study.json holds no NaN (strict JSON)
     strict_loads((tmp_path / "A" / "study.json").read_text())
     # another study's folder: its part is refused
-    with pytest.raises(ValueError, match="was written by another study"):
+    with pytest.raises(BadFile, match="was written by another study"):
         sweep.run_sweep(b, tmp_path / "A", resume=True, progress=False)
     # a part of the same study's name but another case, renamed to this case's id
     (other,) = (tmp_path / "C" / "parts").glob("*.parquet")
     shutil.copy(other, part)
-    with pytest.raises(ValueError, match="holds another case"):
+    with pytest.raises(BadFile, match="holds another case"):
         sweep.run_sweep(a, tmp_path / "A", resume=True, progress=False)
     part.write_bytes(b"PAR1 not parquet")
-    with pytest.raises(ValueError) as exc:
+    with pytest.raises(BadFile) as exc:
         sweep.run_sweep(a, tmp_path / "A", resume=True, progress=False)
     assert "is not a readable part file" in str(exc.value) and "delete it" in str(exc.value)

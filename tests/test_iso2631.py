@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from harness import iso2631 as iso
+from harness.errors import BadOption
 
 # ISO 2631-1:1997 Table 3, principal frequency weightings at the nominal one-third-octave
 # centres (factors x 1000), 0.5-80 Hz.  Cross-checked against an independent public test
@@ -93,7 +94,7 @@ def test_older_weighting_and_fdp_boundaries():
     assert iso.fdp_boundary(5.0, "1h", "z") == pytest.approx(1.18)
     assert iso.exposure_limit(5.0, "8h", "z") == pytest.approx(0.63)
     assert iso.reduced_comfort_boundary(5.0, "8h", "z") == pytest.approx(0.1)
-    with pytest.raises(ValueError, match="exposure '3h' is unknown"):
+    with pytest.raises(BadOption, match="exposure '3h' is unknown"):
         iso.fdp_boundary(5.0, "3h")
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from harness import frequency as fq
 from harness import paper, readings
+from harness.errors import BadOption
 from harness.paper import stationarity
 from harness.road import paper_psd
 
@@ -92,7 +93,7 @@ def test_reading_road_only_changes_the_paper_road():
     assert r.psd(0.1) == pytest.approx(0.5 * paper_psd(0.1)) and r.seed == 3
     iso = readings.road_from_spec("mount-plane", "iso8608:C", 22.2)
     assert iso.psd(0.1) == readings.road_from_spec("stated", "iso8608:C", 22.2).psd(0.1)
-    with pytest.raises(ValueError, match="reading 'x' is unknown"):
+    with pytest.raises(BadOption, match="reading 'x' is unknown"):
         readings.get("x")
 
 

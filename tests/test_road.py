@@ -25,7 +25,7 @@ def test_iso8608_class_means():
     for cls, g in table.items():
         assert rd.iso8608_psd(0.1, cls) == pytest.approx(g * 1e-6)
         assert rd.iso8608_psd(0.2, cls) == pytest.approx(g * 1e-6 / 4)     # waviness 2
-    with pytest.raises(ValueError, match="road class 'Q' is unknown"):
+    with pytest.raises(rd.RoadError, match="road class 'Q' is unknown"):
         rd.iso8608_psd(0.1, "Q")
 
 
@@ -121,25 +121,25 @@ def test_measured_csv_profile(tmp_path):
 
 
 def test_bad_arguments(tmp_path):
-    with pytest.raises(ValueError, match=r"speed = -3.0 m/s: must be > 0"):
+    with pytest.raises(rd.RoadError, match=r"speed = -3.0 m/s: must be > 0"):
         rd.road_from_spec("paper", -3.0)
-    with pytest.raises(ValueError, match="iso8608:A .. iso8608:H"):
+    with pytest.raises(rd.RoadError, match="iso8608:A .. iso8608:H"):
         rd.road_from_spec("iso8608:K", SPEED)
     empty = tmp_path / "empty.csv"
     empty.write_text("")
-    with pytest.raises(ValueError, match="is empty"):
+    with pytest.raises(rd.RoadError, match="is empty"):
         rd.road_from_spec(f"csv:{empty}", SPEED)
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(rd.UnreadableFile, match="does not exist"):
         rd.road_from_spec(f"csv:{tmp_path / 'nope.csv'}", SPEED)
     back = tmp_path / "back.csv"
     back.write_text("0,0\n2,0.01\n1,0.0\n")
-    with pytest.raises(ValueError, match="increase strictly"):
+    with pytest.raises(rd.RoadError, match="increase strictly"):
         rd.road_from_spec(f"csv:{back}", SPEED)
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.raises(rd.RoadError, match="unknown option"):
         rd.road_from_spec("bump:heigth=0.1", SPEED)
-    with pytest.raises(ValueError, match="is unknown"):
+    with pytest.raises(rd.RoadError, match="is unknown"):
         rd.road_from_spec("cobbles", SPEED)
-    with pytest.raises(ValueError, match="Nyquist"):
+    with pytest.raises(rd.RoadError, match="Nyquist"):
         rd.road_from_spec("paper", SPEED).axle_inputs(SPEED, np.arange(0, 10, 0.02), POS)
 
 

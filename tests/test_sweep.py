@@ -15,6 +15,7 @@ pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is not installed")
 
 from harness import frequency as fq  # noqa: E402
 from harness import sweep, tradeoff  # noqa: E402
+from harness.errors import BadOption  # noqa: E402
 from harness.sweep.study import Case, Study, StudyError, load_study  # noqa: E402
 from harness.sweep.plots import (metric_vs_parameter, pareto_front, spread_by_duration, spread_plot,  # noqa: E402
                                  tradeoff_scatter)
@@ -221,7 +222,7 @@ def test_one_and_two_workers_and_one_by_one_give_the_same_table(tmp_path, fmu_pa
 def test_an_out_folder_with_results_needs_resume(tmp_path):
     s = Study(method="frequency", parameters={"k5": [1e5]})
     sweep.run_sweep(s, tmp_path, workers=1, progress=False)     # frequency only: one case, still on a cluster
-    with pytest.raises(ValueError, match="already holds results of a sweep: pass --resume"):
+    with pytest.raises(BadOption, match="already holds results of a sweep: pass --resume"):
         sweep.run_sweep(s, tmp_path, progress=False)
     again = sweep.run_sweep(s, tmp_path, resume=True, progress=False)
     assert again.computed == 0 and again.reused == 1
@@ -316,7 +317,7 @@ def test_plots_from_a_results_table(tmp_path):
     q, front = tradeoff_scatter(table, tmp_path / "b.png")
     assert p.stat().st_size > 1000 and q.stat().st_size > 1000
     assert front.size == len(rows) and 1 <= front.sum() < len(rows)
-    with pytest.raises(ValueError, match="no column 'c9'"):
+    with pytest.raises(BadOption, match="no column 'c9'"):
         metric_vs_parameter(table, "az_w85_rms", "c9", tmp_path / "c.png")
 
 
@@ -327,7 +328,7 @@ def test_one_sweep_at_a_time_in_a_folder(tmp_path):
     fd = os.open(tmp_path, os.O_RDONLY)          # the sweep locks the folder itself (no lock file)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
-        with pytest.raises(ValueError, match="another sweep is running in this folder"):
+        with pytest.raises(BadOption, match="another sweep is running in this folder"):
             sweep.run_sweep(s, tmp_path, progress=False)
     finally:
         os.close(fd)
@@ -335,7 +336,7 @@ def test_one_sweep_at_a_time_in_a_folder(tmp_path):
     sweep.run_sweep(s, tmp_path / "done", progress=False)
     assert sorted(p.name for p in (tmp_path / "done").iterdir()) == ["parts", "results.csv", "results.parquet",
                                                                     "study.json"]
-    with pytest.raises(ValueError, match="--workers 0: must be >= 1"):
+    with pytest.raises(BadOption, match="--workers 0: must be >= 1"):
         sweep.run_sweep(s, tmp_path / "new", workers=0, progress=False)
     assert not (tmp_path / "new").exists()
 
@@ -367,7 +368,7 @@ def test_spread_by_duration(tmp_path):
     assert exact == 2.0 and list(dev) == [10.0, 40.0]
     assert dev[10.0] == pytest.approx([0.1, -0.05]) and dev[40.0] == pytest.approx([0.01, -0.01])
     assert spread_plot(t, "az_w85_rms", tmp_path / "s.png").stat().st_size > 1000
-    with pytest.raises(ValueError, match="exactly one frequency-domain case, it has 0"):
+    with pytest.raises(BadOption, match="exactly one frequency-domain case, it has 0"):
         spread_by_duration({k: v[1:] for k, v in t.items()}, "az_w85_rms")
 
 
@@ -375,5 +376,5 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
     import dask
     s = Study(method="frequency")
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        with pytest.raises(ValueError, match=r"^--scheduler tcp://127.0.0.1:9: cannot connect \("):
+        with pytest.raises(BadOption, match=r"^--scheduler tcp://127.0.0.1:9: cannot connect \("):
             sweep.run_sweep(s, tmp_path, scheduler="tcp://127.0.0.1:9", progress=False)
