@@ -10,6 +10,10 @@
     truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
     truckcab explore    a live design page for the cab suspension (local web server)
     truckcab build      build dist/TruckCab.fmu
+
+Each command is declared once (``@command``: its name, options, help and handler together).
+Exit status: 0; 2 for a user's mistake (one line on stderr: the classes of harness/errors.py);
+70 for a bug in TruckCab (one line saying so, then the traceback); 130/143 on SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
