@@ -49,7 +49,8 @@ def main():
     print(f"one J evaluation, FMU ({args.td_seconds:g} s road)  : {td_eval:9.2f} s    J = {J_td:.5g} "
           f"({abs(J_td / J_fd - 1) * 100:.2f} % from the FD value)")
     print(f"  ratio FMU / FD                   : {td_eval / fd_eval:9.0f} x")
-    print(f"  FMU throughput                   : {td_eval / steps * 1e6:9.1f} us per 1 ms step (incl. road synthesis, metrics)")
+    print(f"  FMU throughput                   : {td_eval / steps * 1e6:9.1f} us per 1 ms step "
+          "(incl. road synthesis, metrics)")
     print(f"Table 3 (6 optimizations, {evals} evaluations)")
     print(f"  frequency domain, measured       : {fd_table:9.1f} s")
     print(f"  FMU route, {evals} x measured eval: {evals * td_eval / 3600:9.1f} h (extrapolated)")

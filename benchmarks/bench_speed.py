@@ -245,7 +245,7 @@ def fmu_steps(fmu: Path, trivial: Path, steps: int, rounds: int, chunk: int) -> 
         for name, inst in cases.items():           # one whole run each: the outputs to check
             inst.start(u[0])
             _, outs[name] = inst.run(u)
-        for r in range(rounds):                     # then short interleaved rounds: per-step cost
+        for _ in range(rounds):                     # then short interleaved rounds: per-step cost
             for name, inst in cases.items():
                 dt, _ = inst.run(u[:chunk + 1])
                 best[name] = min(best[name], dt)
@@ -418,7 +418,7 @@ def scaling(fmu: Path, repeat: int) -> dict:
     fr_s = {}
     for nf in points:
         f = np.linspace(0.1, 40, nf)
-        fr_s[nf] = _best(lambda: tm.frequency_response(m, f, OUTPUTS), 30, 1)
+        fr_s[nf] = _best(lambda f=f: tm.frequency_response(m, f, OUTPUTS), 30, 1)
     return {"fmu_run_s": {f"{k:g}": v for k, v in loop_s.items()},
             "fmu_us_per_step": {f"{k:g}": v / (k / DT) * 1e6 for k, v in loop_s.items()},
             "response_ms": {str(k): v * 1e3 for k, v in fr_s.items()},
@@ -428,7 +428,8 @@ def scaling(fmu: Path, repeat: int) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--steps", type=int, default=20000, help="steps of the whole runs that check agreement (default 20000)")
+    ap.add_argument("--steps", type=int, default=20000,
+                    help="steps of the whole runs that check agreement (default 20000)")
     ap.add_argument("--chunk", type=int, default=300, help="steps per timed round (default 300)")
     ap.add_argument("--rounds", type=int, default=60, help="interleaved timed rounds; the minimum is kept (default 60)")
     ap.add_argument("--ride-seconds", type=float, default=180.0)

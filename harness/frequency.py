@@ -145,9 +145,10 @@ def modal_rule(model: tm.TruckModel, spatial_psd: Callable = paper_psd,
     """Quadrature nodes f (nf,) and, per metric, (row in RIDE_SPECTRA, q (nf,)) with
     metric^2 = q @ |H_row(f)|^2 (q = Gauss-Legendre weight x |weighting|^2 x road PSD).
 
-    Panels of at most GL_PANEL_HZ (and GL_DELAY_CYCLES / tau_max, the rear axle's delay), split at every point where the integrand has a kink (band
-    edges, the older ISO weighting's corners, the paper spectrum's corner n0 v) and refined
-    geometrically around every lightly damped pole (widths of its half-power bandwidth x 1, 2, 4 ...),
+    Panels of at most GL_PANEL_HZ (and GL_DELAY_CYCLES / tau_max, the rear axle's delay), split at
+    every point where the integrand has a kink (band edges, the older ISO weighting's corners, the
+    paper spectrum's corner n0 v) and refined geometrically around every lightly damped pole (widths
+    of its half-power bandwidth x 1, 2, 4 ...),
     so a resonance of any sharpness is resolved with GL_NODES nodes per panel."""
     lo, hi = band
     speed = float(model.params["speed"])

@@ -144,7 +144,8 @@ def road_from_spec(name: str, spec: str, speed: float, seed: int = 0,
     return road
 
 
-def setup(name: str = DEFAULT_READING, overrides: Optional[Mapping[str, float]] = None) -> Tuple[Dict[str, float], Callable]:
+def setup(name: str = DEFAULT_READING,
+          overrides: Optional[Mapping[str, float]] = None) -> Tuple[Dict[str, float], Callable]:
     """(parameters, paper-road spatial PSD) of a reading: what every analysis takes."""
     return params(name, overrides), spatial_psd(name)
 

@@ -278,8 +278,9 @@ class FMUSession:
             raise OutOfRange(f"step = {dt!r} s: must be > 0")
         missing = [o for o in outputs if o not in self.vr]
         if missing:
+            have = ", ".join(n for n, var in self.vars.items() if var.causality == "output")
             raise BadFile(f"FMU {self.path} has no output(s) {', '.join(missing)} (is it a TruckCab FMU? "
-                             f"its outputs: {', '.join(n for n, var in self.vars.items() if var.causality == 'output')})")
+                          f"its outputs: {have})")
         if params:
             unknown = [k for k in params if k not in self.vr]
             if unknown:

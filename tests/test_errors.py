@@ -54,7 +54,7 @@ def test_user_errors_hold_the_fmu_src_classes_themselves():
                                   cab_control.ControlError)
     assert all(issubclass(c, ValueError) for c in errors.FMU_SRC_ERRORS)
     with pytest.raises(AttributeError, match="no attribute 'NoSuchError'"):
-        errors.NoSuchError
+        _ = errors.NoSuchError
 
 
 def test_importing_the_errors_imports_no_numerics():

@@ -90,7 +90,7 @@ def _direct(model, x0, z, v, steps, f=None):
     out = [model.outputs(x, z[0], v[0], f[0])]
     for k, h in enumerate(steps):
         sol = scipy.integrate.solve_ivp(
-            lambda s, xx: model.derivative(xx, z[k] + v[k] * s, v[k], f[k]), (0, h), x,
+            lambda s, xx, k=k: model.derivative(xx, z[k] + v[k] * s, v[k], f[k]), (0, h), x,
             method="DOP853", rtol=1e-12, atol=1e-16)
         x = sol.y[:, -1]
         out.append(model.outputs(x, z[k] + v[k] * h, v[k], f[k]))

@@ -14,7 +14,7 @@ import zipfile
 import pytest
 
 OK, ERROR = 0, 3
-I, N, S, T, E = "instantiated", "init", "step", "terminated", "error"
+I, N, S, T, E = "instantiated", "init", "step", "terminated", "error"  # noqa: E741 -- the standard's table letters
 LIVE = {I, N, S, T, E}
 # the FMI 2.0 standard's co-simulation table (step failed and step in progress are not reachable here)
 ALLOWED = {

@@ -101,7 +101,7 @@ def test_energy_constant_undamped_unforced_100s():
     x[:tm.N_Q] = [0.01, 0.005, 0.02, -0.003, 0.001, 0.004, -0.002, 0.003, 0.001]
     e0 = m.energy(x)
     worst = 0.0
-    for k in range(100):                        # 100 s in 1 s blocks of 1 ms steps
+    for _ in range(100):                        # 100 s in 1 s blocks of 1 ms steps
         x = np.linalg.matrix_power(phi, 1000) @ x
         worst = max(worst, abs(m.energy(x) / e0 - 1))
     assert worst < 1e-6
@@ -184,7 +184,7 @@ def test_nonlinear_rk4_accuracy():
     u0 = np.array([0.01, 0.0, -0.01, 0.005]); v0 = np.array([0.1, -0.05, 0.02, 0.0]); f0 = np.zeros(2)
     h = 0.01
     xr = x.copy()
-    for k in range(200):
+    for _ in range(200):
         xr = tm.rk4_step(m, xr, u0, v0, f0, h, tm.rk4_substeps(m, h))
     sol = scipy.integrate.solve_ivp(lambda s, xx: m.derivative(xx, u0 + v0 * (s % h), v0, f0),
                                     (0, 2.0), x, method="DOP853", rtol=1e-12, atol=1e-14,

@@ -99,7 +99,7 @@ def test_help_describes_every_command_once(capsys):
     assert code == 0
     assert out.count(DESCRIPTION.split(",")[0]) == 1             # the top-level description, once
     assert "--quiet" in out
-    for name, (short, description) in COMMANDS.items():
+    for name, (_short, description) in COMMANDS.items():
         assert name in out
         code, text, _ = run(capsys, name, "--help")
         assert code == 0 and description.splitlines()[0] in text, name

@@ -29,7 +29,7 @@ def test_fit_numbers_are_the_frequency_domain_numbers(report):
     assert doc["quick"] and doc["n_per_hz"] == reproduce.QUICK_N_PER_HZ
     for rd in readings.READINGS:
         base, psd = readings.setup(rd)
-        res = paper.evaluate(lambda p, s: readings.paper_deflection(
+        res = paper.evaluate(lambda p, s, rd=rd, psd=psd: readings.paper_deflection(
             rd, fq.analyze(p, s, psd, n_per_hz=doc["n_per_hz"], strokes=True), s)[0], base)
         for mine, row in zip(res, doc["fit"][rd]["rows"]):
             assert row["key"] == mine["row"].key

@@ -122,7 +122,7 @@ def test_stroke_outputs():
     for sus in ("eic", "ecd"):
         m = tm.build_model(suspension=sus)
         y = dict(zip(m.output_names, m.outputs(rng.normal(size=20), zero, zero, np.zeros(2))))
-        for j, (mt, k, ks) in enumerate((("front", "k5", "k55"), ("rear", "k6", "k66"))):
+        for mt, k, ks in (("front", "k5", "k55"), ("rear", "k6", "k66")):
             series = y[f"mount_force_{mt}"] - (p[k] * y[f"cab_defl_{mt}"] if sus == "ecd" else 0.0)
             assert y[f"cab_stroke_{mt}"] == pytest.approx(y[f"cab_defl_{mt}"] - series / p[ks], rel=1e-9, abs=1e-15)
 

@@ -155,7 +155,7 @@ def fmu_paths(fmu: Optional[Path] = None) -> Dict[str, Path]:
     from harness.simulate import ensure_fmu
     truck = ensure_fmu(fmu)
     paths = {"truck": truck, "controller": truck.parent / "CabController.fmu", "road": truck.parent / "RoadProfile.fmu"}
-    for k, p in paths.items():
+    for p in paths.values():
         if not p.exists():
             raise FileNotFoundError(f"{p} does not exist: build it with `python build_fmu.py`")
     return paths

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -306,8 +306,10 @@ CANDIDATES = [
     ("seat", "half road, seat 0.5 m above the CG  <- mount-plane reading", {"psd_scale": 0.5, "base": {"seat_z": 0.5}}),
     ("seat", "half road, seat 1.0 m above the CG", {"psd_scale": 0.5, "base": {"seat_z": 1.0}}),
     ("seat", "half road, seat 0.5 m above and 0.5 m ahead", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": 0.5}}),
-    ("seat", "half road, seat 0.5 m above and 0.5 m behind", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": -0.5}}),
-    ("mount plane", "mount-plane reading, mount plane at the tractor CG (h_mount 0)", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
+    ("seat", "half road, seat 0.5 m above and 0.5 m behind",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": -0.5}}),
+    ("mount plane", "mount-plane reading, mount plane at the tractor CG (h_mount 0)",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
     ("mount plane", "mount-plane reading, h_mount 0.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.5}}),
     ("mount plane", "mount-plane reading, h_mount 1.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 1.5}}),
     ("mount plane", "mount-plane reading, h_mount 2.0 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 2.0}}),
@@ -317,8 +319,10 @@ CANDIDATES = [
      {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h3": 0.5}}),
     ("fore-aft", "mount-plane reading, whole vehicle free fore-aft (study only)",
      {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "free_fore_aft": True}),
-    ("weighting", "mount-plane reading, weighting held flat below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
-    ("weighting", "mount-plane reading, weighting zero below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
+    ("weighting", "mount-plane reading, weighting held flat below 1 Hz",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
+    ("weighting", "mount-plane reading, weighting zero below 1 Hz",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
 ]
 
 
@@ -347,7 +351,8 @@ def main() -> None:
     print("## Structure x reading (fitted values by fit_reading)\n")
     print(format_structure_study(structure_study()))
     print("\n## The readings\n")
-    print("| reading | rms log | T3 | T4 | T5 | within 25 % | worst | y rear lin/cube0 | y front lin/cube0 | az T5/lin |")
+    print("| reading | rms log | T3 | T4 | T5 | within 25 % | worst | y rear lin/cube0 | y front lin/cube0 "
+          "| az T5/lin |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in readings.READINGS:
         r = reading_fit(name)

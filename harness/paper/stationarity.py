@@ -61,7 +61,8 @@ def best_convention(implied: Mapping[str, Dict], rho_paper: float) -> Dict:
     res = []
     for u in UNITS:
         dev = [math.log10(in_units(r, u) / rho_paper) for r in pos]
-        res.append({"units": u, "log10_dev": dev, "rms_log10": float(np.sqrt(np.mean(np.square(dev)))) if dev else math.inf})
+        rms = float(np.sqrt(np.mean(np.square(dev)))) if dev else math.inf
+        res.append({"units": u, "log10_dev": dev, "rms_log10": rms})
     best = min(res, key=lambda r: r["rms_log10"])
     return {**best, "n_positive": len(pos), "n": len(implied),
             "spread_decades": float(max(best["log10_dev"]) - min(best["log10_dev"])) if pos else math.inf}

@@ -6,7 +6,7 @@ dict of equal-length columns); only rows with status "ok" are drawn.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, Mapping, Optional, Sequence, Tuple
+from typing import Dict, Mapping, Sequence, Tuple
 
 import numpy as np
 

@@ -194,7 +194,8 @@ def _param_name(key: str, name: str) -> None:
     if name == "speed":
         raise _err(key, "give the speed with speeds_kmh, not as a parameter")
     if name not in tm.PARAM_BY_NAME and name not in DESIGN_VARIABLES:
-        raise _err(key, f"unknown parameter {name!r}; use a model parameter ({', '.join(n for n in tm.PARAM_BY_NAME if n != 'speed')}) "
+        params = ", ".join(n for n in tm.PARAM_BY_NAME if n != "speed")
+        raise _err(key, f"unknown parameter {name!r}; use a model parameter ({params}) "
                         f"or a design variable ({', '.join(DESIGN_VARIABLES)})")
 
 
