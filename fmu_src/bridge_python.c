@@ -780,8 +780,48 @@ void bp_serial_clear(BpSerialCache *cache) {
 void bp_free_state(BpSerialCache *cache, void **state) {
     if (!state || !*state) return;
     if (cache->state == (PyObject *)*state) bp_serial_clear(cache);
+    bp_untrack(BP_STATE, *state);
     py.DecRef((PyObject *)*state);
     *state = NULL;
+}
+
+/* ------------------- the pointers handed to the host ------------------- */
+/* A plain array searched linearly: a process holds a few instances and states
+   (a host that keeps thousands of FMU states pays a scan per state call). */
+typedef struct { int kind; const void *p; } Tracked;
+static pthread_mutex_t track_lock = PTHREAD_MUTEX_INITIALIZER;
+static Tracked *tracked;
+static size_t n_tracked, cap_tracked;
+
+int bp_track(int kind, const void *p) {
+    int ok = 1;
+    pthread_mutex_lock(&track_lock);
+    if (n_tracked == cap_tracked) {
+        size_t cap = cap_tracked ? 2 * cap_tracked : 64;
+        Tracked *t = (Tracked *)realloc(tracked, cap * sizeof *t);
+        if (t) { tracked = t; cap_tracked = cap; }
+        else ok = 0;
+    }
+    if (ok) tracked[n_tracked++] = (Tracked){kind, p};
+    pthread_mutex_unlock(&track_lock);
+    return ok;
+}
+
+int bp_tracked(int kind, const void *p) {
+    int found = 0;
+    if (!p) return 0;
+    pthread_mutex_lock(&track_lock);
+    for (size_t i = n_tracked; i-- > 0 && !found;)      /* newest first: the state just taken */
+        found = tracked[i].p == p && tracked[i].kind == kind;
+    pthread_mutex_unlock(&track_lock);
+    return found;
+}
+
+void bp_untrack(int kind, const void *p) {
+    pthread_mutex_lock(&track_lock);
+    for (size_t i = n_tracked; i-- > 0;)
+        if (tracked[i].p == p && tracked[i].kind == kind) { tracked[i] = tracked[--n_tracked]; break; }
+    pthread_mutex_unlock(&track_lock);
 }
 
 /* The current Python exception reported as BP_ERROR "<what>: <exception>" (as the

@@ -149,8 +149,23 @@ PyObject *bp_serial_bytes(BpSerialCache *cache, PyObject *to_bytes, PyObject *st
 void bp_serial_clear(BpSerialCache *cache);
 
 /* fmi2FreeFMUstate/fmi3FreeFMUState: release *state (a state object of the slave,
-   or NULL) and set it to NULL, dropping what is cached if it is that state's. */
+   or NULL) and set it to NULL, dropping what is cached if it is that state's and
+   forgetting it (bp_untrack).  The caller has checked that *state is tracked. */
 void bp_free_state(BpSerialCache *cache, void **state);
+
+/* ---- the pointers this library handed to the host ----
+   Instances and FMU states are recorded when they are made and dropped when they
+   are freed, so that a pointer the host passes back is checked before it is used:
+   a freed, foreign or garbage instance or state is refused (fmi*Error), never
+   dereferenced (a second fmi3FreeInstance, a state freed twice).  Per process and
+   copy of the library, under a lock of its own (any host thread may call). */
+enum { BP_INSTANCE = 1, BP_STATE = 2 };
+/* Record p as a live pointer of this kind; 0 when out of memory. */
+int bp_track(int kind, const void *p);
+/* p is a live pointer of this kind (NULL never is). */
+int bp_tracked(int kind, const void *p);
+/* Forget p (nothing if it was not recorded). */
+void bp_untrack(int kind, const void *p);
 
 /* Marks a parameter a function takes (its signature is the standard's) and does
    not use, for -Wextra's -Wunused-parameter: UNUSED const fmi3Float64 x[]. */

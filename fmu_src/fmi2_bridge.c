@@ -45,6 +45,10 @@
  *    the error state, from which fmi2Reset, fmi2SetFMUstate, the getters and
  *    fmi2FreeInstance lead on; a rejected set call or FMU state changes nothing
  *    (the slave validates the whole batch or state first), so the state stays.
+ *    An instance or FMU state pointer is used only if this library handed it out
+ *    and it was not freed (bp_track): a second fmi2FreeInstance is ignored, a
+ *    freed state is refused.  The fmuGUID must be the model description's guid,
+ *    compiled in (FMU_GUID): a wrong one is refused with both values.
  * No library does this, so it is written by hand.  Only the FMI 2.0 standard
  * headers (shipped with FMPy, fmpy/c-code) are used.  This file is the FMI 2
  * front (the fmi2* functions); finding and starting Python, the Python C API
@@ -71,6 +75,16 @@
 #ifndef MODEL_IDENTIFIER
 #define MODEL_IDENTIFIER "TruckCab"
 #endif
+/* The guid of this FMU's modelDescription.xml, compiled in by the build (harness/build.py
+   compiles the bridge per FMU, after pythonfmu made the description): the binary knows
+   which description it belongs to, so a host that loaded it for another one is told. */
+#ifndef FMU_GUID
+#error "FMU_GUID (the model description's guid) must be defined by the build"
+#endif
+
+/* An instance pointer this library did not hand out (bp_track), or one already freed:
+   no logger can be reached through it, so the call only returns fmi2Error. */
+#define KNOWN(c) ((c) && bp_tracked(BP_INSTANCE, (c)))
 
 enum { M_SET_REAL, M_GET_REAL, M_SET_INTEGER, M_GET_INTEGER, M_SET_BOOLEAN, M_GET_BOOLEAN,
        M_SET_STRING, M_GET_STRING, M_DO_STEP, M_SETUP, M_ENTER_INIT, M_EXIT_INIT, M_TERMINATE,
@@ -293,6 +307,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         free_bridge(b);
         return NULL;
     }
+    if (strcmp(guid, FMU_GUID)) {
+        reportf(b, fmi2Error, "fmi2Instantiate: fmuGUID \"%s\" does not match this binary's \"%s\" (from the "
+                "modelDescription.xml it was built with): the host loaded %s.so for another model description",
+                guid, FMU_GUID, MODEL_IDENTIFIER);
+        free_bridge(b);
+        return NULL;
+    }
     if (fmuType != fmi2CoSimulation) {
         reportf(b, fmi2Error, "%s supports co-simulation only", MODEL_IDENTIFIER);
         free_bridge(b);
@@ -343,6 +364,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     }
     if (rpath) py.DecRef(rpath);
     if (py.Err_Occurred()) py.Err_Clear();
+    if (ok && !bp_track(BP_INSTANCE, b)) {
+        report(b, fmi2Error, NULL, "fmi2Instantiate: out of memory");
+        ok = 0;
+    }
     if (!ok) {
         drop_instance(b);
         bp_xdecref(&b->cls);
@@ -353,9 +378,11 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     return (fmi2Component)b;
 }
 
+/* A NULL, freed or foreign instance is ignored. */
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     Bridge *b = (Bridge *)c;
-    if (!b) return;
+    if (!KNOWN(b)) return;
+    bp_untrack(BP_INSTANCE, b);
     /* after the host's own interpreter has shut down the Python objects are gone
        with it: only the C memory is released */
     if (bp_python_ready()) {
@@ -369,17 +396,30 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     free_bridge(b);
 }
 
+/* The log categories of the model description (pythonfmu's: one per status). */
+static int known_category(const char *c) {
+    static const char *const names[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                        "logStatusFatal"};
+    for (size_t i = 0; i < sizeof names / sizeof *names; i++)
+        if (!strcmp(c, names[i])) return 1;
+    return 0;
+}
+
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
                                       const fmi2String categories[]) {
     Bridge *b = (Bridge *)c;
-    if (!b) return fmi2Error;
+    if (!KNOWN(b)) return fmi2Error;
     b->worst = fmi2OK;
     if (b->dead) return fmi2Fatal;
     if (refused_in_state(b, "fmi2SetDebugLogging", A_DEBUG_LOGGING) ||
         NULL_ARRAYS("fmi2SetDebugLogging", categories, n, categories, n))
         return fmi2Error;
     for (size_t i = 0; i < n; i++)
-        if (bad_argument(b, !categories[i], "fmi2SetDebugLogging", "categories[%zu] is NULL", i)) return fmi2Error;
+        if (bad_argument(b, !categories[i], "fmi2SetDebugLogging", "categories[%zu] is NULL", i) ||
+            bad_argument(b, !known_category(categories[i]), "fmi2SetDebugLogging", "categories[%zu] = \"%s\" is not "
+                         "a log category of %s (logAll, logStatusWarning, logStatusDiscard, logStatusError, "
+                         "logStatusFatal)", i, categories[i], MODEL_IDENTIFIER))
+            return fmi2Error;
     free_categories(b);
     b->logging_on = loggingOn;
     if (n > 0 && categories) {
@@ -403,7 +443,7 @@ static fmi2Status dead_instance(Bridge *b, const char *fn) {
    take the GIL, run, forward the log, return the worst status seen. */
 #define BEGIN_IN(c, FN, ALLOWED, BAD_ARGS)                                               \
     Bridge *b = (Bridge *)(c);                                                           \
-    if (!b) return fmi2Error;                                                            \
+    if (!KNOWN(b)) return fmi2Error;                                                     \
     if (b->dead) return dead_instance(b, FN);                                            \
     b->worst = fmi2OK;                                                                   \
     if (refused_in_state(b, FN, ALLOWED) || (BAD_ARGS)) return fmi2Error;               \
@@ -690,16 +730,21 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, UNUSED fmi
 }
 
 /* ------------------------------ FMU state ----------------------------- */
+/* A state argument that is not one this library handed out (or one already freed). */
+#define NOT_A_STATE(FN, WHAT, ST) \
+    bad_argument(b, !bp_tracked(BP_STATE, (ST)), FN, WHAT " = %p is not an FMU state of %s (not returned by " \
+                 "fmi2GetFMUstate or fmi2DeSerializeFMUstate, or already freed)", (const void *)(ST), MODEL_IDENTIFIER)
+
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    BEGIN_IN(c, "fmi2GetFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2GetFMUstate", "FMUstate is a NULL pointer"));
-    if (!state) { report(b, fmi2Error, NULL, "fmi2GetFMUstate: NULL state pointer"); }
+    BEGIN_IN(c, "fmi2GetFMUstate", A_FMU_STATE,
+             bad_argument(b, !state, "fmi2GetFMUstate", "FMUstate is a NULL pointer") ||
+             (*state && NOT_A_STATE("fmi2GetFMUstate", "*FMUstate", *state)));
+    PyObject *s = bp_call(b->m[M_GET_STATE], NULL, NULL, NULL);
+    if (!s) python_failed(b, "fmi2GetFMUstate");
+    else if (!bp_track(BP_STATE, s)) { py.DecRef(s); report(b, fmi2Error, NULL, "fmi2GetFMUstate: out of memory"); }
     else {
-        PyObject *s = bp_call(b->m[M_GET_STATE], NULL, NULL, NULL);
-        if (!s) python_failed(b, "fmi2GetFMUstate");
-        else {
-            if (*state) py.DecRef((PyObject *)*state);    /* overwrite the given state */
-            *state = (fmi2FMUstate)s;
-        }
+        bp_free_state(&b->ser, state);                /* overwrite the given state */
+        *state = (fmi2FMUstate)s;
     }
     END();
 }
@@ -718,7 +763,8 @@ static int slave_state(Bridge *b) {
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    BEGIN_IN(c, "fmi2SetFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2SetFMUstate", "FMUstate is NULL"));
+    BEGIN_IN(c, "fmi2SetFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2SetFMUstate", "FMUstate is NULL") ||
+             NOT_A_STATE("fmi2SetFMUstate", "FMUstate", state));
     py.IncRef((PyObject *)state);
     int ok = call_discard(b, M_SET_STATE, "fmi2SetFMUstate", (PyObject *)state, NULL, NULL);
     int next = ok && b->worst < fmi2Error ? slave_state(b) : -1;     /* with the GIL held */
@@ -726,7 +772,9 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    BEGIN_IN(c, "fmi2FreeFMUstate", A_FMU_STATE, bad_argument(b, !state, "fmi2FreeFMUstate", "FMUstate is a NULL pointer"));
+    BEGIN_IN(c, "fmi2FreeFMUstate", A_FMU_STATE,
+             bad_argument(b, !state, "fmi2FreeFMUstate", "FMUstate is a NULL pointer") ||
+             (*state && NOT_A_STATE("fmi2FreeFMUstate", "*FMUstate", *state)));
     bp_free_state(&b->ser, state);
     END();
 }
@@ -739,6 +787,7 @@ static PyObject *state_bytes(Bridge *b, fmi2FMUstate state, const char *what) {
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
     BEGIN_IN(c, "fmi2SerializedFMUstateSize", A_FMU_STATE,
              bad_argument(b, !state, "fmi2SerializedFMUstateSize", "FMUstate is NULL") ||
+             NOT_A_STATE("fmi2SerializedFMUstateSize", "FMUstate", state) ||
              bad_argument(b, !size, "fmi2SerializedFMUstateSize", "size is a NULL pointer"));
     PyObject *r = state_bytes(b, state, "fmi2SerializedFMUstateSize");
     if (r && size) *size = (size_t)py.Bytes_Size(r);
@@ -748,6 +797,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
     BEGIN_IN(c, "fmi2SerializeFMUstate", A_FMU_STATE,
              bad_argument(b, !state, "fmi2SerializeFMUstate", "FMUstate is NULL") ||
+             NOT_A_STATE("fmi2SerializeFMUstate", "FMUstate", state) ||
              NULL_ARRAYS("fmi2SerializeFMUstate", bytes, size, bytes, size));
     PyObject *r = state_bytes(b, state, "fmi2SerializeFMUstate");
     if (r) {
@@ -763,12 +813,14 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
                                           fmi2FMUstate *state) {
     BEGIN_IN(c, "fmi2DeSerializeFMUstate", A_FMU_STATE,
              bad_argument(b, !state, "fmi2DeSerializeFMUstate", "FMUstate is a NULL pointer") ||
-             NULL_ARRAYS("fmi2DeSerializeFMUstate", bytes, size, bytes, size));
-    PyObject *data = py.Bytes_FromStringAndSize(bytes, (Py_ssize_t)size);
+             NULL_ARRAYS("fmi2DeSerializeFMUstate", bytes, size, bytes, size) ||
+             bad_argument(b, size > (size_t)PTRDIFF_MAX, "fmi2DeSerializeFMUstate",
+                          "size = %zu is larger than any buffer can be", size));
+    PyObject *data = py.Bytes_FromStringAndSize(size ? bytes : "", (Py_ssize_t)size);
     PyObject *s = data ? bp_call(b->m[M_FROM_BYTES], data, NULL, NULL) : NULL;
     if (data) py.DecRef(data);
     if (!s) python_failed(b, "fmi2DeSerializeFMUstate");
-    else if (!state) { py.DecRef(s); report(b, fmi2Error, NULL, "fmi2DeSerializeFMUstate: NULL state pointer"); }
+    else if (!bp_track(BP_STATE, s)) { py.DecRef(s); report(b, fmi2Error, NULL, "fmi2DeSerializeFMUstate: out of memory"); }
     else *state = (fmi2FMUstate)s;
     END();
 }
@@ -776,7 +828,8 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
 /* ------------------------ not supported / status ----------------------- */
 static fmi2Status unsupported_in(fmi2Component c, const char *fn, int allowed, const char *what) {
     Bridge *b = (Bridge *)c;
-    if (b && b->dead) return fmi2Fatal;
+    if (!KNOWN(b)) return fmi2Error;
+    if (b->dead) return dead_instance(b, fn);
     if (b && refused_in_state(b, fn, allowed)) return fmi2Error;
     if (b) {
         char msg[200];
@@ -811,9 +864,9 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported_in(c, "fm
 NO_STATUS(, fmi2Status)
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
     Bridge *b = (Bridge *)c;
-    if (!b) return fmi2Error;
+    if (!KNOWN(b)) return fmi2Error;
     b->worst = fmi2OK;
-    if (b->dead) return fmi2Fatal;
+    if (b->dead) return dead_instance(b, "fmi2GetRealStatus");
     if (refused_in_state(b, "fmi2GetRealStatus", A_STATUS) ||
         bad_argument(b, !v, "fmi2GetRealStatus", "value is a NULL pointer"))
         return fmi2Error;

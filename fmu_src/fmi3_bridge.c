@@ -18,6 +18,17 @@
  *    a fixed parameter once initialized); fmi3DoStep: Step Mode; FMU state
  *    functions, fmi3SetDebugLogging, fmi3Reset, fmi3FreeInstance: any state.
  *    fmi3SetFMUState also restores the state machine's state saved with it.
+ *    A step that fails (fmi3Error from fmi3DoStep: the model failed, an output
+ *    not finite) leaves the instance Terminated, as FMI 3.0 says.
+ *  - Every argument is checked as the standard requires before the model sees
+ *    it: no NULL array with a count > 0, no NULL pointer argument (fmi3DoStep's
+ *    out-arguments included), finite times, a step size > 0, stopTime >=
+ *    startTime, tolerance > 0, known log categories, nValues = nValueReferences;
+ *    an instance or FMU state pointer is used only if this library handed it
+ *    out and it was not freed (bp_track); an unknown value reference or one of
+ *    another type is named.  A refused argument changes nothing.
+ *  - The instantiationToken must be the model description's, compiled in
+ *    (FMU_TOKEN): a wrong or NULL one is refused with both values.
  *  - Types: Float64 (the slave's Real), Int32 (Integer), Boolean, String;
  *    the other FMI 3.0 types have no variables here (fmi3Error naming the value
  *    reference).  nValues must equal nValueReferences (all variables are scalars).
@@ -36,6 +47,7 @@
  */
 #define _GNU_SOURCE
 #include <limits.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -51,9 +63,16 @@
 #ifndef FMI3_TIME_VR
 #error "FMI3_TIME_VR (the value reference of `time`) must be defined by the build"
 #endif
+/* The instantiationToken of this FMU's modelDescription.xml, compiled in by the build
+   (harness/build.py compiles the bridge per FMU): the binary itself knows which
+   description it belongs to, so a host that loaded it for another one is told. */
+#ifndef FMU_TOKEN
+#error "FMU_TOKEN (the model description's instantiationToken) must be defined by the build"
+#endif
 
 /* ---------------------------- the state machine ---------------------------- */
 enum { S_INSTANTIATED = 1, S_INIT = 2, S_STEP = 4, S_TERMINATED = 8 };
+#define S_NO_PYTHON 16               /* with the allowed states: the call needs no Python */
 #define ANY_STATE (S_INSTANTIATED | S_INIT | S_STEP | S_TERMINATED)
 #define GET_STATES (S_INSTANTIATED | S_INIT | S_STEP | S_TERMINATED)
 #define SET_STATES (S_INSTANTIATED | S_INIT | S_STEP)
@@ -201,7 +220,9 @@ static void free_inst(Inst *x) {
    function is not allowed in, or without Python; then take the GIL. */
 static int enter(Inst *x, int allowed, const char *fn) {
     if (x->dead) {
-        emit(x, fmi3Fatal, "logStatusFatal", "the instance is unusable after a fatal error; free it");
+        char msg[300];
+        snprintf(msg, sizeof msg, "%s: the instance is unusable after a fatal error; free it", fn);
+        emit(x, fmi3Fatal, "logStatusFatal", msg);
         x->worst = fmi3Fatal;
         return 0;
     }
@@ -217,18 +238,43 @@ static int enter(Inst *x, int allowed, const char *fn) {
               fn, state_name(x->state), where);
         return 0;
     }
-    if (!bp_python_alive() || !x->obj) {
+    if (!(allowed & S_NO_PYTHON) && (!bp_python_alive() || !x->obj)) {
         notef(x, fmi3Error, "%s: the Python interpreter running this FMU has shut down", fn);
         return 0;
     }
     return 1;
 }
 
-#define BEGIN_AS(inst, allowed, fn)                                                       \
+/* An argument the standard does not allow: fmi3Error naming it; nothing was done. */
+static int bad_arg(Inst *x, int bad, const char *fn, const char *fmt, ...) {
+    if (!bad) return 0;
+    char msg[700];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    notef(x, fmi3Error, "%s: %s; nothing was done", fn, msg);
+    return 1;
+}
+
+/* n > 0 with a NULL array */
+#define NULL_ARRAY(FN, A, N) \
+    bad_arg(x, (N) > 0 && !(A), FN, #A "[] is NULL with " #N " = %zu", (size_t)(N))
+
+/* An instance pointer this library did not hand out, or one already freed: no
+   logger can be reached through it, so the call only returns fmi3Error. */
+#define KNOWN(inst) ((inst) && bp_tracked(BP_INSTANCE, (inst)))
+
+/* Every call that needs the slave: a known instance, not dead, in a state the
+   function is allowed in, arguments the standard allows (BAD: an expression of
+   bad_arg calls, 0 for none), Python alive; then the GIL is taken. */
+#define BEGIN_CHECKED(inst, allowed, fn, BAD)                                             \
+    if (!KNOWN(inst)) return fmi3Error;                                                   \
     Inst *x = (Inst *)(inst);                                                             \
-    if (!x) return fmi3Error;                                                             \
     if (!enter(x, allowed, fn)) return x->worst;                                          \
+    if (BAD) return fmi3Error;                                                            \
     PyGILState_STATE gil_ = py.GILState_Ensure()
+#define BEGIN_AS(inst, allowed, fn) BEGIN_CHECKED(inst, allowed, fn, 0)
 #define BEGIN(inst, allowed) BEGIN_AS(inst, allowed, __func__)
 
 #define END()                                                                             \
@@ -328,9 +374,17 @@ static int put_value(Inst *x, int kind, PyObject *v, void *values, size_t i, con
     }
 }
 
+/* The arguments every fmi3Get<T>/fmi3Set<T> takes: no NULL array with a count > 0,
+   a count a Python list can hold. */
+#define BAD_ARRAYS(fn, vr, nvr, values, nv)                                                                  \
+    (bad_arg(x, (nvr) > 0 && !(vr), fn, "valueReferences[] is NULL with nValueReferences = %zu", (nvr)) ||      \
+     bad_arg(x, (nv) > 0 && !(values), fn, "values[] is NULL with nValues = %zu", (nv)) ||                      \
+     bad_arg(x, (nvr) > (size_t)PTRDIFF_MAX / sizeof(fmi3Float64), fn,                                        \
+             "nValueReferences = %zu is larger than any array can be", (nvr)))
+
 static fmi3Status get_values(fmi3Instance inst, int kind, const char *fn, const fmi3ValueReference vr[],
                              size_t nvr, void *values, size_t nv) {
-    BEGIN_AS(inst, GET_STATES, fn);
+    BEGIN_CHECKED(inst, GET_STATES, fn, BAD_ARRAYS(fn, vr, nvr, values, nv));
     if (counts_match(x, fn, nvr, nv) && nvr > 0) {
         if (kind == K_STRING) {                  /* the previous call's strings go now */
             free_strings(x);
@@ -391,7 +445,7 @@ static PyObject *take_value(Inst *x, int kind, const void *values, size_t i, fmi
 
 static fmi3Status set_values(fmi3Instance inst, int kind, const char *fn, const fmi3ValueReference vr[],
                              size_t nvr, const void *values, size_t nv) {
-    BEGIN_AS(inst, SET_STATES, fn);
+    BEGIN_CHECKED(inst, SET_STATES, fn, BAD_ARRAYS(fn, vr, nvr, values, nv));
     int ok = counts_match(x, fn, nvr, nv);
     for (size_t i = 0; ok && i < nvr; i++)
         if (vr[i] == FMI3_TIME_VR) {
@@ -415,16 +469,42 @@ static fmi3Status set_values(fmi3Instance inst, int kind, const char *fn, const 
 /* ------------------------------- the API ------------------------------- */
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
+/* The log categories of the model description (pythonfmu's: every status has one). */
+static const char *const CATEGORIES[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal"};
+
+static int known_category(const char *c) {
+    for (size_t i = 0; i < sizeof CATEGORIES / sizeof *CATEGORIES; i++)
+        if (!strcmp(c, CATEGORIES[i])) return 1;
+    return 0;
+}
+
+/* The whole list is checked before anything changes. */
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
+    const char *fn = "fmi3SetDebugLogging";
+    if (!KNOWN(instance)) return fmi3Error;
     Inst *x = (Inst *)instance;
-    if (!x) return fmi3Error;
+    if (!enter(x, ANY_STATE | S_NO_PYTHON, fn) || NULL_ARRAY(fn, categories, nCategories)) return fmi3Error;
+    for (size_t i = 0; i < nCategories; i++)
+        if (bad_arg(x, !categories[i], fn, "categories[%zu] is NULL", i) ||
+            bad_arg(x, !known_category(categories[i]), fn, "categories[%zu] = \"%s\" is not a log category of %s "
+                    "(logAll, logStatusWarning, logStatusDiscard, logStatusError, logStatusFatal)", i,
+                    categories[i], MODEL_IDENTIFIER))
+            return fmi3Error;
+    char **list = nCategories ? (char **)calloc(nCategories, sizeof(char *)) : NULL;
+    size_t n = 0;
+    while (list && n < nCategories && (list[n] = strdup(categories[n]))) n++;
+    if (n < nCategories) {
+        free_list(&list, &n);
+        notef(x, fmi3Error, "%s: out of memory; nothing was done", fn);
+        return fmi3Error;
+    }
     free_list(&x->categories, &x->n_categories);
     x->logging_on = loggingOn;
-    x->categories = nCategories && categories ? (char **)calloc(nCategories, sizeof(char *)) : NULL;
-    for (size_t i = 0; x->categories && i < nCategories; i++)
-        if ((x->categories[x->n_categories] = strdup(categories[i] ? categories[i] : ""))) x->n_categories++;
-    return nCategories && categories && x->n_categories < nCategories ? fmi3Error : fmi3OK;
+    x->categories = list;
+    x->n_categories = n;
+    return fmi3OK;
 }
 
 /* resourcePath: a directory path (FMI 3.0, ends with '/'); a file: URI is accepted as well. */
@@ -453,7 +533,7 @@ static int instantiate_slave(Inst *x, const char *res, int visible) {
     return make_slave(x) && x->worst < fmi3Error;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, UNUSED fmi3String instantiationToken,
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, UNUSED fmi3Boolean earlyReturnAllowed,
                                          UNUSED const fmi3ValueReference requiredIntermediateVariables[],
@@ -469,7 +549,18 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, UNUSED fmi3Str
     x->logging_on = loggingOn;
     x->state = S_INSTANTIATED;
     if (!x->name) { free(x); return NULL; }
-    if (eventModeUsed) {
+    const char *fn = "fmi3InstantiateCoSimulation";
+    int blank = 1;
+    for (const char *c = instanceName; c && *c && blank; c++) blank = *c == ' ' || *c == '\t' || *c == '\n' || *c == '\r';
+    if (blank) {
+        notef(x, fmi3Error, "%s: instanceName is %s: FMI 3.0 requires a string with a character that is not a "
+              "white space", fn, !instanceName ? "a NULL pointer" : "empty or only white space");
+    } else if (!instantiationToken || strcmp(instantiationToken, FMU_TOKEN)) {
+        notef(x, fmi3Error, "%s: instantiationToken %s%s%s does not match this binary's \"%s\" (from the "
+              "modelDescription.xml it was built with): the host loaded %s.so for another model description",
+              fn, instantiationToken ? "\"" : "", instantiationToken ? instantiationToken : "is a NULL pointer and",
+              instantiationToken ? "\"" : "", FMU_TOKEN, MODEL_IDENTIFIER);
+    } else if (eventModeUsed) {
         notef(x, fmi3Error, "%s has no event mode (hasEventMode = false): instantiate with eventModeUsed = false",
               MODEL_IDENTIFIER);
     } else if (nRequiredIntermediateVariables > 0) {
@@ -492,6 +583,13 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, UNUSED fmi3Str
     if (py.Err_Occurred()) py.Err_Clear();
     if (!ok) { release_slave(x); bp_xdecref(&x->cls); bp_xdecref(&x->kwargs); }
     py.GILState_Release(g);
+    if (ok && !bp_track(BP_INSTANCE, x)) {
+        notef(x, fmi3Error, "fmi3InstantiateCoSimulation: out of memory");
+        ok = 0;
+        g = py.GILState_Ensure();
+        release_slave(x); bp_xdecref(&x->cls); bp_xdecref(&x->kwargs);
+        py.GILState_Release(g);
+    }
     if (!ok) { free_inst(x); return NULL; }
     return (fmi3Instance)x;
 }
@@ -518,9 +616,11 @@ fmi3Instance fmi3InstantiateScheduledExecution(UNUSED fmi3String instanceName, U
     return NULL;
 }
 
+/* A NULL, freed or foreign instance is ignored (FMI 3.0: NULL is). */
 void fmi3FreeInstance(fmi3Instance instance) {
     Inst *x = (Inst *)instance;
-    if (!x) return;
+    if (!KNOWN(x)) return;
+    bp_untrack(BP_INSTANCE, x);
     /* after the host's own interpreter has shut down its objects are gone with it */
     if (bp_python_ready()) {
         PyGILState_STATE g = py.GILState_Ensure();
@@ -535,7 +635,13 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    BEGIN(instance, S_INSTANTIATED);
+    const char *fn = "fmi3EnterInitializationMode";
+    BEGIN_CHECKED(instance, S_INSTANTIATED, fn,
+                  bad_arg(x, !isfinite(startTime), fn, "startTime = %g s: must be finite", startTime) ||
+                  bad_arg(x, stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime), fn,
+                          "stopTime = %g s: must be finite and >= startTime = %g s", stopTime, startTime) ||
+                  bad_arg(x, toleranceDefined && !(isfinite(tolerance) && tolerance > 0), fn,
+                          "tolerance = %g: must be finite and > 0", tolerance));
     PyObject *stop = stopTimeDefined ? py.Float_FromDouble(stopTime) : (py.IncRef(py.None), py.None);
     PyObject *tol = toleranceDefined ? py.Float_FromDouble(tolerance) : (py.IncRef(py.None), py.None);
     if (invoke_void(x, M_SETUP, __func__, 3, py.Float_FromDouble(startTime), stop, tol)
@@ -593,7 +699,16 @@ ACCESSORS(String, fmi3String, K_STRING)
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
                       UNUSED fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    BEGIN(instance, S_STEP);
+    const char *fn = "fmi3DoStep";
+    BEGIN_CHECKED(instance, S_STEP, fn,
+                  bad_arg(x, !isfinite(t), fn, "currentCommunicationPoint = %g s: must be finite", t) ||
+                  bad_arg(x, !(isfinite(h) && h > 0), fn, "communicationStepSize = %g s: must be > 0 and finite", h) ||
+                  bad_arg(x, !isfinite(t + h), fn, "currentCommunicationPoint + communicationStepSize = %g + %g s "
+                          "is not finite", t, h) ||
+                  bad_arg(x, !eventHandlingNeeded, fn, "eventHandlingNeeded is a NULL pointer") ||
+                  bad_arg(x, !terminateSimulation, fn, "terminateSimulation is a NULL pointer") ||
+                  bad_arg(x, !earlyReturn, fn, "earlyReturn is a NULL pointer") ||
+                  bad_arg(x, !lastSuccessfulTime, fn, "lastSuccessfulTime is a NULL pointer"));
     PyObject *r = invoke(x, M_DO_STEP, __func__, 2, py.Float_FromDouble(t), py.Float_FromDouble(h), NULL);
     if (r) {
         int done = py.Object_IsTrue(r);
@@ -605,10 +720,13 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
         else if (done > 0 && x->worst < fmi3Error)
             x->time = t + h;
     }
-    if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
-    if (terminateSimulation) *terminateSimulation = fmi3False;
-    if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = x->time;
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = x->time;
+    /* FMI 3.0: after fmi3Error the FMU is Terminated (getters for diagnosis, fmi3SetFMUState,
+       fmi3Reset lead on); a step that failed must not be continued */
+    if (x->worst >= fmi3Error) x->state = S_TERMINATED;
     END();
 }
 
@@ -631,37 +749,48 @@ static void follow_mode(Inst *x, PyObject *state) {
     bp_xdecref(&mode);
 }
 
+/* A state argument that is not one this library handed out (or one already freed). */
+#define NOT_A_STATE(fn, what, st) \
+    bad_arg(x, !bp_tracked(BP_STATE, (st)), fn, what " = %p is not an FMU state of %s (not returned by " \
+            "fmi3GetFMUState or fmi3DeserializeFMUState, or already freed)", (const void *)(st), MODEL_IDENTIFIER)
+
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN(instance, ANY_STATE);
-    if (!FMUState) notef(x, fmi3Error, "fmi3GetFMUState: NULL state pointer");
-    else {
-        PyObject *s = invoke(x, M_GET_STATE, __func__, 0, NULL, NULL, NULL);
-        if (s) {
-            PyObject *t = py.Float_FromDouble(x->time);
-            if (!t || py.Dict_SetItemString(s, "fmi3_time", t) < 0) py_error(x, __func__);
-            bp_xdecref(&t);
-            if (*FMUState) py.DecRef((PyObject *)*FMUState);        /* the given state is overwritten */
-            *FMUState = (fmi3FMUState)s;
-        }
+    const char *fn = "fmi3GetFMUState";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") ||
+                  (*FMUState && NOT_A_STATE(fn, "*FMUState", *FMUState)));
+    PyObject *s = invoke(x, M_GET_STATE, __func__, 0, NULL, NULL, NULL);
+    if (s) {
+        PyObject *t = py.Float_FromDouble(x->time);
+        if (!t || py.Dict_SetItemString(s, "fmi3_time", t) < 0) py_error(x, __func__);
+        bp_xdecref(&t);
+        if (!bp_track(BP_STATE, s)) { notef(x, fmi3Error, "%s: out of memory", fn); bp_xdecref(&s); }
+    }
+    if (s) {
+        bp_free_state(&x->ser, FMUState);                        /* the given state is overwritten */
+        *FMUState = (fmi3FMUState)s;
     }
     END();
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    BEGIN(instance, ANY_STATE);
-    if (!FMUState) notef(x, fmi3Error, "fmi3SetFMUState: NULL state");
-    else {
-        py.IncRef((PyObject *)FMUState);
-        if (invoke_void(x, M_SET_STATE, __func__, 1, (PyObject *)FMUState, NULL, NULL)) {
-            bp_drain_log(x->log_queue, note, x);
-            if (x->worst < fmi3Error) follow_mode(x, (PyObject *)FMUState);
-        }
+    const char *fn = "fmi3SetFMUState";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") || NOT_A_STATE(fn, "FMUState", FMUState));
+    py.IncRef((PyObject *)FMUState);
+    if (invoke_void(x, M_SET_STATE, __func__, 1, (PyObject *)FMUState, NULL, NULL)) {
+        bp_drain_log(x->log_queue, note, x);
+        if (x->worst < fmi3Error) follow_mode(x, (PyObject *)FMUState);
     }
     END();
 }
 
+/* FMI 3.0: *FMUState NULL is ignored. */
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN(instance, ANY_STATE);
+    const char *fn = "fmi3FreeFMUState";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") ||
+                  (*FMUState && NOT_A_STATE(fn, "*FMUState", *FMUState)));
     bp_free_state(&x->ser, FMUState);
     END();
 }
@@ -672,15 +801,21 @@ static PyObject *serialized(Inst *x, fmi3FMUState state, const char *fn) {
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    BEGIN(instance, ANY_STATE);
+    const char *fn = "fmi3SerializedFMUStateSize";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") || NOT_A_STATE(fn, "FMUState", FMUState) ||
+                  bad_arg(x, !size, fn, "size is a NULL pointer"));
     PyObject *r = serialized(x, FMUState, __func__);
-    if (r && size) *size = (size_t)py.Bytes_Size(r);
+    if (r) *size = (size_t)py.Bytes_Size(r);
     END();
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    BEGIN(instance, ANY_STATE);
+    const char *fn = "fmi3SerializeFMUState";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") || NOT_A_STATE(fn, "FMUState", FMUState) ||
+                  NULL_ARRAY(fn, serializedState, size));
     PyObject *r = serialized(x, FMUState, __func__);
     if (r) {
         size_t len = (size_t)py.Bytes_Size(r);
@@ -693,48 +828,52 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    BEGIN(instance, ANY_STATE);
-    PyObject *data = py.Bytes_FromStringAndSize((const char *)serializedState, (Py_ssize_t)size);
+    const char *fn = "fmi3DeserializeFMUState";
+    BEGIN_CHECKED(instance, ANY_STATE, fn,
+                  bad_arg(x, !FMUState, fn, "FMUState is a NULL pointer") ||
+                  NULL_ARRAY(fn, serializedState, size) ||
+                  bad_arg(x, size > (size_t)PTRDIFF_MAX, fn, "size = %zu is larger than any buffer can be", size));
+    PyObject *data = py.Bytes_FromStringAndSize(size ? (const char *)serializedState : "", (Py_ssize_t)size);
     PyObject *s = invoke(x, M_FROM_BYTES, __func__, 1, data, NULL, NULL);
-    if (s && !FMUState) { py.DecRef(s); notef(x, fmi3Error, "fmi3DeserializeFMUState: NULL state pointer"); }
-    else if (s) *FMUState = (fmi3FMUState)s;
+    if (s && !bp_track(BP_STATE, s)) { notef(x, fmi3Error, "%s: out of memory", fn); bp_xdecref(&s); }
+    if (s) *FMUState = (fmi3FMUState)s;
     END();
 }
 
 /* ------------------------- not supported here ------------------------- */
+/* The instance is checked as everywhere (known, not dead); nothing else is done. */
 static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why) {
+    if (!KNOWN(instance)) return fmi3Error;
     Inst *x = (Inst *)instance;
-    if (x) {
-        char msg[300];
-        snprintf(msg, sizeof msg, "%s is not supported by %s%s%s", fn, MODEL_IDENTIFIER, why ? ": " : "",
-                 why ? why : "");
-        emit(x, fmi3Error, "logStatusError", msg);
-    }
+    if (!enter(x, ANY_STATE | S_NO_PYTHON, fn)) return x->worst;
+    notef(x, fmi3Error, "%s is not supported by %s%s%s", fn, MODEL_IDENTIFIER, why ? ": " : "", why ? why : "");
     return fmi3Error;
 }
 
-/* A type without variables: OK for no value references, else fmi3Error naming the first. */
-static fmi3Status no_such_type(fmi3Instance instance, const char *fn, const fmi3ValueReference vr[], size_t nvr) {
+/* A type without variables: checked like the others (instance, state, arrays, counts;
+   GET: a getter); then OK for no value references, else fmi3Error naming the first. */
+static fmi3Status no_such_type(fmi3Instance instance, const char *fn, int get, const fmi3ValueReference vr[],
+                               size_t nvr, const void *values, size_t nv) {
+    if (!KNOWN(instance)) return fmi3Error;
     Inst *x = (Inst *)instance;
-    if (!x) return fmi3Error;
+    if (!enter(x, (get ? GET_STATES : SET_STATES) | S_NO_PYTHON, fn) || BAD_ARRAYS(fn, vr, nvr, values, nv) ||
+        !counts_match(x, fn, nvr, nv))
+        return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    char msg[300];
-    snprintf(msg, sizeof msg, "%s: value reference %u is not a variable of this type (%s has Float64, Int32, "
-             "Boolean and String variables only)", fn, vr ? vr[0] : 0u, MODEL_IDENTIFIER);
-    emit(x, fmi3Error, "logStatusError", msg);
+    notef(x, fmi3Error, "%s: value reference %u is not a variable of this type (%s has Float64, Int32, Boolean and "
+          "String variables only); nothing was done", fn, vr[0], MODEL_IDENTIFIER);
     return fmi3Error;
 }
 
 /* The stubs from here on take the standard's parameters and use only the instance
    (and the value references); the others are marked UNUSED (bridge_python.h). */
 #define NO_TYPE(T, CT)                                                                                    \
-    fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED CT v[],       \
-                          UNUSED size_t nv) {                                                             \
-        return no_such_type(i, __func__, vr, nvr);                                                        \
+    fmi3Status fmi3Get##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, CT v[], size_t nv) { \
+        return no_such_type(i, __func__, 1, vr, nvr, v, nv);                                              \
     }                                                                                                     \
-    fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const CT v[], \
-                          UNUSED size_t nv) {                                                             \
-        return no_such_type(i, __func__, vr, nvr);                                                        \
+    fmi3Status fmi3Set##T(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const CT v[],        \
+                          size_t nv) {                                                                    \
+        return no_such_type(i, __func__, 0, vr, nvr, v, nv);                                              \
     }
 NO_TYPE(Float32, fmi3Float32)
 NO_TYPE(Int8, fmi3Int8)
@@ -745,19 +884,27 @@ NO_TYPE(UInt32, fmi3UInt32)
 NO_TYPE(Int64, fmi3Int64)
 NO_TYPE(UInt64, fmi3UInt64)
 
-fmi3Status fmi3GetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED size_t sizes[],
-                         UNUSED fmi3Binary v[], UNUSED size_t nv) {
-    return no_such_type(i, __func__, vr, nvr);
+/* Binary: valueSizes[] is an array of nValues too (NULL with nValues > 0 is refused). */
+static int null_sizes(fmi3Instance i, const char *fn, const size_t sizes[], size_t nv) {
+    if (!KNOWN(i) || sizes || !nv || ((Inst *)i)->dead) return 0;
+    Inst *x = (Inst *)i;
+    x->worst = fmi3OK;
+    return bad_arg(x, 1, fn, "valueSizes[] is NULL with nValues = %zu", nv);
 }
-fmi3Status fmi3SetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const size_t sizes[],
-                         UNUSED const fmi3Binary v[], UNUSED size_t nv) {
-    return no_such_type(i, __func__, vr, nvr);
+fmi3Status fmi3GetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, size_t sizes[], fmi3Binary v[],
+                         size_t nv) {
+    return null_sizes(i, __func__, sizes, nv) ? fmi3Error : no_such_type(i, __func__, 1, vr, nvr, v, nv);
 }
-fmi3Status fmi3GetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED fmi3Clock v[]) {
-    return no_such_type(i, __func__, vr, nvr);
+fmi3Status fmi3SetBinary(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
+                         const fmi3Binary v[], size_t nv) {
+    return null_sizes(i, __func__, sizes, nv) ? fmi3Error : no_such_type(i, __func__, 0, vr, nvr, v, nv);
 }
-fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, UNUSED const fmi3Clock v[]) {
-    return no_such_type(i, __func__, vr, nvr);
+/* Clocks: one value per value reference. */
+fmi3Status fmi3GetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, fmi3Clock v[]) {
+    return no_such_type(i, __func__, 1, vr, nvr, v, nvr);
+}
+fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock v[]) {
+    return no_such_type(i, __func__, 0, vr, nvr, v, nvr);
 }
 
 /* A function this FMU does not support: fmi3Error saying why (WHY may be NULL).

@@ -34,6 +34,7 @@ import argparse
 import hashlib
 import html
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -127,6 +128,14 @@ def _compile_bridge(out: Path, identifier: str, front: str = BRIDGE, defines=())
                          + "; ".join(problems))
 
 
+def _string_define(name: str, value: str) -> str:
+    """-DNAME="value": the guid/token the bridge compares the host's with (checked to be a plain
+    identifier, as pythonfmu's uuid1 is, so that no quote or backslash can break the define)."""
+    if not re.fullmatch(r"[A-Za-z0-9{}._:-]+", value):
+        raise SystemExit(f"build_fmu: the model description's {name} {value!r} is not a plain identifier")
+    return f'-D{name}="{value}"'
+
+
 def elf_glibc_versions(lib: Path) -> dict:
     """{symbol: (major, minor[, patch])} of the GLIBC-versioned dynamic symbols lib references
     or defines (`objdump -T`); {} without objdump (binutils)."""
@@ -197,7 +206,6 @@ def _package_fmi3(raw: Path, facade: str, identifier: str, staged: Path, tmp: Pa
     """The FMI 3.0 twin of a built FMI 2.0 FMU: its resources, an FMI 3.0 model description from
     the same slave, the FMI 3.0 front of the bridge, documentation/index.html from its own model
     description."""
-    import re
     sys.path.insert(0, str(SRC))
     try:
         import fmi3_description
@@ -205,10 +213,11 @@ def _package_fmi3(raw: Path, facade: str, identifier: str, staged: Path, tmp: Pa
         sys.path.remove(str(SRC))
     slave = _slave(facade)
     bridge = tmp / f"{identifier}_bridge3.so"
-    _compile_bridge(bridge, identifier, BRIDGE3, [f"-DFMI3_TIME_VR={fmi3_description.time_value_reference(slave)}u"])
     with zipfile.ZipFile(raw) as zin:
-        md2 = zin.read("modelDescription.xml").decode()
-        token = re.search(r'guid="([^"]+)"', md2).group(1)
+        token = re.search(r'guid="([^"]+)"', zin.read("modelDescription.xml").decode()).group(1)
+    _compile_bridge(bridge, identifier, BRIDGE3, [f"-DFMI3_TIME_VR={fmi3_description.time_value_reference(slave)}u",
+                                                   _string_define("FMU_TOKEN", token)])
+    with zipfile.ZipFile(raw) as zin:
         xml = fmi3_description.model_description(slave, token, identifier)
         with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
             zout.writestr("modelDescription.xml", xml)
@@ -260,7 +269,8 @@ def _variables_table(md_xml: bytes) -> str:
     variables = list(root.find("ModelVariables")) if fmi3 else list(root.iter("ScalarVariable"))
     for sv in variables:
         typ = sv if fmi3 else next(iter(sv))
-        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if ("min" in typ.attrib or "max" in typ.attrib) else ""
+        bounded = "min" in typ.attrib or "max" in typ.attrib
+        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if bounded else ""
         cells = [sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"), typ.tag,
                  typ.get("start", ""), typ.get("unit", ""), rng, sv.get("description", "")]
         rows.append("<tr>" + "".join(f"<td>{html.escape(c or '')}</td>" for c in cells) + "</tr>")
@@ -297,7 +307,8 @@ all eight; extra/TruckCab_in.csv is its road paper, seed 0, with profile_length 
 <h1>{html.escape(identifier)}</h1>
 <p>{html.escape(root.get("description", ""))}</p>
 <p>FMI {html.escape(root.get("fmiVersion", ""))} co-simulation FMU, model in Python (pythonfmu slave in
-resources/), version {html.escape(root.get("version", ""))}, generated {html.escape(root.get("generationDateAndTime", ""))}.</p>
+resources/), version {html.escape(root.get("version", ""))}, generated {
+html.escape(root.get("generationDateAndTime", ""))}.</p>
 
 <h2>What the receiving machine needs</h2>
 <ul>
@@ -357,10 +368,11 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, fmi3:
                                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     requires = required_modules([SRC / facade, *(SRC / f for f in files)])
     bridge = tmp / f"{identifier}_bridge.so"
-    _compile_bridge(bridge, identifier)
-    linux = f"binaries/linux64/{identifier}.so"
     with zipfile.ZipFile(raw) as zin:
         md_xml = zin.read("modelDescription.xml")
+    guid = re.search(rb'guid="([^"]+)"', md_xml).group(1).decode()
+    _compile_bridge(bridge, identifier, defines=[_string_define("FMU_GUID", guid)])
+    linux = f"binaries/linux64/{identifier}.so"
     with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             if item.filename.startswith(("binaries/linux64/", "documentation/")):

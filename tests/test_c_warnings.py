@@ -19,9 +19,9 @@ ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "fmu_src"
 C_HOSTS = Path(__file__).resolve().parent / "c_host"
 WARNINGS = ["-Wall", "-Wextra", "-Werror"]
-# the defines harness/build.py's _compile_bridge passes (FMI3_TIME_VR: the FMI 3 front needs one; the
-# value is the build's for TruckCab.fmu, but any unsigned constant compiles the same)
-DEFINES = ['-DMODEL_IDENTIFIER="TruckCab"', "-DFMI3_TIME_VR=109u"]
+# the defines harness/build.py's _compile_bridge passes (FMI3_TIME_VR, FMU_TOKEN, FMU_GUID: the fronts need them; the
+# values are the build's per FMU, but any unsigned constant and plain string compile the same)
+DEFINES = ['-DMODEL_IDENTIFIER="TruckCab"', "-DFMI3_TIME_VR=109u", '-DFMU_GUID="g"', '-DFMU_TOKEN="t"']
 # as harness/build.py compiles the bridges (and the build_c_host fixture the hosts), without the output
 BRIDGE_FLAGS = ["-O2", "-g", "-std=gnu11", "-fPIC", "-fvisibility=hidden", "-Wno-format-truncation"]
 HOST_FLAGS = ["-O1", "-g"]
