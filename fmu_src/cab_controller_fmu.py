@@ -95,6 +95,10 @@ class CabController(GuardedSlave):
         if bad:
             raise InputError(f"measurement {bad[0]} = {self.y[cc.INPUTS.index(bad[0])]!r} is not finite")
         self.ctrl.step(self.y, h)
+        f = self.ctrl.outputs(self.y)
+        if not math.isfinite(sum(f)):               # an output not finite after a step is an error
+            j = [math.isfinite(v) for v in f].index(False)
+            raise InputError(f"output {cc.FORCES[j]} = {f[j]!r} is not finite after the step from t = {t} s")
 
     # -- FMU state -------------------------------------------------------
     def state_dict(self):

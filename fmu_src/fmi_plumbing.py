@@ -155,17 +155,31 @@ class GuardedSlave(Fmi2Slave):
         except InputError as exc:
             self.report(f"{what}: {exc}")
         except Exception as exc:  # a bug must not take the host down
-            self.report(f"{what}: internal error {type(exc).__name__}: {exc}")
+            self.report(model_failed(what, exc, type(self).__name__))
         return fallback
+
+    def _check_vrs(self, kind, vrs) -> None:
+        """Raise InputError for a value reference that is no variable, or not one of ``kind``
+        (the message names the types in the host's FMI version: Real or Float64)."""
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None:
+                raise InputError(f"value reference {vr} is not a variable of {type(self).__name__}; "
+                                 "nothing was done")
+            if not isinstance(var, kind):
+                raise InputError(f"value reference {vr} is {var.name}, a {self._type_name(type(var))} "
+                                 f"variable, not a {self._type_name(kind)} one; nothing was done")
+
+    def _type_name(self, kind) -> str:
+        return TYPE_NAMES[kind.__name__][self.fmi_version == 3]
 
     # -- setting values: validate the whole batch, then apply -------------
     def _set_values(self, kind, vrs, values, convert):
         def run():
             pairs = []
             for vr, value in zip(vrs, values):
-                var = self.vars.get(vr)
-                if var is None or not isinstance(var, kind):
-                    raise InputError(f"value reference {vr} is not a {kind.__name__} variable")
+                self._check_vrs(kind, (vr,))
+                var = self.vars[vr]
                 if var.causality == Fmi2Causality.output:
                     raise InputError(f"{var.name} is an output and cannot be set")
                 if var.setter is None:
@@ -192,19 +206,23 @@ class GuardedSlave(Fmi2Slave):
     def set_integer(self, vrs, values):
         self._set_values(Integer, vrs, values, int)
 
+    def _get_values(self, kind, vrs, get, fallback):
+        def run():
+            self._check_vrs(kind, vrs)
+            return get(vrs)
+        return self._guard("fmi2Get" + kind.__name__, run, [fallback] * len(vrs))
+
     def get_real(self, vrs):
-        return self._guard("fmi2GetReal", lambda: super(GuardedSlave, self).get_real(vrs),
-                           [math.nan] * len(vrs))
+        return self._get_values(Real, vrs, super().get_real, math.nan)
 
     def get_integer(self, vrs):
-        return self._guard("fmi2GetInteger", lambda: super(GuardedSlave, self).get_integer(vrs), [0] * len(vrs))
+        return self._get_values(Integer, vrs, super().get_integer, 0)
 
     def get_boolean(self, vrs):
-        return self._guard("fmi2GetBoolean", lambda: super(GuardedSlave, self).get_boolean(vrs),
-                           [False] * len(vrs))
+        return self._get_values(Boolean, vrs, super().get_boolean, False)
 
     def get_string(self, vrs):
-        return self._guard("fmi2GetString", lambda: super(GuardedSlave, self).get_string(vrs), [""] * len(vrs))
+        return self._get_values(String, vrs, super().get_string, "")
 
     # -- life cycle --------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -226,7 +244,7 @@ class GuardedSlave(Fmi2Slave):
             if not (step_size > 0.0 and math.isfinite(step_size)):
                 raise InputError(f"communication step size = {step_size!r} s: must be > 0 and finite")
             self.step(current_time, step_size)
-        self._guard("fmi2DoStep", run)
+        self._guard(step_call(current_time, step_size), run)
         return True
 
     # -- FMU state -------------------------------------------------------
@@ -259,10 +277,27 @@ class GuardedSlave(Fmi2Slave):
             return {}   # _set_fmu_state reports it
 
     # -- model description -------------------------------------------------
-    def to_xml(self, model_options: Dict[str, str] = dict()):
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options: Optional[Dict[str, str]] = None):
+        root = super().to_xml(model_options if model_options is not None else {})
         complete_model_description(root, self.vars, self.meta)
         return root
+
+
+# pythonfmu's variable classes -> the type's name in FMI 2.0 and in FMI 3.0
+TYPE_NAMES = {"Real": ("Real", "Float64"), "Integer": ("Integer", "Int32"), "Boolean": ("Boolean", "Boolean"),
+              "String": ("String", "String")}
+
+
+def step_call(t: float, h: float) -> str:
+    """fmi2DoStep with its arguments, for a message (fmi3_names makes it fmi3DoStep)."""
+    return f"fmi2DoStep(currentCommunicationPoint = {t!r} s, communicationStepSize = {h!r} s)"
+
+
+def model_failed(what: str, exc: Exception, model: str) -> str:
+    """The message of an exception no check foresaw: the call and its arguments (what), that the
+    model failed on them, and the exception, so that the host can tell it from a refused argument."""
+    return (f"{what}: the model {model} failed on these arguments ({type(exc).__name__}: {exc}); "
+            "the values set are accepted by every check, so this is a defect of the FMU: please report it")
 
 
 # FMI 2.0 function names -> their FMI 3.0 counterparts (the rest only change the prefix)

@@ -43,12 +43,15 @@ class RoadProfile(GuardedSlave):
                          description=f"Random road seed (random phases), {SEED_RANGE[0]}..{SEED_RANGE[1]}")
         units = {"speed": "m/s", "x2": "m", "x3": "m", "x4": "m", "profile_length": "m", "f_min": "Hz", "f_max": "Hz"}
         desc = {"speed": "Vehicle speed", "x2": "Tractor rear axle behind the front axle",
-                "x3": "Semitrailer first axle behind the front axle", "x4": "Semitrailer second axle behind the front axle",
+                "x3": "Semitrailer first axle behind the front axle",
+                "x4": "Semitrailer second axle behind the front axle",
                 "profile_length": "Length after which a random profile repeats (frequency grid 1/length)",
-                "f_min": "Lowest temporal frequency of a random road", "f_max": "Highest temporal frequency of a random road"}
+                "f_min": "Lowest temporal frequency of a random road",
+                "f_max": "Highest temporal frequency of a random road"}
         bounds = BOUNDS
         for name in self.p:
-            self.add_real(name, item_getter(self, "p", name), item_setter(self, "p", name), causality=PAR, variability=Fmi2Variability.fixed,
+            self.add_real(name, item_getter(self, "p", name), item_setter(self, "p", name), causality=PAR,
+                          variability=Fmi2Variability.fixed,
                           unit=units[name], description=desc[name],
                           start=self.p[name], min=bounds[name][0], max=bounds[name][1])
         for i in range(4):
@@ -117,6 +120,10 @@ class RoadProfile(GuardedSlave):
     def step(self, t, h):
         self.t = t + h
         self._evaluate()
+        if not math.isfinite(self._y.sum()):        # one sum: an output not finite is an error
+            k = int(np.flatnonzero(~np.isfinite(self._y))[0])
+            name = f"road_{'zv'[k // 4]}_{k % 4 + 1}"
+            raise InputError(f"output {name} = {self._y[k]!r} is not finite at t = {self.t} s")
 
     def state_dict(self):
         return {"t": self.t, "road": self.road, "seed": self.seed, "p": dict(self.p)}

@@ -15,7 +15,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 
 import truckcab_model as tm
-from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
+from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter, model_failed, step_call
 from pythonfmu.variables import Real
 from road_input import FrontHistory
 from truckcab_stepping import EQUILIBRIUM_TOL, StepError, Stepper
@@ -106,7 +106,8 @@ class TruckCab(GuardedSlave):
         self.add_string("suspension", lambda: self.suspension, attr_setter(self, "suspension", st.clear_caches),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
-        self.add_string("cab_fore_aft", lambda: self.cab_fore_aft, attr_setter(self, "cab_fore_aft", self._forget_model),
+        self.add_string("cab_fore_aft", lambda: self.cab_fore_aft,
+                        attr_setter(self, "cab_fore_aft", self._forget_model),
                         description=tm.STRUCTURE_DESCRIPTIONS["cab_fore_aft"])
         self.add_boolean("road_front_only", lambda: st.road_front_only,
                          attr_setter(st, "road_front_only", st.clear_caches),
@@ -206,10 +207,10 @@ class TruckCab(GuardedSlave):
                 # the inputs were checked finite when set: no per-step input check
                 done = self.stepper.fast_step(current_time, step_size)
             except StepError as exc:
-                self.report(f"fmi2DoStep: {exc}")
+                self.report(f"{step_call(current_time, step_size)}: {exc}")
                 return True
             except Exception as exc:  # a bug must not take the host down
-                self.report(f"fmi2DoStep: internal error {type(exc).__name__}: {exc}")
+                self.report(model_failed(step_call(current_time, step_size), exc, type(self).__name__))
                 return True
             if done:
                 return True
@@ -252,7 +253,7 @@ class TruckCab(GuardedSlave):
         return self._model
 
     def initialize(self):
-        self.model   # raises InputError for an invalid combination
+        _ = self.model   # raises InputError for an invalid combination
         left = self.stepper.initialize(self.start_time)
         if left > EQUILIBRIUM_TOL:
             self.report(f"the static equilibrium for the initial road was not found (residual "
@@ -295,7 +296,7 @@ class TruckCab(GuardedSlave):
             st.clear_caches()               # the RK4 maps hold the substep count
         st.max_substep = substep
         # in place: the input variables' getters/setters hold these arrays
-        st.u[:] = s["u"]; st.v[:] = s["v"]; st.f[:] = s["f"]
+        st.u[:], st.v[:], st.f[:] = s["u"], s["v"], s["f"]
         st.t = float(s["t"])
         st.put_state(None if s["x"] is None else np.array(s["x"], dtype=float))
         st.s_out = float(s["s_out"])
@@ -357,7 +358,8 @@ def validate_state(s) -> None:
         raise InputError("FMU state: road_front_only must be true or false")
     _finite_number(s, "max_substep")
     if not (1e-6 <= s["max_substep"] <= 0.01):
-        raise InputError(f"FMU state: max_substep = {s['max_substep']!r} s is out of range: must be >= 1e-06 and <= 0.01")
+        raise InputError(f"FMU state: max_substep = {s['max_substep']!r} s is out of range: "
+                         "must be >= 1e-06 and <= 0.01")
     _finite_vector(s, "u", 4)
     _finite_vector(s, "v", 4)
     _finite_vector(s, "f", 2)

@@ -94,6 +94,27 @@ EQUILIBRIUM_TOL = 1e-3                    # m/s2 (rad/s2): residual acceleration
 Law = Tuple[float, float, float, float, float, float]
 
 
+def size_key(h: float):
+    """The cache key of a step size h (s): sizes within 1e-12 s share one entry between 1 ns and
+    1e9 s; outside that range h itself (round(h * 1e12) would overflow for a huge h and merge every
+    tiny one into 0)."""
+    return round(h * 1e12) if 1e-9 <= h <= 1e9 else h
+
+
+def check_finite(t: float, x, y) -> None:
+    """Raise StepError naming the first non-finite entry of the state x or the outputs y (lists or
+    arrays, None: not checked) after the step from t (s); nothing when all are finite (a sum that
+    overflowed to inf over finite values is not an error)."""
+    if x is not None and not np.all(np.isfinite(x)):
+        raise StepError(f"the state became non-finite in the step from t = {t} s; "
+                        "reduce max_substep or check the parameters")
+    bad = [] if y is None else [i for i, v in enumerate(y) if not math.isfinite(v)]
+    if bad:
+        name = tm.OUTPUTS[bad[0]][0]
+        raise StepError(f"output {name} = {y[bad[0]]!r} is not finite after the step from t = {t} s "
+                        f"({len(bad)} of {len(y)} outputs): the inputs or parameters are too large for the model")
+
+
 class StepError(ValueError):
     """A step the engine cannot take: the state became non-finite."""
 
@@ -220,7 +241,7 @@ class Stepper:
 
     def step_matrices(self, h: float) -> Tuple[np.ndarray, np.ndarray]:
         """(Phi, Gamma) of tm.step_matrices for the current model, cached per h."""
-        key = round(h * 1e12)
+        key = size_key(h)
         hit = self.disc.get(key)
         if hit is None:
             hit = tm.step_matrices(self.model, h)
@@ -283,7 +304,9 @@ class Stepper:
         """The step from t to t + h by the precomputed maps; False (nothing changed) when they
         do not apply: h not a valid step, its maps cannot be built, t not the current time,
         or road_front_only (the caller takes ``step``).  The inputs are taken as finite (the
-        owner checks them when set).  Raises StepError (nothing changed) for a non-finite state."""
+        owner checks them when set).  Raises StepError for a non-finite state (nothing changed)
+        or output (linear mounts: nothing changed; nonlinear: the state has advanced, the time
+        not).  The check is one sum of what the step computes anyway."""
         if self.road_front_only:
             return False
         d = self.step_data
@@ -305,15 +328,16 @@ class Stepper:
         else:
             f_end = self._rk4(d)
             vals = xnew.tolist()
-        if not math.isfinite(sum(vals)) and not np.all(np.isfinite(xnew)):
-            raise StepError(f"the state became non-finite in the step from t = {t} s; "
-                            "reduce max_substep or check the parameters")
+        if not math.isfinite(sum(vals)):            # linear: the state and the outputs
+            check_finite(t, xnew, y if linear else None)
         z[d.x_slot] = xnew
         if not linear:
             # the mount forces at x+ (kept for the next step's first stage) and the outputs
             na = d.na
             z[na], z[na + 1] = self.f_at_x = f_end
             y = d.C.dot(d.zv).tolist()
+            if not math.isfinite(sum(y)):
+                check_finite(t, None, y)
         self.t = t + h
         self.s_out = h
         self.y = y
@@ -324,7 +348,7 @@ class Stepper:
         maps cannot be built (the generic path then reports why)."""
         if not (0.0 < h < math.inf):
             return None
-        key = ("step", round(h * 1e12))
+        key = ("step", size_key(h))
         d = self.cache.get(key)
         if d is None:
             try:
@@ -433,13 +457,17 @@ class Stepper:
             else:
                 phi, gamma = self.step_matrices(length)
                 x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))
-        if not np.all(np.isfinite(x)):
-            raise StepError(f"the state became non-finite in the step from t = {t} s; "
-                            "reduce max_substep or check the parameters")
+        check_finite(t, x, None)
+        old = self.x.copy(), self.t, self.s_out
         self.put_state(x)
         self.t = t + h
         self.s_out = h
         self.y = None
+        y = self.generic_outputs()                  # this path is not the hot one: a full check
+        if not math.isfinite(sum(y)):
+            self.put_state(old[0])
+            self.t, self.s_out = old[1], old[2]
+            check_finite(t, None, y)
         if self.road_front_only:
             self.history.prune(self.t - self.delays().max() - h)
 
@@ -451,7 +479,7 @@ class Stepper:
             return self.generic_outputs()
         o = self.out_data
         if o is None or o.s_out != self.s_out:
-            key = ("out", round(self.s_out * 1e12))
+            key = ("out", size_key(self.s_out))
             o = self.cache.get(key)
             if o is None:
                 o = self.cache[key] = self._build_outputs(self.s_out)
@@ -482,7 +510,7 @@ class Stepper:
         """Road elevation and rate at every axle at the current time (4,), (4,)."""
         if not self.road_front_only:
             return self.u + self.v * self.s_out, self.v.copy()
-        z = np.empty(4); v = np.empty(4)
+        z, v = np.empty(4), np.empty(4)
         z[0], v[0] = self.u[0] + self.v[0] * self.s_out, self.v[0]
         for j, d in enumerate(self.delays()[1:], start=1):
             z[j], v[j] = self.history.at(self.t - d) if d > 0 else (z[0], v[0])
