@@ -5,10 +5,17 @@ edited bytes) returns fmi2Error, logs one line naming what is wrong, and leaves 
 exactly as it was: the run continues bit for bit as if the call had not been made."""
 import json
 import math
+import subprocess
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+
+from helpers import BARE, memcheck, memcheck_reports, memcheck_summary, needs_valgrind
+
+slow = pytest.mark.slow
 
 
 def _drive(r, k0, n, dt=0.003):
@@ -98,3 +105,134 @@ def test_a_valid_edited_state_is_accepted(raw_fmu):
     doc["model"]["params"]["k5"] = 0.5e5
     r.fmu.setFMUstate(r.fmu.deSerializeFMUstate(json.dumps(doc).encode()))
     assert r.fmu.getReal([r.vr["k5"]])[0] == 0.5e5
+
+
+# ------------------------------------------------- issue 29, class 1: hostile C hosts, both FMI versions
+# tests/c_host/fmi3_hostile.c and fmi2_hostile.c call every function with the arguments the standard
+# forbids (NULL pointers and arrays, counts that do not match or exceed any array, zero/negative/NaN/
+# infinite times and step sizes, unknown and mistyped value references, unknown log categories, garbage,
+# freed and twice-freed FMU states, a freed or garbage instance, a wrong or NULL token/GUID), in every
+# state they reach.  The truth is the standard's rule: each such call is fmi*Error (an instantiation
+# returns NULL), with a message naming the function and the argument where a logger can be reached,
+# and the host survives (END printed, exit 0: no SIGSEGV).  Afterwards the instance still steps.
+NAMES = ("TruckCab", "RoadProfile", "CabController")
+STRING_VAR = {"TruckCab": "suspension", "RoadProfile": "road", "CabController": "law"}
+NO_LOGGER = ("freed_instance", "garbage_instance", "NULL_instance", "Instantiate_token_wrong_no_logger")
+
+
+@pytest.fixture(scope="module")
+def hostile_hosts(build_c_host):
+    import fmpy
+    inc = f"-I{Path(fmpy.__file__).parent / 'c-code'}"
+    return {v: build_c_host(f"fmi{v}_hostile.c", inc, "-Werror", libs=("-ldl", "-lm")) for v in (2, 3)}
+
+
+def _hostile_cmd(hosts, fmu_path, tmp_path, version, name):
+    from fmpy import read_model_description
+    fmu = Path(fmu_path).parent / ("fmi3" if version == 3 else "") / f"{name}.fmu"
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    real = next(v.name for v in md.modelVariables if v.causality == "output")
+    unz = tmp_path / f"{name}{version}"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unz)
+    platform = "x86_64-linux" if version == 3 else "linux64"
+    lib = unz / "binaries" / platform / f"{name}.so"
+    res = f"{unz / 'resources'}/" if version == 3 else (unz / "resources").as_uri()
+    return [str(hosts[version]), str(lib), res, md.guid, str(vr[real]), str(vr[STRING_VAR[name]])], md.guid
+
+
+def _cases(stdout):
+    cases = {}
+    for line in stdout.splitlines():
+        if line.startswith("CASE "):
+            _, state, case, status, *msg = line.split(" ", 4)
+            cases[state, case] = (int(status), msg[0] if msg else "")
+    return cases
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("name", NAMES)
+def test_hostile_host_is_refused_and_survives(hostile_hosts, fmu_path, tmp_path, version, name):
+    cmd, token = _hostile_cmd(hostile_hosts, fmu_path, tmp_path, version, name)
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=BARE, cwd=tmp_path)
+    assert run.returncode == 0, (run.returncode, run.stderr[-3000:])           # no SIGSEGV (-11)
+    assert run.stdout.rstrip().endswith("END"), run.stdout[-2000:]
+    cases = _cases(run.stdout)
+    assert len(cases) >= (250 if version == 3 else 25), len(cases)
+    prefix = f"fmi{version}"
+    for (state, case), (status, msg) in cases.items():
+        if case.startswith("after_the_bad_calls"):
+            assert status == 0, (state, case, msg)                            # nothing was changed
+            continue
+        assert status == 3, (state, case, status, msg)
+        assert "internal error" not in msg and "KeyError" not in msg and "TypeError" not in msg, (case, msg)
+        if not case.startswith(NO_LOGGER):
+            assert msg.startswith(prefix) or msg.startswith(name), (state, case, msg)
+    fn = "fmi3InstantiateCoSimulation: instantiationToken" if version == 3 else "fmi2Instantiate: fmuGUID"
+    wrong = cases["none", "Instantiate_token_wrong" if version == 3 else "Instantiate_guid_wrong"][1]
+    assert wrong.startswith(fn) and f'"{token}-not"' in wrong and f'"{token}"' in wrong, wrong
+    state = "step"
+    get = "GetFloat64" if version == 3 else "GetReal"
+    assert f"value reference 999999 is not a variable of {name}" in cases[state, f"{get}_vr_unknown"][1]
+    typ = "Float64" if version == 3 else "Real"
+    assert f"is {STRING_VAR[name]}, a String variable, not a {typ} one" in cases[state, f"{get}_vr_string"][1]
+    assert "is not an FMU state" in cases[state, "SetFMUState_freed" if version == 3 else "SetFMUstate_freed"][1]
+    assert "is not a log category" in cases[state, "SetDebugLogging_category_unknown"][1]
+    if version == 3:
+        assert "valueReferences[] is NULL with nValueReferences = 1" in cases[state, "GetFloat64_vr_NULL"][1]
+        assert "communicationStepSize = -0.001 s" in cases[state, "DoStep_h_negative"][1]
+        assert "startTime = nan s: must be finite" in cases["instantiated", "EnterInitializationMode_start_nan"][1]
+        assert "tolerance = -1e-06" in cases["instantiated", "EnterInitializationMode_tolerance_negative"][1]
+        assert "serializedState[] is NULL with size = 10" in cases[state, "DeserializeFMUState_bytes_NULL"][1]
+        assert {s for s, _ in cases} == {"none", "instantiated", "init", "step", "terminated"}
+
+
+@slow
+@needs_valgrind
+def test_hostile_fmi3_host_under_valgrind(hostile_hosts, fmu_path, tmp_path):
+    """The FMI 3.0 hostile host on TruckCab under memcheck: no invalid read or write, no use of
+    uninitialised memory (a freed instance or state is never dereferenced, NULL bytes never read)."""
+    cmd, _ = _hostile_cmd(hostile_hosts, fmu_path, tmp_path, 3, "TruckCab")
+    log = tmp_path / "memcheck.txt"
+    run = memcheck(cmd, log, env=BARE, cwd=tmp_path)
+    errors, text = memcheck_reports(log)
+    print(f"valgrind | fmi3_hostile TruckCab | {memcheck_summary(text)}")
+    assert not errors, errors[0]
+    assert run.returncode == 0 and run.stdout.rstrip().endswith("END"), text[-3000:]
+
+
+# ------------------------------------------------- issue 29, class 1: what the model says, in host terms
+def test_huge_step_size_and_unknown_vr_are_named_not_internal_errors(raw_fmu):
+    """communicationStepSize = 1e300 s overflowed a cache key (OverflowError); an unknown value reference
+    was `internal error KeyError`.  Now: fmi2Error naming the call's arguments / the value reference."""
+    r = raw_fmu()
+    r.setup()
+    n0 = len(r.messages)
+    with pytest.raises(FMICallException) as exc:
+        r.fmu.getReal([999999])
+    assert exc.value.status == 3
+    with pytest.raises(FMICallException):
+        r.fmu.doStep(0.0, 1e300)
+    log = " | ".join(m for _, _, m in r.messages[n0:])
+    assert "fmi2GetReal: value reference 999999 is not a variable of TruckCab" in log, log
+    assert "communicationStepSize = 1e+300 s" in log and "Overflow" not in log and "internal error" not in log, log
+
+
+@pytest.mark.parametrize("front_only", (False, True))
+def test_an_output_not_finite_after_a_step_is_an_error(raw_fmu, front_only):
+    """A finite but huge road input (1e306 m) makes the tyre forces overflow while the state stays
+    finite: that step returned fmi2OK with inf outputs.  Now fmi2Error naming the first output, and the
+    instance is in the error state (fmi2DoStep refused)."""
+    r = raw_fmu()
+    r.setup(booleans={"road_front_only": True} if front_only else None)
+    r.set(road_z_1=1e306)
+    n0 = len(r.messages)
+    with pytest.raises(FMICallException) as exc:
+        r.fmu.doStep(0.0, 0.001)
+    assert exc.value.status == 3
+    log = " | ".join(m for _, _, m in r.messages[n0:])
+    assert "output tire_force_1 = " in log and "is not finite after the step from t = 0.0 s" in log, log
+    with pytest.raises(FMICallException):
+        r.fmu.doStep(0.001, 0.001)
+    assert "fmi2DoStep is not allowed in state error" in r.messages[-1][2]
