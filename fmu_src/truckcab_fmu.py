@@ -18,7 +18,7 @@ import truckcab_model as tm
 from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
 from pythonfmu.variables import Real
 from road_input import FrontHistory
-from truckcab_stepping import EQUILIBRIUM_TOL, StepError, Stepper
+from truckcab_stepping import EQUILIBRIUM_TOL, N_IN, StepError, Stepper
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
@@ -70,6 +70,7 @@ class TruckCab(GuardedSlave):
         self._out_row = {}            # output value reference -> output row
         self._set_plan = {}           # tuple(vrs) -> where the values go in stepper.z (False: not all inputs)
         self._get_plan = {}           # tuple(vrs) -> output rows (False: not all outputs)
+        self._initial = (None, None, None)  # Initialization Mode: (what from, the outputs, the model)
         self._register()
 
     # the stepper's fields, read-only here (tests and benchmarks read them off the slave)
@@ -103,7 +104,8 @@ class TruckCab(GuardedSlave):
                                 depends_on=deps[name])
             self._out_row[var.value_reference] = k
         # a new setting drops the stepper's step and output maps
-        self.add_string("suspension", lambda: self.suspension, attr_setter(self, "suspension", st.clear_caches),
+        # (the suspension is part of the model: Initialization Mode's outputs may have built one already)
+        self.add_string("suspension", lambda: self.suspension, attr_setter(self, "suspension", self._forget_model),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
         self.add_string("cab_fore_aft", lambda: self.cab_fore_aft, attr_setter(self, "cab_fore_aft", self._forget_model),
@@ -130,10 +132,30 @@ class TruckCab(GuardedSlave):
         """All outputs (list) at the current time."""
         return self.stepper.outputs() if self.fast else self.stepper.generic_outputs()
 
+    def initial_outputs(self) -> list:
+        """All outputs before initialization (Initialization Mode): those the FMU will have at
+        start_time once fmi2ExitInitializationMode has put it in the static equilibrium for the
+        parameters and inputs set so far (the same engine on a scratch Stepper, so the values are
+        the very ones read after initialization).  Recomputed when an input or parameter changed;
+        an invalid parameter combination raises InputError (the getter reports it)."""
+        st = self.stepper
+        m = self.model
+        key = (id(m), self.start_time, st.road_front_only, st.max_substep, st.z[:N_IN].tobytes())
+        if self._initial[0] != key:
+            scratch = Stepper(lambda: m)
+            scratch.z[:N_IN] = st.z[:N_IN]
+            scratch.road_front_only, scratch.max_substep = st.road_front_only, st.max_substep
+            scratch.initialize(self.start_time)
+            # the model is kept with them: its id cannot be reused while they are
+            self._initial = (key, scratch.outputs() if self.fast else scratch.generic_outputs(), m)
+        return self._initial[1]
+
     def _output(self, k):
         st = self.stepper
 
         def get():
+            if st.x is None:          # not initialized: the outputs initialization will give
+                return float(self.initial_outputs()[k])
             if st.y is None:
                 st.y = self._outputs()
             return float(st.y[k])
@@ -186,6 +208,8 @@ class TruckCab(GuardedSlave):
                 st = self.stepper
                 y = st.y
                 if y is None:
+                    if st.x is None:                     # Initialization Mode: the generic getters
+                        return super().get_real(vrs)
                     try:
                         y = st.y = st.outputs()
                     except Exception:
