@@ -33,6 +33,7 @@ class CabController(GuardedSlave):
         self.params = dict(cc.DEFAULTS)
         self.y = np.zeros(len(cc.INPUTS))
         self.ctrl = None
+        self._initial = (None, None)    # before initialization: ((law, params), the controller it will start as)
         for i, name in enumerate(cc.INPUTS):
             unit, desc = _TRUCK_OUT[name]
             self.add_real(name, item_getter(self, "y", i, float), item_setter(self, "y", i), causality=IN,
@@ -67,8 +68,23 @@ class CabController(GuardedSlave):
 
     def _force(self, j):
         def get():
-            return 0.0 if self.ctrl is None else float(self.ctrl.outputs(self.y)[j])
+            ctrl = self.ctrl if self.ctrl is not None else self.initial_controller()
+            return float(ctrl.outputs(self.y)[j])
         return get
+
+    def initial_controller(self) -> cc.Controller:
+        """Before initialization (Initialization Mode): the controller initialization will start,
+        for the law and parameters set so far (its actuator at rest: force 0, the semi-active
+        damper at c_min), so that the outputs read now are those read after initialization.
+        Rebuilt when the law or a parameter changed (the LQR design once per setting);
+        initialize takes it over.  An invalid setting raises InputError (the getter reports it)."""
+        key = (self.law, tuple(self.params.items()))
+        if self._initial[0] != key:
+            try:
+                self._initial = (key, cc.Controller(self.law, self.params))
+            except cc.ControlError as exc:
+                raise InputError(str(exc)) from None
+        return self._initial[1]
 
     # -- validation ----------------------------------------------------------
     def validate_set(self, name, value):
@@ -85,10 +101,8 @@ class CabController(GuardedSlave):
             raise InputError(f"measurement {name} = {value!r} is not finite")
 
     def initialize(self):
-        try:
-            self.ctrl = cc.Controller(self.law, self.params)
-        except cc.ControlError as exc:
-            raise InputError(str(exc)) from None
+        self.ctrl = self.initial_controller()
+        self._initial = (None, None)     # it steps from now on: never handed out again
 
     def step(self, t, h):
         bad = [n for n, v in zip(cc.INPUTS, self.y) if not math.isfinite(v)]

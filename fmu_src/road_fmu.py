@@ -68,14 +68,18 @@ class RoadProfile(GuardedSlave):
     def _preview(self):
         """Outputs before initialization has finished: the road at the start time
         for the parameters set so far (a master that passes values on in
-        initialization mode then starts TruckCab in equilibrium with it)."""
+        initialization mode then starts TruckCab in equilibrium with it).  A
+        setting that initialization would refuse raises InputError (the getter
+        reports it, with the values NaN and fmi2Error: never a made-up road)."""
         key = (self.road, self.seed, tuple(self.p.values()), self.start_time)
         if getattr(self, "_preview_key", None) != key:
-            self._preview_key = key
+            self._preview_key, self._preview_error = key, None
             try:
                 self.initialize()
-            except InputError:
-                self._y[:] = 0.0      # reported when initialization is asked for
+            except InputError as exc:
+                self._preview_error = str(exc)
+        if self._preview_error is not None:
+            raise InputError(self._preview_error)
 
     def validate_set(self, name, value):
         if name == "road":
