@@ -100,6 +100,11 @@ class CabController(GuardedSlave):
             # before initialization a host may pass on TruckCab's not yet defined outputs
             raise InputError(f"measurement {name} = {value!r} is not finite")
 
+    def initial_dependencies(self):
+        # the actuator starts at rest (force 0) for every law but semi-active: -clip(c_min rate, f_max)
+        return {name: [f"cab_defl_rate_{mount}", "law", "c_min", "f_max"]
+                for name, mount in zip(cc.FORCES, tm.MOUNTS)}
+
     def initialize(self):
         self.ctrl = self.initial_controller()
         self._initial = (None, None)     # it steps from now on: never handed out again

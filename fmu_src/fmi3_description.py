@@ -18,7 +18,7 @@ FMI 2.0:
   value reference after the slave's last one; the FMU's binary answers it.
 * UnitDefinitions with base units, the default experiment, LogCategories,
   ModelStructure with Output (dependencies by value reference, as in FMI 3.0)
-  and InitialUnknown entries.
+  and InitialUnknown entries (their dependencies: GuardedSlave.initial_dependencies).
 Used at build time only (build_fmu.py); nothing here runs inside the FMU.
 """
 from __future__ import annotations
@@ -32,7 +32,7 @@ from pythonfmu import __version__ as PYTHONFMU_VERSION
 from pythonfmu.enums import Fmi2Causality
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from fmi_plumbing import UNIT_BASE
+from fmi_plumbing import UNIT_BASE, initial_unknown_attributes
 
 TYPE_TAG = {Real: "Float64", Integer: "Int32", Boolean: "Boolean", String: "String"}
 
@@ -157,9 +157,11 @@ def model_description(slave, instantiation_token: str, model_identifier: str,
         if deps:
             a["dependenciesKind"] = " ".join("dependent" for _ in deps)
         SubElement(ms, "Output", a)
+    initial = slave.initial_dependencies() if hasattr(slave, "initial_dependencies") else {}
     for vr, v in outputs:
-        # at initialization an output depends on parameters and inputs alike (no attribute: all knowns)
-        SubElement(ms, "InitialUnknown", {"valueReference": str(vr)})
+        # in Initialization Mode on inputs and parameters alike (no attribute: on all knowns)
+        SubElement(ms, "InitialUnknown", {"valueReference": str(vr),
+                                          **initial_unknown_attributes(initial.get(v.name), vr_of.get)})
 
     indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"

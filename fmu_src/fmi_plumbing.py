@@ -140,6 +140,12 @@ class GuardedSlave(Fmi2Slave):
     def state_dict(self) -> Dict[str, Any]:  # pragma: no cover - overridden
         return {}
 
+    def initial_dependencies(self) -> Dict[str, Sequence[str]]:
+        """Output name -> the knowns (inputs and parameters, by name) it depends on in
+        Initialization Mode, for the model description's InitialUnknowns; an output left out
+        depends on all knowns.  Build time only (it may take a while)."""
+        return {}
+
     def load_state_dict(self, state: Dict[str, Any]) -> None:  # pragma: no cover - overridden
         pass
 
@@ -261,7 +267,7 @@ class GuardedSlave(Fmi2Slave):
     # -- model description -------------------------------------------------
     def to_xml(self, model_options: Dict[str, str] = dict()):
         root = super().to_xml(model_options)
-        complete_model_description(root, self.vars, self.meta)
+        complete_model_description(root, self.vars, self.meta, self.initial_dependencies())
         return root
 
 
@@ -299,8 +305,23 @@ def _from_jsonable(obj):
     return obj
 
 
-def complete_model_description(root, variables, meta: Dict[str, VarSpec]) -> None:
-    """Add UnitDefinitions, units/min/max and a full ModelStructure to pythonfmu's XML."""
+def initial_unknown_attributes(deps: Optional[Sequence[str]], ref: Callable[[str], int]) -> Dict[str, str]:
+    """The dependency attributes of an InitialUnknown: ``deps`` (names, None: all knowns, no
+    attribute) as the references ``ref`` gives them (FMI 2.0: indices, FMI 3.0: value references),
+    in increasing order, as the standard asks."""
+    if deps is None:
+        return {}
+    refs = sorted(ref(d) for d in deps)
+    attrs = {"dependencies": " ".join(map(str, refs))}
+    if refs:
+        attrs["dependenciesKind"] = " ".join("dependent" for _ in refs)
+    return attrs
+
+
+def complete_model_description(root, variables, meta: Dict[str, VarSpec],
+                               initial: Optional[Dict[str, Sequence[str]]] = None) -> None:
+    """Add UnitDefinitions, units/min/max and a full ModelStructure to pythonfmu's XML
+    (``initial``: GuardedSlave.initial_dependencies)."""
     from xml.etree.ElementTree import Element, SubElement
 
     used = sorted({m.unit for m in meta.values() if m.unit})
@@ -341,6 +362,7 @@ def complete_model_description(root, variables, meta: Dict[str, VarSpec]) -> Non
         if deps:
             attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
         SubElement(out_node, "Unknown", attrs)
-        # at initialization an output depends on parameters and inputs alike:
-        # no dependencies attribute means "depends on all knowns"
-        SubElement(init_node, "Unknown", {"index": str(index[v.name])})
+    for v in outputs:
+        # in Initialization Mode on inputs and parameters alike (no attribute: on all knowns)
+        SubElement(init_node, "Unknown", {"index": str(index[v.name]),
+                                          **initial_unknown_attributes((initial or {}).get(v.name), index.get)})

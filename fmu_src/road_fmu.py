@@ -103,6 +103,11 @@ class RoadProfile(GuardedSlave):
         self._y[:4] = self._profile.elevation(x)
         self._y[4:] = self.p["speed"] * self._profile.slope(x)
 
+    def initial_dependencies(self):
+        # the road at the start time under axle i: its spec, seed, band, speed and the axle's place
+        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max"]
+        return {f"road_{q}_{i + 1}": common + ([f"x{i + 1}"] if i else []) for q in "zv" for i in range(4)}
+
     def initialize(self):
         if not self.p["f_min"] < self.p["f_max"]:
             raise InputError(f"f_min = {self.p['f_min']} must be below f_max = {self.p['f_max']}")

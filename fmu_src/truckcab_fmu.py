@@ -48,6 +48,80 @@ def _output_dependencies():
     return {k: sorted(v, key=order.index) for k, v in deps.items()}
 
 
+# the nonlinear mount terms act on the conventional mount's own spring and damper (tm.check_combination)
+_NONLINEAR_LIKE = {"kq5": "k5", "kc5": "k5", "cn5": "c5", "kq6": "k6", "kc6": "k6", "cn6": "c6"}
+_SIGNIFICANT = 1e-9          # an entry counts if above this fraction of the terms it is summed from
+
+
+def _initial_map(m: tm.TruckModel):
+    """(M, S): Initialization Mode's outputs y = M [u, v, f] (the static equilibrium the first
+    step starts from, as Stepper.equilibrium: x0 = lstsq(A, -(Bz u + Bf f)), velocities zero;
+    y = Cy x0 + Dz u + Dv v + Df f) and S, the size of the terms each entry of M is summed from
+    (an entry far below it is rounding: a static acceleration or velocity, zero)."""
+    rhs = np.hstack((m.Bz, np.zeros_like(m.Bv), m.Bf))
+    X = -np.linalg.lstsq(m.A, rhs, rcond=None)[0]
+    D = np.hstack((m.Dz, m.Dv, m.Df))
+    # the size of a state's share: the largest equilibrium coordinate for that input (the
+    # velocities lstsq leaves at rounding level do not count as terms of their own)
+    size = np.abs(m.Cy).sum(axis=1)[:, None] * np.abs(X).max(axis=0)[None, :]
+    return m.Cy @ X + D, size + np.abs(D)
+
+
+def _differs(a, b):
+    """Rows of the initial maps a = (M, S) and b that differ beyond rounding."""
+    return np.any(np.abs(a[0] - b[0]) > _SIGNIFICANT * (a[1] + b[1]), axis=1)
+
+
+@functools.lru_cache(maxsize=None)
+def _initial_dependencies():
+    """The knowns (inputs and parameters) each output depends on in Initialization Mode, from the
+    initial map (_initial_map) of every suspension type and cab_fore_aft structure: an input if
+    its column is not zero, a parameter if a 10 % change (a zero one: to mid-range) changes the
+    output's row.  The nonlinear terms count as the linear element they add to; max_substep
+    and speed never matter (speed only delays the rear axles, on a road flat before the start).
+    Build time only (the model description); for the union over the variants: a superset."""
+    order = ROAD_Z + ROAD_V + ACTUATORS
+    deps = {name: set() for name in tm.OUTPUT_NAMES}
+    maps = {}
+    for sus in tm.SUSPENSION_TYPES:
+        for fore_aft in tm.STRUCTURES["cab_fore_aft"]:
+            base = dict(tm.DEFAULTS)
+            maps[sus, fore_aft] = ref = _initial_map(tm.build_model({**base, "cab_fore_aft": fore_aft}, sus))
+            M, S = ref
+            used = np.abs(M) > _SIGNIFICANT * S
+            for p in tm.PARAMS:
+                if p.name in _NONLINEAR_LIKE or p.name == "speed":
+                    continue
+                value = p.default * 1.1 if p.default else 0.5 * (p.lower or 0.0) + 0.5 * (p.upper or 1.0)
+                if p.upper is not None:
+                    value = min(value, p.upper)
+                try:
+                    other = _initial_map(tm.build_model({**base, p.name: value, "cab_fore_aft": fore_aft}, sus))
+                    rows = _differs(ref, other)
+                except tm.ParameterError:        # not a model: count it (a superset is safe)
+                    rows = np.ones(len(tm.OUTPUT_NAMES), bool)
+                for i in np.flatnonzero(rows):
+                    deps[tm.OUTPUT_NAMES[i]].add(p.name)
+            for i, name in enumerate(tm.OUTPUT_NAMES):
+                deps[name] |= {order[j] for j in np.flatnonzero(used[i])}
+    for name in tm.OUTPUT_NAMES:
+        d = deps[name]
+        d |= {nl for nl, lin in _NONLINEAR_LIKE.items() if lin in d}
+        if d & set(ROAD_Z[1:] + ROAD_V[1:]):          # road_front_only replaces them by the front road
+            d.add("road_front_only")
+    for sus in tm.SUSPENSION_TYPES:                    # the structural choices: rows that differ
+        a, b = maps[sus, "mount_plane"], maps[sus, "tractor_cg"]
+        for i in np.flatnonzero(_differs(a, b)):
+            deps[tm.OUTPUT_NAMES[i]].add("cab_fore_aft")
+    for fore_aft in tm.STRUCTURES["cab_fore_aft"]:
+        ref = maps["conventional", fore_aft]
+        for sus in tm.SUSPENSION_TYPES[1:]:
+            for i in np.flatnonzero(_differs(ref, maps[sus, fore_aft])):
+                deps[tm.OUTPUT_NAMES[i]].add("suspension")
+    known = order + ["suspension", "cab_fore_aft", "road_front_only"] + [p.name for p in tm.PARAMS]
+    return {k: sorted(v, key=known.index) for k, v in deps.items()}
+
+
 class TruckCab(GuardedSlave):
     """Tractor-semitrailer with a suspended cab (9 DOF, planar)."""
 
@@ -295,6 +369,9 @@ class TruckCab(GuardedSlave):
             st.step(t, h)
         except StepError as exc:
             raise InputError(str(exc)) from None
+
+    def initial_dependencies(self):
+        return _initial_dependencies()
 
     # -- FMU state -------------------------------------------------------
     def state_dict(self):
