@@ -5,7 +5,9 @@ initialization mode, step mode, terminated, error), each on a fresh instance, an
 argument the standard forbids.  The table below is the standard's (FMI 2.0, section 4.2.4,
 "calling sequence" of co-simulation), written here independently of the bridge: a call in an
 allowed state works (or says it is not supported), a call in any other state returns fmi2Error
-with a message naming the function and the state.  All three FMUs share the bridge; each is
+with a message naming the function and the state.  Every output is read in every state: never
+NaN with fmi2OK (issue 32); in the error state, whose setting initialization refused, fmi2Error
+naming that setting.  All three FMUs share the bridge; each is
 driven into the error state its own way (a parameter combination its initialization refuses)."""
 import os
 import subprocess
@@ -53,30 +55,38 @@ def _run(states_host, fmu, tmp_path, out_var, break_var, break_value):
     from fmpy import read_model_description
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    every_output = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output")
     unz = tmp_path / fmu.stem
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unz)
     lib = unz / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     run = subprocess.run([str(states_host), str(lib), (unz / "resources").as_uri(), md.guid, str(vr[out_var]),
-                          str(vr[break_var]), repr(break_value)], capture_output=True, text=True, timeout=120,
-                         env=env, cwd=tmp_path)
+                          str(vr[break_var]), repr(break_value), every_output], capture_output=True, text=True,
+                         timeout=120, env=env, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-2000:]
-    calls, args = {}, {}
+    calls, args, outputs = {}, {}, {}
     for line in run.stdout.splitlines():
         kind, rest = line.split(" ", 1)
-        if kind == "CALL":
+        if kind == "OUTPUTS":
+            state, status, nan, *msg = rest.split(" ", 3)
+            outputs[state] = (int(status), int(nan), msg[0] if msg else "")
+        elif kind == "CALL":
             fn, state, status, *msg = rest.split(" ", 3)
             calls[fn, state] = (int(status), msg[0] if msg else "")
         else:
             name, status, *msg = rest.split(" ", 2)
             args[name] = (int(status), msg[0] if msg else "")
-    return calls, args
+    return calls, args, outputs
 
 
 CASES = [("TruckCab.fmu", "seat_az", "k5", 0.0),              # k5 = 0 and no nonlinear spring: no front mount
          ("RoadProfile.fmu", "road_z_1", "f_min", 500.0),     # above f_max = 40 Hz
          ("CabController.fmu", "force_front", "c_min", 1e6)]  # above c_max
+# what the error state's outputs cannot be computed from (the setting initialization refused), by FMU
+ERROR_CAUSE = {"TruckCab.fmu": "k5 = 0 N/m leaves the front cab mount without a spring",
+               "RoadProfile.fmu": "f_min = 500.0 must be below f_max = 40.0",
+               "CabController.fmu": "c_min = 1e+06 N.s/m must not exceed c_max"}
 
 
 @pytest.mark.parametrize("name, out_var, break_var, value", CASES)
@@ -85,10 +95,20 @@ def test_every_function_in_every_state(states_host, all_fmus, tmp_path, name, ou
     fmu = all_fmus / name
     outs = [v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "output"]
     out_var = out_var if out_var in outs else outs[0]
-    calls, args = _run(states_host, fmu, tmp_path, out_var, break_var, value)
+    calls, args, outputs = _run(states_host, fmu, tmp_path, out_var, break_var, value)
     assert len(calls) == len(ALLOWED) * 5
+    # every output in every state (issue 32): numbers wherever the standard allows reading them, never
+    # NaN with fmi2OK; in the error state, after a setting initialization refused, fmi2Error naming it
+    assert set(outputs) == LIVE
+    assert outputs[I][0] == ERROR and "fmi2GetReal is not allowed in state instantiated" in outputs[I][2]
+    for state in (N, S, T):
+        assert outputs[state][:2] == (OK, 0), (state, outputs[state])
+    status, nan, msg = outputs[E]
+    assert status == ERROR and ERROR_CAUSE[name] in msg, outputs[E]
     for (fn, state), (status, msg) in calls.items():
-        if state in ALLOWED[fn]:
+        if (fn, state) == ("fmi2GetReal", E):      # the outputs of a refused setting: as above
+            assert status == ERROR and ERROR_CAUSE[name] in msg, (fn, state, status, msg)
+        elif state in ALLOWED[fn]:
             if fn in UNSUPPORTED:
                 assert status == ERROR and "is not supported" in msg, (fn, state, status, msg)
             else:

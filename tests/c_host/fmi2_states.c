@@ -3,13 +3,15 @@
  * in every state this host can reach, and every argument check, on a fresh instance
  * each time.  No FMI library, no Python.  Compiled by tests/test_hostile_states.py.
  *
- *   fmi2_states LIB RESOURCES_URI GUID VR_REAL_OUTPUT VR_BREAKS_INIT VALUE_BREAKS_INIT
+ *   fmi2_states LIB RESOURCES_URI GUID VR_REAL_OUTPUT VR_BREAKS_INIT VALUE_BREAKS_INIT [VR,VR,...]
  *
  * LIB: the FMU's binaries/linux64/<id>.so; VR_BREAKS_INIT set to VALUE_BREAKS_INIT in
  * initialization mode makes fmi2ExitInitializationMode fail (the way to the error state).
  * Output, one line per call:
  *   CALL <function> <state> <status> <the last message logged during the call>
  *   ARG <case> <status> <message>
+ * With the list of every Real output's value reference (last argument), first, in every state:
+ *   OUTPUTS <state> <status> <how many of the values read are NaN> <the last message logged>
  * States: instantiated init step terminated error.  Exit 0 unless the host itself failed.
  */
 #include <dlfcn.h>
@@ -162,8 +164,33 @@ static const char *FUNCS[] = {
 
 static void arg(const char *what, St s) { printf("ARG %s %d %s\n", what, s, last); last[0] = 0; }
 
+/* fmi2GetReal of every output (comma-separated value references) in every state, NaN counted */
+static void read_outputs(const char *list) {
+    VR vrs[512];
+    double vals[512];
+    size_t n = 0;
+    for (const char *p = list; *p && n < 512; n++) {
+        char *end;
+        vrs[n] = (VR)strtoul(p, &end, 10);
+        p = *end == ',' ? end + 1 : end;
+    }
+    for (int s = 0; s < 5; s++) {
+        C c = in_state(s);
+        for (size_t k = 0; k < n; k++) vals[k] = 0.0;
+        last[0] = 0;
+        St st = FN(GetRF, "fmi2GetReal")(c, vrs, n, vals);
+        int nan = 0;
+        for (size_t k = 0; k < n; k++) nan += isnan(vals[k]) != 0;
+        printf("OUTPUTS %s %d %d %s\n", STATES[s], st, nan, last);
+        FN(FreeF, "fmi2FreeInstance")(c);
+    }
+}
+
 int main(int argc, char **argv) {
-    if (argc != 7) { fprintf(stderr, "usage: fmi2_states LIB URI GUID VR_OUT VR_BREAK VALUE\n"); return 2; }
+    if (argc != 7 && argc != 8) {
+        fprintf(stderr, "usage: fmi2_states LIB URI GUID VR_OUT VR_BREAK VALUE [VR,VR,...]\n");
+        return 2;
+    }
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "fmi2_states: %s\n", dlerror()); return 2; }
     lib_uri = argv[2];
@@ -172,6 +199,7 @@ int main(int argc, char **argv) {
     vr_break = (VR)strtoul(argv[5], NULL, 10);
     break_value = strtod(argv[6], NULL);
     FreeF free_instance = FN(FreeF, "fmi2FreeInstance");
+    if (argc == 8) read_outputs(argv[7]);
 
     for (size_t k = 0; k < sizeof FUNCS / sizeof *FUNCS; k++) {
         for (int s = 0; s < 5; s++) {
