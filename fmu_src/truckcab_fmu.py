@@ -50,7 +50,7 @@ def _output_dependencies():
 
 # the nonlinear mount terms act on the conventional mount's own spring and damper (tm.check_combination)
 _NONLINEAR_LIKE = {"kq5": "k5", "kc5": "k5", "cn5": "c5", "kq6": "k6", "kc6": "k6", "cn6": "c6"}
-_SIGNIFICANT = 1e-9          # an entry counts if above this fraction of the terms it is summed from
+_SIGNIFICANT = 1e-11         # an entry counts if above this fraction of the terms it is summed from
 
 
 def _initial_map(m: tm.TruckModel):
