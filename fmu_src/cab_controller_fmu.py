@@ -30,6 +30,7 @@ class CabController(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.law = "passive"
+        self.law_id = 0                 # 0: the law is `law`; k = 1..5: cc.LAWS[k - 1] (for hosts without strings)
         self.params = dict(cc.DEFAULTS)
         self.y = np.zeros(len(cc.INPUTS))
         self.ctrl = None
@@ -51,6 +52,12 @@ class CabController(GuardedSlave):
                           causality=PAR,
                           variability=Fmi2Variability.fixed, unit=p.unit, start=p.default,
                           min=p.lower, max=p.upper, description=p.description)
+        # (registered last: the value references before it stay as they were)
+        # a host that drops String parameters (OMSimulator's SSP import) chooses the law by number
+        self.add_integer("law_id", lambda: self.law_id, attr_setter(self, "law_id"), start=0,
+                         description="Control law by number, for hosts without String parameters: 0 = as law "
+                         "says; " + ", ".join(f"{k} = {name}" for k, name in enumerate(cc.LAWS, start=1))
+                         + " (overrides law)")
 
         # value reference -> position in y, for the fast path of set_real
         self._in_pos = {vr: cc.INPUTS.index(v.name) for vr, v in self.vars.items() if v.name in cc.INPUTS}
@@ -78,17 +85,26 @@ class CabController(GuardedSlave):
         damper at c_min), so that the outputs read now are those read after initialization.
         Rebuilt when the law or a parameter changed (the LQR design once per setting);
         initialize takes it over.  An invalid setting raises InputError (the getter reports it)."""
-        key = (self.law, tuple(self.params.items()))
+        key = (self.active_law, tuple(self.params.items()))
         if self._initial[0] != key:
             try:
-                self._initial = (key, cc.Controller(self.law, self.params))
+                self._initial = (key, cc.Controller(self.active_law, self.params))
             except cc.ControlError as exc:
                 raise InputError(str(exc)) from None
         return self._initial[1]
 
     # -- validation ----------------------------------------------------------
+    @property
+    def active_law(self) -> str:
+        """The law in force: law_id's if it is not 0, else law's."""
+        return cc.LAWS[self.law_id - 1] if self.law_id else self.law
+
     def validate_set(self, name, value):
-        if name == "law":
+        if name == "law_id":
+            if not 0 <= value <= len(cc.LAWS):
+                raise InputError(f"law_id = {value!r} is out of range: must be >= 0 and <= {len(cc.LAWS)} "
+                                 f"(0: as law says; {', '.join(f'{k}: {n}' for k, n in enumerate(cc.LAWS, 1))})")
+        elif name == "law":
             if value not in cc.LAWS:
                 raise InputError(f"law = {value!r} is not allowed: use one of {', '.join(cc.LAWS)}")
         elif name in cc.PARAM_BY_NAME:
@@ -102,7 +118,7 @@ class CabController(GuardedSlave):
 
     def initial_dependencies(self):
         # the actuator starts at rest (force 0) for every law but semi-active: -clip(c_min rate, f_max)
-        return {name: [f"cab_defl_rate_{mount}", "law", "c_min", "f_max"]
+        return {name: [f"cab_defl_rate_{mount}", "law", "law_id", "c_min", "f_max"]
                 for name, mount in zip(cc.FORCES, tm.MOUNTS)}
 
     def initialize(self):
@@ -117,16 +133,21 @@ class CabController(GuardedSlave):
 
     # -- FMU state -------------------------------------------------------
     def state_dict(self):
-        return {"law": self.law, "params": dict(self.params), "y": self.y.copy(),
+        return {"law": self.law, "law_id": self.law_id, "params": dict(self.params), "y": self.y.copy(),
                 "ctrl": None if self.ctrl is None else self.ctrl.state()}
 
     def load_state_dict(self, s):
-        rebuild = self.ctrl is None or s["law"] != self.law or s["params"] != self.params
-        self.law, self.params = s["law"], dict(s["params"])
+        law_id = int(s.get("law_id", 0))                 # absent in states saved before it existed
+        if not 0 <= law_id <= len(cc.LAWS):
+            raise InputError(f"FMU state: law_id = {law_id!r} is out of range: must be >= 0 and <= {len(cc.LAWS)}")
+        before = self.active_law
+        self.law, self.law_id = s["law"], law_id
+        rebuild = self.ctrl is None or self.active_law != before or s["params"] != self.params
+        self.params = dict(s["params"])
         self.y[:] = s["y"]
         if s["ctrl"] is None:
             self.ctrl = None
             return
         if rebuild:
-            self.ctrl = cc.Controller(self.law, self.params)
+            self.ctrl = cc.Controller(self.active_law, self.params)
         self.ctrl.load(s["ctrl"])

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fmu_src import cab_control as cc
 from fmu_src import truckcab_model as tm
 
 ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
@@ -225,7 +226,8 @@ def test_cab_controller_outputs_in_initialization_mode(open_fmu, version, law):
     assert list(s.get()) == want([0.2, -0.05], c_min)
     s.set(c_min=20e3, f_max=3000.0, c_sky=1e4)
     assert list(s.get()) == want([0.2, -0.05], 20e3, 3000.0)
-    s.set(cab_defl_rate_rear=0.4, law=law)
+    s.set(cab_defl_rate_rear=0.4, law="passive")
+    s.set_int("law_id", cc.LAWS.index(law) + 1)            # the law by number (hosts without strings) wins
     y_init = list(s.get())
     assert y_init == want([0.2, 0.4], 20e3, 3000.0)
     s.fmu.exitInitializationMode()
@@ -368,7 +370,7 @@ def test_initial_unknowns_of_the_controller_and_the_road(open_fmu, fmus, version
         start = {"law": "semi-active", "cab_defl_rate_front": 0.3, "cab_defl_rate_rear": -0.2, "c_min": 2e3,
                  "f_max": 6000.0}
         knowns = {**{v: 0.7 for v in s.var if s.var[v].causality == "input"}, "law": "passive", "c_min": 3e3,
-                  "f_max": 400.0, "c_sky": 2e4, "actuator_bandwidth": 5.0}
+                  "f_max": 400.0, "c_sky": 2e4, "actuator_bandwidth": 5.0, "law_id": 1}
     else:
         start = {"road": "bump:height=0.05,length=30,at=0", "speed": 10.0, "x2": 4.0, "x3": 6.0, "x4": 8.0}
         knowns = {"road": "bump:height=0.05,length=31,at=0", "speed": 11.0, "x2": 5.0, "x3": 7.0, "x4": 9.0,
@@ -376,14 +378,14 @@ def test_initial_unknowns_of_the_controller_and_the_road(open_fmu, fmus, version
     s.set(**start)
     base = s.get()
     for k, value in knowns.items():
-        if k == "seed":
+        if k in ("seed", "law_id"):
             s.set_int(k, value)
         else:
             s.set(**{k: value})
         got = s.get()
         for i in np.flatnonzero(np.abs(got - base) > 1e-12 * (1 + np.abs(base))):
             assert declared[s.outputs[i]] is not None and k in declared[s.outputs[i]], (k, s.outputs[i])
-        if k == "seed":
+        if k in ("seed", "law_id"):
             s.set_int(k, 0)
         else:
             s.set(**{k: start.get(k, 0.0 if s.var[k].causality == "input" else float(s.var[k].start)

@@ -9,11 +9,22 @@ the same names, its two forces to TruckCab's cab_force_front/rear.
 
 Parameter values are ParameterBindings inside each component (inline SSV
 ParameterSets), one named set per case so that a host can choose it
-(``ecos simulate --parameterSet NAME``); libcosim applies the first set.
+(``ecos simulate --parameterSet NAME``); libcosim applies the first set and
+OMSimulator the last, so ``write_ssp(..., only=NAME)`` (``--set NAME``) writes a
+file with that one set.  What every tool reads (docs/hosts.md, "OMSimulator"):
+
+* the controller's law twice, as the String ``law`` and as the Integer ``law_id``
+  (OMSimulator drops String bindings: "Unknown ParameterBinding-type");
+* OMSimulator's vendor annotation in the root system (oms:FixedStepMaster with the
+  step: it ignores --stepSize for an SSP, and without the annotation it refuses the
+  file, "[NewSystem] internal error"); the other tools skip the annotation.
+RoadProfile's ``road`` and TruckCab's ``suspension`` have no number: in OMSimulator
+they stay at their defaults (paper, conventional).
 """
 from __future__ import annotations
 
 import html
+import math
 import shutil
 import sys
 import zipfile
@@ -28,6 +39,15 @@ SSD_NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
           'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
           'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
 ROAD_OUTPUTS = [f"road_{q}_{i}" for q in "zv" for i in range(1, 5)]
+OMS_NS = 'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"'
+STEP_SIZE = 0.002          # s, the communication step OMSimulator takes from the annotation
+
+
+def oms_annotation(step_size: float) -> str:
+    """OMSimulator's vendor annotation: its fixed-step master ("oms-ma") at step_size s."""
+    return ('<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations><oms:SimulationInformation>'
+            f'<oms:FixedStepMaster description="oms-ma" stepSize="{float(step_size)!r}" relativeTolerance="1e-06"/>'
+            '</oms:SimulationInformation></oms:Annotations></ssc:Annotation></ssd:Annotations>')
 
 
 def _value(v: Any) -> str:
@@ -59,15 +79,18 @@ def _connectors(inputs: Sequence[str], outputs: Sequence[str]) -> str:
 
 
 def system_structure(cases: Mapping[str, Mapping[str, Mapping[str, Any]]], stop_time: float = 10.0,
-                     name: str = "truckcab_active") -> str:
-    """SystemStructure.ssd text.  cases: {set name: {component: {parameter: value}}}."""
+                     name: str = "truckcab_active", step_size: float = STEP_SIZE) -> str:
+    """SystemStructure.ssd text.  cases: {set name: {component: {parameter: value}}}; step_size (s)
+    goes into OMSimulator's annotation."""
+    if not (0.0 < step_size < math.inf):
+        raise ValueError(f"step_size = {step_size!r} s: must be > 0 and finite")
     def sets(comp):
         return {case: dict(v.get(comp, {})) for case, v in cases.items()}
     conns = "".join(f'<ssd:Connection startElement="{s}" startConnector="{o}" endElement="{d}" endConnector="{i}"/>'
                     for s, o, d, i in active.connections(road_fmu=True))
     truck_out = list(cc.INPUTS)
     return f'''<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription {SSD_NS} name="{name}" version="1.0">
+<ssd:SystemStructureDescription {SSD_NS} {OMS_NS} name="{name}" version="1.0">
  <ssd:System name="{name}">
   <ssd:Elements>
    <ssd:Component name="road" source="resources/RoadProfile.fmu" type="application/x-fmu-sharedlibrary">
@@ -78,6 +101,7 @@ def system_structure(cases: Mapping[str, Mapping[str, Mapping[str, Any]]], stop_
     {_connectors(ROAD_OUTPUTS + list(cc.FORCES), truck_out)}{_bindings(sets("truck"))}</ssd:Component>
   </ssd:Elements>
   <ssd:Connections>{conns}</ssd:Connections>
+  {oms_annotation(step_size)}
  </ssd:System>
  <ssd:DefaultExperiment startTime="0" stopTime="{stop_time!r}"/>
 </ssd:SystemStructureDescription>
@@ -95,18 +119,24 @@ def case(law: str = "passive", cparams: Optional[Mapping[str, float]] = None,
     x = tm.axle_positions({**tm.DEFAULTS, **p})
     return {"road": {"road": road, "seed": int(seed), "speed": float(speed),
                      "x2": float(x[1]), "x3": float(x[2]), "x4": float(x[3])},
-            "controller": {"law": law, **cp},
+            "controller": {"law": law, "law_id": cc.LAWS.index(law) + 1, **cp},   # law_id: for OMSimulator
             "truck": {"suspension": suspension, **p}}
 
 
 def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu: Optional[Path] = None,
-              stop_time: float = 10.0) -> Path:
-    """Write the .ssp (atomically: a .part file moved into place)."""
+              stop_time: float = 10.0, only: Optional[str] = None, step_size: float = STEP_SIZE) -> Path:
+    """Write the .ssp (atomically: a .part file moved into place); ``only``: just that parameter set
+    (OMSimulator applies the last set it reads, libcosim the first); ``step_size`` (s): OMSimulator's."""
     import os
     import tempfile
     from harness import interrupts
     from harness.output import OutputError, check_folder, check_room
     path = Path(path)
+    if only is not None:
+        if only not in cases:
+            raise ValueError(f"--set {only!r}: no such parameter set; the sets are {', '.join(cases)}")
+        cases = {only: cases[only]}
+    ssd = system_structure(cases, stop_time, step_size=step_size)
     paths = active.fmu_paths(fmu)
     if path.is_dir():
         raise OutputError(path, "it is a folder, not an .ssp file")
@@ -120,7 +150,7 @@ def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], 
             fd, part = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".part", dir=path.parent)
             os.close(fd)
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("SystemStructure.ssd", system_structure(cases, stop_time))
+            z.writestr("SystemStructure.ssd", ssd)
             for key, fname in (("road", "RoadProfile.fmu"), ("controller", "CabController.fmu"),
                                ("truck", "TruckCab.fmu")):
                 interrupts.check()
@@ -155,6 +185,11 @@ def main(argv=None) -> int:
     ap.add_argument("--dest", default=None, help="output .ssp (default dist/TruckCabActive.ssp beside the FMUs)")
     ap.add_argument("--road", default="paper", help="RoadProfile's road spec (default paper)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", default=None, dest="only", metavar="NAME",
+                    help="write only this parameter set (for OMSimulator, which applies the last one, and libcosim, "
+                    "which applies the first); the sets: passive, skyhook, semi-active, lqr")
+    ap.add_argument("--step", type=float, default=STEP_SIZE,
+                    help=f"communication step for OMSimulator's annotation, s (default {STEP_SIZE})")
     ap.add_argument("--fmu", default=None, help="TruckCab.fmu whose siblings go in (dist/fmi3/TruckCab.fmu: the "
                     "FMI 3.0 FMUs; default dist/TruckCab.fmu)")
     args = ap.parse_args(argv)
@@ -164,7 +199,7 @@ def main(argv=None) -> int:
     try:
         paths = active.fmu_paths(args.fmu)
         dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
-        write_ssp(dest, study_cases(args.road, args.seed), fmu=paths["truck"])
+        write_ssp(dest, study_cases(args.road, args.seed), fmu=paths["truck"], only=args.only, step_size=args.step)
     except interrupts.Interrupted as exc:
         print(f"{prog}: interrupted", file=sys.stderr)
         return exc.exit_status
@@ -173,7 +208,7 @@ def main(argv=None) -> int:
         return 2
     finally:
         interrupts.restore(previous)
-    print(f"wrote {dest}: parameter sets {', '.join(study_cases())}")
+    print(f"wrote {dest}: parameter sets {args.only or ', '.join(study_cases())}")
     return 0
 
 
