@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import html
 import math
-import shutil
 import sys
 import zipfile
 from pathlib import Path

@@ -1,0 +1,93 @@
+"""Issue 32: the project's SSP in OpenModelica's OMSimulator, against the FMPy master.
+
+Runs only where TRUCKCAB_OMSIMULATOR names the OMSimulator binary (OMSimulator is not a Python
+package and is not installed here; docs/hosts.md, "OMSimulator", says what it needs).  Each case
+writes the active SSP with one parameter set (OMSimulator applies only the last set it reads),
+OMSimulator's annotation carrying the step (it ignores --stepSize for an SSP), the law as the
+Integer law_id (it drops String bindings), and runs it: RoadProfile -> TruckCab (the passive set:
+the controller's forces are zero) and the closed loop with CabController (skyhook, LQR), FMI 2.0
+and 3.0.  OMSimulator exits 0 even when the simulation failed, so its log is searched for errors
+and its result file for every communication point.  It writes two rows per communication point:
+the first right after the step, the last after the input transfer; they are compared with the
+FMPy master (harness.active.system) sampled the same two ways, to 1e-9 of each signal's peak.
+"""
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmu_src import cab_control as cc
+from harness import active
+from harness.active import ssp
+
+OMS = os.environ.get("TRUCKCAB_OMSIMULATOR")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
+    not OMS, reason="TRUCKCAB_OMSIMULATOR is not set (it names the OMSimulator binary; docs/hosts.md, OMSimulator)")]
+STEP, STOP = ssp.STEP_SIZE, 2.0
+N = int(round(STOP / STEP))
+SIGNALS = ["seat_az", "cab_defl_front", "cab_defl_rate_rear", "cab_vz_front", "tractor_pitch"]
+# what OMSimulator prints when a run failed although it exits 0
+FAILURE_WORDS = ("error", "returned NAN", "failed", "Unable to")
+# its one expected error: the String bindings (law, road, suspension) it drops; law_id stands in for law
+DROPPED_STRING = "Unknown ParameterBinding-type"
+
+
+def read_oms_csv(path, component="truck"):
+    """OMSimulator's result CSV -> {"step": {signal: (N + 1,)}, "transfer": {...}}: at each time the
+    first row (right after the step) and the last (after the input transfer)."""
+    with open(path) as f:
+        head = [h.strip().strip('"') for h in f.readline().split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    k = np.rint(data[:, 0] / STEP).astype(int)
+    first = np.r_[0, np.flatnonzero(np.diff(k)) + 1]
+    last = np.r_[first[1:] - 1, len(k) - 1]
+    cols = {h.rsplit(".", 1)[-1]: j for j, h in enumerate(head) if h.rsplit(".", 2)[-2:-1] == [component]}
+    out = {}
+    for which, rows in (("step", first), ("transfer", last)):
+        out[which] = {"k": k[rows], **{s: data[rows, cols[s]] for s in SIGNALS if s in cols}}
+    return out
+
+
+@pytest.fixture(scope="module")
+def oms():
+    path = Path(OMS)
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        pytest.fail(f"TRUCKCAB_OMSIMULATOR = {OMS!r} is not an executable file")
+    return path
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", ["passive", "skyhook", "lqr"])
+def test_the_ssp_in_omsimulator_equals_the_fmpy_master(oms, fmu_path, tmp_path, version, name):
+    fmu = Path(fmu_path) if version == 2 else Path(fmu_path).parent / "fmi3" / "TruckCab.fmu"
+    cases = ssp.study_cases(seed=2)
+    path = ssp.write_ssp(tmp_path / f"{name}{version}.ssp", cases, fmu=fmu, stop_time=STOP, only=name)
+    result = tmp_path / f"{name}{version}.csv"
+    run = subprocess.run([str(oms), str(path), f"--resultFile={result}", f"--stopTime={STOP!r}"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    log = run.stdout + run.stderr
+    bad = [line for line in log.splitlines()
+           if any(w.lower() in line.lower() for w in FAILURE_WORDS) and DROPPED_STRING not in line]
+    assert run.returncode == 0 and not bad, log[-3000:]
+    got = read_oms_csv(result)
+    c = cases[name]
+    law = c["controller"]["law"]
+    cp = {k: v for k, v in c["controller"].items() if k not in ("law", "law_id")}
+    truck = {k: v for k, v in c["truck"].items() if k != "suspension"}
+    worst = {}
+    for sample in ("step", "transfer"):
+        with active.system(law, cp, truck, c["truck"]["suspension"], road_params=c["road"], fmu=fmu) as s:
+            ref = s.run(STEP, N, record={"truck": SIGNALS, "controller": list(cc.FORCES)}, sample=sample)
+        g = got[sample]
+        assert list(g["k"]) == list(range(N + 1)), "OMSimulator did not reach every communication point"
+        for sig in SIGNALS:
+            want = np.asarray(ref["truck"][sig])
+            err = np.max(np.abs(g[sig] - want)) / np.max(np.abs(want))
+            worst[f"{sample}:{sig}"] = err
+            assert err <= 1e-9, (sample, sig, err)
+    if law != "passive":
+        assert np.abs(ref["controller"]["cab_force_front"]).max() > 100.0     # the loop is closed
+    print(f"omsimulator | FMI {version}.0 {name} | largest difference from the FMPy master, of the peak: "
+          f"{max(worst.values()):.2g} ({max(worst, key=worst.get)})")
