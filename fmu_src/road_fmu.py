@@ -71,14 +71,18 @@ class RoadProfile(GuardedSlave):
     def _preview(self):
         """Outputs before initialization has finished: the road at the start time
         for the parameters set so far (a master that passes values on in
-        initialization mode then starts TruckCab in equilibrium with it)."""
+        initialization mode then starts TruckCab in equilibrium with it).  A
+        setting that initialization would refuse raises InputError (the getter
+        reports it, with the values NaN and fmi2Error: never a made-up road)."""
         key = (self.road, self.seed, tuple(self.p.values()), self.start_time)
         if getattr(self, "_preview_key", None) != key:
-            self._preview_key = key
+            self._preview_key, self._preview_error = key, None
             try:
                 self.initialize()
-            except InputError:
-                self._y[:] = 0.0      # reported when initialization is asked for
+            except InputError as exc:
+                self._preview_error = str(exc)
+        if self._preview_error is not None:
+            raise InputError(self._preview_error)
 
     def validate_set(self, name, value):
         if name == "road":
@@ -101,6 +105,11 @@ class RoadProfile(GuardedSlave):
         x = self.p["speed"] * self.t - np.array([0.0, self.p["x2"], self.p["x3"], self.p["x4"]])
         self._y[:4] = self._profile.elevation(x)
         self._y[4:] = self.p["speed"] * self._profile.slope(x)
+
+    def initial_dependencies(self):
+        # the road at the start time under axle i: its spec, seed, band, speed and the axle's place
+        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max"]
+        return {f"road_{q}_{i + 1}": common + ([f"x{i + 1}"] if i else []) for q in "zv" for i in range(4)}
 
     def initialize(self):
         if not self.p["f_min"] < self.p["f_max"]:
