@@ -20,10 +20,13 @@ the loop still runs) and the result is passed without a copy.
     helper.close()
 
 Where fork is not available or there is one core, ``submit`` runs the function at once in
-this process (same results, no parallelism).  The helper ignores SIGINT (the parent acts on
-it and ends the helper; a signal sent to the helper alone is passed on to the parent) and
-leaves when the parent closes its end of the pipe; ``close`` ends it and waits for it, so
-no process is left behind.
+this process (same results, no parallelism).  A SIGINT or SIGTERM sent to the helper is
+passed on to the parent (which acts on it and ends the helper), but only to the pid recorded
+at the fork and only while that is still its parent; an orphaned helper ends itself instead.
+The helper leaves when the parent closes its end of the pipe; ``close`` ends it and waits for
+it.  A parent killed outright (SIGKILL, the OOM killer) takes the helper with it: SIGKILL on
+the parent's death (harness.lifetime), and end of file on the pipe, whose parent end the
+helper closes.  Make a Helper in the thread that outlives it (see harness.lifetime).
 """
 from __future__ import annotations
 
@@ -35,10 +38,11 @@ import sys
 import traceback
 import weakref
 from collections import deque
-from typing import Any, Callable, Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from harness import lifetime
 
 ENABLED = True          # False: every Helper works in this process (tests that look inside a run)
 
@@ -53,16 +57,23 @@ def _warm_matplotlib() -> None:
     plt.close(fig)
 
 
+_parent = 0             # in the helper: the pid of the process that forked it
+
+
 def _forward(signum, frame) -> None:
     # a signal sent to the helper alone interrupts the command: the parent acts on it (a
-    # terminal's Ctrl-C reaches both; the parent then counts one interrupt) and ends the helper
-    try:
-        os.kill(os.getppid(), signum)
-    except OSError:
-        pass
+    # terminal's Ctrl-C reaches both; the parent then counts one interrupt) and ends the helper.
+    # Never to anyone else: an orphan's getppid() is PID 1 or a subreaper, so it leaves instead
+    if not lifetime.signal_parent(_parent, signum):
+        os._exit(128 + signum)
 
 
-def _serve(conn, preload: Sequence[str]) -> None:
+def _serve(conn, preload: Sequence[str], parent: int, parent_end=None) -> None:
+    global _parent
+    _parent = parent
+    lifetime.die_with_parent(parent, signal.SIGKILL)    # nothing here to clean: SIGKILL, at once
+    if parent_end is not None:
+        parent_end.close()          # the parent's death is then end of file on conn
     signal.signal(signal.SIGINT, _forward)
     signal.signal(signal.SIGTERM, _forward)
     try:
@@ -171,7 +182,8 @@ class Helper:
         try:
             ctx = mp.get_context("fork")
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_serve, args=(child, tuple(preload)), name="truckcab-helper", daemon=True)
+            proc = ctx.Process(target=_serve, args=(child, tuple(preload), os.getpid(), parent),
+                               name="truckcab-helper", daemon=True)
             sys.stderr.flush()
             sys.stdout.flush()
             proc.start()

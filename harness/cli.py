@@ -718,6 +718,8 @@ def main(argv=None) -> int:
             args = _parse(sys.argv[1:] if argv is None else list(argv))
         except SystemExit as exc:          # --help, or a one-line usage error (exit 2)
             return exc.code if isinstance(exc.code, int) else 2
+        from harness.lifetime import clean_temp_leftovers
+        clean_temp_leftovers()       # what dead runs left in TMPDIR (by owner pid): every command cleans it
         from harness import progress
         was_quiet = progress.quiet()
         progress.set_quiet(was_quiet or getattr(args, "quiet", False))

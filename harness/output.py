@@ -15,7 +15,8 @@
 
 * ``clean_stale``: temporary files and folders of earlier runs that died (SIGKILL, power
   loss) are removed by the next run; every such name carries its owner's process id and
-  only those of processes no longer alive are touched.
+  only those of processes no longer alive are touched (``clean_temp_leftovers``: TMPDIR,
+  at the start of every command; ``clean_output_leftovers``: beside and in an output folder).
 
 Write failures become ``OutputError`` with the path and the OS's reason.
 """
@@ -27,16 +28,16 @@ import fcntl
 import json
 import math
 import os
-import re
 import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Dict, Iterable, Mapping, Optional
+from typing import Iterable, Mapping, Optional
 
 import numpy as np
 
 from harness import interrupts
+from harness.lifetime import clean_stale, clean_temp_leftovers, pid_alive, remove_temp_of  # noqa: F401
 
 CSV_CHUNK_ROWS = 1 << 13          # rows per write (a few MB of text; faster than larger pieces)
 CSV_BYTES_PER_VALUE = 17          # "%.9g" worst case ("-1.23456789e-05") plus the comma
@@ -134,65 +135,19 @@ def check_names(path, files: Iterable[str] = (), folders: Iterable[str] = ()) ->
 # leftovers of dead runs
 # ---------------------------------------------------------------------------
 
-_PID = re.compile(r"(?:\.tmp-|\.old-|\.)(\d+)-[a-z0-9_]{8}(?:\.part)?$")     # mkstemp/mkdtemp: 8 characters
-
-
-def pid_alive(pid: int) -> bool:
-    """True if a process ``pid`` exists (of any user)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _remove(path: str) -> None:
-    if os.path.isdir(path) and not os.path.islink(path):
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        _unlink(path)
-
-
-def clean_stale(folder, patterns: Iterable[str], pid_pattern=None) -> int:
-    """Remove entries of ``folder`` matching one of the glob ``patterns`` whose owner process
-    (the number ``pid_pattern`` finds in the name) is no longer alive; returns how many.
-    Entries of live processes, and names without a process id, are left alone."""
-    import glob
-    rx = re.compile(pid_pattern) if pid_pattern else _PID
-    n = 0
-    for pat in patterns:
-        for entry in glob.glob(os.path.join(glob.escape(str(folder)), pat)):
-            m = rx.search(os.path.basename(entry))
-            if m is None:
-                continue
-            pid = int(m.group(1))
-            if pid != os.getpid() and not pid_alive(pid):
-                _remove(entry)
-                n += 1
-    return n
+# clean_stale, clean_temp_leftovers, pid_alive: in harness.lifetime (imported above; no numpy there)
 
 
 def clean_output_leftovers(path) -> None:
     """What dead runs left beside and in the output folder ``path``: .NAME.tmp-PID-*
-    (run folders), .NAME.old-PID-* (swapped-out folders), .FILE.PID-*.part (atomic files)."""
+    (run folders), .NAME.old-PID-* (swapped-out folders), .FILE.PID-*.part (atomic files).
+    Beside it, those of every NAME: a run killed with ``--out a`` is cleaned by the next run
+    with ``--out a`` or any other folder beside it (truckcab_out/ride after truckcab_out/ride-skyhook)."""
     path = Path(path).absolute()
     if path.parent.is_dir():
-        clean_stale(path.parent, [f".{path.name}.tmp-*", f".{path.name}.old-*"])
+        clean_stale(path.parent, [".*.tmp-*", ".*.old-*", ".*.part"])
     if path.is_dir():
         clean_stale(path, [".*.part"])
-
-
-def clean_temp_leftovers() -> None:
-    """What dead runs left in the temporary directory: FMU extraction folders
-    (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu) and the
-    sweeps' dask folders (truckcab_dask_PID_*)."""
-    tmp = tempfile.gettempdir()
-    clean_stale(tmp, ["truckcab_fmu_*", "truckcab_dask_*"], r"^truckcab_(?:fmu|dask)_(\d+)_")
-    clean_stale(tmp, ["truckcab-*.fmu"], r"-(\d+)\.fmu$")
 
 
 def atomic_write_text(path, text: str) -> Path:

@@ -3,10 +3,11 @@
 Every pythonfmu instance in a process shares one interpreter, so parallel FMU runs need
 processes, not threads.  ``run_pool`` runs a module-level function over a list of
 arguments in ``spawn``ed workers, order preserved, with one progress line over the steps
-of all of them (a shared counter each worker adds to).  A worker acts on SIGTERM (the
-pool's terminate, or its parent's death: ``die_with_parent``) between steps during a task,
-so the task's own clean-up runs (an FMU session removes its extraction folder), and just
-leaves when idle; SIGINT is left to the parent.
+of all of them (a shared counter each worker adds to).  A worker acts on the pool's
+terminate (SIGTERM) between steps during a task, so the task's own clean-up runs (an FMU
+session removes its extraction folder), and just leaves when idle; when its parent dies
+(harness.lifetime.die_with_parent: SIGTERM) it removes its temporary folders and leaves at
+once; SIGINT is left to the parent.
 
 What runs in the workers is the caller's: harness.simulate.run_many passes its
 ``simulate`` job.
@@ -17,6 +18,7 @@ import os
 from typing import Callable, List, Optional, Sequence
 
 from harness import interrupts
+from harness.lifetime import die_with_parent, parent_alive  # noqa: F401 (also API here)
 from harness.progress import Progress
 from harness.resources import usable_cpus
 
@@ -26,38 +28,34 @@ _in_job = False        # a pool worker is running a task (else it waits for one)
 _steps_done = None      # a pool worker's shared step counter (run_pool's progress)
 
 
-def die_with_parent(parent: int, signum: int = 15) -> None:
-    """Ask Linux to send ``signum`` to this process when its parent dies
-    (prctl PR_SET_PDEATHSIG), and leave at once if ``parent`` is already gone."""
-    import ctypes
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signum, 0, 0, 0)      # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):                                    # not Linux
-        pass
-    if os.getppid() != parent:
-        os._exit(128 + signum)
-
-
 def _worker_init(parent: Optional[int] = None, counter=None):
-    """Pool workers: SIGTERM (the pool's terminate, or the parent's death) during a task is
-    acted on between steps, so the task's FMU extraction folder is removed; an idle worker
-    just leaves (the pool terminates its idle workers at every normal end, too); SIGINT is
-    left to the parent.  counter: the shared step count of run_pool's progress."""
+    """Pool workers: SIGTERM from the pool's terminate (an error, an interrupt) during a task
+    is acted on between steps, so the task's FMU extraction folder is removed; SIGTERM on the
+    parent's death (die_with_parent) ends the worker at once, removing its temporary folders
+    first (no one waits for its result); an idle worker just leaves (the pool terminates its
+    idle workers at every normal end, too); SIGINT is left to the parent.  counter: the shared
+    step count of run_pool's progress."""
     import signal
     global _steps_done
+    if parent is not None:
+        die_with_parent(parent)        # first: a killed parent (SIGKILL) does not leave us computing
+    from harness.lifetime import remove_temp_of   # imported now, not inside the signal handler
     _steps_done = counter
     interrupts.install()
     deferring = signal.getsignal(signal.SIGTERM)     # interrupts' handler, installed just above
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def on_term(signum, frame):
+        if parent is not None and not parent_alive(parent):
+            remove_temp_of(os.getpid())
+            os._exit(128 + signum)
         if _in_job:
             deferring(signum, frame)
         else:
             os._exit(128 + signum)
     signal.signal(signal.SIGTERM, on_term)
-    if parent is not None:
-        die_with_parent(parent)        # a killed parent (SIGKILL) does not leave us computing
+    if parent is not None and not parent_alive(parent):    # died while the handler was not yet set
+        on_term(signal.SIGTERM, None)
 
 
 def _task(task):

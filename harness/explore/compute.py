@@ -273,7 +273,7 @@ _REST = 0.0          # the worker's pause after each front point, as a fraction 
 def _front_worker_init(parent: int) -> None:
     import os
     import signal
-    from harness.simulate import die_with_parent
+    from harness.lifetime import die_with_parent
     signal.signal(signal.SIGINT, signal.SIG_IGN)          # Ctrl-C is the server's; it ends us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)         # not the server's deferring handler (inherited)
     die_with_parent(parent)                              # a killed server does not leave us computing
