@@ -76,7 +76,8 @@ _PID = re.compile(r"(?:\.tmp-|\.old-|\.)(\d+)-[a-z0-9_]{8}(?:\.part)?$")     # m
 
 
 def pid_alive(pid: int) -> bool:
-    """True if a process ``pid`` exists (of any user)."""
+    """True if a process ``pid`` exists (of any user) and has not exited: a zombie (ended, not yet
+    reaped; an orphan waits for PID 1 to reap it, which a container's init may do late) is not."""
     if pid <= 0:
         return False
     try:
@@ -84,8 +85,13 @@ def pid_alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
-    return True
+        pass
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return not os.path.isdir("/proc/self")     # no /proc (not Linux): kill's answer; else it just ended
+    return stat[stat.rindex(b")") + 2:][:1] != b"Z"
 
 
 def _remove(path: str) -> None:
