@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from typing import Callable, List, Optional, Sequence
 
-from harness import interrupts
+from harness import interrupts, lifetime
 from harness.lifetime import die_with_parent, parent_alive  # noqa: F401 (also API here)
 from harness.progress import Progress
 from harness.resources import usable_cpus
@@ -38,7 +38,7 @@ def _worker_init(parent: Optional[int] = None, counter=None):
     import signal
     global _steps_done
     if parent is not None:
-        die_with_parent(parent)        # first: a killed parent (SIGKILL) does not leave us computing
+        die_with_parent(parent)        # (run_pool's workers did so already: lifetime.start_worker)
     from harness.lifetime import remove_temp_of   # imported now, not inside the signal handler
     _steps_done = counter
     interrupts.install()
@@ -99,7 +99,8 @@ def run_pool(fn: Callable, args: Sequence, processes: Optional[int] = None, clie
     counter = ctx.Value("q", 0)
     processes = processes or min(len(tasks), usable_cpus()) or 1
     with Progress(total, label, unit="steps", enabled=progress) as bar, \
-            ctx.Pool(processes, initializer=_worker_init, initargs=(os.getpid(), counter)) as pool:
+            ctx.Pool(processes, initializer=lifetime.start_worker,
+                     initargs=(os.getpid(), __name__, "_worker_init", counter)) as pool:
         pending = pool.map_async(_task, tasks)
         while not pending.ready():
             pending.wait(0.2)
