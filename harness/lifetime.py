@@ -137,26 +137,37 @@ _TEMP_PID = r"^truckcab_(?:fmu|dask)_(\d+)_"           # mkdtemp(prefix=f"truckc
 _TEMP_FMU_PID = r"-(\d+)\.fmu$"                        # a sweep worker's truckcab-DIGEST-PID.fmu
 
 
+def _temp_entries(tmp: str):
+    """(path, owner pid) of the temporary directory's entries the project names by owner."""
+    try:
+        names = os.listdir(tmp)                # one pass (TMPDIR may hold thousands of names)
+    except OSError:
+        return
+    for name in names:
+        if not name.startswith("truckcab"):
+            continue
+        m = re.search(_TEMP_PID, name) or (re.search(_TEMP_FMU_PID, name) if name.startswith("truckcab-") else None)
+        if m is not None:
+            yield os.path.join(tmp, name), int(m.group(1))
+
+
 def clean_temp_leftovers() -> int:
     """What dead runs left in the temporary directory: FMU extraction folders
     (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu) and the
     sweeps' dask folders (truckcab_dask_PID_*); returns how many were removed.  Every command
     calls it at its start (harness.cli.main), and every FMU session and sweep before it makes its own."""
-    tmp = tempfile.gettempdir()
-    return clean_stale(tmp, ["truckcab_fmu_*", "truckcab_dask_*"], _TEMP_PID) + \
-        clean_stale(tmp, ["truckcab-*.fmu"], _TEMP_FMU_PID)
+    n = 0
+    for path, pid in list(_temp_entries(tempfile.gettempdir())):
+        if pid != os.getpid() and not pid_alive(pid):
+            _remove(path)
+            n += 1
+    return n
 
 
 def remove_temp_of(pid: int) -> None:
     """Remove the temporary directory's entries of process ``pid`` (the names
     ``clean_temp_leftovers`` knows): a pool worker calls it for itself as it leaves because
     its parent died.  It imports nothing: it runs inside a signal handler."""
-    tmp = tempfile.gettempdir()
-    try:
-        names = os.listdir(tmp)
-    except OSError:
-        return
-    for name in names:
-        m = re.search(_TEMP_PID, name) or (re.search(_TEMP_FMU_PID, name) if name.startswith("truckcab-") else None)
-        if m is not None and int(m.group(1)) == pid:
-            _remove(os.path.join(tmp, name))
+    for path, owner in list(_temp_entries(tempfile.gettempdir())):
+        if owner == pid:
+            _remove(path)
