@@ -12,6 +12,7 @@ ride's helper kills its parent, while it draws), or the test kills it from outsi
 The unit tests at the end check harness.lifetime's rules with faked os calls: a helper passes a
 signal only to the parent recorded at the fork and only while it is still its parent, and
 ends itself once it has been adopted (its parent replaced by PID 1)."""
+import inspect
 import os
 import signal
 import subprocess
@@ -24,10 +25,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 GONE_WITHIN = 2.0          # s: the issue's bound for every process of a killed command
 
-# (pid, start time) of every process of a process group, from /proc; shared by the test and the
-# hook in the child (exec'd in both)
-MEMBERS = r'''
-def group_members(pgid):
+def group_members(pgid: int) -> dict:
+    """{pid: start time} of every running (not zombie) process of process group ``pgid``, from /proc."""
     found = {}
     for d in os.listdir("/proc"):
         if not d.isdigit():
@@ -41,8 +40,9 @@ def group_members(pgid):
         if int(fields[2]) == pgid and fields[0] != "Z":
             found[int(d)] = int(fields[19])
     return found
-'''
-exec(MEMBERS)
+
+
+MEMBERS = "import os\n" + inspect.getsource(group_members)      # the same function in the child's hook
 
 HOOK = MEMBERS + r'''
 import os, signal, sys, time
