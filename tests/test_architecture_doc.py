@@ -31,16 +31,8 @@ def _tree_files():
     return out
 
 
-def _resolve(dotted: str):
-    """The object a dotted name means: a module of harness/fmu_src, or an attribute of one."""
-    parts = dotted.split(".")
-    if parts[0] not in ("harness", "fmu_src"):
-        for top in ("harness", "fmu_src"):
-            try:
-                return _resolve(f"{top}.{dotted}")
-            except (ImportError, AttributeError):
-                continue
-        raise AttributeError(dotted)
+def _lookup(parts):
+    """The object parts names: the longest importable module prefix, then attributes."""
     for i in range(len(parts), 0, -1):
         try:
             obj = importlib.import_module(".".join(parts[:i]))
@@ -49,11 +41,24 @@ def _resolve(dotted: str):
         for attr in parts[i:]:
             if attr.endswith("*"):
                 if not any(name.startswith(attr[:-1]) for name in dir(obj)):
-                    raise AttributeError(dotted)
+                    raise AttributeError(".".join(parts))
                 return obj
             obj = getattr(obj, attr)
         return obj
-    raise ImportError(dotted)
+    raise ImportError(".".join(parts))
+
+
+def _resolve(dotted: str):
+    """The object a dotted name means: in harness or fmu_src (`frequency.analyze` is
+    harness.frequency.analyze), else a library's (`subprocess.run`)."""
+    parts = dotted.split(".")
+    tops = [[]] if parts[0] in ("harness", "fmu_src") else [["harness"], ["fmu_src"], []]
+    for top in tops:
+        try:
+            return _lookup(top + parts)
+        except (ImportError, AttributeError):
+            continue
+    raise AttributeError(dotted)
 
 
 def test_the_tree_names_files_that_exist():
