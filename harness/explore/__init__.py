@@ -65,24 +65,53 @@ def warm(reading: str) -> None:
         c.plane_if_ready(sus, "paper", reading, 80.0)
 
 
-def _raise(signum, frame):
-    raise interrupts.Interrupted(signum)
+STOP_DEADLINE = 1.5       # s from SIGINT/SIGTERM to the process's end, whatever is still running
+
+
+def _stopper():
+    """The server's SIGINT/SIGTERM handler: the first signal raises Interrupted in the main
+    thread (serve_forever returns, the plane worker is killed, the server closed) and starts a
+    deadline: STOP_DEADLINE s later the process leaves with os._exit, whatever a thread still
+    does (a ride in the FMU, a request in a long update).  A second signal leaves at once.
+    Why a deadline: the clean path waits on threads and a worker process that a loaded machine
+    may hold for many seconds; the promise is that the server ends within 2 s, always."""
+    import os
+    import threading
+    fired = []
+
+    def leave(signum):
+        try:
+            os.write(2, b"truckcab: interrupted\n")
+        finally:
+            os._exit(128 + signum)
+
+    def handler(signum, frame):
+        if fired:
+            leave(signum)
+        fired.append(signum)
+        timer = threading.Timer(STOP_DEADLINE, leave, (signum,))
+        timer.daemon = True
+        timer.start()
+        raise interrupts.Interrupted(signum)
+    return handler
 
 
 def cli(args) -> int:
     server = make_server(args.host, args.port, args.reading)
-    host, port = server.server_address[:2]
-    shown = f"[{host}]" if ":" in host else host
-    print(f"truckcab explore: http://{shown}:{port}/  (reading {args.reading}; Ctrl-C stops)", flush=True)
-    warm(args.reading)
-    # the ride thread may sit in an interrupts.deferred() section: Ctrl-C stops the server anyway
-    previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # from here on Ctrl-C stops the server (also while warm() forks the plane worker, and while
+    # the ride thread sits in an interrupts.deferred() section)
+    handler = _stopper()
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
+        host, port = server.server_address[:2]
+        shown = f"[{host}]" if ":" in host else host
+        print(f"truckcab explore: http://{shown}:{port}/  (reading {args.reading}; Ctrl-C stops)", flush=True)
+        warm(args.reading)
         server.serve_forever()
     finally:
+        from harness.explore import compute as c
+        c.stop_front_worker()           # first: it is what a loaded machine makes slow to end
+        server.server_close()
         for sig, h in previous.items():
             signal.signal(sig, h)
-        server.server_close()
-        from harness.explore import compute as c
-        c.stop_front_worker()
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import tempfile
 import threading
 import time
@@ -47,8 +48,13 @@ FDP_EXPOSURES = ("8h", "1h")
 
 
 class DesignError(BadOption):
-    """A typed value the command line would refuse; str() is the command line's message
-    (a user's mistake: harness.errors.BadOption, so also a ValueError)."""
+    """Typed values the command line would refuse; str() is the command line's message, one
+    line per refused field (``messages``: those lines; a user's mistake: harness.errors.BadOption,
+    so also a ValueError)."""
+
+    def __init__(self, *messages: str):
+        super().__init__("\n".join(messages))
+        self.messages = list(messages)
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,12 @@ class Design:
         params = readings.params(self.reading, self.overrides)
         params["speed"] = self.speed_kmh * KMH
         return params
+
+    def label(self) -> str:
+        """The design in one short line, stamped on every result the page shows (page units)."""
+        vals = " ".join(f"{k} {to_page(k, v):.4g}" for k, v in self.values)
+        return (f"{self.suspension} · {vals} · {self.speed_kmh:g} km/h · road {self.road} · "
+                f"reading {self.reading}")
 
     def set_line(self) -> str:
         """The command that computes the same numbers."""
@@ -101,29 +113,45 @@ def parse_speed(text: object) -> float:
         raise DesignError(option_message("--speed-kmh", exc)) from None
 
 
+def parse_field(name: str, text: object) -> float:
+    """One typed variable (page units) as `--set NAME=VALUE` takes it, in SI, checked against
+    its range (tm.PARAMS); DesignError with the command line's message."""
+    text = str(text if text is not None else "").strip()
+    try:
+        si = parse_sets([f"{name}={text}"], tm.PARAM_BY_NAME)[name] * PAGE_SCALE   # '--set k5=abc: not a number'
+        check_set_ranges({name: si})
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    return si
+
+
 def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: object, road: str,
                  reading: str) -> Design:
     """The design from the page's typed values (page units; the speed in km/h, a number or its
     text) or DesignError with the message the command line gives for the same value (`--set
-    k5=...` in SI, `--speed-kmh`, `--suspension`, `--road`)."""
+    k5=...` in SI, `--speed-kmh`, `--suspension`, `--road`): one message for each refused
+    field, so that every bad field is named at once."""
     if suspension not in tm.SUSPENSION_TYPES:
         raise DesignError(f"--suspension {suspension!r}: use one of {', '.join(tm.SUSPENSION_TYPES)}")
+    bad = []
     if reading not in readings.READINGS:
-        raise DesignError(f"--reading {reading!r}: use one of {', '.join(readings.READINGS)}")
+        bad.append(f"--reading {reading!r}: use one of {', '.join(readings.READINGS)}")
     if road not in ROADS:
-        raise DesignError(f"--road {road!r}: use paper or iso8608:A..H")
-    speed = parse_speed(speed_kmh)
+        bad.append(f"--road {road!r}: use paper or iso8608:A..H")
+    try:
+        speed = parse_speed(speed_kmh)
+    except DesignError as exc:
+        bad += exc.messages
     values = []
     for name in design_variables(suspension):
-        text = str(texts.get(name, "")).strip()
         try:
-            page = parse_sets([f"{name}={text}"], tm.PARAM_BY_NAME)[name]   # '--set k5=abc: not a number'
-        except ValueError as exc:
-            raise DesignError(str(exc)) from None
-        values.append((name, page * PAGE_SCALE))
+            values.append((name, parse_field(name, texts.get(name, ""))))
+        except DesignError as exc:
+            bad += exc.messages
+    if bad:
+        raise DesignError(*bad)
     design = Design(suspension, tuple(values), speed, road, reading)
     try:                                                                       # as cli._params
-        check_set_ranges(dict(values))
         tm.check_parameters(design.params(), suspension)
     except ValueError as exc:
         raise DesignError(str(exc)) from None
@@ -133,6 +161,54 @@ def parse_design(texts: Mapping[str, object], suspension: str, speed_kmh: object
 def cli_message(message: str, command: str = "analyze") -> str:
     """The line the command line prints on stderr for this error."""
     return f"truckcab {command}: error: {message}"
+
+
+# ---------------------------------------------------------------------------
+# a newer change supersedes a pending one
+# ---------------------------------------------------------------------------
+# Under load an update can take seconds; the browser drops the answer of a superseded request,
+# but the server would still compute it, and a drag sends dozens.  Each page numbers its
+# design changes (a generation, made in the browser); the server drops an update whose
+# generation is older than the newest that page asked for, at entry and between its parts.
+
+
+class Generations:
+    """The newest design generation each page (a client id made in the browser) asked for."""
+
+    KEPT = 256                 # pages remembered (oldest out)
+
+    def __init__(self):
+        self._latest: Dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def ask(self, client: str, gen: int) -> bool:
+        """Note a request of generation ``gen``; False if the page already asked for a newer one."""
+        with self._lock:
+            latest = self._latest.pop(client, gen)
+            self._latest[client] = max(latest, gen)
+            while len(self._latest) > self.KEPT:
+                del self._latest[next(iter(self._latest))]
+            return gen >= latest
+
+    def superseded(self, client: str, gen: int) -> bool:
+        with self._lock:
+            return self._latest.get(client, gen) > gen
+
+
+TEST_DELAY_ENV = "TRUCKCAB_EXPLORE_TEST_DELAY"
+
+
+def pause_for_tests(superseded=lambda: False) -> None:
+    """For the tests only: TRUCKCAB_EXPLORE_TEST_DELAY seconds (unset: none) of wait in every
+    design update, as a loaded machine adds, so that a browser test can see the pending mark
+    and a superseded update dropped; the wait ends when ``superseded()`` says so."""
+    try:
+        delay = float(os.environ.get(TEST_DELAY_ENV) or 0.0)
+    except ValueError:
+        return
+    end = time.monotonic() + min(max(delay, 0.0), 60.0) if math.isfinite(delay) else 0.0
+    while time.monotonic() < end and not superseded():
+        time.sleep(0.02)
 
 
 @functools.lru_cache(maxsize=64)
@@ -267,6 +343,7 @@ _WANTED: Dict[FrontKey, None] = {}            # asked, not yet handed to the wor
 _FRONT_LOCK = threading.RLock()           # a done callback may run inside submit
 _front_worker = None                          # a concurrent.futures executor, made on first use
 _front_busy = False
+_stopping = False                             # the server is stopping: no new worker, no thread
 _REST = 0.0          # the worker's pause after each front point, as a fraction of its compute time
 
 
@@ -304,18 +381,27 @@ def start_front_worker() -> bool:
 
 
 def stop_front_worker() -> None:
-    global _front_worker
+    """End the plane worker at once (the server is stopping): its process killed, whatever it
+    is doing (computing, or blocked reading its pipe: it holds nothing to clean up), the
+    executor shut down without waiting, and no plane computed in a thread from now on."""
+    global _front_worker, _stopping
     with _FRONT_LOCK:
-        worker, _front_worker = _front_worker, None
+        worker, _front_worker, _stopping = _front_worker, None, True
         _WANTED.clear()
-    if worker is not None:
-        worker.shutdown(wait=True, cancel_futures=True)
+    if worker is None:
+        return
+    for proc in list((getattr(worker, "_processes", None) or {}).values()):   # no public kill before 3.14
+        try:
+            proc.kill()
+        except (OSError, ValueError, AttributeError):      # already gone, or a thread pool
+            pass
+    worker.shutdown(wait=False, cancel_futures=True)
 
 
 def _next_front() -> None:
     """Hand the most recently asked plane to the worker if it is idle (called under _FRONT_LOCK)."""
     global _front_worker, _front_busy
-    if _front_busy or not _WANTED:
+    if _front_busy or not _WANTED or _stopping:
         return
     key = next(reversed(_WANTED))
     del _WANTED[key]
@@ -337,7 +423,7 @@ def _front_done(key: FrontKey, fut) -> None:
     from concurrent.futures import BrokenExecutor
     with _FRONT_LOCK:
         _front_busy = False
-        if fut.cancelled():
+        if fut.cancelled() or _stopping:
             return
         if fut.exception() is None:
             _FRONTS[key] = fut.result()

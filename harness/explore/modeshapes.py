@@ -120,7 +120,7 @@ def plot_strip(model: tm.TruckModel, path, title: str = "") -> Path:
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 2.2 * rows), squeeze=False)
     rest = outline(model.params, np.zeros(tm.N_Q))
     for ax, ms in zip(axes.ravel(), shapes):
-        for name, (x, z) in rest.items():
+        for x, z in rest.values():
             ax.plot(x, z, color="0.8", lw=0.8)
         for name, (x, z) in outline(model.params, ms.shape).items():
             ax.plot(x, z, color="C3" if name == "cab" else "C0", lw=1.2)
