@@ -322,6 +322,10 @@ def _quiet(b, still=0.6, timeout=30.0):
     raise AssertionError("the page did not settle")
 
 
+def _speed_slider(b):
+    return float(b.find_element("css selector", "#speed [role=slider]").get_attribute("aria-valuenow"))
+
+
 def _type(b, name, text):
     from selenium.webdriver.common.keys import Keys
     el = b.find_element("id", f"input-{name}")
@@ -395,11 +399,15 @@ def test_page_in_the_browser(server, browser, tmp_path):
     assert np.allclose(drawn[0], fd * 1e3, rtol=1e-12) and np.allclose(drawn[1], fa, rtol=1e-12)
     # a bad speed: the CLI's message, the last valid design kept
     before = _snapshot(b)
+    slider_at = _speed_slider(b)
     _type(b, "speed", "250")
     msg = _wait(lambda: b.find_element("id", "message").text, what="the speed's error message")
     want = cli("analyze", "--out", str(tmp_path / "bad"), "--speed-kmh", "250", check=False).stderr.strip()
     assert msg.splitlines()[0] == want
     assert _snapshot(b) == before
+    # the slider stays where the last good speed put it, the box keeps the refused text
+    assert _speed_slider(b) == slider_at and b.find_element("id", "input-speed").get_attribute("value") == "250"
+    assert "not updated" in _wait(lambda: b.find_element("id", "pending-metrics").text, what="the refused mark")
     _type(b, "speed", "80")
     _wait(lambda: not b.find_element("id", "message").text, what="the message to clear")
     _settled(b, before)
@@ -428,14 +436,26 @@ def test_page_in_the_browser(server, browser, tmp_path):
 
     # a bad value: the CLI's message, the last valid design kept
     before = _snapshot(b)
+    c6_slider = b.find_element("css selector", "#slider-c6 [role=slider]").get_attribute("aria-valuenow")
     _type(b, "c6", "-2")
     msg = _wait(lambda: b.find_element("id", "message").text, what="the error message")
     want = cli("analyze", "--out", str(tmp_path / "bad"), "--suspension", "eic", "--set", "c6=-2000",
                check=False).stderr.strip()
     assert msg.splitlines()[0] == want
     assert _snapshot(b) == before
+    # two bad fields: both messages, each the command line's; neither slider moves
+    _type(b, "k55", "abc")
+    msg = _wait(lambda: "k55" in b.find_element("id", "message").text and b.find_element("id", "message").text,
+                what="the second message")
+    for item in ("c6=-2000", "k55=abc"):
+        want = cli("analyze", "--out", str(tmp_path / "bad"), "--suspension", "eic", "--set", item,
+                   check=False).stderr.strip()
+        assert want in msg.splitlines()
+    assert b.find_element("css selector", "#slider-c6 [role=slider]").get_attribute("aria-valuenow") == c6_slider
+    assert b.find_element("id", "input-c6").get_attribute("value") == "-2"
     b.save_screenshot(str(tmp_path / "page_bad_value.png"))
     _type(b, "c6", "5.8")
+    _type(b, "k55", "1720")
     _wait(lambda: not b.find_element("id", "message").text, what="the message to clear")
 
     # the time-domain ride: progress, then its plot
@@ -472,3 +492,327 @@ def test_preset_sets_the_table3_design(server, browser, tmp_path):
     assert b.find_element("id", "input-k55").get_attribute("value") == "1420"
     _assert_matches(b, tmp_path, "--suspension", "ecd", "--set", "k5=58e3", "--set", "k6=80.4e3", "--set",
                     "c5=7.14e3", "--set", "c6=7.1e3", "--set", "k55=1420e3", "--set", "k66=852e3")
+
+
+# ---------------------------------------------------------------------------
+# never a stale design: a slowed server (TRUCKCAB_EXPLORE_TEST_DELAY, as a loaded machine)
+# ---------------------------------------------------------------------------
+
+
+def _start_server(extra_env=None, *args):
+    p = subprocess.Popen([sys.executable, "-m", "harness.cli", "explore", "--port", "0", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**ENV, **(extra_env or {})},
+                         cwd=ROOT)
+    line = p.stdout.readline()
+    m = re.match(r"truckcab explore: (http://127\.0\.0\.1:\d+/) ", line)
+    if not m:
+        p.kill()
+        raise AssertionError(f"no address printed: {line!r} {p.stderr.read()}")
+    return p, m.group(1)
+
+
+def _stop(p):
+    if p.poll() is None:
+        p.terminate()
+    try:
+        return p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()
+
+
+SLOW = 4.0        # s each design update waits in the slowed server
+
+
+@pytest.fixture(scope="module")
+def slow_server():
+    pytest.importorskip("dash", reason="the [explore] extra (dash) is not installed")
+    p, url = _start_server({"TRUCKCAB_EXPLORE_TEST_DELAY": str(SLOW)})
+    yield url
+    _stop(p)
+
+
+@pytest.mark.slow
+def test_pending_mark_and_the_ride_of_the_design_on_screen(slow_server, browser, tmp_path):
+    """Under a slowed update: the moment a control changes, every result panel says it is
+    updating and still names the old design; "run ride" pressed then rides the design on
+    screen (its result names it, its metrics are `truckcab ride`'s for it, not the baseline's);
+    when the update comes the panels name the new design and the mark goes."""
+    b = browser
+    b.get(slow_server)
+    _settled(b)
+    _wait(lambda: not b.find_element("id", "pending-metrics").text, what="the first update")
+    assert "conventional" in b.find_element("id", "stamp-metrics").text
+    before = _snapshot(b)
+    b.find_element("css selector", "#suspension input[value='eic']").click()
+    _type(b, "c5", "4.5")
+    t0 = time.monotonic()
+    for panel in ("metrics", "tradeoff", "psd", "modes", "setline"):
+        assert "updating" in _wait(lambda p=panel: b.find_element("id", f"pending-{p}").text, timeout=2.0,
+                                   what=f"the pending mark on {panel}")
+    assert b.find_element("id", "stamp-metrics").text.startswith("design: conventional")
+    assert _snapshot(b) == before                          # the old numbers, still named as the old design
+    b.find_element("id", "ride-duration").send_keys("\b\b6")
+    b.find_element("id", "ride-run").click()               # while the update is pending
+    assert time.monotonic() - t0 < SLOW                    # (the mark was seen before the update could come)
+    named = _wait(lambda: b.find_element("id", "ride-design").text, timeout=180, what="the ride's result")
+    assert named.startswith("design: eic") and "c5 4.5" in named
+    want = json.loads(cli("ride", "--suspension", "eic", "--set", "c5=4500", "--road", c_ride_road(), "--duration",
+                          "6", "--json", "--out", str(tmp_path / "r")).stdout)["metrics"]
+    cells = b.find_elements("css selector", "#ride-metrics td")
+    shown = {cells[i].text: float(cells[i + 1].text) for i in range(0, len(cells), 3)}
+    from harness import frequency
+    az = shown[frequency.METRIC_DESCRIPTIONS["az_wk_rms"]]
+    assert az == pytest.approx(want["az_wk_rms"], rel=1e-3)
+    assert shown[frequency.METRIC_DESCRIPTIONS["defl_front_rms"]] == pytest.approx(want["defl_front_rms"] * 1e3,
+                                                                                    rel=1e-3)
+    base = json.loads(cli("ride", "--road", c_ride_road(), "--duration", "6", "--json", "--out",
+                          str(tmp_path / "b")).stdout)["metrics"]
+    assert abs(az / base["az_wk_rms"] - 1) > 0.01                 # not the baseline's ride
+    # the update arrives: the new design named, no mark
+    _wait(lambda: b.find_element("id", "stamp-metrics").text.startswith("design: eic"), timeout=60,
+          what="the EIC design's numbers")
+    assert "c5 4.5" in b.find_element("id", "stamp-psd").text
+    _wait(lambda: not b.find_element("id", "pending-metrics").text, what="the mark to go")
+    _assert_matches(b, tmp_path, "--suspension", "eic", "--set", "c5=4500")
+    b.save_screenshot(str(tmp_path / "page_pending.png"))
+
+
+def c_ride_road():
+    from harness.explore import compute as c
+    return c.RIDE_DEFAULT_ROAD
+
+
+def test_a_newer_design_drops_the_pending_update(monkeypatch):
+    """In the server: an update superseded by a newer one from the same page stops waiting and
+    answers 204 (nothing computed); an older generation arriving late is dropped at once."""
+    pytest.importorskip("dash")
+    import threading
+    from harness.explore.app import make_app
+    monkeypatch.setenv("TRUCKCAB_EXPLORE_TEST_DELAY", "20")
+    client = make_app().server.test_client()
+    deps = client.get("/_dash-dependencies").get_json()
+    main = next(d for d in deps if "metric-az_wk_rms.children" in d["output"])
+    got = {}
+
+    def post(gen, key):
+        t0 = time.monotonic()
+        r = client.post("/_dash-update-component", json=_body(main, {"wanted.data": _wanted(gen)}, ["wanted.data"]))
+        got[key] = (r.status_code, time.monotonic() - t0)
+    first = threading.Thread(target=post, args=(1, "first"))
+    first.start()
+    time.sleep(0.5)
+    monkeypatch.setenv("TRUCKCAB_EXPLORE_TEST_DELAY", "0")
+    post(2, "second")
+    first.join(10)
+    assert got["first"][0] == 204 and got["first"][1] < 5          # dropped, long before its 20 s
+    assert got["second"][0] == 200
+    post(1, "late")
+    assert got["late"][0] == 204
+
+
+def _wanted(gen=1, **over):
+    texts = {n: f"{tm.DEFAULTS[n] / 1e3:.4g}" for n in ("k5", "k6", "c5", "c6", "k55", "k66")}
+    return {"client": "test", "gen": gen, "suspension": "conventional", "texts": texts, "speed": "80",
+            "road": "paper", "reading": "stated", **over}
+
+
+def _outputs(dep):
+    spec = dep["output"]
+    parts = spec[2:-2].split("...") if spec.startswith("..") else [spec]
+    return [{"id": p.rsplit(".", 1)[0], "property": p.rsplit(".", 1)[1]} for p in parts]
+
+
+def _body(dep, values, changed):
+    """A /_dash-update-component body as Dash's renderer sends it."""
+    def vals(items):
+        return [{"id": i["id"], "property": i["property"], "value": values.get(f"{i['id']}.{i['property']}")}
+                for i in items]
+    outs = _outputs(dep)
+    return {"output": dep["output"], "outputs": outs if dep["output"].startswith("..") else outs[0],
+            "inputs": vals(dep["inputs"]), "state": vals(dep["state"]), "changedPropIds": changed}
+
+
+def test_modes_table_keeps_real_poles_apart():
+    """EIC's over-damped real poles are not listed as modes (no zeta = 1 rows): they are named
+    apart, with time constants 1/|lambda|."""
+    pytest.importorskip("dash")
+    from harness.explore import app, modeshapes
+    model = tm.build_model({}, "eic")
+    every = modeshapes.mode_shapes(model, include_internal=True)
+    rows = app._modes_table(every)
+    modes = [r for r in rows[1:] if len(r.children) == 3]
+    real = [m for m in tm.damped_modes(model) if m.damping_ratio >= 1.0]
+    assert real and len(modes) == len(tm.damped_modes(model)) - len(real)
+    assert all(float(r.children[1].children) < 1.0 for r in modes)
+    note = rows[-1].children.children
+    assert note.startswith(f"and {len(real)} real poles")
+    lam = np.linalg.eigvals(model.A)
+    tau_ms = sorted(1e3 / abs(x) for x in lam if abs(x.imag) < 1e-9)
+    assert f"{tau_ms[-1]:.3g} ms" in note
+
+
+def test_ride_metrics_have_units():
+    """The ride's table: the metrics' words and units (mm for deflections), not raw keys."""
+    pytest.importorskip("dash")
+    from harness import frequency
+    from harness.explore import app, compute as c
+    job = c.RideJob(c.Design(), "paper", 10.0)
+    job.metrics = {"az_wk_rms": 0.5, "defl_front_rms": 0.004, "az_vdv": 1.2}
+    rows = app._ride_table(job).children
+    cells = [[td.children for td in r.children] for r in rows]
+    assert cells[0] == [frequency.METRIC_DESCRIPTIONS["az_wk_rms"], "0.5", "m/s²"]
+    assert cells[1] == [frequency.METRIC_DESCRIPTIONS["defl_front_rms"], "4", "mm"]
+    assert cells[2][2] == "m/s^1.75"
+
+
+# ---------------------------------------------------------------------------
+# crafted requests (issue 29, section 2): 400/404, one line at most, never a traceback
+# ---------------------------------------------------------------------------
+
+
+def _crafted(deps):
+    """(what, method, path, body bytes, headers, expected status) of crafted requests."""
+    main = next(d for d in deps if "metric-az_wk_rms.children" in d["output"])
+    ride = next(d for d in deps if d["output"].startswith("..ride-job.data"))
+    poll = next(d for d in deps if "ride-progress.value" in d["output"])
+    csv = next(d for d in deps if d["output"] == "download-csv.data")
+    js = {"Content-Type": "application/json"}
+
+    def upd(dep, values, changed=(), **over):
+        return json.dumps({**_body(dep, values, list(changed)), **over}).encode()
+    good = {"wanted.data": _wanted(), "mode-select.value": 0, "front-interval.n_intervals": 1}
+    cases = [
+        ("not JSON", b"{", 400), ("JSON array", b"[]", 400), ("a number", b"3", 400), ("empty", b"", 400),
+        ("deep nesting", b"[" * 100000 + b"]" * 100000, 400),
+        ("unknown output", upd(main, good, output="nope.children"), 400),
+        ("clientside callback", upd(main, good, output="wanted.data"), 400),
+        ("inputs missing", upd(main, good, inputs=[]), 400),
+        ("inputs not a list", upd(main, good, inputs="x"), 400),
+        ("an input renamed", upd(main, good, inputs=[{"id": "x", "property": "y", "value": 1}] * 3), 400),
+        ("unknown key", upd(main, good, streamDownlink={"from": 0}), 400),
+        ("changedPropIds foreign", upd(main, good, ["ride-job.data"]), 400),
+        ("outputs short", upd(main, good, outputs=[]), 400),
+        ("wanted a string", upd(main, {**good, "wanted.data": "x"}), 400),
+        ("wanted keys missing", upd(main, {**good, "wanted.data": {"gen": 1}}), 400),
+        ("wanted gen negative", upd(main, {**good, "wanted.data": _wanted(-1)}), 400),
+        ("wanted gen huge", upd(main, {**good, "wanted.data": _wanted(10 ** 30)}), 400),
+        ("wanted texts a list", upd(main, {**good, "wanted.data": _wanted(texts=[1, 2])}), 400),
+        ("wanted text huge", upd(main, {**good, "wanted.data": _wanted(speed="9" * 10000)}), 400),
+        ("wanted suspension unknown", upd(main, {**good, "wanted.data": _wanted(suspension="x")}), 400),
+        ("wanted road unknown", upd(main, {**good, "wanted.data": _wanted(road="csv:/etc/passwd")}), 400),
+        ("wanted client odd", upd(main, {**good, "wanted.data": _wanted(client="../x")}), 400),
+        ("mode index a string", upd(main, {**good, "mode-select.value": "0"}), 400),
+        ("n_intervals NaN", upd(main, good).replace(b'"front-interval", "property": "n_intervals", "value": 1',
+                                                     b'"front-interval", "property": "n_intervals", "value": NaN'),
+         400),
+        ("ride clicks a dict", upd(ride, {"ride-run.n_clicks": {}, "wanted.data": _wanted()}), 400),
+        ("ride road a list", upd(ride, {"ride-run.n_clicks": 1, "wanted.data": _wanted(), "ride-road.value": [1]}),
+         400),
+        ("ride job id odd", upd(poll, {"ride-interval.n_intervals": 1, "ride-job.data": {"a": 1}}), 400),
+        ("ride job id path", upd(csv, {"btn-csv.n_clicks": 1, "ride-job.data": "../../etc"}), 400),
+        ("gzip not gzip", b"garbage", 400),
+    ]
+    out = [(w, "POST", "/_dash-update-component", body, {**js, **({"Content-Encoding": "gzip"}
+                                                                  if w.startswith("gzip") else {})}, st)
+           for w, body, st in cases]
+    out += [("bad typed values: the page's message", "POST", "/_dash-update-component",
+             upd(main, {**good, "wanted.data": _wanted(speed="abc")}, ["wanted.data"]), js, 200),
+            ("an unknown ride job", "POST", "/_dash-update-component",
+             upd(poll, {"ride-interval.n_intervals": 1, "ride-job.data": "0123456789ab"}), js, 200)]
+    out += [(f"suite {p}", "GET", p, None, {}, 404) for p in (
+        "/_dash-component-suites/nope/x.js", "/_dash-component-suites/dash/nope.js",
+        "/_dash-component-suites/os/../../etc/passwd",
+        "/_dash-component-suites/dash/dash-renderer/build/x.v1m1.min.js")]
+    return out
+
+
+@pytest.mark.slow
+def test_crafted_requests_get_400_and_one_line(tmp_path):
+    """A server started here on 127.0.0.1 answers each crafted request with 400 (404 for an
+    unknown file), the page's own message where the values are a user's; its stderr has no
+    traceback and at most one line per refused request; it keeps serving."""
+    pytest.importorskip("dash")
+    import http.client
+    p, url = _start_server()
+    try:
+        host, port = re.match(r"http://([\d.]+):(\d+)/", url).groups()
+        conn = http.client.HTTPConnection(host, int(port), timeout=60)
+        conn.request("GET", "/_dash-dependencies")
+        deps = json.loads(conn.getresponse().read())
+        cases = _crafted(deps)
+        for what, method, path, body, headers, want in cases:
+            conn.request(method, path, body, headers)
+            r = conn.getresponse()
+            data = r.read()
+            assert r.status == want, (what, r.status, data[:200])
+            if what.startswith("bad typed"):
+                assert b"--speed-kmh abc" in data
+        conn.request("GET", "/")
+        assert b"TruckCab explore" in conn.getresponse().read()
+    finally:
+        out, err = _stop(p)
+    refused = sum(want >= 400 for *_, want in cases)
+    assert "Traceback" not in err and "internal error" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.strip() and ln != "truckcab: interrupted"]   # the terminate
+    assert len([ln for ln in lines if ln.startswith("truckcab explore: ")]) <= refused
+    assert all(ln.startswith("truckcab explore: ") for ln in lines), lines
+
+
+# ---------------------------------------------------------------------------
+# Ctrl-C and SIGTERM: the server and its plane worker end within 2 s, whatever they do
+# ---------------------------------------------------------------------------
+
+
+def _children(pid):
+    try:
+        return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _cpu(pid):
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def _gone(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except OSError:
+        return True
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, when", [("SIGINT", "computing"), ("SIGTERM", "computing"), ("SIGINT", "idle")])
+def test_signal_ends_server_and_worker_within_2s(sig, when):
+    """SIGINT or SIGTERM while the plane worker computes the start's Pareto fronts (its CPU
+    time rising), or once it is idle (blocked reading its pipe): the server exits with
+    128 + signal and the worker is gone, both within 2 s."""
+    pytest.importorskip("dash")
+    import signal as sg
+    p, url = _start_server()
+    try:
+        worker = _wait(lambda: _children(p.pid), timeout=30, what="the plane worker")[0]
+        c0 = _cpu(worker)
+        if when == "computing":
+            _wait(lambda: _cpu(worker) > c0, timeout=30, what="the worker computing")
+        else:                   # the start's planes done: the worker's CPU time stays put for 2 s
+            t0 = time.monotonic()
+            last, since = _cpu(worker), time.monotonic()
+            while time.monotonic() - since < 2.0:
+                assert time.monotonic() - t0 < 120, "the worker never went idle"
+                time.sleep(0.1)
+                if _cpu(worker) != last:
+                    last, since = _cpu(worker), time.monotonic()
+        t0 = time.monotonic()
+        p.send_signal(getattr(sg, sig))
+        try:
+            p.wait(2.0)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the server still runs 2 s after {sig}") from None
+        _wait(lambda: _gone(worker), timeout=max(0.05, 2.0 - (time.monotonic() - t0)), what="the worker to end")
+        assert time.monotonic() - t0 < 2.0
+        assert p.returncode == 128 + getattr(sg, sig)
+    finally:
+        _stop(p)

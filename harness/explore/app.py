@@ -130,6 +130,7 @@ def layout(reading: str):
                          style={"color": "#b00020", "whiteSpace": "pre-wrap", "minHeight": "1em"}),
                 html.Div(style=_BOX, children=[
                     html.B("downloads (the design on screen)"), html.Br(),
+                    html.Span(id="pending-setline", style={"display": "none"}),
                     html.Button("design (--set line)", id="btn-design"), " ",
                     html.Button("study (TOML)", id="btn-toml"),
                     html.Pre(id="set-line", style={"whiteSpace": "pre-wrap", "fontSize": "11px", "margin": "6px 0"}),
