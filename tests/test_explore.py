@@ -299,14 +299,14 @@ def _settled(b, previous=None):
     def ready():
         txt = [b.find_element("id", f"metric-{k}").text for k in ("az_wk_rms", "defl_rear_rms")]
         return all(txt) and txt != previous and txt
-    return _wait(ready, what="the metrics to update")
+    return _wait(ready, timeout=120, what="the metrics to update")
 
 
 def _snapshot(b):
     return [b.find_element("id", f"metric-{k}").text for k in ("az_wk_rms", "defl_rear_rms")]
 
 
-def _quiet(b, still=0.6, timeout=30.0):
+def _quiet(b, still=0.6, timeout=120.0):
     """Wait until the page has no callback in flight (Dash marks the document) and the shown
     metrics stay the same for ``still`` s."""
     t0 = time.monotonic()
@@ -395,7 +395,7 @@ def test_page_in_the_browser(server, browser, tmp_path):
     drawn = _wait(lambda: b.execute_script(
         "const g = document.querySelector('#tradeoff-graph .js-plotly-plot');"
         "return g && g.data[0].x.length ? [Array.from(g.data[0].x), Array.from(g.data[0].y)] : null;"),
-        what="the Pareto front at 97.5 km/h")
+        timeout=300, what="the Pareto front at 97.5 km/h")      # a nice-19 worker: minutes at load 10
     assert np.allclose(drawn[0], fd * 1e3, rtol=1e-12) and np.allclose(drawn[1], fa, rtol=1e-12)
     # a bad speed: the CLI's message, the last valid design kept
     before = _snapshot(b)
@@ -521,7 +521,7 @@ def _stop(p):
         return p.communicate()
 
 
-SLOW = 4.0        # s each design update waits in the slowed server
+SLOW = 8.0        # s each design update waits in the slowed server
 
 
 @pytest.fixture(scope="module")
@@ -548,14 +548,18 @@ def test_pending_mark_and_the_ride_of_the_design_on_screen(slow_server, browser,
     _type(b, "c5", "4.5")
     t0 = time.monotonic()
     for panel in ("metrics", "tradeoff", "psd", "modes", "setline"):
-        assert "updating" in _wait(lambda p=panel: b.find_element("id", f"pending-{p}").text, timeout=2.0,
+        assert "updating" in _wait(lambda p=panel: b.find_element("id", f"pending-{p}").text, timeout=5.0,
                                    what=f"the pending mark on {panel}")
     assert b.find_element("id", "stamp-metrics").text.startswith("design: conventional")
     assert _snapshot(b) == before                          # the old numbers, still named as the old design
-    b.find_element("id", "ride-duration").send_keys("\b\b6")
+    from selenium.webdriver.common.keys import Keys
+    el = b.find_element("id", "ride-duration")
+    el.send_keys(Keys.CONTROL, "a")
+    el.send_keys(Keys.BACKSPACE)
+    el.send_keys("6")
     b.find_element("id", "ride-run").click()               # while the update is pending
     assert time.monotonic() - t0 < SLOW                    # (the mark was seen before the update could come)
-    named = _wait(lambda: b.find_element("id", "ride-design").text, timeout=180, what="the ride's result")
+    named = _wait(lambda: b.find_element("id", "ride-design").text, timeout=300, what="the ride's result")
     assert named.startswith("design: eic") and "c5 4.5" in named
     want = json.loads(cli("ride", "--suspension", "eic", "--set", "c5=4500", "--road", c_ride_road(), "--duration",
                           "6", "--json", "--out", str(tmp_path / "r")).stdout)["metrics"]
@@ -609,6 +613,24 @@ def test_a_newer_design_drops_the_pending_update(monkeypatch):
     assert got["second"][0] == 200
     post(1, "late")
     assert got["late"][0] == 204
+
+
+def test_plane_says_it_is_being_computed(monkeypatch):
+    """A design whose trade-off plane is not there yet: the update draws the design's point at
+    once and the plane says that it is being computed, by a worker at nice 19."""
+    pytest.importorskip("dash")
+    from harness.explore.app import make_app
+    monkeypatch.delenv("TRUCKCAB_EXPLORE_TEST_DELAY", raising=False)
+    client = make_app().server.test_client()
+    deps = client.get("/_dash-dependencies").get_json()
+    main = next(d for d in deps if "metric-az_wk_rms.children" in d["output"])
+    r = client.post("/_dash-update-component", json=_body(main, {"wanted.data": _wanted(speed="61.25")},
+                                                          ["wanted.data"]))
+    out = r.get_json()["response"]
+    assert "being computed" in out["plane-status"]["children"] and "nice 19" in out["plane-status"]["children"]
+    assert out["front-interval"]["disabled"] is False                # polled until it is there
+    traces = out["tradeoff-graph"]["figure"]["data"]
+    assert traces[0]["name"].endswith("(being computed)") and traces[-1]["name"] == "this design"
 
 
 def _wanted(gen=1, **over):

@@ -432,10 +432,15 @@ def _browser_callbacks(app: Dash) -> None:
         [Input("suspension", "value")] + [Input(f"input-{n}", "value") for n in variables] +
         [Input("input-speed", "value"), Input("road", "value"), Input("reading", "value")],
         State("wanted", "data"))
-    app.clientside_callback(
-        _PENDING_JS % {"style": json.dumps(_PENDING), "n": len(PENDING_MARKS)},
-        [o for p in PENDING_MARKS for o in (Output(f"pending-{p}", "children"), Output(f"pending-{p}", "style"))],
-        Input("wanted", "data"), Input("shown", "data"))
+    # two callbacks, not one of both inputs: Dash holds a callback whose input is the output of a
+    # request in flight (shown), and the mark is wanted exactly then
+    pending = _PENDING_JS % {"style": json.dumps(_PENDING), "n": len(PENDING_MARKS)}
+    marks = [(f"pending-{p}", prop) for p in PENDING_MARKS for prop in ("children", "style")]
+    app.clientside_callback(pending, [Output(i, prop) for i, prop in marks], Input("wanted", "data"),
+                            State("shown", "data"))
+    app.clientside_callback(pending.replace("function(wanted, shown)", "function(shown, wanted)"),
+                            [Output(i, prop, allow_duplicate=True) for i, prop in marks], Input("shown", "data"),
+                            State("wanted", "data"), prevent_initial_call=True)
 
 
 def _design_of(wanted: dict) -> c.Design:
