@@ -6,8 +6,8 @@ Starts `truckcab explore --port 0` in its own process (as a user would), loads t
 callback graph (/_dash-dependencies) and sends, as the browser's Dash renderer does, one
 POST /_dash-update-component per design change: ``--changes`` changes in a row of k5 (a
 typed value, the main callback: metrics, PSD, trade-off, modes and mode shape) and as many
-slider moves (the slider-to-typed-value callback the browser calls first when a slider
-moves; a slider move costs both, and is timed as their sum too).  Then 22 speed slider moves
+slider moves (the slider-to-typed-value callback runs in the browser since issue 30, so it
+costs no request and is timed as 0; a slider move is then the design change alone).  Then 22 speed slider moves
 (both callbacks; each a new speed, so a new trade-off plane, which the server's worker process
 computes while the page shows the design: the poll that draws the plane, as the page's
 front-interval sends it every 150 ms, is timed from the last move).  Each request's latency is
@@ -60,13 +60,33 @@ def outputs_of(dep):
     return [{"id": p.rsplit(".", 1)[0], "property": p.rsplit(".", 1)[1]} for p in parts]
 
 
+GEN = [0]
+
+
+def wanted(values):
+    """The page's numbered design (the ``wanted`` store the browser makes from the controls)."""
+    names = ("k5", "k6", "c5", "c6", "k55", "k66")
+    return {"client": "bench", "gen": GEN[0], "suspension": values["suspension.value"],
+            "texts": {n: values[f"input-{n}.value"] for n in names}, "speed": values["input-speed.value"],
+            "road": values["road.value"], "reading": values["reading.value"]}
+
+
 def request(dep, values, changed):
-    """A /_dash-update-component body: values {"id.prop": value} for the dependency's inputs."""
+    """A /_dash-update-component body: values {"id.prop": value} for the dependency's inputs
+    (the design update's input is the ``wanted`` design made from the controls' values: a new
+    generation for each change, the same for a plane poll)."""
+    if any(i["id"] == "wanted" for i in dep["inputs"]):
+        poll = changed == ["front-interval.n_intervals"]
+        GEN[0] += not poll
+        values = {**values, "wanted.data": wanted(values)}
+        changed = changed if poll else ["wanted.data"]
     ins = [{"id": i["id"], "property": i["property"], "value": values[f"{i['id']}.{i['property']}"]}
            for i in dep["inputs"]]
     st = [{"id": s["id"], "property": s["property"], "value": values.get(f"{s['id']}.{s['property']}")}
           for s in dep["state"]]
     outs = outputs_of(dep)
+    if dep.get("clientside_function"):
+        return None
     return json.dumps({"output": dep["output"], "outputs": outs if len(outs) > 1 or dep["output"].startswith("..")
                        else outs[0], "inputs": ins, "state": st, "changedPropIds": changed}).encode()
 
@@ -78,6 +98,10 @@ def server_cpu(pid):
 
 
 def post(conn, body):
+    """(seconds, status, body) of one update; a callback the browser runs itself (clientside,
+    e.g. the slider's typed value) costs no request: (0, 200, b"")."""
+    if body is None:
+        return 0.0, 200, b""
     t0 = time.perf_counter()
     conn.request("POST", "/_dash-update-component", body, {"Content-Type": "application/json"})
     r = conn.getresponse()
