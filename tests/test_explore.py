@@ -837,4 +837,5 @@ def test_signal_ends_server_and_worker_within_2s(sig, when):
         assert time.monotonic() - t0 < 2.0
         assert p.returncode == 128 + getattr(sg, sig)
     finally:
-        _stop(p)
+        _, err = _stop(p)
+    assert err == "truckcab: interrupted\n"          # one line, said once

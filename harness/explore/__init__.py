@@ -57,7 +57,11 @@ def warm(reading: str) -> None:
     gc.freeze() after a gc.collect() moves them out of the collector's sight; done before the
     fork, the worker shares those pages instead of copying them."""
     import gc
+    from harness import errors
     from harness.explore import compute as c
+    # resolved now, not when Ctrl-C unwinds through the command line's `except errors.USER_ERRORS`
+    # (its first use imports fmu_src.cab_control and scipy.signal: > 1.5 s at load 8, measured)
+    _ = errors.USER_ERRORS
     gc.collect()
     gc.freeze()
     c.start_front_worker()
@@ -81,7 +85,8 @@ def _stopper():
 
     def leave(signum):
         try:
-            os.write(2, b"truckcab: interrupted\n")
+            if not handler.said:           # the command line has not said it yet
+                os.write(2, b"truckcab: interrupted\n")
         finally:
             os._exit(128 + signum)
 
@@ -93,6 +98,7 @@ def _stopper():
         timer.daemon = True
         timer.start()
         raise interrupts.Interrupted(signum)
+    handler.said = False          # set once the cleanup is done: the command line prints the line next
     return handler
 
 
@@ -114,4 +120,5 @@ def cli(args) -> int:
         server.server_close()
         for sig, h in previous.items():
             signal.signal(sig, h)
+        handler.said = True
     return 0
