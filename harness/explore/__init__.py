@@ -57,7 +57,11 @@ def warm(reading: str) -> None:
     gc.freeze() after a gc.collect() moves them out of the collector's sight; done before the
     fork, the worker shares those pages instead of copying them."""
     import gc
+    from harness import errors
     from harness.explore import compute as c
+    # resolved now, not when Ctrl-C unwinds through the command line's `except errors.USER_ERRORS`
+    # (its first use imports fmu_src.cab_control and scipy.signal: > 1.5 s at load 8, measured)
+    _ = errors.USER_ERRORS
     gc.collect()
     gc.freeze()
     c.start_front_worker()
@@ -65,24 +69,56 @@ def warm(reading: str) -> None:
         c.plane_if_ready(sus, "paper", reading, 80.0)
 
 
-def _raise(signum, frame):
-    raise interrupts.Interrupted(signum)
+STOP_DEADLINE = 1.5       # s from SIGINT/SIGTERM to the process's end, whatever is still running
+
+
+def _stopper():
+    """The server's SIGINT/SIGTERM handler: the first signal raises Interrupted in the main
+    thread (serve_forever returns, the plane worker is killed, the server closed) and starts a
+    deadline: STOP_DEADLINE s later the process leaves with os._exit, whatever a thread still
+    does (a ride in the FMU, a request in a long update).  A second signal leaves at once.
+    Why a deadline: the clean path waits on threads and a worker process that a loaded machine
+    may hold for many seconds; the promise is that the server ends within 2 s, always."""
+    import os
+    import threading
+    fired = []
+
+    def leave(signum):
+        try:
+            if not handler.said:           # the command line has not said it yet
+                os.write(2, b"truckcab: interrupted\n")
+        finally:
+            os._exit(128 + signum)
+
+    def handler(signum, frame):
+        if fired:
+            leave(signum)
+        fired.append(signum)
+        timer = threading.Timer(STOP_DEADLINE, leave, (signum,))
+        timer.daemon = True
+        timer.start()
+        raise interrupts.Interrupted(signum)
+    handler.said = False          # set once the cleanup is done: the command line prints the line next
+    return handler
 
 
 def cli(args) -> int:
     server = make_server(args.host, args.port, args.reading)
-    host, port = server.server_address[:2]
-    shown = f"[{host}]" if ":" in host else host
-    print(f"truckcab explore: http://{shown}:{port}/  (reading {args.reading}; Ctrl-C stops)", flush=True)
-    warm(args.reading)
-    # the ride thread may sit in an interrupts.deferred() section: Ctrl-C stops the server anyway
-    previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # from here on Ctrl-C stops the server (also while warm() forks the plane worker, and while
+    # the ride thread sits in an interrupts.deferred() section)
+    handler = _stopper()
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
+        host, port = server.server_address[:2]
+        shown = f"[{host}]" if ":" in host else host
+        print(f"truckcab explore: http://{shown}:{port}/  (reading {args.reading}; Ctrl-C stops)", flush=True)
+        warm(args.reading)
         server.serve_forever()
     finally:
+        from harness.explore import compute as c
+        c.stop_front_worker()           # first: it is what a loaded machine makes slow to end
+        server.server_close()
         for sig, h in previous.items():
             signal.signal(sig, h)
-        server.server_close()
-        from harness.explore import compute as c
-        c.stop_front_worker()
+        handler.said = True
     return 0
