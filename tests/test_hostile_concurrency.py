@@ -110,6 +110,7 @@ def _dead_pid():
     return p.pid
 
 
+@pytest.mark.slow
 def test_each_run_cleans_what_dead_runs_left_and_never_a_live_runs_files(tmp_path):
     import os
     import subprocess as sp
