@@ -389,9 +389,10 @@ def _install(staged: Path, target: Path) -> None:
 
 
 def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,
-          with_road: bool = True, with_fmi3: bool = True) -> Path:
+          with_road: bool = True, with_fmi3: bool = True, with_native: bool = True) -> Path:
     """Build TruckCab.fmu (and RoadProfile.fmu, CabController.fmu beside it, and with
-    with_fmi3 their FMI 3.0 twins in fmi3/ beside them); returns TruckCab's path.
+    with_fmi3 their FMI 3.0 twins in fmi3/ beside them; with with_native the native FMUs
+    native/TruckCab.fmu and native/fmi3/TruckCab.fmu, harness/native.py); returns TruckCab's path.
     Each FMU is assembled in a temporary folder and moved into place, so an
     interrupted build never leaves a half-written FMU."""
     fmu = Path(dest) if dest else default_fmu_path()
@@ -430,6 +431,10 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
                                  if with_road else "") + (f"; FMI 3.0: {dir3}/" if with_fmi3 else ""))
+    if with_native:
+        # the C FMUs (no Python at run time)
+        from harness import native
+        native.build_native(fmu.parent, with_reference=with_reference, quiet=quiet)
     return fmu
 
 
@@ -438,8 +443,10 @@ def main(argv=None) -> int:
     ap.add_argument("--dest", help="output .fmu path or folder (default dist/TruckCab.fmu)")
     ap.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
     ap.add_argument("--no-fmi3", action="store_true", help="skip the FMI 3.0 twins (fmi3/ beside the FMUs)")
+    ap.add_argument("--no-native", action="store_true", help="skip the native C FMUs (native/ beside the FMUs)")
     args = ap.parse_args(argv)
-    build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3)
+    build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3,
+          with_native=not args.no_native)
     return 0
 
 

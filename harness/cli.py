@@ -547,8 +547,10 @@ COMMANDS = {
                 "extra (pip install -e \".[explore]\")."),
     "sweep": ("run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV",
               STUDY_HELP),
-    "build": ("build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
-              "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
+    "build": ("build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu, native/TruckCab.fmu)",
+              "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc);\n"
+              "also the native C FMUs dist/native/TruckCab.fmu and dist/native/fmi3/TruckCab.fmu (no Python\n"
+              "at run time; win64 too when x86_64-w64-mingw32-gcc is installed).\n"
               "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
               "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
               "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute."),

@@ -17,8 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
-from harness import build
-from harness import interrupts
+from harness import build, interrupts, native
 from harness.progress import Progress
 
 
@@ -93,16 +92,19 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     if rebuild != "always" and state is not None and _RESOLVED.get(str(path.absolute())) == state:
         return path
     here = path.absolute()          # dist/fmi3/TruckCab.fmu is built with dist/TruckCab.fmu: one build, one lock
-    default = here in (build.default_fmu_path().absolute(), build.default_fmu3_path().absolute())
-    target = build.default_fmu_path() if here == build.default_fmu3_path().absolute() else path
-    if rebuild == "always" or (rebuild == "auto" and default and build.is_stale(path)):
+    # so are the native FMUs (dist/native/TruckCab.fmu, dist/native/fmi3/), with their own source hash
+    is_native = native.is_native_default(path)
+    stale = native.is_native_stale if is_native else build.is_stale
+    default = is_native or here in (build.default_fmu_path().absolute(), build.default_fmu3_path().absolute())
+    target = build.default_fmu_path() if is_native or here == build.default_fmu3_path().absolute() else path
+    if rebuild == "always" or (rebuild == "auto" and default and stale(path)):
         with _build_lock(target):
-            if rebuild == "always" or build.is_stale(path):     # another process may have built it
+            if rebuild == "always" or stale(path):     # another process may have built it
                 with Progress(None, f"building {target} (sources changed or first run, about 10 s)"):
                     build.build(target, quiet=quiet)
     elif not path.exists():
         raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
-    elif default and build.is_stale(path):
+    elif default and stale(path):
         print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
     check_fmu_file(path)
     _RESOLVED[str(path.absolute())] = _file_state(path)

@@ -36,8 +36,10 @@
 #include "fmi2Functions.h"
 #include "fmi_native_common.h"
 
+/* TC_GUID: the model description's guid, written by the build beside the sources
+   (harness/native.py), so that the sources in the FMU's sources/ compile alone */
 #ifndef TC_GUID
-#error "TC_GUID (the model description's guid) must be defined by the build"
+#include "fmu_guid.h"
 #endif
 
 #if defined(__GNUC__)

@@ -36,8 +36,10 @@
 #include "fmi3Functions.h"
 #include "fmi_native_common.h"
 
+/* TC_GUID: the model description's instantiationToken, written by the build beside the sources
+   (harness/native.py), so that the sources in the FMU's sources/ compile alone */
 #ifndef TC_GUID
-#error "TC_GUID (the model description's instantiationToken) must be defined by the build"
+#include "fmu_guid.h"
 #endif
 #define TIME_VR ((fmi3ValueReference)TC_N_VR)   /* the one after the model's last value reference */
 
