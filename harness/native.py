@@ -192,10 +192,10 @@ def _headers() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-# glibc 2.27/2.29 gave exp, log, pow, exp2 and log2 new symbol versions (faster, same results to the
+# glibc 2.27/2.29/2.35 gave exp, log, pow, exp2, log2 and hypot new symbol versions (faster, same results to the
 # last bit or within 1 ulp): a binary linked here would need glibc 2.29.  The linux build binds them to
 # the x86-64 baseline versions (GLIBC_2.2.5) instead, force-included, not part of the shipped sources.
-GLIBC_BASELINE_MATH = ["exp", "log", "pow", "exp2", "log2"]
+GLIBC_BASELINE_MATH = ["exp", "log", "pow", "exp2", "log2", "hypot"]
 
 
 def _glibc_compat(tmp: Path) -> Path:

@@ -326,7 +326,7 @@ static fmi2Status no_integer(fmi2Component c, const char *fn, const fmi2ValueRef
     if (null_array(x, fn, vr, "vr", n) || null_array(x, fn, v, "value", n)) return fmi2Error;
     if (n == 0) return fmi2OK;
     NfErr e;
-    nf_readable(vr[0], -1, "Integer", &e);
+    nf_readable(vr[0], "Integer", "Integer", &e);
     reportf(x, fmi2Error, "%s: %s (%s has no Integer variables)", fn, e.text, MODEL_IDENTIFIER);
     return fmi2Error;
 }
@@ -345,11 +345,11 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         return fmi2Error;
     NfErr e;
     for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], TC_BOOLEAN, "Boolean", &e)) {
+        if (!nf_readable(vr[i], "Boolean", "Boolean", &e)) {
             reportf(x, fmi2Error, "fmi2GetBoolean: %s", e.text);
             return fmi2Error;
         }
-    for (size_t i = 0; i < n; i++) v[i] = tc_get_boolean(x->m, vr[i]) ? fmi2True : fmi2False;
+    for (size_t i = 0; i < n; i++) v[i] = nf_get_boolean(x->m, vr[i]) ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
@@ -374,7 +374,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         return fmi2Error;
     NfErr e;
     for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], TC_STRING, "String", &e)) {
+        if (!nf_readable(vr[i], "String", "String", &e)) {
             reportf(x, fmi2Error, "fmi2GetString: %s", e.text);
             return fmi2Error;
         }

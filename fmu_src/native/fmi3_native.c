@@ -16,7 +16,7 @@
  *    time, step size and value reference is checked before the model sees it; the instantiation
  *    token must be the model description's (TC_GUID, compiled in; a mismatch names both).
  *  - Types: Float64, Boolean, String as the model description declares; the independent variable
- *    `time` (value reference TC_N_VR) is read from the front's clock and never set; the other
+ *    `time` (value reference TC_N_VARS) is read from the front's clock and never set; the other
  *    types have no variables (fmi3Error naming the value reference).
  *  - Outputs are computable in Initialization Mode (the static equilibrium the first step starts
  *    from); an output that is not finite is fmi3Error; after a step every output is checked finite.
@@ -41,7 +41,7 @@
 #ifndef TC_GUID
 #include "fmu_guid.h"
 #endif
-#define TIME_VR ((fmi3ValueReference)TC_N_VR)   /* the one after the model's last value reference */
+#define TIME_VR ((fmi3ValueReference)TC_N_VARS)   /* the one after the model's last value reference */
 
 #if defined(__GNUC__)
 #define UNUSED __attribute__((unused))
@@ -104,13 +104,37 @@ static void note(Inst *x, fmi3Status status, const char *msg) {
 static void notef(Inst *x, fmi3Status status, const char *fmt, ...)
     NF_PRINTF(3, 4)
     ;
+/* The core's messages name FMI 2.0 functions in a few places (fmi2DoStep, fmi2Reset): renamed as
+   fmu_src/fmi_plumbing.fmi3_names does, so every message names this front's functions. */
+static void fmi3_names(const char *in, char *out, size_t n) {
+    static const char *const from[] = {"SetReal", "GetReal", "GetFMUstate", "SetFMUstate", "SetupExperiment"};
+    static const char *const to[] = {"SetFloat64", "GetFloat64", "GetFMUState", "SetFMUState",
+                                     "EnterInitializationMode"};
+    size_t k = 0;
+    while (*in && k + 1 < n) {
+        if (!strncmp(in, "fmi2", 4)) {
+            const char *rest = in + 4, *name = NULL;
+            size_t len = 0;
+            for (size_t i = 0; i < sizeof from / sizeof *from; i++)
+                if (!strncmp(rest, from[i], strlen(from[i]))) { name = to[i]; len = strlen(from[i]); }
+            k += (size_t)snprintf(out + k, n - k, "fmi3%s", name ? name : "");
+            in = rest + len;
+            if (k >= n) { k = n - 1; break; }
+            continue;
+        }
+        out[k++] = *in++;
+    }
+    out[k] = 0;
+}
+
 static void notef(Inst *x, fmi3Status status, const char *fmt, ...) {
-    char msg[1200];
+    char msg[1200], named[1300];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    note(x, status, msg);
+    fmi3_names(msg, named, sizeof named);
+    note(x, status, named);
 }
 
 static int refused_in_state(Inst *x, const char *fn, int allowed) {
@@ -365,11 +389,11 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
         return fmi3Error;
     NfErr e;
     for (size_t i = 0; i < nvr; i++)
-        if (!nf_readable(vr[i], TC_BOOLEAN, "Boolean", &e)) {
+        if (!nf_readable(vr[i], "Boolean", "Boolean", &e)) {
             notef(x, fmi3Error, "fmi3GetBoolean: %s", e.text);
             return fmi3Error;
         }
-    for (size_t i = 0; i < nvr; i++) v[i] = tc_get_boolean(x->m, vr[i]) ? fmi3True : fmi3False;
+    for (size_t i = 0; i < nvr; i++) v[i] = nf_get_boolean(x->m, vr[i]) ? fmi3True : fmi3False;
     return fmi3OK;
 }
 
@@ -395,7 +419,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
         return fmi3Error;
     NfErr e;
     for (size_t i = 0; i < nvr; i++)
-        if (!nf_readable(vr[i], TC_STRING, "String", &e)) {
+        if (!nf_readable(vr[i], "String", "String", &e)) {
             notef(x, fmi3Error, "fmi3GetString: %s", e.text);
             return fmi3Error;
         }
@@ -537,7 +561,7 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *fn, int allowe
     BEGIN(instance, fn, allowed);
     if (VALUE_ARGS(fn, vr, nvr, v, nv)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
-    const TcVar *var = vr[0] == TIME_VR ? NULL : tc_var(vr[0]);
+    const TcVarInfo *var = vr[0] == TIME_VR ? NULL : nf_var(vr[0]);
     notef(x, fmi3Error, "%s: value reference %u%s%s%s is not a variable of this type (%s has Float64, Boolean and "
           "String variables only); nothing was done", fn, vr[0], var || vr[0] == TIME_VR ? " (" : "",
           vr[0] == TIME_VR ? "time" : var ? var->name : "", var || vr[0] == TIME_VR ? ")" : "", MODEL_IDENTIFIER);

@@ -62,31 +62,29 @@ static int nf_fail(NfErr *e, const char *fmt, ...) {
     return 0;
 }
 
-static const char *nf_type_name(int type) {
-    return type == TC_REAL ? "Real" : type == TC_BOOLEAN ? "Boolean" : type == TC_STRING ? "String" : "unknown";
-}
+/* The core's variable table (truckcab_gen.h: tc_vars, by value reference); NULL if vr is unknown. */
+static const TcVarInfo *nf_var(unsigned vr) { return vr < TC_N_VARS ? &tc_vars[vr] : NULL; }
 
-/* vr is a variable of `type` that may be set now (not an output, not a fixed parameter after
-   initialization); 0 with the message otherwise.  type_label: the front's name of the type. */
-static int nf_settable(unsigned vr, int type, const char *type_label, int phase, NfErr *e) {
-    const TcVar *v = tc_var(vr);
+/* vr is a variable of the core's `type` ("Real", "Boolean", "String") that may be set now (not an
+   output, not a fixed parameter after initialization); 0 with the message otherwise.
+   type_label: the front's name of the type (FMI 3.0: Float64). */
+static int nf_settable(unsigned vr, const char *type, const char *type_label, int phase, NfErr *e) {
+    const TcVarInfo *v = nf_var(vr);
     if (!v) return nf_fail(e, "value reference %u is not a variable of %s", vr, MODEL_IDENTIFIER);
-    if (v->type != type)
-        return nf_fail(e, "value reference %u (%s) is a %s variable, not a %s one", vr, v->name,
-                       nf_type_name(v->type), type_label);
-    if (v->causality == TC_OUTPUT) return nf_fail(e, "%s is an output and cannot be set", v->name);
-    if (v->fixed && v->causality == TC_PARAMETER && phase == NF_AFTER_INIT)
+    if (strcmp(v->type, type) != 0)
+        return nf_fail(e, "value reference %u (%s) is not a %s variable", vr, v->name, type_label);
+    if (!strcmp(v->causality, "output")) return nf_fail(e, "%s is an output and cannot be set", v->name);
+    if (!strcmp(v->variability, "fixed") && phase == NF_AFTER_INIT)
         return nf_fail(e, "%s is a fixed parameter: set it before initialization or after a reset", v->name);
     return 1;
 }
 
 /* vr is a variable of `type` (any causality) that may be read */
-static int nf_readable(unsigned vr, int type, const char *type_label, NfErr *e) {
-    const TcVar *v = tc_var(vr);
+static int nf_readable(unsigned vr, const char *type, const char *type_label, NfErr *e) {
+    const TcVarInfo *v = nf_var(vr);
     if (!v) return nf_fail(e, "value reference %u is not a variable of %s", vr, MODEL_IDENTIFIER);
-    if (v->type != type)
-        return nf_fail(e, "value reference %u (%s) is a %s variable, not a %s one", vr, v->name,
-                       nf_type_name(v->type), type_label);
+    if (strcmp(v->type, type) != 0)
+        return nf_fail(e, "value reference %u (%s) is not a %s variable", vr, v->name, type_label);
     return 1;
 }
 
@@ -112,35 +110,64 @@ static int nf_utf8_ok(const char *s) {
     return 1;
 }
 
-/* ---- set calls: every value checked, then all applied (a bad batch changes nothing) ---- */
+/* ---- set calls: every value checked, then all applied (a bad batch changes nothing) ----
+   Each value is checked against the model as it is (as the Python FMU's validate_set does); a
+   batch that also sets parameters is applied over a snapshot of the model's state, restored if a
+   later value of the batch is refused against the earlier ones (a combination check). */
+static int nf_snapshot(const TcModel *m, unsigned char **buf, size_t *n) {
+    *n = tc_state_size(m);
+    *buf = (unsigned char *)malloc(*n);
+    return *buf && tc_get_state(m, *buf, *n, 0, 0.0) == *n;
+}
+
 static int nf_set_reals(TcModel *m, int phase, const unsigned vr[], size_t n, const double v[],
                         const char *type_label, NfErr *e) {
+    int inputs_only = 1;
+    for (size_t i = 0; i < n; i++) {
+        if (!nf_settable(vr[i], "Real", type_label, phase, e)) return 0;
+        if (tc_check_real(m, vr[i], v[i], e->text, sizeof e->text) != 0) return 0;
+        inputs_only = inputs_only && !strcmp(tc_vars[vr[i]].causality, "input");
+    }
+    if (inputs_only || n == 1) {             /* checked: these cannot fail */
+        for (size_t i = 0; i < n; i++) tc_set_real(m, vr[i], v[i], e->text, sizeof e->text);
+        return 1;
+    }
+    unsigned char *snap = NULL;
+    size_t ns = 0;
+    if (!nf_snapshot(m, &snap, &ns)) { free(snap); return nf_fail(e, "out of memory"); }
     for (size_t i = 0; i < n; i++)
-        if (!nf_settable(vr[i], TC_REAL, type_label, phase, e)) return 0;
-    if (tc_check_reals(m, n, vr, v, phase == NF_AFTER_INIT, e->text, sizeof e->text) != 0) return 0;
-    for (size_t i = 0; i < n; i++) tc_set_real(m, vr[i], v[i]);
+        if (tc_set_real(m, vr[i], v[i], e->text, sizeof e->text) != 0) {
+            int mode;
+            double t0;
+            char ignore[256];
+            tc_set_state(m, snap, ns, &mode, &t0, ignore, sizeof ignore);
+            free(snap);
+            return 0;
+        }
+    free(snap);
     return 1;
 }
 
 static int nf_set_booleans(TcModel *m, int phase, const unsigned vr[], size_t n, const int v[],
                            const char *type_label, NfErr *e) {
     for (size_t i = 0; i < n; i++)
-        if (!nf_settable(vr[i], TC_BOOLEAN, type_label, phase, e)) return 0;
-    if (tc_check_booleans(m, n, vr, v, phase == NF_AFTER_INIT, e->text, sizeof e->text) != 0) return 0;
-    for (size_t i = 0; i < n; i++) tc_set_boolean(m, vr[i], v[i] != 0);
+        if (!nf_settable(vr[i], "Boolean", type_label, phase, e)) return 0;
+    for (size_t i = 0; i < n; i++)        /* road_front_only, the one Boolean: checked above */
+        if (tc_set_boolean(m, vr[i], v[i] != 0, e->text, sizeof e->text) != 0) return 0;
     return 1;
 }
 
 static int nf_set_strings(TcModel *m, int phase, const unsigned vr[], size_t n, const char *const v[],
                           const char *type_label, NfErr *e) {
     for (size_t i = 0; i < n; i++) {
-        if (!nf_settable(vr[i], TC_STRING, type_label, phase, e)) return 0;
-        if (!v[i]) return nf_fail(e, "the value for %s is a NULL pointer; nothing was set", tc_var(vr[i])->name);
+        if (!nf_settable(vr[i], "String", type_label, phase, e)) return 0;
+        if (!v[i]) return nf_fail(e, "the value for %s is a NULL pointer; nothing was set", tc_vars[vr[i]].name);
         if (!nf_utf8_ok(v[i]))
-            return nf_fail(e, "the value for %s is not valid UTF-8; nothing was set", tc_var(vr[i])->name);
+            return nf_fail(e, "the value for %s is not valid UTF-8; nothing was set", tc_vars[vr[i]].name);
+        if (tc_check_string(m, vr[i], v[i], e->text, sizeof e->text) != 0) return 0;
     }
-    if (tc_check_strings(m, n, vr, v, phase == NF_AFTER_INIT, e->text, sizeof e->text) != 0) return 0;
-    for (size_t i = 0; i < n; i++) tc_set_string(m, vr[i], v[i]);
+    for (size_t i = 0; i < n; i++)        /* names checked above: these cannot fail */
+        tc_set_string(m, vr[i], v[i], e->text, sizeof e->text);
     return 1;
 }
 
@@ -148,23 +175,28 @@ static int nf_set_strings(TcModel *m, int phase, const unsigned vr[], size_t n, 
    finite is an error (it names the output), never a NaN with status OK ---- */
 static int nf_get_reals(TcModel *m, const unsigned vr[], size_t n, double out[], const char *type_label, NfErr *e) {
     for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], TC_REAL, type_label, e)) return 0;
+        if (!nf_readable(vr[i], "Real", type_label, e)) return 0;
     for (size_t i = 0; i < n; i++) {
-        out[i] = tc_get_real(m, vr[i]);
+        if (tc_get_real(m, vr[i], &out[i], e->text, sizeof e->text) != 0) return 0;
         if (!isfinite(out[i]))
-            return nf_fail(e, "%s = %g is not finite (the model's state is not valid)", tc_var(vr[i])->name, out[i]);
+            return nf_fail(e, "%s = %g is not finite (the model's state is not valid)", tc_vars[vr[i]].name, out[i]);
     }
     return 1;
 }
 
-/* After a step: every output finite, else the message naming the first one that is not. */
+static int nf_get_boolean(TcModel *m, unsigned vr) {
+    int v = 0;
+    tc_get_boolean(m, vr, &v);
+    return v;
+}
+
+/* After initialization or a step: every output finite, else the message naming the first that is not. */
 static int nf_outputs_finite(TcModel *m, NfErr *e) {
-    for (unsigned vr = 0; vr < TC_N_VR; vr++) {
-        const TcVar *v = tc_var(vr);
-        if (!v || v->causality != TC_OUTPUT) continue;
-        double y = tc_get_real(m, vr);
-        if (!isfinite(y)) return nf_fail(e, "output %s = %g is not finite after the step", v->name, y);
-    }
+    double y[TC_N_OUT];
+    if (tc_outputs(m, y, e->text, sizeof e->text) != 0) return 0;
+    for (unsigned k = 0; k < TC_N_OUT; k++)
+        if (!isfinite(y[k]))
+            return nf_fail(e, "output %s = %g is not finite", tc_vars[TC_VR_FIRST_OUTPUT + k].name, y[k]);
     return 1;
 }
 
@@ -201,7 +233,7 @@ static NfState *nf_state_get(const TcModel *m, int fmi_version, int fmi_state, d
     s->h.start_time = start_time;
     s->h.time = time;
     s->h.core_size = n;
-    if (tc_get_state(m, s->core, n) < 0) {
+    if (tc_get_state(m, s->core, n, fmi_state, start_time) != n) {
         free(s);
         nf_fail(e, "the model could not write its state");
         return NULL;
@@ -234,7 +266,9 @@ static int nf_header_ok(const NfStateHeader *h, size_t size, int fmi_version, in
 
 /* Load a state into the model: the core validates its image whole and changes nothing if it is bad. */
 static int nf_state_set(TcModel *m, const NfState *s, NfErr *e) {
-    return tc_set_state(m, s->core, (size_t)s->h.core_size, e->text, sizeof e->text) == 0;
+    int mode;
+    double t0;
+    return tc_set_state(m, s->core, (size_t)s->h.core_size, &mode, &t0, e->text, sizeof e->text) == 0;
 }
 
 /* Copy serialized bytes into a new state, checked whole on a scratch model (so that a bad image is
