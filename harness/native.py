@@ -91,6 +91,18 @@ def is_native_default(path: Path) -> bool:
     return here in (default_native_path(2).absolute(), default_native_path(3).absolute())
 
 
+def siblings_dir(truck: Path) -> Path:
+    """Where TruckCab.fmu's siblings (CabController.fmu, RoadProfile.fmu: Python FMUs, no native
+    build) are for ``truck``: beside it, or for a native FMU (dist/native/, dist/native/fmi3/) in
+    the Python FMUs' folder of the same FMI version (dist/, dist/fmi3/)."""
+    here = Path(truck).parent
+    if here.name == NATIVE_DIR:
+        return here.parent
+    if here.name == build.FMI3_DIR and here.parent.name == NATIVE_DIR:
+        return here.parent.parent / build.FMI3_DIR
+    return here
+
+
 # ---------------------------------------------------------------- the model descriptions
 def _guid(fmi: int) -> str:
     """A guid that changes with the sources (and so with the binary built from them)."""

@@ -151,10 +151,13 @@ def connections(road_fmu: bool = False):
 
 
 def fmu_paths(fmu: Optional[Path] = None) -> Dict[str, Path]:
-    """TruckCab.fmu (built if missing or stale) and its siblings CabController.fmu, RoadProfile.fmu."""
+    """TruckCab.fmu (built if missing or stale) and its siblings CabController.fmu, RoadProfile.fmu
+    (for the native TruckCab.fmu, dist/native/, the Python ones of its FMI version: native.siblings_dir)."""
+    from harness.native import siblings_dir
     from harness.simulate import ensure_fmu
     truck = ensure_fmu(fmu)
-    paths = {"truck": truck, "controller": truck.parent / "CabController.fmu", "road": truck.parent / "RoadProfile.fmu"}
+    here = siblings_dir(truck)
+    paths = {"truck": truck, "controller": here / "CabController.fmu", "road": here / "RoadProfile.fmu"}
     for k, p in paths.items():
         if not p.exists():
             raise FileNotFoundError(f"{p} does not exist: build it with `python build_fmu.py`")
