@@ -156,6 +156,27 @@ static void lu_solve(const double *LU, int n, const int *piv, double *B, int nrh
     }
 }
 
+/* Solve T^T X = B where LU holds T = P L U (lu_factor of T): U^T y = B, L^T z = y, X = P z. */
+static void lu_solve_transposed(const double *LU, int n, const int *piv, double *B, int nrhs) {
+    for (int i = 0; i < n; i++) {                   /* U^T (lower) forward */
+        for (int k = 0; k < i; k++) {
+            double u = LU[k * n + i];
+            if (u != 0.0) for (int j = 0; j < nrhs; j++) B[i * nrhs + j] -= u * B[k * nrhs + j];
+        }
+        for (int j = 0; j < nrhs; j++) B[i * nrhs + j] /= LU[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--)                /* L^T (unit upper) backward */
+        for (int k = i + 1; k < n; k++) {
+            double l = LU[k * n + i];
+            if (l != 0.0) for (int j = 0; j < nrhs; j++) B[i * nrhs + j] -= l * B[k * nrhs + j];
+        }
+    for (int k = n - 1; k >= 0; k--)                /* X = P z: the swaps in reverse */
+        if (piv[k] != k)
+            for (int j = 0; j < nrhs; j++) {
+                double t = B[k * nrhs + j]; B[k * nrhs + j] = B[piv[k] * nrhs + j]; B[piv[k] * nrhs + j] = t;
+            }
+}
+
 static double norm1(const double *A, int n) {            /* largest column sum of |A| */
     double best = 0.0;
     for (int j = 0; j < n; j++) {
@@ -315,10 +336,12 @@ pade: {
             matmul(A, N, U, n, n, n);
             free(W);
         }
-        /* (V - U) X = U, E = I + 2 X */
-        for (int i = 0; i < n2; i++) V[i] -= U[i];
-        if (lu_factor(V, n, piv)) { rc = -1; goto done; }
-        lu_solve(V, n, piv, U, n);
+        /* (V - U) X = U, E = I + 2 X; as scipy: LU of (V - U)^T with row pivoting (dgetrf on
+         * the row-major array), then the transposed solve (dgetrs 'T') */
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) Am[0][j * n + i] = V[i * n + j] - U[i * n + j];
+        if (lu_factor(Am[0], n, piv)) { rc = -1; goto done; }
+        lu_solve_transposed(Am[0], n, piv, U, n);
         for (int i = 0; i < n2; i++) U[i] *= 2.0;
         for (int i = 0; i < n; i++) U[i * n + i] += 1.0;
         for (int k = 0; k < s; k++) {
@@ -1042,6 +1065,14 @@ static double equilibrium(const TcModel *m, const double *z0, double *x) {
         for (int k = 0; k < NQ; k++) q[k] = singular ? 0.0 : x[k];
         static_residual(m, q, x, z0, r);
         for (int i = 0; i < NQ; i++) ssq += r[i] * r[i];
+        if (!singular) {
+            /* A near-singular A (k5 = 0 with a weak k6) gives a huge linear solution where Python's
+             * lstsq gives the least-norm one: start from rest when that is closer */
+            double q0[NQ] = {0.0}, r0[NQ], s0 = 0.0;
+            static_residual(m, q0, x, z0, r0);
+            for (int i = 0; i < NQ; i++) s0 += r0[i] * r0[i];
+            if (!(ssq <= s0)) { memcpy(q, q0, sizeof q); memcpy(r, r0, sizeof r); ssq = s0; }
+        }
         for (int it = 0; it < 400 && ssq > 0.0; it++) {
             double JtJ[NQ * NQ], g[NQ], dq[NQ], diag[NQ], step = 0.0, qs = 0.0;
             int accepted = 0;
