@@ -6,14 +6,15 @@
  *   native_host --fmi 2|3 --lib PATH --guid G [--steps N] [--dt H] [--dts FILE]
  *               [--param VR=VALUE]... [--string VR=TEXT]... [--bool VR=0|1]...
  *               [--input VR]... [--inputs FILE] [--output VR]... [--out FILE]
- *               [--state-at K]
+ *               [--state-at K] [--timing 1]
  *
  * PATH is the binary itself (binaries/<platform>/TruckCab.so or .dll).  --inputs: one row per step
  * (one value per --input).  --dts: one step size per step (a variable-step run; overrides --dt).
  * --out: per step "time out1 out2 ..." with 17 digits.  --state-at K: after step K the FMU state
  * is taken and serialized, the run goes on to the end, the serialized state is restored into a
  * second instance that repeats steps K+1.. with the same inputs; its rows are written after the
- * first instance's (the test compares the two continuations).
+ * first instance's (the test compares the two continuations).  --timing 1: print
+ * "native_host: loop_s=S steps=N" to stderr, the wall time of the first instance's step loop.
  * Exit status: 0 all calls OK, 3 an FMI call failed, 4 the instance was not created, 2 usage or
  * loading error.
  */
@@ -25,12 +26,24 @@
 #ifdef _WIN32
 #include <windows.h>
 typedef HMODULE Lib;
+static double now(void) {
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+}
 static Lib lib_open(const char *p) { return LoadLibraryA(p); }
 static void *lib_sym(Lib l, const char *n) { return (void *)GetProcAddress(l, n); }
 static void lib_close(Lib l) { FreeLibrary(l); }
 #else
 #include <dlfcn.h>
+#include <time.h>
 typedef void *Lib;
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 static Lib lib_open(const char *p) { return dlopen(p, RTLD_NOW | RTLD_LOCAL); }
 static void *lib_sym(Lib l, const char *n) { return dlsym(l, n); }
 static void lib_close(Lib l) { dlclose(l); }
@@ -144,6 +157,7 @@ typedef struct {
     int fmi, n_par, n_str, n_bool, n_in, n_out;
     const char *lib, *guid, *inputs, *out, *dts;
     long steps, state_at;
+    int timing;
     double dt;
     VR par_vr[MAXV], str_vr[MAXV], bool_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
     double par[MAXV];
@@ -203,6 +217,7 @@ static int parse(int argc, char **argv, Opt *o) {
         else if (!strcmp(a, "--inputs")) o->inputs = v;
         else if (!strcmp(a, "--out")) o->out = v;
         else if (!strcmp(a, "--state-at")) o->state_at = strtol(v, NULL, 10);
+        else if (!strcmp(a, "--timing")) o->timing = atoi(v);
         else if (!strcmp(a, "--input") && o->n_in < MAXV) o->in_vr[o->n_in++] = (VR)strtoul(v, NULL, 10);
         else if (!strcmp(a, "--output") && o->n_out < MAXV) o->out_vr[o->n_out++] = (VR)strtoul(v, NULL, 10);
         else if (!strcmp(a, "--param") && eq && o->n_par < MAXV) {
@@ -242,7 +257,7 @@ int main(int argc, char **argv) {
     load(&f, o.lib);
     void *c = instantiate(&f, &o, "first");
     int good = start(&f, c, &o);
-    double y[MAXV], t = 0.0, t_state = 0.0;
+    double y[MAXV], t = 0.0, t_state = 0.0, t_loop = now();
     unsigned char *bytes = NULL;
     size_t nbytes = 0;
     for (int pass = 0; pass < 2 && good; pass++) {
@@ -278,6 +293,8 @@ int main(int argc, char **argv) {
                 t_state = t;
             }
         }
+        if (pass == 0 && o.timing)
+            fprintf(stderr, "native_host: loop_s=%.9f steps=%ld\n", now() - t_loop, o.steps);
     }
     if (good) good = ok(((Mode)f.terminate)(c), "Terminate");
     ((void (*)(void *))f.free_inst)(c);
