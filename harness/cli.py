@@ -600,6 +600,8 @@ def _nonlinear_options(p):
                    help="communication step, s (default 0.001)")
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale; "
+                   "dist/native/TruckCab.fmu: the native one)")
     _add_reading(p)
 
 

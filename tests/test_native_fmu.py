@@ -655,3 +655,20 @@ def test_default_native_fmu_is_rebuilt_when_stale(monkeypatch, tmp_path):
     with pytest.raises(FileNotFoundError):
         fmu_file.ensure_fmu(native.default_native_path(2))                  # the fake build wrote nothing
     assert calls == [build.default_fmu_path()]
+
+
+@pytest.mark.parametrize("compiler", ["cc", native.MINGW])
+def test_native_sources_compile_without_a_warning(tmp_path, compiler):
+    """The fronts and the core under -Wall -Wextra -Werror -std=c99 (gcc, and MinGW-w64 where installed)."""
+    import fmpy
+    cc = shutil.which(compiler) if compiler != "cc" else (os.environ.get("CC") or shutil.which("cc"))
+    if not cc:
+        pytest.skip(f"{compiler} is not installed")
+    (tmp_path / native.GUID_HEADER).write_text('#define TC_GUID "{test}"\n')
+    core = [str(p) for p in native.core_sources() if p.suffix == ".c"]
+    for front in (native.FRONT2, native.FRONT3):
+        run = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fsyntax-only", f"-I{tmp_path}",
+                              f"-I{Path(fmpy.__file__).parent / 'c-code'}", f"-I{native.NATIVE_SRC}",
+                              str(native.NATIVE_SRC / front), *core],
+                             capture_output=True, text=True, check=False, cwd=tmp_path)
+        assert run.returncode == 0, run.stderr

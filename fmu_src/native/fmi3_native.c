@@ -344,6 +344,13 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     BEGIN(instance, "fmi3GetFloat64", GET_STATES);
     if (VALUE_ARGS("fmi3GetFloat64", vr, nvr, v, nv)) return fmi3Error;
     NfErr e;
+    size_t k = 0;
+    while (k < nvr && vr[k] != TIME_VR) k++;
+    if (k == nvr) {                           /* no `time`: the model's values in one call */
+        if (nf_get_reals(x->m, vr, nvr, v, "Float64", &e)) return fmi3OK;
+        notef(x, fmi3Error, "fmi3GetFloat64: %s", e.text);
+        return fmi3Error;
+    }
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] == TIME_VR) { v[i] = x->time; continue; }
         if (!nf_get_reals(x->m, &vr[i], 1, &v[i], "Float64", &e)) {

@@ -120,8 +120,20 @@ static int nf_snapshot(const TcModel *m, unsigned char **buf, size_t *n) {
     return *buf && tc_get_state(m, *buf, *n, 0, 0.0) == *n;
 }
 
+/* vr is one of the 10 inputs (road_z_1..4, road_v_1..4, cab_force_front/rear) */
+static int nf_is_input(unsigned vr) { return vr - TC_VR_FIRST_INPUT < TC_N_IN; }     /* unsigned: below wraps */
+
 static int nf_set_reals(TcModel *m, int phase, const unsigned vr[], size_t n, const double v[],
                         const char *type_label, NfErr *e) {
+    /* the hot path (a host setting inputs every step): finite values into the input slots */
+    size_t k = 0;
+    while (k < n && nf_is_input(vr[k]) && isfinite(v[k])) k++;
+    if (k == n) {
+        double *slot = tc_inputs(m);
+        for (size_t i = 0; i < n; i++) slot[vr[i] - TC_VR_FIRST_INPUT] = v[i];
+        if (n) tc_inputs_changed(m);
+        return 1;
+    }
     int inputs_only = 1;
     for (size_t i = 0; i < n; i++) {
         if (!nf_settable(vr[i], "Real", type_label, phase, e)) return 0;
@@ -173,7 +185,23 @@ static int nf_set_strings(TcModel *m, int phase, const unsigned vr[], size_t n, 
 
 /* ---- get calls: every value reference checked first, then the values; an output that is not
    finite is an error (it names the output), never a NaN with status OK ---- */
+static int nf_is_output(unsigned vr) { return vr - TC_VR_FIRST_OUTPUT < TC_N_OUT; }
+
 static int nf_get_reals(TcModel *m, const unsigned vr[], size_t n, double out[], const char *type_label, NfErr *e) {
+    /* the hot path (outputs after each step): all outputs once, then picked */
+    size_t k = 0;
+    while (k < n && nf_is_output(vr[k])) k++;
+    if (k == n && n > 1) {
+        double y[TC_N_OUT];
+        if (tc_outputs(m, y, e->text, sizeof e->text) != 0) return 0;
+        for (size_t i = 0; i < n; i++) {
+            out[i] = y[vr[i] - TC_VR_FIRST_OUTPUT];
+            if (!isfinite(out[i]))
+                return nf_fail(e, "%s = %g is not finite (the model's state is not valid)", tc_vars[vr[i]].name,
+                               out[i]);
+        }
+        return 1;
+    }
     for (size_t i = 0; i < n; i++)
         if (!nf_readable(vr[i], "Real", type_label, e)) return 0;
     for (size_t i = 0; i < n; i++) {

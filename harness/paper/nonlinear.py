@@ -148,7 +148,12 @@ def format_tables(rows: List[Dict]) -> str:
 def cli(args) -> int:
     from harness import readings
     reading = getattr(args, "reading", "stated")
-    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading, progress=True)
+    fmu = getattr(args, "fmu", None)
+    if fmu:                              # checked before the runs: one line naming --fmu
+        from harness.simulate import check_fmu_variables, ensure_fmu
+        fmu = ensure_fmu(fmu)
+        check_fmu_variables(fmu, OUTPUTS, "--fmu")
+    rows = run_cases(cases(reading), args.duration, args.step, args.seed, fmu=fmu, reading=reading, progress=True)
     base, psd = readings.setup(reading)
     if args.json:
         print(strict_json({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),
