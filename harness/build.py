@@ -34,10 +34,12 @@ import argparse
 import hashlib
 import html
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import uuid
 import zipfile
 from pathlib import Path
 
@@ -392,7 +394,7 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
           with_road: bool = True, with_fmi3: bool = True, with_native: bool = True) -> Path:
     """Build TruckCab.fmu (and RoadProfile.fmu, CabController.fmu beside it, and with
     with_fmi3 their FMI 3.0 twins in fmi3/ beside them; with with_native the native FMUs
-    native/TruckCab.fmu and native/fmi3/TruckCab.fmu, harness/native.py); returns TruckCab's path.
+    native/TruckCab.fmu and native/fmi3/TruckCab.fmu, build_native); returns TruckCab's path.
     Each FMU is assembled in a temporary folder and moved into place, so an
     interrupted build never leaves a half-written FMU."""
     fmu = Path(dest) if dest else default_fmu_path()
@@ -431,11 +433,316 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
                                  if with_road else "") + (f"; FMI 3.0: {dir3}/" if with_fmi3 else ""))
-    if with_native:
-        # the C FMUs (no Python at run time)
-        from harness import native
-        native.build_native(fmu.parent, with_reference=with_reference, quiet=quiet)
+    if with_native:                       # the C FMUs (no Python at run time)
+        build_native(fmu.parent, with_reference=with_reference, quiet=quiet)
     return fmu
+
+
+# ================================================================ the native FMUs (issue 27)
+# dist/native/TruckCab.fmu (FMI 2.0) and dist/native/fmi3/TruckCab.fmu (FMI 3.0): the model in plain C,
+# no Python at run time.  Each has the Python slave's own model description, changed only where the
+# native FMU differs (its guid / instantiationToken, needsExecutionTool="false", FMU state get/set and
+# serialization, <SourceFiles> for FMI 2.0, sources/buildDescription.xml for FMI 3.0); binaries
+# linux64 / x86_64-linux (glibc symbols <= 2.17, libc and libm only) and win64 / x86_64-windows
+# (x86_64-w64-mingw32-gcc when it is installed; the build says so when it is not), each compiled from
+# the staged sources/ folder itself, so the shipped sources are known to be complete; sources/ (the
+# fronts fmu_src/native/fmi2_native.c or fmi3_native.c with fmi_native_common.h, the core tc_model.*
+# and truckcab_gen.*, fmu_guid.h written here); documentation/index.html; the cross-check files.
+# harness/native.py has the run-time side (paths, staleness, the Python siblings).
+
+NATIVE_SRC = SRC / "native"
+NATIVE_DIR = "native"                                       # dist/native/ beside dist/TruckCab.fmu
+NATIVE_FRONT2, NATIVE_FRONT3 = "fmi2_native.c", "fmi3_native.c"
+NATIVE_FRONT_HEADERS = ["fmi_native_common.h"]
+NATIVE_GUID_HEADER = "fmu_guid.h"
+NATIVE_PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
+MINGW = "x86_64-w64-mingw32-gcc"
+NATIVE_ALLOWED_NEEDED = {"libc.so.6", "libm.so.6", "ld-linux-x86-64.so.2"}
+NATIVE_CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra"]
+NATIVE_GENERATION_TOOL = "TruckCab harness/build.py (C core generated from fmu_src/truckcab_model.py)"
+
+
+def native_core_sources() -> list[Path]:
+    """The core's files (PART A: tc_model.*, truckcab_gen.*): every .c/.h of fmu_src/native/
+    that is not a front's."""
+    own = {NATIVE_FRONT2, NATIVE_FRONT3, *NATIVE_FRONT_HEADERS, NATIVE_GUID_HEADER}
+    return sorted(p for p in NATIVE_SRC.glob("*.[ch]") if p.name not in own)
+
+
+def _native_c_files(files) -> list[str]:
+    return [p.name for p in files if p.name.endswith(".c")]
+
+
+def default_native_path(fmi: int = 2) -> Path:
+    """dist/native/TruckCab.fmu (FMI 2.0) or dist/native/fmi3/TruckCab.fmu, beside the default FMU."""
+    root = default_fmu_path().parent / NATIVE_DIR
+    return (root if fmi == 2 else root / FMI3_DIR) / f"{MODEL_IDENTIFIER}.fmu"
+
+
+def native_source_hash() -> str:
+    """Hash of what goes into the native FMUs: the C sources, the Python model description's
+    sources (the facade and the model), this module and harness/py."""
+    h = hashlib.sha256()
+    files = [NATIVE_SRC / NATIVE_FRONT2, NATIVE_SRC / NATIVE_FRONT3, *(NATIVE_SRC / f for f in NATIVE_FRONT_HEADERS),
+             *native_core_sources(),
+             SRC / FACADE, *(SRC / f for f in MODEL_FILES),
+             SRC / FMI3_DESCRIPTION, SRC / "fmi_plumbing.py",
+             Path(__file__).resolve()]
+    for f in files:
+        if f.exists():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def is_native_stale(fmu: Path) -> bool:
+    return not Path(fmu).exists() or fmu_source_hash(Path(fmu)) != native_source_hash()
+
+
+def is_native_default(path: Path) -> bool:
+    """``path`` is dist/native/TruckCab.fmu or its FMI 3.0 twin (built by harness.build)."""
+    here = Path(path).absolute()
+    return here in (default_native_path(2).absolute(), default_native_path(3).absolute())
+
+
+# ---------------------------------------------------------------- the model descriptions
+def _native_guid(fmi: int) -> str:
+    """A guid that changes with the sources (and so with the binary built from them)."""
+    return "{" + str(uuid.UUID(hashlib.sha256(f"{fmi}:{native_source_hash()}".encode()).hexdigest()[:32])) + "}"
+
+
+def native_model_description_fmi2(guid: str, c_files: list[str]) -> str:
+    """The Python FMU's FMI 2.0 model description (its slave's own to_xml), with what differs."""
+    from xml.etree.ElementTree import SubElement, indent, tostring
+    root = _slave(FACADE).to_xml()
+    root.set("guid", guid)
+    root.set("generationTool", NATIVE_GENERATION_TOOL)
+    cs = root.find("CoSimulation")
+    cs.attrib.update({"needsExecutionTool": "false", "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+                      "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true"})
+    src = SubElement(cs, "SourceFiles")
+    for name in c_files:
+        SubElement(src, "File", name=name)
+    indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"
+
+
+def native_model_description_fmi3(token: str) -> str:
+    """The Python FMU's FMI 3.0 model description (fmu_src/fmi3_description.py over the same slave),
+    with needsExecutionTool false."""
+    import sys
+    sys.path.insert(0, str(SRC))
+    try:
+        import fmi3_description
+    finally:
+        sys.path.remove(str(SRC))
+    slave = _slave(FACADE)
+    xml = fmi3_description.model_description(slave, token, MODEL_IDENTIFIER, NATIVE_GENERATION_TOOL)
+    xml, n = re.subn(r'needsExecutionTool="true"', 'needsExecutionTool="false"', xml)
+    assert n == 1, "fmi3_description: needsExecutionTool not found"
+    return xml
+
+
+def native_build_description(c_files: list[str]) -> str:
+    """sources/buildDescription.xml of the FMI 3.0 FMU."""
+    files = "\n".join(f'      <SourceFile name="{f}"/>' for f in c_files)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}" description="C99, libc and libm only">
+    <SourceFileSet language="C99">
+{files}
+    </SourceFileSet>
+    <Library name="m" description="the C math library (link with -lm where it is separate)"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+def native_documentation_html(md_xml: str, fmi: int, imports: dict) -> str:
+    """documentation/index.html: what the receiving machine needs (the C runtime), the binaries,
+    how to build from sources/, the guarantees, the variables."""
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(md_xml.encode())
+    linux, win = NATIVE_PLATFORMS[fmi]
+    dlls = ", ".join(imports.get("win", [])) or "(no Windows binary in this build)"
+    fn = "fmi2" if fmi == 2 else "fmi3"
+    sources = ("the model description's &lt;SourceFiles&gt;" if fmi == 2 else "sources/buildDescription.xml")
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>TruckCab (native)</title></head><body>
+<h1>TruckCab (native, FMI {html.escape(root.get("fmiVersion", ""))})</h1>
+<p>{html.escape(root.get("description", ""))}</p>
+<p>The same model, variables and behaviour as the Python TruckCab.fmu, in plain C: no Python, numpy or scipy
+on the receiving machine. Version {html.escape(root.get("version", ""))}, generated
+{html.escape(root.get("generationDateAndTime", ""))}.</p>
+<h2>What the receiving machine needs</h2>
+<ul>
+<li><b>Nothing but the C runtime.</b></li>
+<li>binaries/{linux}: Linux x86-64 with glibc 2.17 or newer; needs only libc.so.6 and libm.so.6.</li>
+<li>binaries/{win}: Windows x86-64 (cross-compiled with MinGW-w64); imports only {html.escape(dlls)}.</li>
+<li>Other platforms (macOS, aarch64, ...): compile sources/ ({sources}) with any C99 compiler and the FMI
+{fmi}.0 headers, for example
+<code>cc -shared -fPIC -O2 -std=c99 -I&lt;fmi headers&gt; -Isources sources/*.c -lm</code>.</li>
+</ul>
+<h2>Guarantees</h2>
+<ul>
+<li>A rejected value (out of range, non-finite, an unknown string, a fixed parameter after initialization)
+returns {fn}Error and logs one message naming the variable and the allowed range; nothing is changed.</li>
+<li>Every argument is checked as the FMI {fmi}.0 standard asks (NULL arrays, value references, times, step
+sizes, the {"guid" if fmi == 2 else "instantiation token"}); a call in a state the standard does not allow
+is {fn}Error with a message naming the state.</li>
+<li>Outputs can be read in Initialization Mode (the static equilibrium the first step starts from); an output
+that is not finite is {fn}Error, never NaN with status OK.</li>
+<li>FMU state get/set and serialization of the whole state; a serialized state restores in another instance
+(and on the other platform's binary). Variable communication step sizes. Several instances per process.</li>
+</ul>
+<h2>Variables</h2>
+{_variables_table(md_xml.encode())}
+</body></html>
+"""
+
+
+# ---------------------------------------------------------------- compiling
+def _fmi_headers() -> Path:
+    import fmpy
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+# glibc 2.27/2.29/2.35 gave exp, log, pow, exp2, log2 and hypot new symbol versions (faster, same results to the
+# last bit or within 1 ulp): a binary linked here would need glibc 2.29.  The linux build binds them to
+# the x86-64 baseline versions (GLIBC_2.2.5) instead, force-included, not part of the shipped sources.
+GLIBC_BASELINE_MATH = ["exp", "log", "pow", "exp2", "log2", "hypot"]
+
+
+def _glibc_compat(tmp: Path) -> Path:
+    h = tmp / "glibc_2_17_math.h"
+    lines = ["/* build-time only (harness/build.py): libm functions at their glibc 2.2.5 versions */",
+             "#if defined(__linux__) && defined(__x86_64__)"]
+    lines += [f'__asm__(".symver {f},{f}@GLIBC_2.2.5");' for f in GLIBC_BASELINE_MATH]
+    h.write_text("\n".join(lines + ["#endif", ""]))
+    return h
+
+
+def _native_compile(cc: str, srcdir: Path, c_files: list[str], out: Path, windows: bool) -> None:
+    """One binary from the staged sources/ folder alone (plus the FMI headers)."""
+    cmd = [cc, "-shared", *NATIVE_CFLAGS, f"-I{_fmi_headers()}", f"-I{srcdir}", *(str(srcdir / f) for f in c_files)]
+    if windows:
+        cmd += ["-static-libgcc", "-o", str(out), "-lm"]
+    else:
+        cmd += ["-fPIC", "-fvisibility=hidden", "-g", "-include", str(_glibc_compat(out.parent)), "-o", str(out),
+                "-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if run.returncode != 0:
+        raise SystemExit(f"build_fmu: compiling the native FMU's {out.name} failed:\n{run.stderr[-4000:]}")
+
+
+def native_linux_problems(lib: Path) -> list[str]:
+    """What keeps the linux binary from loading on the glibc baseline with libc and libm only."""
+    newer = {s: v for s, v in elf_glibc_versions(lib).items() if v > GLIBC_BASELINE}
+    problems = [f"{s} needs GLIBC_{'.'.join(map(str, v))}" for s, v in sorted(newer.items())]
+    problems += [f"it needs {n}" for n in elf_needed(lib) if n not in NATIVE_ALLOWED_NEEDED]
+    return problems
+
+
+def dll_imports(dll: Path) -> list[str]:
+    """The DLLs a Windows binary imports (``objdump -p``: its "DLL Name" lines); [] without objdump."""
+    objdump = shutil.which("x86_64-w64-mingw32-objdump") or shutil.which("objdump")
+    if not objdump:
+        return []
+    text = subprocess.run([objdump, "-p", str(dll)], capture_output=True, text=True, check=False).stdout
+    return sorted({line.split(":", 1)[1].strip() for line in text.splitlines() if "DLL Name:" in line})
+
+
+def mingw() -> str | None:
+    return os.environ.get("TRUCKCAB_MINGW") or shutil.which(MINGW)
+
+
+# ---------------------------------------------------------------- packaging
+def _package_native(fmi: int, staged: Path, tmp: Path, log) -> dict:
+    """Stage one native FMU (FMI ``fmi``) at ``staged``; returns what the build found (imports)."""
+    front = NATIVE_FRONT2 if fmi == 2 else NATIVE_FRONT3
+    core = native_core_sources()
+    if not any(p.name.endswith(".c") for p in core):
+        raise SystemExit("build_fmu: the native FMU's C core (fmu_src/native/tc_model.c, truckcab_gen.c) is missing")
+    src = tmp / f"sources{fmi}"
+    src.mkdir()
+    for p in [NATIVE_SRC / front, *(NATIVE_SRC / f for f in NATIVE_FRONT_HEADERS), *core]:
+        shutil.copyfile(p, src / p.name)
+    guid = _native_guid(fmi)
+    (src / NATIVE_GUID_HEADER).write_text(f"/* written by harness/build.py: the model description's "
+                                   f"{'guid' if fmi == 2 else 'instantiationToken'} */\n"
+                                   f'#define TC_GUID "{guid}"\n')
+    c_files = [front, *_native_c_files(core)]
+    md = native_model_description_fmi2(guid, c_files) if fmi == 2 else native_model_description_fmi3(guid)
+    linux_dir, win_dir = NATIVE_PLATFORMS[fmi]
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed for the native FMU")
+    so = tmp / f"native{fmi}.so"
+    _native_compile(cc, src, c_files, so, windows=False)
+    problems = native_linux_problems(so)
+    if problems:
+        raise SystemExit(f"build_fmu: the native {so.name} would not load on glibc 2.17 with libc and libm only: "
+                         + "; ".join(problems))
+    found = {"glibc": sorted({".".join(map(str, v)) for v in elf_glibc_versions(so).values()},
+                             key=lambda s: tuple(int(x) for x in s.split("."))),
+             "needed": elf_needed(so), "win": []}
+    dll = None
+    mg = mingw()
+    if mg:
+        dll = tmp / f"native{fmi}.dll"
+        _native_compile(mg, src, c_files, dll, windows=True)
+        found["win"] = dll_imports(dll)
+    elif fmi == 2:
+        log(f"native FMU: {MINGW} is not installed (Debian: apt-get install gcc-mingw-w64-x86-64): "
+            "building Linux binaries only")
+    ident = MODEL_IDENTIFIER
+    with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", md)
+        z.write(so, f"binaries/{linux_dir}/{ident}.so")
+        if dll is not None:
+            z.write(dll, f"binaries/{win_dir}/{ident}.dll")
+        for p in sorted(src.iterdir()):
+            z.write(p, f"sources/{p.name}")
+        if fmi == 3:
+            z.writestr("sources/buildDescription.xml", native_build_description(c_files))
+        z.writestr("documentation/index.html", native_documentation_html(md, fmi, found))
+        z.writestr("resources/source_hash.txt", native_source_hash())
+    return found
+
+
+def build_native(dist: Path, with_reference: bool = True, quiet: bool = False) -> list[Path]:
+    """Build dist/native/TruckCab.fmu and dist/native/fmi3/TruckCab.fmu (``dist``: the folder of the
+    Python TruckCab.fmu); returns their paths.  Prints the binaries' glibc versions and DLL imports."""
+    dist = Path(dist)
+    lines = []
+    log = lines.append
+    targets = [dist / NATIVE_DIR / f"{MODEL_IDENTIFIER}.fmu",
+               dist / NATIVE_DIR / FMI3_DIR / f"{MODEL_IDENTIFIER}.fmu"]
+    with tempfile.TemporaryDirectory(prefix="truckcab_native_") as tmp:
+        tmp = Path(tmp)
+        staged = []
+        for fmi, target in zip((2, 3), targets):
+            fmu = tmp / f"TruckCab{fmi}.fmu"
+            found = _package_native(fmi, fmu, tmp, log)
+            if with_reference:
+                from harness import reference
+                ref_dir = tmp / f"ref{fmi}"
+                reference.add_reference_results(fmu, ref_dir)
+            if fmi == 2:
+                log(f"native FMU binaries: linux64 needs {', '.join(found['needed'])} (glibc symbol versions "
+                    f"{', '.join(found['glibc'])}); win64 imports {', '.join(found['win']) or 'nothing (not built)'}")
+            staged.append((fmu, target, tmp / f"ref{fmi}" if with_reference else None))
+        for fmu, target, ref_dir in staged:        # moved into place only when both are built
+            target.parent.mkdir(parents=True, exist_ok=True)
+            _install(fmu, target)
+            if ref_dir is not None:
+                for f in sorted(ref_dir.iterdir()):
+                    _install(f, target.parent / f.name)
+    if not quiet:
+        for line in lines:
+            print(line)
+        print(f"built {targets[0]} and {targets[1]} (native: no Python needed)")
+    return targets
 
 
 def main(argv=None) -> int:

@@ -586,7 +586,8 @@ def wine_host(tmp_path_factory):
     subprocess.run([mingw, "-O1", "-Wall", "-Wextra", "-o", str(exe), str(C_HOSTS / "native_host.c")], check=True)
     env = {**BARE, "WINEPREFIX": str(d / "prefix"), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml=",
            "HOME": str(d)}
-    probe = subprocess.run([wine, str(exe), "--fmi", "2"], capture_output=True, text=True, check=False, env=env, timeout=300)
+    probe = subprocess.run([wine, str(exe), "--fmi", "2"], capture_output=True, text=True, check=False, env=env,
+                           timeout=300)
     if "--lib" not in probe.stderr:
         pytest.skip(f"wine cannot run a 64-bit Windows program here: {probe.stderr.strip()[-300:]}")
     return wine, exe, env
@@ -672,3 +673,35 @@ def test_native_sources_compile_without_a_warning(tmp_path, compiler):
                               str(native.NATIVE_SRC / front), *core],
                              capture_output=True, text=True, check=False, cwd=tmp_path)
         assert run.returncode == 0, run.stderr
+
+
+def test_every_fmi2_function_in_every_state(build_c_host, native2, tmp_path):
+    """tests/c_host/fmi2_states.c (every fmi2 function in every state, every forbidden argument) on the
+    native FMU, with tests/test_hostile_states.py's expectations (its tables, read from that module).
+    One difference, on purpose: after a failed initialization (k5 = 0 without a nonlinear spring) the
+    outputs cannot be computed, and fmi2GetReal says why with fmi2Error; the Python FMU returns OK
+    there (issue 32: never a value with status OK that is not one)."""
+    import test_hostile_states as hs
+    host = build_c_host("fmi2_states.c", "-Wextra", "-Werror", libs=("-ldl", "-lm"))
+    calls, args = hs._run(host, native2, tmp_path, "seat_az", "k5", 0.0)
+    assert len(calls) == len(hs.ALLOWED) * 5
+    for (fn, state), (status, msg) in calls.items():
+        if (fn, state) == ("fmi2GetReal", hs.E):
+            assert status == hs.ERROR and "k5 = 0 N/m leaves the front cab mount without a spring" in msg, msg
+        elif state in hs.ALLOWED[fn]:
+            if fn in hs.UNSUPPORTED:
+                assert status == hs.ERROR and "is not supported" in msg, (fn, state, status, msg)
+            else:
+                assert status == hs.OK, (fn, state, status, msg)
+        else:
+            assert status == hs.ERROR, (fn, state, status, msg)
+            assert msg.startswith(f"{fn} is not allowed in state {hs.STATE_WORDS[state]}"), (fn, state, msg)
+    forbidden = {k: v for k, v in args.items() if k != "after_the_bad_arguments_DoStep"}
+    assert len(forbidden) >= 30
+    for case, (status, msg) in forbidden.items():
+        assert status == hs.ERROR, (case, status, msg)
+        if not case.startswith(("NULL_component", "Instantiate_callbacks")):
+            assert msg.startswith("fmi2" + case.split("_")[0]) or "co-simulation only" in msg, (case, msg)
+    assert args["after_the_bad_arguments_DoStep"][0] == hs.OK
+    assert "communication step size = -0.001 s" in args["DoStep_h_negative"][1]
+    assert "vr[] is NULL with n = 1" in args["GetReal_vr_NULL"][1]

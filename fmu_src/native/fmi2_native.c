@@ -149,7 +149,7 @@ static int bad_arg(Inst *x, int bad, const char *fn, const char *what) {
 /* n > 0 with a NULL array */
 static int null_array(Inst *x, const char *fn, const void *a, const char *name, size_t n) {
     if (n == 0 || a) return 0;
-    reportf(x, fmi2Error, "%s: %s is a NULL pointer with n = %zu; nothing was done", fn, name, n);
+    reportf(x, fmi2Error, "%s: %s[] is NULL with n = %zu; nothing was done", fn, name, n);
     return 1;
 }
 
@@ -304,7 +304,10 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     BEGIN(c, "fmi2GetReal", A_GET);
     if (null_array(x, "fmi2GetReal", vr, "vr", n) || null_array(x, "fmi2GetReal", v, "value", n)) return fmi2Error;
     NfErr e;
-    if (!nf_get_reals(x->m, vr, n, v, "Real", &e)) { reportf(x, fmi2Error, "fmi2GetReal: %s", e.text); return fmi2Error; }
+    if (!nf_get_reals(x->m, vr, n, v, "Real", &e)) {
+        reportf(x, fmi2Error, "fmi2GetReal: %s", e.text);
+        return fmi2Error;
+    }
     return fmi2OK;
 }
 
@@ -402,7 +405,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, UNUSED fmi2Boolea
         return bad_arg(x, 1, "fmi2DoStep", what), fmi2Error;
     }
     if (!(isfinite(h) && h > 0)) {
-        snprintf(what, sizeof what, "communicationStepSize = %g s: must be > 0 and finite", h);
+        snprintf(what, sizeof what, "communication step size = %g s: must be > 0 and finite", h);
         return bad_arg(x, 1, "fmi2DoStep", what), fmi2Error;
     }
     NfErr e = {""};

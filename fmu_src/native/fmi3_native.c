@@ -151,7 +151,7 @@ static int refused_in_state(Inst *x, const char *fn, int allowed) {
 
 static int null_array(Inst *x, const char *fn, const void *a, const char *name, const char *nname, size_t n) {
     if (n == 0 || a) return 0;
-    notef(x, fmi3Error, "%s: %s is a NULL pointer with %s = %zu; nothing was done", fn, name, nname, n);
+    notef(x, fmi3Error, "%s: %s[] is NULL with %s = %zu; nothing was done", fn, name, nname, n);
     return 1;
 }
 
@@ -466,7 +466,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
         return fmi3Error;
     }
     if (!(isfinite(h) && h > 0)) {
-        notef(x, fmi3Error, "%s: communicationStepSize = %g s: must be > 0 and finite; nothing was done", fn, h);
+        notef(x, fmi3Error, "%s: communication step size = %g s: must be > 0 and finite; nothing was done", fn, h);
         return fmi3Error;
     }
     NfErr e = {""};

@@ -188,7 +188,8 @@ static int start(Fmu *f, void *c, const Opt *o) {
     if (f->fmi == 2)
         return ok(f->setup2(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment") &&
                ok(((Mode)f->enter_init2)(c), "fmi2EnterInitializationMode") && ok(((Mode)f->exit_init)(c), "ExitInit");
-    return ok(f->enter3(c, 0, 0.0, 0.0, 0, 0.0), "fmi3EnterInitializationMode") && ok(((Mode)f->exit_init)(c), "ExitInit");
+    return ok(f->enter3(c, 0, 0.0, 0.0, 0, 0.0), "fmi3EnterInitializationMode") &&
+           ok(((Mode)f->exit_init)(c), "ExitInit");
 }
 
 static int step(Fmu *f, void *c, double t, double h) {
@@ -241,7 +242,10 @@ int main(int argc, char **argv) {
     double *u = calloc((size_t)(o.steps * (o.n_in ? o.n_in : 1)), sizeof(double));
     double *h = calloc((size_t)o.steps, sizeof(double));
     FILE *fin = o.inputs ? fopen(o.inputs, "r") : NULL, *fd = o.dts ? fopen(o.dts, "r") : NULL;
-    if ((o.inputs && !fin) || (o.dts && !fd) || !u || !h) { fprintf(stderr, "native_host: cannot read inputs\n"); return 2; }
+    if ((o.inputs && !fin) || (o.dts && !fd) || !u || !h) {
+        fprintf(stderr, "native_host: cannot read inputs\n");
+        return 2;
+    }
     for (long s = 0; s < o.steps; s++) {
         for (int j = 0; j < o.n_in; j++)
             if (fscanf(fin, "%lf", &u[s * o.n_in + j]) != 1) { fprintf(stderr, "native_host: inputs end\n"); return 2; }
@@ -274,7 +278,8 @@ int main(int argc, char **argv) {
             t = t_state;
         }
         for (long s = s0; good && s < o.steps; s++) {
-            good = (o.n_in == 0 || ok(set_values(&f, c, f.set_real, o.in_vr, (size_t)o.n_in, &u[s * o.n_in]), "inputs")) &&
+            good = (o.n_in == 0 ||
+                    ok(set_values(&f, c, f.set_real, o.in_vr, (size_t)o.n_in, &u[s * o.n_in]), "inputs")) &&
                    step(&f, c, t, h[s]) &&
                    (o.n_out == 0 || ok(get_values(&f, c, f.get_real, o.out_vr, (size_t)o.n_out, y), "GetReal"));
             t += h[s];
