@@ -577,6 +577,8 @@ def _nonlinear_options(p):
                    help="communication step, s (default 0.001)")
     p.add_argument("--seed", type=SEED, default=0, help="random road seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale; "
+                   "dist/native/TruckCab.fmu: the native one)")
     _add_reading(p)
 
 
@@ -730,8 +732,10 @@ def _build_options(p):
 
 
 @command("build", _build_options,
-         "build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
-         "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
+         "build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu, native/TruckCab.fmu)",
+         "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc);\n"
+         "also the native C FMUs dist/native/TruckCab.fmu and dist/native/fmi3/TruckCab.fmu (no Python\n"
+         "at run time; win64 too when x86_64-w64-mingw32-gcc is installed).\n"
          "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
          "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
          "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute.")
