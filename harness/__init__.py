@@ -1,3 +1,6 @@
+"""TruckCab's harness: the ``truckcab`` command line and the functions behind it (see harness/cli.py)."""
+__version__ = "0.1.0"     # the package's version, the one place (pyproject.toml reads it: dynamic version)
+
 import sys as _sys
 
 if _sys.argv[:1] == ["-m"] or _sys.argv[0].endswith("truckcab"):

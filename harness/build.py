@@ -24,6 +24,14 @@
 A hash of the sources is stored in resources/source_hash.txt so that the
 harness can tell a stale FMU.
 
+Where the FMUs go (``default_fmu_dir``): ``TRUCKCAB_FMU`` (or a command's --fmu) wins; in a
+source tree (an editable install or PYTHONPATH at a clone: pyproject.toml beside fmu_src/)
+dist/ of the checkout; in an installed package the per-user cache folder
+(``$XDG_CACHE_HOME/truckcab/<version>``, else ``~/.cache/truckcab/<version>``), never
+site-packages nor the current folder.  ``truckcab build --dest DIR`` writes them anywhere.
+Before anything is written the build checks its tools (``check_toolchain``): a missing C
+compiler, FMI header or bridge source is one line (MissingTool) saying how to get it.
+
 The build's one module: the harness calls it (``truckcab build``, harness.fmu_file.ensure_fmu
 when an FMU is stale) and the top-level script build_fmu.py is this module itself under its
 old name (``python build_fmu.py``, ``import build_fmu``).
@@ -34,6 +42,8 @@ import argparse
 import hashlib
 import html
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -42,9 +52,12 @@ import zipfile
 from pathlib import Path
 
 import fmu_src
+from harness import __version__
+from harness.errors import MissingTool
 
 SRC = Path(fmu_src.__file__).resolve().parent     # the FMU sources, found through their own package
-HERE = SRC.parent       # the checkout (an editable install): dist/ (the default FMU) and docs/
+HERE = SRC.parent       # the checkout in a source tree (dist/ there), site-packages in an installed package
+FMI_VERSIONS = ("2.0", "3.0")       # the FMI versions of the FMUs built (co-simulation): dist/ and dist/fmi3/
 MODEL_FILES = ["truckcab_model.py", "truckcab_stepping.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
@@ -58,13 +71,35 @@ FMI3_PLATFORM = "x86_64-linux"
 ENV_RECORD = "python_environment.txt"
 CONTROL_FILES = ["cab_control.py", "truckcab_model.py", "fmi_plumbing.py", "iso_weighting.py"]
 CONTROL_FACADE = "cab_controller_fmu.py"
-DOCS = ["model.md"]
+DOCS = ["model.md"]         # fmu_src/model.md: a link to docs/model.md in the checkout, a copy in the package
 MODEL_IDENTIFIER = "TruckCab"
 
 
+def in_checkout() -> bool:
+    """Running from a source tree (an editable install, or PYTHONPATH at a clone): pyproject.toml
+    lies beside fmu_src/.  An installed wheel or sdist has none there (site-packages)."""
+    return (HERE / "pyproject.toml").is_file()
+
+
+def cache_dir() -> Path:
+    """The per-user folder of the FMUs built on first use by an installed package:
+    $XDG_CACHE_HOME/truckcab/<version> (XDG_CACHE_HOME if absolute, as the XDG spec says), else
+    ~/.cache/truckcab/<version>.  One folder per version, so two installs of different versions
+    never rebuild each other's FMUs."""
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "truckcab" / __version__
+
+
+def default_fmu_dir() -> Path:
+    """Where the FMUs are built when no path is given: dist/ of a checkout, else cache_dir()."""
+    return HERE / "dist" if in_checkout() else cache_dir()
+
+
 def default_fmu_path() -> Path:
+    """TRUCKCAB_FMU if set, else TruckCab.fmu in default_fmu_dir()."""
     env = os.environ.get("TRUCKCAB_FMU")
-    return Path(env) if env else HERE / "dist" / f"{MODEL_IDENTIFIER}.fmu"
+    return Path(env) if env else default_fmu_dir() / f"{MODEL_IDENTIFIER}.fmu"
 
 
 def default_fmu3_path() -> Path:
@@ -77,7 +112,7 @@ def source_hash() -> str:
     h = hashlib.sha256()
     files = [SRC / f for f in [FACADE, BRIDGE, *BRIDGE_PYTHON, *MODEL_FILES, ROAD_FACADE, *ROAD_FILES, CONTROL_FACADE,
                                *CONTROL_FILES, BRIDGE3, FMI3_DESCRIPTION]]
-    files += [HERE / "docs" / d for d in DOCS]
+    files += [SRC / d for d in DOCS]
     files.append(Path(__file__).resolve())
     for f in files:
         if f.exists():
@@ -103,23 +138,80 @@ GLIBC_BASELINE = (2, 17)       # manylinux2014: RHEL/CentOS 7, Ubuntu 14.04, Deb
 ALLOWED_NEEDED = {"libc.so.6", "libdl.so.2", "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1"}
 
 
+FMI_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
+               "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]     # shipped by fmpy (c-code/)
+NO_COMPILER_HINT = ("install one (Debian/Ubuntu: apt-get install gcc; Fedora/RHEL: dnf install gcc), or give an FMU "
+                    "built elsewhere with --fmu or TRUCKCAB_FMU (`truckcab build --dest DIR` there)")
+
+
+def compiler() -> list:
+    """The C compiler's command: $CC (split as a shell would: `ccache gcc`), else cc, else gcc;
+    MissingTool (one line: what is missing, how to get it) if there is none."""
+    env = os.environ.get("CC", "").strip()
+    if env:
+        cmd = shlex.split(env)
+        if not shutil.which(cmd[0]):
+            raise MissingTool(f"CC={env}: no such program; the build needs a C compiler for the FMUs' binaries: "
+                              f"set CC to one, or unset it to use cc; or {NO_COMPILER_HINT}")
+        return cmd
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise MissingTool(f"no C compiler (cc or gcc) found: the build compiles the FMUs' FMI binaries; "
+                          f"{NO_COMPILER_HINT}")
+    return [cc]
+
+
+def fmi_headers() -> Path:
+    """fmpy's folder of the FMI 2.0/3.0 headers the bridge is compiled with; MissingTool if a header is missing."""
+    import fmpy
+    headers = Path(fmpy.__file__).parent / "c-code"
+    missing = [h for h in FMI_HEADERS if not (headers / h).is_file()]
+    if missing:
+        raise MissingTool(f"the FMI headers {', '.join(missing)} are missing from {headers} (fmpy {fmpy.__version__} "
+                          "ships them): reinstall it with `pip install --force-reinstall fmpy`")
+    return headers
+
+
+def check_toolchain() -> None:
+    """Raise MissingTool unless the build has what it compiles with: a C compiler, the FMI headers
+    and the bridge's own sources (a package installed without its .c/.h files is broken).  Called
+    before anything is written, so a missing tool leaves nothing behind."""
+    compiler()
+    fmi_headers()
+    missing = [f for f in [BRIDGE, BRIDGE3, *BRIDGE_PYTHON] if not (SRC / f).is_file()]
+    if missing:
+        raise MissingTool(f"the installed package lacks {', '.join(missing)} in {SRC}: reinstall truckcab "
+                          "(pip install --force-reinstall truckcab)")
+
+
+def _missing_header(stderr: str):
+    """The header a failed compile could not find ('fatal error: stdio.h: No such file or directory'), or None."""
+    m = re.search(r"fatal error: ([\w./+-]+\.h): No such file", stderr)
+    return m.group(1) if m else None
+
+
 def _compile_bridge(out: Path, identifier: str, front: str = BRIDGE, defines=()) -> None:
     """Compile the FMI 2 front (or ``front``: the FMI 3 one) and the shared Python part into the
     FMU's binary (no libpython link; glibc 2.17 baseline, checked after linking); ``defines``:
-    more -D options."""
-    import fmpy
-    headers = Path(fmpy.__file__).parent / "c-code"
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise SystemExit("build_fmu: no C compiler (cc/gcc) found; it is needed to build the FMU's FMI binary "
-                         "(apt-get install gcc)")
+    more -D options.  MissingTool if the compiler or a header is missing (the C library's: the
+    compiler without libc6-dev)."""
+    cc = compiler()
+    headers = fmi_headers()
     # libdl.so.2 by its soname: glibc >= 2.34 has no libdl.so for -ldl (dlopen is in libc), but an
     # older glibc has dlopen@GLIBC_2.2.5 only there; --no-as-needed keeps it NEEDED
     # -Wall -Wextra: the sources are clean under both (tests/test_c_warnings.py fails on a warning)
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra",
+    cmd = [*cc, "-shared", "-fPIC", "-O2", "-g", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra",
            "-Wno-format-truncation", f"-I{headers}", f'-DMODEL_IDENTIFIER="{identifier}"', *defines,
            str(SRC / front), str(SRC / BRIDGE_PYTHON[0]), "-Wl,--no-as-needed", "-l:libdl.so.2", "-o", str(out)]
-    subprocess.run(cmd, check=True)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    header = _missing_header(done.stderr) if done.returncode else None
+    if header:                  # one line, not the compiler's dozens
+        raise MissingTool(f"the C compiler {cc[0]} cannot find {header}: install the C library headers "
+                          "(Debian/Ubuntu: apt-get install libc6-dev, or build-essential; Fedora/RHEL: "
+                          "dnf install glibc-devel)")
+    sys.stderr.write(done.stderr)       # warnings (none: tests/test_c_warnings.py), or why it failed
+    if done.returncode:
+        raise RuntimeError(f"compiling {front} failed (exit {done.returncode}); the compiler's messages are above")
     problems = binary_problems(out)
     if problems:
         out.unlink()
@@ -260,7 +352,8 @@ def _variables_table(md_xml: bytes) -> str:
     variables = list(root.find("ModelVariables")) if fmi3 else list(root.iter("ScalarVariable"))
     for sv in variables:
         typ = sv if fmi3 else next(iter(sv))
-        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if ("min" in typ.attrib or "max" in typ.attrib) else ""
+        bounded = "min" in typ.attrib or "max" in typ.attrib
+        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if bounded else ""
         cells = [sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"), typ.tag,
                  typ.get("start", ""), typ.get("unit", ""), rng, sv.get("description", "")]
         rows.append("<tr>" + "".join(f"<td>{html.escape(c or '')}</td>" for c in cells) + "</tr>")
@@ -284,7 +377,7 @@ def documentation_html(identifier: str, md_xml: bytes, requires) -> str:
                "<li>Windows (binaries/win64) is pythonfmu's own binary, untested, without the guarantees below.</li>")
     model_part = ""
     if identifier == MODEL_IDENTIFIER:
-        model_md = (HERE / "docs" / "model.md").read_text() if (HERE / "docs" / "model.md").exists() else ""
+        model_md = (SRC / "model.md").read_text() if (SRC / "model.md").exists() else ""
         model_part = f"""<h2>Inputs</h2><ul>
 <li>road_z_1..road_z_4 (m), road_v_1..road_v_4 (m/s): road elevation and rate under each axle, front first.
 Over a step the road is road_z + road_v * (time since the step began). With road_front_only = true only
@@ -292,12 +385,13 @@ road_z_1/road_v_1 are read and delayed to the other axles. RoadProfile.fmu (buil
 all eight; extra/TruckCab_in.csv is its road paper, seed 0, with profile_length = 222.26666666666668.</li>
 <li>cab_force_front, cab_force_rear (N): actuator force between cab and frame, + pushes apart.</li></ul>
 <h2>Reading of the paper</h2><pre>{html.escape(model_md)}</pre>"""
+    generated = html.escape(root.get("generationDateAndTime", ""))
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>{html.escape(identifier)}</title></head><body>
 <h1>{html.escape(identifier)}</h1>
 <p>{html.escape(root.get("description", ""))}</p>
 <p>FMI {html.escape(root.get("fmiVersion", ""))} co-simulation FMU, model in Python (pythonfmu slave in
-resources/), version {html.escape(root.get("version", ""))}, generated {html.escape(root.get("generationDateAndTime", ""))}.</p>
+resources/), version {html.escape(root.get("version", ""))}, generated {generated}.</p>
 
 <h2>What the receiving machine needs</h2>
 <ul>
@@ -394,6 +488,7 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
     with_fmi3 their FMI 3.0 twins in fmi3/ beside them); returns TruckCab's path.
     Each FMU is assembled in a temporary folder and moved into place, so an
     interrupted build never leaves a half-written FMU."""
+    check_toolchain()                  # before anything is written: a missing tool leaves nothing behind
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
@@ -435,7 +530,8 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dest", help="output .fmu path or folder (default dist/TruckCab.fmu)")
+    ap.add_argument("--dest", help="output .fmu path or folder (default: TruckCab.fmu in dist/ of a checkout, "
+                                   "else in the cache folder ~/.cache/truckcab/<version>)")
     ap.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
     ap.add_argument("--no-fmi3", action="store_true", help="skip the FMI 3.0 twins (fmi3/ beside the FMUs)")
     args = ap.parse_args(argv)

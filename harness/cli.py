@@ -9,9 +9,11 @@
     truckcab modes      natural frequencies, damping ratios and mode labels
     truckcab sweep      run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV
     truckcab explore    a live design page for the cab suspension (local web server)
-    truckcab build      build dist/TruckCab.fmu
+    truckcab build      build the FMUs (dist/ of a checkout, the cache folder of an installed package, or --dest)
 
 Each command is declared once (``@command``: its name, options, help and handler together).
+``truckcab --version``: the package's version, the FMI versions of the FMUs it builds, where they go.
+A command whose optional part (extra) is not installed says which ``pip install`` brings it (``EXTRAS``).
 Exit status: 0; 2 for a user's mistake (one line on stderr: the classes of harness/errors.py);
 70 for a bug in TruckCab (one line saying so, then the traceback); 130/143 on SIGINT/SIGTERM.
 """
@@ -31,7 +33,7 @@ from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional
 
 from harness import errors, interrupts
-from harness.errors import EXIT_INTERNAL, EXIT_USER, BadFile, BadOption
+from harness.errors import EXIT_INTERNAL, EXIT_USER, BadFile, BadOption, MissingExtra
 
 
 class _Module:
@@ -274,7 +276,8 @@ def _ride_options(p):
     _vehicle_options(p)
     p.add_argument("--settle", type=SETTLE, default=None,
                    help="initial seconds left out of the metrics (default 5 on random roads, 0 on events)")
-    p.add_argument("--fmu", default=None, help="FMU to run (default dist/TruckCab.fmu, built if missing or stale)")
+    p.add_argument("--fmu", default=None, help="FMU to run (default TruckCab.fmu in the FMU folder that "
+                                               "`truckcab --version` names, built if missing or stale)")
     p.add_argument("--controller", default=None, metavar="LAW",
                    help="co-simulate with CabController.fmu: passive | skyhook | groundhook | semi-active | lqr; "
                         "its parameters by --set controller.NAME=VALUE (docs/active.md); default --out "
@@ -603,7 +606,8 @@ def _reproduce_options(p):
 @command("reproduce", _reproduce_options,
          "every table and figure of the paper, beside the paper's, readings stated and paper",
          "Tables 3-5, the trade-off curves, the spectra, the modes and the paper's six findings under\n"
-         "the readings stated and paper (the fit to the printed numbers under every reading), with the optimizer and FMU runs over several road seeds; writes\n"
+         "the readings stated and paper (the fit to the printed numbers under every reading), with the\n"
+         "optimizer and FMU runs over several road seeds; writes\n"
          "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
          "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s.")
 def cmd_reproduce(args) -> int:
@@ -697,8 +701,9 @@ def _explore_options(p):
          "design on the trade-off plane beside Table 3's optima and the type's Pareto front, the modes\n"
          "(drawn), and on request a time-domain ride through the FMU. Every number is analyze's for\n"
          "the same inputs. Listens on 127.0.0.1 unless --host says otherwise; needs the [explore]\n"
-         "extra (pip install -e \".[explore]\").")
+         "extra (pip install \"truckcab[explore]\").")
 def cmd_explore(args) -> int:
+    require_extra("explore")
     from harness import explore
     try:
         return explore.cli(args)
@@ -718,22 +723,25 @@ def _sweep_options(p):
          "run a design study (TOML) on a dask cluster, resumable, to Parquet/CSV",
          STUDY_HELP)
 def cmd_sweep(args) -> int:
+    require_extra("sweep")
     from harness import sweep
     return sweep.cli(args)
 
 
 def _build_options(p):
-    p.add_argument("--dest", default=None, help="output .fmu path or folder (default dist/TruckCab.fmu)")
+    p.add_argument("--dest", default=None, help="output .fmu path or folder: the plain .fmu files to hand to "
+                                                "another tool (default: the FMU folder `truckcab --version` names)")
     p.add_argument("--no-reference", action="store_true",
                    help="skip the cross-check reference results (TruckCab_in.csv, TruckCab_ref.csv, "
                         "TruckCab_ref.opt beside the FMU; a few seconds)")
 
 
 @command("build", _build_options,
-         "build the FMUs (dist/TruckCab.fmu, CabController.fmu, RoadProfile.fmu)",
+         "build the FMUs (TruckCab.fmu, CabController.fmu, RoadProfile.fmu; FMI 3.0 twins in fmi3/)",
          "Pack the FMUs with pythonfmu and compile the project's FMI binary (needs a C compiler, cc).\n"
-         "The other commands build dist/TruckCab.fmu themselves when it is missing or older than its\n"
-         "sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
+         "Default folder: dist/ of a checkout, else ~/.cache/truckcab/<version> ($XDG_CACHE_HOME);\n"
+         "--dest DIR writes them there. The other commands build TruckCab.fmu themselves when it is\n"
+         "missing or older than its sources. --no-reference skips the cross-check reference results (TruckCab_in.csv,\n"
          "TruckCab_ref.csv, TruckCab_ref.opt beside the FMU), which take a few seconds to compute.")
 def cmd_build(args) -> int:
     from harness import build as build_fmu
@@ -741,6 +749,41 @@ def cmd_build(args) -> int:
     with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
         build_fmu.build(args.dest, with_reference=not args.no_reference)
     return 0
+
+
+# command: (extra, the modules it brings) -- what a command needs beyond the core install
+EXTRAS = {"sweep": ("studies", ("dask", "distributed", "pyarrow")), "explore": ("explore", ("dash",))}
+
+
+def require_extra(command: str) -> None:
+    """MissingExtra (one line: which ``pip install`` brings it) unless ``command``'s extra is installed.
+    find_spec looks for the modules without importing them."""
+    import importlib.util
+    extra, modules = EXTRAS[command]
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        from harness import build
+        how = f'pip install -e "{build.HERE}[{extra}]"' if build.in_checkout() else f'pip install "truckcab[{extra}]"'
+        raise MissingExtra(f"{', '.join(missing)} not installed: `truckcab {command}` needs the [{extra}] extra: {how}")
+
+
+def version_text() -> str:
+    """`truckcab --version`: the package's version, the FMI versions of the FMUs it builds, their folder."""
+    import platform
+    from harness import __version__, build
+    return (f"truckcab {__version__} (Python {platform.python_version()}); builds FMI "
+            f"{' and '.join(build.FMI_VERSIONS)} co-simulation FMUs into {build.default_fmu_path().parent}")
+
+
+class _Version(argparse.Action):
+    """--version: prints version_text() and exits 0 (imports the build module only when asked)."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit(0)
 
 
 # name: (one-line help, description), for scripts and tests (the declarations above are the source)
@@ -759,6 +802,8 @@ def build_parser(only: Optional[str] = "") -> argparse.ArgumentParser:
     ap = _Parser(prog="truckcab", description=DESCRIPTION,
                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
     _quiet_option(ap)
+    ap.add_argument("--version", action=_Version,
+                    help="print the version, the FMI versions of the FMUs it builds and their folder, and exit")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, cmd in _COMMANDS.items():
         p = sub.add_parser(name, help=cmd.help, description=cmd.description,

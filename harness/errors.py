@@ -1,7 +1,7 @@
 """The project's exceptions: what is the user's mistake and what is a bug.
 
 A user's mistake (a bad option, a file that cannot be used, a value out of range, an
-optional part not installed) is one of the classes below; ``truckcab`` prints it as one
+optional part or a build tool not installed) is one of the classes below; ``truckcab`` prints it as one
 line naming the option, file or parameter and exits 2.  Every other exception reaching the
 command line is a bug in TruckCab: one line saying so, the traceback, exit
 ``EXIT_INTERNAL``.
@@ -42,6 +42,11 @@ class MissingExtra(UserError, ImportError):
     """An optional part is not installed; the message says which ``pip install`` brings it."""
 
 
+class MissingTool(UserError, OSError):
+    """A program or file the FMU build needs is missing (a C compiler, a C or FMI header, a source
+    file of the package); the message names it and says how to get it."""
+
+
 # The user's mistakes that fmu_src reports with its own classes (it cannot import this
 # module: it ships flat inside the FMUs): a model parameter out of range (ParameterError), a
 # road spec or road CSV that cannot be used (RoadError), a file the user named that is
@@ -69,4 +74,5 @@ def __getattr__(name: str):
 
 
 _LAZY = (*_FMU_SRC, "FMU_SRC_ERRORS", "USER_ERRORS")       # by __getattr__
-__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "EXIT_USER", "EXIT_INTERNAL", *_LAZY]
+__all__ = ["UserError", "BadOption", "OutOfRange", "BadFile", "MissingExtra", "MissingTool", "EXIT_USER",
+           "EXIT_INTERNAL", *_LAZY]

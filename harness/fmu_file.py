@@ -1,8 +1,10 @@
 """Which FMU file a run uses, and whether it can be used.
 
-``ensure_fmu`` resolves a command's FMU once: the default (dist/TruckCab.fmu, or
-``TRUCKCAB_FMU``) is built by harness.build when it is missing or older than its sources,
-under a lock beside it so that concurrent runs build it once; any FMU is checked to be a
+``ensure_fmu`` resolves a command's FMU once: the default (``TRUCKCAB_FMU``, else TruckCab.fmu in
+dist/ of a checkout or in the per-user cache folder of an installed package: harness.build's
+``default_fmu_dir``) is built by harness.build when it is missing or older than its sources,
+under a lock beside it so that concurrent runs build it once (a missing compiler is found before
+the lock or any folder is made); any FMU is checked to be a
 readable FMU archive (``check_fmu_file``) and, where a command needs TruckCab's variables,
 to have them (``check_fmu_variables``).  ``FMUError``: the FMU (or its file) failed.
 """
@@ -19,6 +21,7 @@ from typing import Dict, Optional, Sequence
 
 from harness import build
 from harness import interrupts
+from harness.errors import BadFile
 from harness.progress import Progress
 
 
@@ -32,7 +35,7 @@ def check_fmu_file(path: Path) -> Path:
     if path.is_dir():
         raise FMUError(f"FMU {path} is a folder, not an .fmu file")
     if not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+        raise FileNotFoundError(f"{path} does not exist: build it with `truckcab build --dest {path}`")
     from harness.road import regular_file
     try:
         regular_file(path, "FMU")              # a FIFO or a device would block the zip reader
@@ -61,14 +64,18 @@ def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu")
     missing = [n for n in names if n not in have]
     if missing:
         raise FMUError(f"{option} {path}: not a TruckCab FMU (model {md.modelName!r} has no "
-                       f"{', '.join(missing)}): give TruckCab.fmu (python build_fmu.py)")
+                       f"{', '.join(missing)}): give TruckCab.fmu (truckcab build)")
 
 
 @contextmanager
 def _build_lock(fmu: Path):
     """Exclusive lock on ``<fmu>.lock`` beside the FMU: one process builds, the others wait
     (polling, so that an interrupt is still acted on) and then use its build."""
-    fmu.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fmu.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadFile(f"cannot make the FMU folder {fmu.parent} ({exc.strerror or exc}): set XDG_CACHE_HOME to a "
+                      "folder you may write, or TRUCKCAB_FMU (or --fmu) to a built FMU") from None
     fd = os.open(fmu.with_name(fmu.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o644)
     try:
         while True:
@@ -96,14 +103,15 @@ def ensure_fmu(path: Optional[Path] = None, rebuild: str = "auto", quiet: bool =
     default = here in (build.default_fmu_path().absolute(), build.default_fmu3_path().absolute())
     target = build.default_fmu_path() if here == build.default_fmu3_path().absolute() else path
     if rebuild == "always" or (rebuild == "auto" and default and build.is_stale(path)):
+        build.check_toolchain()            # a missing compiler: one line, and no folder, lock or file made
         with _build_lock(target):
             if rebuild == "always" or build.is_stale(path):     # another process may have built it
                 with Progress(None, f"building {target} (sources changed or first run, about 10 s)"):
                     build.build(target, quiet=quiet)
     elif not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: build it with `python build_fmu.py`")
+        raise FileNotFoundError(f"{path} does not exist: build it with `truckcab build --dest {path}`")
     elif default and build.is_stale(path):
-        print(f"warning: {path} is older than its sources; rebuild with `python build_fmu.py`", file=sys.stderr)
+        print(f"warning: {path} is older than its sources; rebuild with `truckcab build`", file=sys.stderr)
     check_fmu_file(path)
     _RESOLVED[str(path.absolute())] = _file_state(path)
     return path
