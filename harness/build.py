@@ -492,10 +492,7 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
-    fmu.parent.mkdir(parents=True, exist_ok=True)
     dir3 = fmu.parent / FMI3_DIR
-    if with_fmi3:
-        dir3.mkdir(exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="truckcab_build_") as tmp:
         tmp = Path(tmp)
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
@@ -504,6 +501,10 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
         def twin(name):
             return tmp / FMI3_DIR / name if with_fmi3 else None
         _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, twin(staged.name))
+        # the folders once the first FMU (and its compile) has succeeded: a failed build makes none
+        fmu.parent.mkdir(parents=True, exist_ok=True)
+        if with_fmi3:
+            dir3.mkdir(exist_ok=True)
         if with_reference:
             from harness import reference   # needs the FMU itself: built and run here
             reference.add_reference_results(staged, fmu.parent)
