@@ -247,15 +247,31 @@ def installed():
         shutil.rmtree(root, ignore_errors=True)
 
 
-def _as_user():
-    """The command prefix that runs as an unprivileged user (root ignores permission bits), and its uid."""
-    if os.geteuid() == 0 and shutil.which("runuser"):
+_RO_MOUNT = 'mount --bind "$1" "$1" && mount -o remount,ro,bind "$1" "$1" && shift && exec "$@"'
+
+
+def _read_only_runner(inst):
+    """(prefix, uid): a command prefix under which site-packages cannot be written, and the uid the
+    command runs as.  Not root: the permission bits (site-packages is chmod a-w) are enough.  Root
+    ignores them, so: a private mount namespace with site-packages bound read-only (the kernel refuses
+    root's writes there too), else the user nobody when it can run the venv's Python (here the
+    interpreter may live under /root, closed to others), else root with the bits alone (the file
+    lists before and after still show that nothing was written)."""
+    if os.geteuid() != 0:
+        return [], os.geteuid()
+    mount = ["unshare", "--mount", "sh", "-c", _RO_MOUNT, "sh", str(inst.site)]
+    probe = [*mount, "sh", "-c", f"! touch {inst.site}/.probe 2>/dev/null"]
+    if shutil.which("unshare") and subprocess.run(probe, capture_output=True).returncode == 0:
+        return mount, 0
+    if shutil.which("runuser"):
         import pwd
         try:
-            return ["runuser", "-u", "nobody", "--"], pwd.getpwnam("nobody").pw_uid
+            nobody = ["runuser", "-u", "nobody", "--"]
+            if subprocess.run([*nobody, str(inst.bin / "python"), "-c", "pass"], capture_output=True).returncode == 0:
+                return nobody, pwd.getpwnam("nobody").pw_uid
         except KeyError:
             pass
-    return [], os.geteuid()
+    return [], 0
 
 
 def _env(inst, home: Path, **more) -> list:
@@ -287,7 +303,11 @@ def test_wheel_and_sdist_contents(installed):
 
 @pytest.mark.slow
 def test_fresh_venv_first_rides_at_once_with_site_packages_read_only(installed):
-    user, uid = _as_user()
+    for d, _, fs in os.walk(installed.site):          # site-packages read-only
+        for f in [d, *(os.path.join(d, f) for f in fs)]:
+            os.chmod(f, os.stat(f).st_mode & ~0o222)
+    user, uid = _read_only_runner(installed)
+    print(f"\n[packaging] read-only site-packages by: {user[:2] or 'the permission bits'}")
     home = _user_dir(installed.root / "home", uid)
     cache = home / ".cache" / "truckcab" / harness.__version__
     env = _env(installed, home)
@@ -300,9 +320,6 @@ def test_fresh_venv_first_rides_at_once_with_site_packages_read_only(installed):
         assert r.stdout.strip() == (f"truckcab {harness.__version__} (Python {sys.version.split()[0]}); builds FMI "
                                     f"2.0 and 3.0 co-simulation FMUs into {cache}"), r.stdout
 
-    for d, _, fs in os.walk(installed.site):          # site-packages read-only
-        for f in [d, *(os.path.join(d, f) for f in fs)]:
-            os.chmod(f, os.stat(f).st_mode & ~0o222)
     before = _files(installed.site)
     cwds = [_user_dir(installed.root / f"ride{i}", uid) for i in (1, 2)]
     procs = [subprocess.Popen([*user, *env, "truckcab", "ride", "--duration", "20", "--json"], cwd=c,
@@ -351,7 +368,7 @@ for f in ["{cache / 'TruckCab.fmu'}", "{cache / 'fmi3' / 'TruckCab.fmu'}"]:
 print(json.dumps(out))
 """
     r = _run([*user, *env, "python", "-c", script], cwd=home)
-    res = list(json.loads(r.stdout).values())
+    res = list(json.loads(r.stdout.splitlines()[-1]).values())      # FMPy's warnings (road_v_* unset) come first
     assert [x["fmi"] for x in res] == ["2.0", "3.0"]
     for x in res:
         assert x["cab_z"][-1] == pytest.approx(0.01, abs=1e-6) and x["trailer_z"] == pytest.approx(0.01, abs=1e-6)
@@ -361,21 +378,23 @@ print(json.dumps(out))
 
 @pytest.mark.slow
 def test_core_install_every_command_and_the_extras_lines(installed):
-    home = installed.root / "home2"
+    home, work = installed.root / "home2", installed.root / "work2"
     home.mkdir()
+    work.mkdir()
     env = _env(installed, home)
     out = installed.root / "out"
     for cmd, extra in (["sweep", "study.toml"], "studies"), (["explore"], "explore"):
-        r = subprocess.run([*env, "truckcab", *cmd], capture_output=True, text=True, cwd=home, timeout=120)
+        r = subprocess.run([*env, "truckcab", *cmd], capture_output=True, text=True, cwd=work, timeout=120)
         assert r.returncode == EXIT_USER, r.stderr
         line = _one_line_error(r.stderr, cmd[0])
         assert line.endswith(f'pip install "truckcab[{extra}]"') and r.stdout == ""
     for cmd in (["tradeoff", "--zeta", "0.2:0.6:3", "--ratios", "5", "--json", "--out", out / "t"],
                 ["optimize", "--json"], ["modes", "--json"], ["reproduce", "--quick", "--json", "--out", out / "r"],
                 ["nonlinear", "--duration", "11", "--json"]):
-        r = _run([*env, "truckcab", "-q", *cmd], cwd=home)
+        r = _run([*env, "truckcab", "-q", *cmd], cwd=work)
         assert json.loads(r.stdout)["command"] == cmd[0]
-    assert sorted(os.listdir(home)) == [".cache"]                   # the FMU nonlinear built, nothing else here
+    assert os.listdir(work) == []                                   # nothing in the current folder unasked
+    assert (home / ".cache" / "truckcab" / harness.__version__ / "TruckCab.fmu").is_file()    # nonlinear's FMU
 
     # the plain .fmu files for another tool
     dest = installed.root / "fmus"
