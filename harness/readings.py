@@ -144,7 +144,8 @@ def road_from_spec(name: str, spec: str, speed: float, seed: int = 0,
     return road
 
 
-def setup(name: str = DEFAULT_READING, overrides: Optional[Mapping[str, float]] = None) -> Tuple[Dict[str, float], Callable]:
+def setup(name: str = DEFAULT_READING,
+          overrides: Optional[Mapping[str, float]] = None) -> Tuple[Dict[str, float], Callable]:
     """(parameters, paper-road spatial PSD) of a reading: what every analysis takes."""
     return params(name, overrides), spatial_psd(name)
 
@@ -152,8 +153,14 @@ def setup(name: str = DEFAULT_READING, overrides: Optional[Mapping[str, float]] 
 def psd_from_spec(name: str, spec: str, option: str = "--road-psd") -> Callable:
     """The spatial PSD of a random-road spec (paper | iso8608:A..H) under the reading, for the
     frequency-domain commands; any other spec is refused naming ``option``."""
+    from fmu_src.road_profiles import RoadError
     from fmu_src.truckcab_model import DEFAULTS
-    road = road_from_spec(name, spec, DEFAULTS["speed"])
+    if str(spec).partition(":")[0].strip().lower() not in ("paper", "iso8608"):
+        raise BadOption(f"{option} {spec!r}: use paper or iso8608:A..H")   # a csv: path is never opened
+    try:
+        road = road_from_spec(name, spec, DEFAULTS["speed"])
+    except RoadError as exc:            # iso8608:Z: the road's own reason, under the option's name
+        raise BadOption(f"{option} {spec!r}: {exc}") from None
     if not isinstance(road, RandomRoad):
         raise BadOption(f"{option} {spec!r}: use paper or iso8608:A..H")
     return road.psd

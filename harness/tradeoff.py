@@ -12,7 +12,7 @@ Springs and dampers keep the baseline front/rear split.
 from __future__ import annotations
 
 import math
-from typing import Dict, Mapping, Optional, Sequence
+from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -107,12 +107,57 @@ def _parse_ratios(text: str):
     return ratios
 
 
+def ratio_limits(base: Mapping[str, float]) -> Tuple[float, float]:
+    """The stiffness ratios k_s/k whose EIC and ECD springs (variant_params) lie within their
+    ranges (truckcab_model.PARAMS) for these base springs: (lowest, highest)."""
+    p = {**tm.DEFAULTS, **base}
+    lo, hi = RATIO_RANGE[0], RATIO_RANGE[1]
+    k_max = tm.PARAM_BY_NAME["k5"].upper
+    for k, ks in (("k5", "k55"), ("k6", "k66")):
+        kb, s = p[k], tm.PARAM_BY_NAME[ks]
+        if kb <= 0:
+            continue
+        if kb < k_max:
+            lo = max(lo, kb / (k_max - kb))        # EIC: k = kb (1 + r)/r <= k_max
+        lo = max(lo, s.lower / kb)                 # ECD: k_s = r kb >= its lower bound (EIC's is larger)
+        hi = min(hi, s.upper / kb - 1.0)           # EIC: k_s = kb (1 + r) <= its upper bound (ECD's is smaller)
+    return lo, hi
+
+
+def check_designs(zetas: Sequence[float], ratios: Sequence[float], base: Mapping[str, float],
+                  zeta_text: str, ratio_text: str) -> None:
+    """Every design on the curves within the model's ranges, before any is computed: a spring
+    out of range blames --ratios (with the ratios these springs allow), a damper --zeta."""
+    lo, hi = ratio_limits(base)
+    for sus, r in [("conventional", None)] + [(s, r) for s in ("eic", "ecd") for r in ratios]:
+        for z in (min(zetas), max(zetas)):           # the dampers grow with zeta: the ends bound them
+            v = variant_params(sus, z, r, base)
+            try:
+                tm.check_parameters(v, sus)
+            except tm.ParameterError as exc:
+                spring = next((k for k in ("k5", "k6", "k55", "k66") if k in str(exc).split(" =")[0]), None)
+                if spring and r is not None:
+                    raise OutOfRange(f"--ratios {ratio_text!r}: k_s/k = {r:g} is out of range for these springs: "
+                                     f"must be >= {_sig3(lo, math.ceil)} and <= {_sig3(hi, math.floor)} (it "
+                                     f"gives the {sus.upper()} mount {exc})") from None
+                raise OutOfRange(f"--zeta {zeta_text!r}: damping ratio {z:g} is out of range for this cab: it "
+                                 f"gives the {sus} mount {exc}") from None
+
+
+def _sig3(x: float, rounding) -> str:
+    """x to 3 significant digits, rounded by ``rounding`` (math.ceil for a lower bound: the
+    printed bound is itself allowed)."""
+    e = math.floor(math.log10(abs(x))) - 2 if x else 0
+    return f"{rounding(x / 10 ** e) * 10 ** e:.3g}"
+
+
 def cli(args, params: Dict[str, float]) -> int:
     from harness import plots
     from harness.output import atomic_write_text, run_folder, strict_json
     from harness import readings
     zetas = _parse_zeta(args.zeta)
     ratios = _parse_ratios(args.ratios)
+    check_designs(zetas, ratios, params, args.zeta, args.ratios)
     reading = getattr(args, "reading", "stated")
     psd = readings.psd_from_spec(reading, args.road_psd)
     folder = run_folder(args.out, "tradeoff", 5e6, files=("tradeoff.png", "tradeoff.csv"))
