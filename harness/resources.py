@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Optional
 
 from harness.errors import OutOfRange
 
@@ -119,17 +120,32 @@ def check_inputs_memory(need: float, what: str) -> None:
 
 
 def check_run_size(duration: float, step: float, n_outputs: int = RIDE_OUTPUT_COUNT,
-                   extra_bytes: float = 0.0) -> int:
+                   extra_bytes: float = 0.0, records: int = 1, processes: int = 1,
+                   duration_option: str = "--duration", step_option: Optional[str] = "--step") -> int:
     """Refuse (OutOfRange, a ValueError; one line) a run whose memory estimate (plus ``extra_bytes``, the
-    inputs held during the run, e.g. a CSV profile) does not fit; returns its rows."""
-    rows = run_steps(duration, step)
-    need, have = memory_needed(rows, n_outputs) + extra_bytes, available_memory()
-    if need > 0.9 * have:
-        per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
-        fit = max(0.0, (0.9 * have - BASE_BYTES - extra_bytes) / per)
-        raise OutOfRange(f"--duration {duration:g} s at --step {step:g} s is {rows:.3g} steps and needs about "
-                         f"{need / 1e9:.3g} GB of memory, {have / 1e9:.3g} GB are available: shorten --duration "
-                         f"or use a larger --step (at most {fit:.3g} steps, e.g. --duration "
-                         f"{fit * step:.3g} at this step)")
-    return rows
+    inputs held during the run, e.g. a CSV profile) does not fit; returns its rows.
 
+    records: how many such records are held at once (parallel runs, results kept); processes: how
+    many processes hold them (each has its BASE_BYTES).  The message names ``duration_option`` and
+    ``step_option``; ``step_option`` None: the command has a fixed step, and only the duration is
+    named."""
+    steps_text = f"{duration_option} {duration:g} s" + (f" at {step_option} {step:g} s" if step_option else "")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise OutOfRange(f"{duration_option} {duration!r}: must be > 0")
+    if not (step > 0 and step < duration):
+        raise OutOfRange(f"{step_option or 'step'} {step!r}: must be > 0 and shorter than {duration_option} "
+                         f"{duration:g}")
+    steps = duration / step + 1              # a float: 1e-300 s steps do not make an int of 300 digits
+    per = BYTES_PER_STEP_FIXED + BYTES_PER_OUTPUT * n_outputs
+    base = BASE_BYTES * max(1, processes)
+    need, have = base + steps * per * max(1, records) + extra_bytes, available_memory()
+    if need > 0.9 * have:
+        fit = max(0.0, (0.9 * have - base - extra_bytes) / (per * max(1, records)))
+        fix = (f"shorten {duration_option} or use a larger {step_option} (at most {fit:.3g} steps, e.g. "
+               f"{duration_option} {fit * step:.3g} at this step, or {step_option} {duration / max(fit, 1):.3g} "
+               "at this duration)" if step_option else
+               f"shorten {duration_option} (at most {fit * step:.3g} s)")
+        held = f" per run, {records} runs' records held at once," if records > 1 else ""
+        raise OutOfRange(f"{steps_text} is {steps:.3g} steps{held} and needs about {need / 1e9:.3g} GB of memory, "
+                         f"{have / 1e9:.3g} GB are available: {fix}")
+    return int(round(duration / step)) + 1

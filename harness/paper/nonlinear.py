@@ -145,10 +145,23 @@ def format_tables(rows: List[Dict]) -> str:
     return "\n".join(lines)
 
 
+def check_size(n_cases: int, duration: float, step: float, processes: Optional[int] = None,
+               step_option: Optional[str] = "--step") -> None:
+    """Refuse, before any run, FMU runs whose records do not fit in memory (OutOfRange naming
+    --duration and ``step_option``; None: the caller's step is fixed): each worker holds its
+    run's record while this process keeps every finished one."""
+    from harness.resources import check_run_size, usable_cpus
+    workers = processes or min(n_cases, usable_cpus())
+    check_run_size(duration, step, len(OUTPUTS), records=n_cases + workers, processes=workers + 1,
+                   step_option=step_option)
+
+
 def cli(args) -> int:
     from harness import readings
     reading = getattr(args, "reading", "stated")
-    rows = run_cases(cases(reading), args.duration, args.step, args.seed, reading=reading, progress=True)
+    todo = cases(reading)
+    check_size(len(todo), args.duration, args.step)
+    rows = run_cases(todo, args.duration, args.step, args.seed, reading=reading, progress=True)
     base, psd = readings.setup(reading)
     if args.json:
         print(strict_json({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),
