@@ -366,7 +366,8 @@ def _ride_plan(args) -> _RidePlan:
     # a controller run has its own default folder: it must not replace the passive run's files
     folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
                         csv_size(rows, 5 + len(outputs)) + 5e6,
-                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
+                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"),
+                        fix="shorten --duration, use a larger --step or choose another --out")
     title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
         f", road {args.road}, {args.speed_kmh:g} km/h"
     return _RidePlan(control, params, road, settle, warnings, outputs, rows, folder, title,

@@ -3,8 +3,8 @@
 * ``RunFolder``: a run's files are written into a fresh temporary folder beside
   the output folder and moved in as one step at the end (Linux renameat2
   RENAME_EXCHANGE swaps the two folders atomically; a folder with subfolders, or the
-  working directory, is never swapped: its files are replaced one by one, each atomically).  An interrupted or failed run
-  leaves the output folder exactly as it was; two runs on one folder leave one
+  working directory, is never swapped: its files are replaced one by one, each atomically).  An
+  interrupted or failed run leaves the output folder exactly as it was; two runs on one folder leave one
   run's complete output, never a mix.
 * ``atomic_write_text``: one file, written under a unique temporary name and
   renamed over the target.
@@ -32,7 +32,7 @@ import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Dict, Iterable, Mapping, Optional
+from typing import Iterable, Mapping, Optional
 
 import numpy as np
 
@@ -43,12 +43,23 @@ CSV_BYTES_PER_VALUE = 17          # "%.9g" worst case ("-1.23456789e-05") plus t
 
 
 class OutputError(OSError):
-    """Writing an output failed or would fail; str() is one line with the path and the reason."""
+    """Writing an output failed or would fail; str() is one line with the path and the reason,
+    after the option that named the path when there is one ('--dest x.fmu: cannot write ...')."""
 
-    def __init__(self, path, reason: str):
-        super().__init__(f"cannot write {path}: {reason}")
+    def __init__(self, path, reason: str, option: Optional[str] = None):
+        super().__init__(f"{option + ': ' if option else ''}cannot write {path}: {reason}")
         self.path = Path(path)
         self.reason = reason
+        self.option = option
+
+    def named(self, option: Optional[str]) -> "OutputError":
+        """The same error under the option (and value) the user gave for it: '--out DIR'."""
+        return self if not option or self.option else OutputError(self.path, self.reason, option)
+
+
+# errors of a write that the OS reports without a file name (a full disk in the middle of a
+# figure): RunFolder names its folder for them
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO}
 
 
 def _reason(exc: OSError) -> str:
@@ -103,15 +114,23 @@ def out_path(out, default: str) -> Path:
 
 
 def run_folder(out, default: str, need_bytes: float = 0.0, files: Iterable[str] = (),
-               folders: Iterable[str] = ()) -> "RunFolder":
+               folders: Iterable[str] = (), option: str = "--out",
+               fix: str = "free some space or choose another --out") -> "RunFolder":
     """The command's output folder (``--out`` or truckcab_out/<default>), checked before any
-    work: a folder or creatable, writable, room for ``need_bytes``, and each of ``files``
-    and ``folders`` (what the run will write into it) is absent or of that kind."""
+    work: a folder or creatable, writable, room for ``need_bytes`` (else the message says
+    ``fix``), and each of ``files`` and ``folders`` (what the run will write into it) is absent
+    or of that kind.  Errors name ``option`` and its value when the user gave it."""
     path = out_path(out, default)
-    check_folder(path)
-    check_room(path, int(need_bytes))
-    check_names(path, files, folders)
-    return RunFolder(path, files, folders)
+    named = f"{option} {out}" if out else None
+    try:
+        check_folder(path)
+        check_room(path, int(need_bytes), fix)
+        check_names(path, files, folders)
+        folder = RunFolder(path, files, folders)
+    except OutputError as exc:
+        raise exc.named(named) from None
+    folder.option = named
+    return folder
 
 
 def check_names(path, files: Iterable[str] = (), folders: Iterable[str] = ()) -> None:
@@ -287,26 +306,70 @@ def _locked_dir(path: Path):
 
 def check_folder(path) -> Path:
     """Raise OutputError unless ``path`` can become an output folder: no part of it is a
-    file, and its first existing ancestor is a writable folder."""
+    file or a broken or looping link, and its first existing ancestor is a writable folder on a
+    file system that stores files (not /proc or /sys)."""
     path = Path(path).absolute()
+    probe = _existing_ancestor(path)
     if path.is_symlink():
-        path = path.resolve()          # swap the folder it names, not the link
+        path = path.resolve()          # swap the folder it names, not the link (it exists: probe)
     if path.exists() and not path.is_dir():
         raise OutputError(path, "it is a file, not a folder")
-    probe = _existing_ancestor(path)
     if not probe.is_dir():
         raise OutputError(path, f"{probe} is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
+    if _holds_no_files(probe):
+        raise OutputError(path, f"{probe} is on a virtual file system (like /proc or /sys) that holds no files")
+    if not os.access(probe, os.W_OK | os.X_OK) or _read_only(probe):
         raise OutputError(path, f"{probe} is not writable"
                           + (" (read-only file system)" if _read_only(probe) else ""))
     return path
 
 
 def _existing_ancestor(path: Path) -> Path:
-    """``path`` itself if it exists, else its nearest existing ancestor (the root at last)."""
-    while not path.exists() and path.parent != path:
-        path = path.parent
-    return path
+    """``path`` itself if it exists, else its nearest existing ancestor (the root at last).
+    OutputError if one of them is a broken symbolic link or a loop of links (a folder would be
+    made where the link points, or nowhere)."""
+    here = path
+    while True:
+        try:
+            os.stat(here)
+            return here
+        except OSError as exc:
+            if here.is_symlink():
+                what = ("a symbolic link loop (too many levels of links)" if exc.errno == errno.ELOOP else
+                        f"a broken symbolic link (to {os.readlink(here)})")
+                raise OutputError(path, what if here == path else f"{here} is {what}") from None
+            if exc.errno == errno.ELOOP:
+                raise OutputError(path, "a symbolic link loop on the way (too many levels of links)") from None
+        if here.parent == here:
+            return here
+        here = here.parent
+
+
+# the kernel's interfaces mounted as file systems: a folder made there is not a folder of files
+# (under cgroup it is a new control group)
+_VIRTUAL_FS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "tracefs", "securityfs", "configfs",
+               "pstore", "bpf", "mqueue", "fusectl", "efivarfs", "binfmt_misc", "autofs", "rpc_pipefs", "nsfs"}
+
+
+def _holds_no_files(path: Path) -> bool:
+    """``path`` is on one of the kernel's virtual file systems (_VIRTUAL_FS: /proc, /sys,
+    /sys/fs/cgroup), by its mount in /proc/self/mountinfo."""
+    here = os.path.realpath(path)
+    best, kind = "", ""
+    try:
+        with open("/proc/self/mountinfo") as fh:
+            for line in fh:
+                left, sep, right = line.partition(" - ")
+                fields = left.split()
+                if not sep or len(fields) < 5:
+                    continue
+                mount = fields[4].replace("\\040", " ")
+                inside = here == mount or here.startswith(mount.rstrip("/") + "/")
+                if inside and len(mount) >= len(best):
+                    best, kind = mount, right.split()[0]
+    except OSError:
+        return False
+    return kind in _VIRTUAL_FS
 
 
 def _read_only(path: Path) -> bool:
@@ -316,8 +379,7 @@ def _read_only(path: Path) -> bool:
         return False
 
 
-def check_room(path, need_bytes: int,
-               fix: str = "shorten --duration, use a larger --step or choose another --out") -> None:
+def check_room(path, need_bytes: int, fix: str = "free some space or choose another --out") -> None:
     """Raise OutputError if the file system of ``path`` (or its first existing ancestor)
     has less than ``need_bytes`` free."""
     probe = _existing_ancestor(Path(path).absolute())
@@ -349,6 +411,7 @@ class RunFolder:
     def __init__(self, path, files: Iterable[str] = (), folders: Iterable[str] = ()):
         self.path = check_folder(path)
         self.files, self.folders = tuple(files), tuple(folders)
+        self.option: Optional[str] = None         # '--out DIR' when the user named the folder (run_folder)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             clean_output_leftovers(self.path)
@@ -438,7 +501,12 @@ class RunFolder:
             shutil.rmtree(self.tmp, ignore_errors=True)
         if isinstance(exc, OutputError) and self.tmp in exc.path.parents:
             # name the file the user asked for, not its temporary place
-            raise OutputError(self.path / exc.path.relative_to(self.tmp), exc.reason) from None
+            raise OutputError(self.path / exc.path.relative_to(self.tmp), exc.reason, self.option) from None
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError) and exc.errno in _WRITE_ERRNOS:
+            # a write the OS refused with no file name (a figure on a full disk): this run's folder
+            name = exc.filename and Path(exc.filename)
+            where = self.path / name.relative_to(self.tmp) if name and self.tmp in name.parents else self.path
+            raise OutputError(where, _reason(exc), self.option) from None
         return False
 
 

@@ -119,14 +119,16 @@ def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, se
 
 def format_tables(rows: List[Dict]) -> str:
     lines = ["Table 4 (ours, the paper's in brackets): spring laws sized to the rho = 1e6 optimum's peak force",
-             "| spring | k_l / k_op | az w85, g | ax w85, g | defl front, mm | defl rear, mm | k_eq front, kN/m | k_eq rear, kN/m |",
+             "| spring | k_l / k_op | az w85, g | ax w85, g | defl front, mm | defl rear, mm | k_eq front, kN/m "
+             "| k_eq rear, kN/m |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["law"] == "square-law damper":
             continue
         p = paper.TABLE4.get((r["law"], r["alpha"]))
         m = r["metrics"]
-        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3,
+                m["defl_rear_rms"] * 1e3,
                 r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
         printed = p if p else (None,) * 6     # not `paper`: that is the module (Table 5 below needs it)
         scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
@@ -138,7 +140,8 @@ def format_tables(rows: List[Dict]) -> str:
         lines += ["", "Table 5 (ours, the paper's in brackets): square-law dampers sized to the optimum's peak force",
                   "| az w85, g | ax w85, g | defl front, mm | defl rear, mm | c_eq front, kNs/m | c_eq rear, kNs/m |",
                   "|---|---|---|---|---|---|"]
-        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3,
+                m["defl_rear_rms"] * 1e3,
                 r["c_eq_front"] / 1e3, r["c_eq_rear"] / 1e3)
         scale = (1, 1, 10, 10, 1, 1)
         lines.append("| " + " | ".join(f"{o:.3f} ({pp * s:.3f})" for o, pp, s in zip(ours, paper.T5, scale)) + " |")
@@ -168,7 +171,8 @@ def cli(args) -> int:
                           "cases": [{k: v for k, v in r.items()} for r in rows]}))
     else:
         pk = peaks(base, psd)
-        print(f"reading {reading}; peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/{pk['y6'] * 1e3:.2f} mm, "
+        print(f"reading {reading}; peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/"
+              f"{pk['y6'] * 1e3:.2f} mm, "
               f"v = {pk['v5']:.3f}/{pk['v6']:.3f} m/s (front/rear); {args.duration:g} s of the paper road, "
               f"seed {args.seed}")
         print(format_tables(rows))
