@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import fmu_src
@@ -260,7 +261,8 @@ def _variables_table(md_xml: bytes) -> str:
     variables = list(root.find("ModelVariables")) if fmi3 else list(root.iter("ScalarVariable"))
     for sv in variables:
         typ = sv if fmi3 else next(iter(sv))
-        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if ("min" in typ.attrib or "max" in typ.attrib) else ""
+        bounded = "min" in typ.attrib or "max" in typ.attrib
+        rng = " .. ".join(typ.get(k, "") for k in ("min", "max")) if bounded else ""
         cells = [sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"), typ.tag,
                  typ.get("start", ""), typ.get("unit", ""), rng, sv.get("description", "")]
         rows.append("<tr>" + "".join(f"<td>{html.escape(c or '')}</td>" for c in cells) + "</tr>")
@@ -297,7 +299,8 @@ all eight; extra/TruckCab_in.csv is its road paper, seed 0, with profile_length 
 <h1>{html.escape(identifier)}</h1>
 <p>{html.escape(root.get("description", ""))}</p>
 <p>FMI {html.escape(root.get("fmiVersion", ""))} co-simulation FMU, model in Python (pythonfmu slave in
-resources/), version {html.escape(root.get("version", ""))}, generated {html.escape(root.get("generationDateAndTime", ""))}.</p>
+resources/), version {html.escape(root.get("version", ""))},
+generated {html.escape(root.get("generationDateAndTime", ""))}.</p>
 
 <h2>What the receiving machine needs</h2>
 <ul>
@@ -375,61 +378,88 @@ def _package(facade: str, files, identifier: str, staged: Path, tmp: Path, fmi3:
 
 
 def _install(staged: Path, target: Path) -> None:
-    # a unique temporary name: two builds never write into one file (harness.fmu_file.ensure_fmu
-    # also takes a lock so that only one of them builds)
-    fd, part = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-    os.close(fd)
+    """One built FMU into the staging folder of the destination (harness.output.RunFolder: the
+    whole destination is replaced at the end of ``build``, under the interrupts module's
+    deferred section), readable by all."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(staged, target)
+    os.chmod(target, 0o644)
+
+
+REFERENCE_FILES = ("TruckCab_in.csv", "TruckCab_ref.csv", "TruckCab_ref.opt")
+BUILD_BYTES = 50e6          # the six FMUs and the reference files, with room to spare (about 15 MB)
+
+
+@contextmanager
+def _compiler_temp(folder: Path):
+    """TMPDIR of the compiler runs: ``folder`` (removed with the build's temporary folder), so an
+    interrupted compile leaves none of its temporary files in the system's TMPDIR."""
+    old = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = str(folder)
     try:
-        shutil.copyfile(staged, part)
-        os.chmod(part, 0o644)
-        os.replace(part, target)
+        yield
     finally:
-        if os.path.exists(part):
-            os.unlink(part)
+        if old is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = old
 
 
 def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bool = False,
-          with_road: bool = True, with_fmi3: bool = True) -> Path:
+          with_road: bool = True, with_fmi3: bool = True, option: str | None = None) -> Path:
     """Build TruckCab.fmu (and RoadProfile.fmu, CabController.fmu beside it, and with
     with_fmi3 their FMI 3.0 twins in fmi3/ beside them); returns TruckCab's path.
-    Each FMU is assembled in a temporary folder and moved into place, so an
-    interrupted build never leaves a half-written FMU."""
+
+    The destination is replaced whole or not at all: every FMU and reference file is staged in a
+    temporary folder beside the destination (harness.output.RunFolder) and moved in at the end in
+    one deferred section, so an interrupted or failed build leaves the destination as it was.  The
+    destination is checked before anything is compiled; its errors (OutputError) name ``option``
+    ('--dest PATH') when given."""
+    from harness.output import OutputError, RunFolder, check_folder, check_names, check_room
     fmu = Path(dest) if dest else default_fmu_path()
     if fmu.suffix != ".fmu":
         fmu = fmu / f"{MODEL_IDENTIFIER}.fmu"
-    fmu.parent.mkdir(parents=True, exist_ok=True)
-    dir3 = fmu.parent / FMI3_DIR
-    if with_fmi3:
-        dir3.mkdir(exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="truckcab_build_") as tmp:
+    names = [fmu.name] + (["RoadProfile.fmu", "CabController.fmu"] if with_road else []) + \
+        (list(REFERENCE_FILES) if with_reference else [])
+    try:
+        check_folder(fmu.parent)
+        check_room(fmu.parent, BUILD_BYTES, "free some space or choose another --dest")
+        check_names(fmu.parent, names, [FMI3_DIR] if with_fmi3 else [])
+        folder = RunFolder(fmu.parent, names, [FMI3_DIR] if with_fmi3 else [])
+    except OutputError as exc:
+        raise exc.named(option) from None
+    folder.option = option
+    with folder, tempfile.TemporaryDirectory(prefix=f"truckcab_build_{os.getpid()}_") as tmp:
         tmp = Path(tmp)
+        (tmp / "cc").mkdir()
         staged = tmp / f"{MODEL_IDENTIFIER}.fmu"
         (tmp / FMI3_DIR).mkdir()
+        out, out3 = folder.tmp, folder.tmp / FMI3_DIR
 
         def twin(name):
             return tmp / FMI3_DIR / name if with_fmi3 else None
-        _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, twin(staged.name))
-        if with_reference:
-            from harness import reference   # needs the FMU itself: built and run here
-            reference.add_reference_results(staged, fmu.parent)
-            if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
-                reference.add_reference_results(twin(staged.name), dir3)
-        _install(staged, fmu)
-        if with_fmi3:
-            _install(twin(staged.name), dir3 / fmu.name)
-        if with_road:
-            road = tmp / "RoadProfile.fmu"
-            _package(ROAD_FACADE, ROAD_FILES, "RoadProfile", road, tmp, twin(road.name))
-            _install(road, fmu.parent / "RoadProfile.fmu")
-            ctrl = tmp / "CabController.fmu"
-            _package(CONTROL_FACADE, CONTROL_FILES, "CabController", ctrl, tmp, twin(ctrl.name))
-            _install(ctrl, fmu.parent / "CabController.fmu")
+        with _compiler_temp(tmp / "cc"):
+            _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, twin(staged.name))
+            if with_reference:
+                from harness import reference   # needs the FMU itself: built and run here
+                reference.add_reference_results(staged, out)
+                if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
+                    reference.add_reference_results(twin(staged.name), out3)
+            _install(staged, out / fmu.name)
             if with_fmi3:
-                _install(twin(road.name), dir3 / road.name)
-                _install(twin(ctrl.name), dir3 / ctrl.name)
+                _install(twin(staged.name), out3 / fmu.name)
+            if with_road:
+                for facade, files, identifier in ((ROAD_FACADE, ROAD_FILES, "RoadProfile"),
+                                                  (CONTROL_FACADE, CONTROL_FILES, "CabController")):
+                    built = tmp / f"{identifier}.fmu"
+                    _package(facade, files, identifier, built, tmp, twin(built.name))
+                    _install(built, out / built.name)
+                    if with_fmi3:
+                        _install(twin(built.name), out3 / built.name)
+        folder.commit()               # every file at once, or none (a signal waits for the end of the move)
     if not quiet:
         print(f"built {fmu}" + (f", {fmu.parent / 'RoadProfile.fmu'} and {fmu.parent / 'CabController.fmu'}"
-                                 if with_road else "") + (f"; FMI 3.0: {dir3}/" if with_fmi3 else ""))
+                                 if with_road else "") + (f"; FMI 3.0: {fmu.parent / FMI3_DIR}/" if with_fmi3 else ""))
     return fmu
 
 

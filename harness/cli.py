@@ -604,7 +604,8 @@ def _reproduce_options(p):
 @command("reproduce", _reproduce_options,
          "every table and figure of the paper, beside the paper's, readings stated and paper",
          "Tables 3-5, the trade-off curves, the spectra, the modes and the paper's six findings under\n"
-         "the readings stated and paper (the fit to the printed numbers under every reading), with the optimizer and FMU runs over several road seeds; writes\n"
+         "the readings stated and paper (the fit to the printed numbers under every reading), with the optimizer\n"
+         "and FMU runs over several road seeds; writes\n"
          "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
          "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s.")
 def cmd_reproduce(args) -> int:
@@ -740,7 +741,8 @@ def cmd_build(args) -> int:
     from harness import build as build_fmu
     from harness.progress import Progress
     with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
-        build_fmu.build(args.dest, with_reference=not args.no_reference)
+        build_fmu.build(args.dest, with_reference=not args.no_reference,
+                        option=f"--dest {args.dest}" if args.dest else None)
     return 0
 
 

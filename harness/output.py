@@ -207,10 +207,11 @@ def clean_output_leftovers(path) -> None:
 
 def clean_temp_leftovers() -> None:
     """What dead runs left in the temporary directory: FMU extraction folders
-    (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu) and the
-    sweeps' dask folders (truckcab_dask_PID_*)."""
+    (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu), the
+    sweeps' dask folders (truckcab_dask_PID_*) and the builds' work folders (truckcab_build_PID_*)."""
     tmp = tempfile.gettempdir()
-    clean_stale(tmp, ["truckcab_fmu_*", "truckcab_dask_*"], r"^truckcab_(?:fmu|dask)_(\d+)_")
+    clean_stale(tmp, ["truckcab_fmu_*", "truckcab_dask_*", "truckcab_build_*"],
+                r"^truckcab_(?:fmu|dask|build)_(\d+)_")
     clean_stale(tmp, ["truckcab-*.fmu"], r"-(\d+)\.fmu$")
 
 
