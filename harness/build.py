@@ -30,7 +30,6 @@ old name (``python build_fmu.py``, ``import build_fmu``).
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import html
 import os
@@ -464,12 +463,19 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from harness.options import OneLineParser
+    ap = OneLineParser(prog="python build_fmu.py", description=__doc__.splitlines()[0])
     ap.add_argument("--dest", help="output .fmu path or folder (default dist/TruckCab.fmu)")
     ap.add_argument("--no-reference", action="store_true", help="skip the cross-check reference results")
     ap.add_argument("--no-fmi3", action="store_true", help="skip the FMI 3.0 twins (fmi3/ beside the FMUs)")
     args = ap.parse_args(argv)
-    build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3)
+    from harness.output import OutputError
+    try:
+        build(args.dest, with_reference=not args.no_reference, with_fmi3=not args.no_fmi3,
+              option=f"--dest {args.dest}" if args.dest else None)
+    except OutputError as exc:              # the destination: one line naming it, as `truckcab build`
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

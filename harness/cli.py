@@ -75,23 +75,12 @@ CLIError = BadOption        # the command line's error class before harness.erro
 # ---------------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage block): 'truckcab CMD: error: ...', exit 2."""
-
-    def error(self, message):
-        # "argument --seed: -1: must be ..." -> "--seed -1: must be ..."
-        opt, sep, rest = message.partition(": ")
-        if sep and opt.startswith("argument "):
-            message = f"{opt[len('argument '):].split('/')[0]} {rest}"
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-# number(...) and SPEED_KMH live in harness.options (the explore page checks its typed speed with them)
-from harness.options import SPEED_KMH, number, ride_settle  # noqa: E402
+# the parser with one-line errors, the numeric option types (number, SPEED_KMH, SEED) and ride's
+# settle check live in harness.options (the explore page and the `python -m harness...` tools use them)
+from harness.options import SEED, SPEED_KMH, OneLineParser as _Parser, number, ride_settle  # noqa: E402
 
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
-SEED = number(0, 2 ** 32 - 1, integer=True)
 SETTLE = number(0.0, 1e9)
 RHO = number(0.0, 1e12)
 

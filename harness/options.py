@@ -2,9 +2,11 @@
 
 ``parse_sets`` reads ``--set NAME=VALUE`` items for TruckCab (``k5=120e3``) and for
 CabController (``controller.c_sky=10e3``); the commands differ only in the
-names they know and the prefix.  ``number`` and ``SPEED_KMH`` are the argparse types of the
+names they know and the prefix.  ``number``, ``SPEED_KMH`` and ``SEED`` are the argparse types of the
 numeric options (``--speed-kmh``, ``--duration`` ...); the explore page checks its typed speed
 with ``SPEED_KMH`` too, so it gives the command line's message (``option_message``).
+``OneLineParser`` is the argument parser of `truckcab` and of every `python -m harness...` tool
+(one-line usage errors).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import argparse
 import math
 from typing import Collection, Dict, List, Mapping, Sequence, Tuple
 
-from harness.errors import BadOption, OutOfRange
+from harness.errors import BadFile, BadOption, OutOfRange
 
 
 def parse_sets(items: Sequence[str], known: Collection[str], prefix: str = "", what: str = "parameter",
@@ -58,6 +60,18 @@ def check_set_ranges(sets: Mapping[str, float]) -> None:
                              f"{spec.range_text()} ({spec.description.lower()})") from None
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block): 'PROG: error: --seed -1: must be ...', exit 2.
+    `truckcab` and every `python -m harness...` tool parse with it."""
+
+    def error(self, message):
+        # "argument --seed: -1: must be ..." -> "--seed -1: must be ..."
+        opt, sep, rest = message.partition(": ")
+        if sep and opt.startswith("argument "):
+            message = f"{opt[len('argument '):].split('/')[0]} {rest}"
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
     """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
     kind = "an integer" if integer else "a number"
@@ -86,6 +100,9 @@ def SPEED_KMH(text: str):
 
 
 SPEED_KMH.__name__ = "number"
+
+SEED = number(0, 2 ** 32 - 1, integer=True)       # a random road's seed in the harness (numpy takes >= 0)
+FMU_SEED = number(0, 2 ** 31 - 1, integer=True)   # RoadProfile.fmu's seed: an fmi2Integer (32-bit signed)
 
 
 def option_message(option: str, exc: argparse.ArgumentTypeError) -> str:
@@ -122,3 +139,19 @@ def ride_settle(duration: float, step: float, settle, random_road: bool) -> floa
     raise BadOption(f"--settle {settle:g}: leaves {left:.3g} s of the {duration:g} s run for the metrics, "
                     f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
                     "or a longer --duration")
+
+
+def fmu_option(value, option: str = "--fmu"):
+    """The FMU file an option names, checked before any work (a readable regular file, not a link
+    loop, a FIFO or a folder; a zip with a modelDescription.xml): its Path, None for None.
+    BadFile naming the option and the value."""
+    if value is None:
+        return None
+    from pathlib import Path
+    from fmu_src.road_profiles import UnreadableFile, regular_file
+    from harness.fmu_file import FMUError, check_fmu_file
+    try:
+        regular_file(value, "FMU")          # a broken link, a loop, a FIFO: said as such
+        return check_fmu_file(Path(value))
+    except (UnreadableFile, FMUError, OSError) as exc:
+        raise BadFile(f"{option} {value}: {exc}") from None

@@ -352,6 +352,18 @@ _VIRTUAL_FS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "trace
                "pstore", "bpf", "mqueue", "fusectl", "efivarfs", "binfmt_misc", "autofs", "rpc_pipefs", "nsfs"}
 
 
+def check_file_target(path, what: str = "file") -> Path:
+    """Raise OutputError unless ``path`` can be written as one file (``what``: '.ssp file'): not a
+    folder, a broken link or a loop of links, in a folder that can hold it (check_folder)."""
+    path = Path(path).absolute()
+    if path.is_symlink() and not path.exists():
+        _existing_ancestor(path)            # raises: a broken link or a loop
+    if path.is_dir():
+        raise OutputError(path, f"it is a folder, not {'an' if what[0] in 'aeiou.' else 'a'} {what}")
+    check_folder(path.parent)
+    return path
+
+
 def _holds_no_files(path: Path) -> bool:
     """``path`` is on one of the kernel's virtual file systems (_VIRTUAL_FS: /proc, /sys,
     /sys/fs/cgroup), by its mount in /proc/self/mountinfo."""

@@ -14,7 +14,6 @@ ParameterSets), one named set per case so that a host can choose it
 from __future__ import annotations
 
 import html
-import shutil
 import sys
 import zipfile
 from pathlib import Path
@@ -149,32 +148,61 @@ def study_cases(road: str = "paper", seed: int = 0, speed: float = 80 / 3.6) -> 
     return {name: case(law, cp, tp, road=road, seed=seed, speed=speed) for name, (law, cp, tp) in LAWS.items()}
 
 
+PROG = "python -m harness.active.ssp"
+
+
 def main(argv=None) -> int:
-    import argparse
-    ap = argparse.ArgumentParser(description="write the active cab system as an SSP 1.0 file")
+    """The command line: every option checked before anything is written, the way `truckcab`
+    checks its own (harness.options: one-line errors naming the option, exit 2)."""
+    from harness.options import FMU_SEED, OneLineParser, fmu_option
+    ap = OneLineParser(prog=PROG, description="write the active cab system as an SSP 1.0 file")
     ap.add_argument("--dest", default=None, help="output .ssp (default dist/TruckCabActive.ssp beside the FMUs)")
-    ap.add_argument("--road", default="paper", help="RoadProfile's road spec (default paper)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--road", default="paper", help="RoadProfile's road spec, as `truckcab ride --road` "
+                    "(default paper)")
+    ap.add_argument("--seed", type=FMU_SEED, default=0, help="RoadProfile's random road seed, 0..2147483647 "
+                    "(default 0)")
     ap.add_argument("--fmu", default=None, help="TruckCab.fmu whose siblings go in (dist/fmi3/TruckCab.fmu: the "
                     "FMI 3.0 FMUs; default dist/TruckCab.fmu)")
-    args = ap.parse_args(argv)
-    from harness import interrupts
-    previous = interrupts.install()
-    prog = "python -m harness.active.ssp"
     try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:               # --help, or a one-line usage error
+        return exc.code if isinstance(exc.code, int) else 2
+    from harness import interrupts
+    from harness.output import OutputError, check_file_target
+    previous = interrupts.install()
+    try:
+        _check_road(args.road, args.seed)
+        fmu_option(args.fmu)
         paths = active.fmu_paths(args.fmu)
+        for path in paths.values():         # the siblings of --fmu (or the defaults), checked as --fmu is
+            fmu_option(path, f"--fmu {args.fmu}: its sibling" if args.fmu else "the FMU")
         dest = Path(args.dest) if args.dest else paths["truck"].parent / "TruckCabActive.ssp"
-        write_ssp(dest, study_cases(args.road, args.seed), fmu=paths["truck"])
+        named = f"--dest {args.dest}" if args.dest else None
+        try:
+            check_file_target(dest, ".ssp file")
+            write_ssp(dest, study_cases(args.road, args.seed), fmu=paths["truck"])
+        except OutputError as exc:
+            raise exc.named(named) from None
     except interrupts.Interrupted as exc:
-        print(f"{prog}: interrupted", file=sys.stderr)
+        print(f"{PROG}: interrupted", file=sys.stderr)
         return exc.exit_status
     except (ValueError, OSError, RuntimeError) as exc:     # one line: the option or path and the reason
-        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     finally:
         interrupts.restore(previous)
     print(f"wrote {dest}: parameter sets {', '.join(study_cases())}")
     return 0
+
+
+def _check_road(spec: str, seed: int) -> None:
+    """--road as RoadProfile.fmu will read it (a csv: file must exist now): BadOption or BadFile naming it."""
+    from harness.errors import BadFile, BadOption
+    from harness.road import RoadError, UnreadableFile, road_from_spec
+    try:
+        road_from_spec(spec, 80 / 3.6, seed=seed)
+    except (RoadError, UnreadableFile) as exc:
+        raise (BadFile if isinstance(exc, UnreadableFile) else BadOption)(f"--road {spec}: {exc}") from None
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ and saves the numbers as JSON beside the figure):
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -70,7 +69,7 @@ def part_table(out: Path, duration=30.0, step=0.001) -> None:
     for key, v in rows.items():
         road, name = key.split("|")
         m, e = v["time"], v["exact"]
-        ex = lambda k, sc=1.0, fmt="{:.3f}": f" ({fmt.format(e[k] * sc)})" if e else ""  # noqa: E731
+        ex = lambda k, sc=1.0, fmt="{:.3f}", e=e: f" ({fmt.format(e[k] * sc)})" if e else ""  # noqa: E731
         print(f"| {road} | {name} | {m['az_wk_rms']:.3f}{ex('az_wk_rms')} | {m['az_w85_rms']:.3f}"
               f"{ex('az_w85_rms')} | {m['az_vdv']:.2f} | {m['defl_front_rms'] * 1e3:.2f} / "
               f"{m['defl_rear_rms'] * 1e3:.2f}{ex('defl_front_rms', 1e3, '{:.2f}')} | "
@@ -187,20 +186,29 @@ def part_delay(out: Path, duration=15.0) -> None:
     ax.set_ylabel("|co-simulation / exact closed loop - 1|, %")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    plots.save_figure(plt, fig, out / "active_delay.png", f"the one-step coupling delay, paper road ({duration:g} s, seed 0)")
+    plots.save_figure(plt, fig, out / "active_delay.png",
+                      f"the one-step coupling delay, paper road ({duration:g} s, seed 0)")
     print("| step, ms | " + " | ".join(f"{law} {k}" for law in err for k in err[law]) + " |")
     print("|---|" + "---|" * sum(len(v) for v in err.values()))
     for i, h in enumerate(steps):
-        print(f"| {h * 1e3:g} | " + " | ".join(f"{100 * err[law][k][i]:+.2f} %" for law in err for k in err[law]) + " |")
+        print(f"| {h * 1e3:g} | " + " | ".join(f"{100 * err[law][k][i]:+.2f} %" for law in err for k in err[law])
+              + " |")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from harness.options import OneLineParser
+    from harness.output import OutputError, check_folder
+    ap = OneLineParser(prog="python -m harness.active.study", description=__doc__.splitlines()[0])
     ap.add_argument("part", choices=["table", "spectra", "tradeoff", "exactness", "delay"])
     ap.add_argument("--out", default="docs/figures")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:                            # the folder checked (and made) before the study's minutes of work
+        check_folder(out)
+        out.mkdir(parents=True, exist_ok=True)
+    except (OutputError, OSError) as exc:
+        print(f"{ap.prog}: error: --out {args.out}: {exc}", file=sys.stderr)
+        return 2
     globals()[f"part_{args.part}"](out)
     return 0
 

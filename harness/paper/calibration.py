@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -153,8 +153,8 @@ class RowResponses:
             H = tm.frequency_response(model, f, outs)
             az, pa, ax = H[0], H[1], -(2 * math.pi * f) ** 2 * H[2]      # cab CG fore-aft acceleration
             qz, qx, qd = q[2][1], q[3][1], q[4][1]                        # older ISO z, x; deflections
-            quad = lambda w, u, v: (float(w @ np.abs(u) ** 2), float(w @ (u * np.conj(v)).real),
-                                    float(w @ np.abs(v) ** 2))
+            def quad(w, u, v):
+                return float(w @ np.abs(u) ** 2), float(w @ (u * np.conj(v)).real), float(w @ np.abs(v) ** 2)
             self.coef.append({"az": quad(qz, az, pa), "ax": quad(qx, ax, -pa),
                               "defl": [float(qd @ np.abs(H[i]) ** 2) for i in (3, 4, 5, 6)]})
 
@@ -303,11 +303,14 @@ CANDIDATES = [
     ("road", "level x 0.6", {"psd_scale": 0.6}),
     ("seat", "half road, seat at the CG (0, 0)", {"psd_scale": 0.5, "base": {}}),
     ("seat", "half road, seat 0.5 m below the CG (floor)", {"psd_scale": 0.5, "base": {"seat_z": -0.5}}),
-    ("seat", "half road, seat 0.5 m above the CG  <- mount-plane reading", {"psd_scale": 0.5, "base": {"seat_z": 0.5}}),
+    ("seat", "half road, seat 0.5 m above the CG  <- mount-plane reading",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5}}),
     ("seat", "half road, seat 1.0 m above the CG", {"psd_scale": 0.5, "base": {"seat_z": 1.0}}),
     ("seat", "half road, seat 0.5 m above and 0.5 m ahead", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": 0.5}}),
-    ("seat", "half road, seat 0.5 m above and 0.5 m behind", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": -0.5}}),
-    ("mount plane", "mount-plane reading, mount plane at the tractor CG (h_mount 0)", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
+    ("seat", "half road, seat 0.5 m above and 0.5 m behind",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5, "seat_x": -0.5}}),
+    ("mount plane", "mount-plane reading, mount plane at the tractor CG (h_mount 0)",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.0}}),
     ("mount plane", "mount-plane reading, h_mount 0.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 0.5}}),
     ("mount plane", "mount-plane reading, h_mount 1.5 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 1.5}}),
     ("mount plane", "mount-plane reading, h_mount 2.0 m", {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h_mount": 2.0}}),
@@ -317,8 +320,10 @@ CANDIDATES = [
      {"psd_scale": 0.5, "base": {"seat_z": 0.5, "h3": 0.5}}),
     ("fore-aft", "mount-plane reading, whole vehicle free fore-aft (study only)",
      {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "free_fore_aft": True}),
-    ("weighting", "mount-plane reading, weighting held flat below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
-    ("weighting", "mount-plane reading, weighting zero below 1 Hz", {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
+    ("weighting", "mount-plane reading, weighting held flat below 1 Hz",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "flat"}),
+    ("weighting", "mount-plane reading, weighting zero below 1 Hz",
+     {"psd_scale": 0.5, "base": {"seat_z": 0.5}, "weighting": "cut"}),
 ]
 
 
@@ -343,11 +348,16 @@ def format_study(rows: List[Dict]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    from harness.options import OneLineParser
+    OneLineParser(prog="python -m harness.paper.calibration",       # no options: --help says what it prints
+                  description="print the calibration study of docs/paper-reading.md (markdown tables, "
+                              "a few minutes)").parse_args(argv)
     print("## Structure x reading (fitted values by fit_reading)\n")
     print(format_structure_study(structure_study()))
     print("\n## The readings\n")
-    print("| reading | rms log | T3 | T4 | T5 | within 25 % | worst | y rear lin/cube0 | y front lin/cube0 | az T5/lin |")
+    print("| reading | rms log | T3 | T4 | T5 | within 25 % | worst | y rear lin/cube0 | y front lin/cube0 "
+          "| az T5/lin |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in readings.READINGS:
         r = reading_fit(name)
