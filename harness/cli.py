@@ -337,6 +337,8 @@ class _RidePlan:
 
 def _ride_plan(args) -> _RidePlan:
     """Every check of a ride before the run: options, road, size, output folder."""
+    from harness.options import fmu_option
+    fmu_option(args.fmu)             # a given --fmu's file, by its name (a default one is built if stale)
     control = None
     if args.controller or any(item.startswith("controller.") for item in args.set):
         from harness import active      # CabController.fmu in the loop (harness/active/cosim.py)

@@ -351,7 +351,10 @@ def run_sweep(study: Study, out, workers: Optional[int] = None, scheduler: Optio
         except (OSError, ValueError, TypeError) as exc:
             raise BadOption(f"--scheduler {scheduler}: cannot connect ({_one_line(exc)})") from None
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:                  # a read-only or full file system: named by its option
+            raise BadOption(f"--out {out}: cannot make the folder: {exc.strerror or exc}") from None
         clean_output_leftovers(out)
         clean_temp_leftovers()
         with _exclusive(out):
@@ -502,8 +505,10 @@ def _workers(text: str) -> int:
 
 
 def cli(args) -> int:
+    from harness.options import fmu_option
     from harness.sweep.study import load_study
     study = load_study(args.study)
+    fmu_option(args.fmu)            # a given --fmu is checked even when only frequency cases run
     if getattr(args, "reading", None):        # --reading overrides the study's `reading` key
         study.reading = args.reading
     out = Path(args.out or Path("truckcab_out") / "sweep" / study.folder_name())
