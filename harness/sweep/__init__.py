@@ -34,7 +34,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 from harness import interrupts
 from harness.errors import BadFile, BadOption, OutOfRange
@@ -422,10 +422,13 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client
             with dask.config.set({"temporary-directory": scratch}):
                 # no dashboard, and the scheduler's HTTP server on a free port: with dashboard_address=None
                 # it still takes 8787 and warns "Port 8787 is already in use" when another cluster runs
+                # silence_logs CRITICAL: a lost worker is said in one line (WorkerLoss), not by the
+                # CommClosedError tracebacks of its peers and the scheduler; a task's own error is in its row
                 cluster = LocalCluster(n_workers=workers or min(len(todo), usable_cpus()), threads_per_worker=1,
                                        processes=True, dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                                       silence_logs=logging.ERROR, local_directory=scratch)
+                                       silence_logs=logging.CRITICAL, local_directory=scratch)
             client = own_client = Client(cluster)
+        quiet_dask()                   # this process's loggers too (the local scheduler and nannies run here)
         if progress:
             where = f"the cluster at {scheduler}" if scheduler else \
                 f"{len(client.scheduler_info()['workers'])} worker(s)"
@@ -433,6 +436,8 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client
         fmu_arg = client.scatter([fmu_data], broadcast=True)[0] if fmu_data else None   # one object
         futures = client.map(_task, [c.inputs() for c in todo], fmu=fmu_arg, pure=False)
         by_key = {f.key: c for f, c in zip(futures, todo)}
+        loss = WorkerLoss(by_key, client)
+        client.subscribe_topic("all", loss)        # the scheduler's remove-worker events
         bar = SweepProgress(len(todo), enabled=progress)
         n = 0
         try:
@@ -446,6 +451,9 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client
                 bar.update(row["status"] == "ok")
                 fut.release()
         finally:
+            loss.running = False
+            with contextlib.suppress(Exception):
+                client.unsubscribe_topic("all")
             bar.close()
         return n
     finally:
@@ -456,6 +464,36 @@ def _compute(todo: List[Case], parts: Path, workers, scheduler, fmu_data, client
             cluster.close()
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+class WorkerLoss:
+    """The handler of the scheduler's "all" events during a sweep: a worker removed unexpectedly
+    (killed, out of memory, its machine gone) is one line on stderr naming it and the cases it
+    was running, which the scheduler gives to the other workers (dask retries a task up to
+    ``distributed.scheduler.allowed-failures`` times; past that its row says the task failed)."""
+
+    def __init__(self, by_key: Mapping[str, Case], client=None):
+        self.by_key = by_key
+        self.running = True
+        self.pids: Dict[str, int] = {}
+        with contextlib.suppress(Exception):      # the worker processes' ids, to name a lost one
+            self.pids = client.run(os.getpid)
+        self.lines: List[str] = []
+
+    def __call__(self, event) -> None:
+        msg = event[1] if isinstance(event, (tuple, list)) and len(event) == 2 else event
+        if not (self.running and isinstance(msg, dict) and msg.get("action") == "remove-worker"):
+            return
+        if msg.get("expected"):
+            return                        # a worker closed on purpose (the cluster scaling down)
+        worker = msg.get("worker", "?")
+        ids = sorted(self.by_key[k].case_id for k in msg.get("processing-tasks", ()) if k in self.by_key)
+        pid = self.pids.get(worker)
+        what = f"its case{'s' if len(ids) != 1 else ''} {', '.join(ids)} {'are' if len(ids) != 1 else 'is'} " \
+            "retried on the other workers" if ids else "it was running no case"
+        line = f"sweep: worker {worker}{f' (pid {pid})' if pid else ''} was lost; {what}"
+        self.lines.append(line)
+        print(line, file=sys.stderr, flush=True)
 
 
 def quiet_dask() -> None:
