@@ -40,10 +40,10 @@ MIN_STEPS_PER_PERIOD = 10
 # a road's elevation, m: the lowest and highest roads on Earth lie within this (a profile
 # may carry its altitude); beyond it a CSV value is a unit or format error, not a road
 MAX_ELEVATION = 1e4
-# peak memory of a CSV profile per row, bytes (112 measured: a 400 MB file of 24e6 rows peaks
-# at 2.76 GB): the parsed columns (16), the PCHIP interpolant and its derivative (56) and
-# scipy's temporaries while it builds them
-CSV_BYTES_PER_ROW = 120
+# peak memory of a CSV profile per row, bytes (33 measured on a 399 MB file of 2.04e7 rows: peak
+# RSS 0.74 GB; the two columns made at the file's line count (16), the PCHIP slopes (8) and a
+# block's temporaries), with a margin; scipy's PchipInterpolator needed 113 (2.34 GB for that file)
+CSV_BYTES_PER_ROW = 40
 CSV_BLOCK_ROWS = 1 << 16
 
 
@@ -67,6 +67,8 @@ def regular_file(path, what: str) -> int:
     try:
         st = os.stat(path)
     except FileNotFoundError:
+        if os.path.islink(path):
+            raise UnreadableFile(f"{what} {path} is a broken symbolic link (to {os.readlink(path)})") from None
         raise UnreadableFile(f"{what} {path} does not exist") from None
     except OSError as exc:
         raise UnreadableFile(f"{what} {path}: cannot read it: {exc.strerror or exc}") from None
@@ -216,7 +218,8 @@ class Road:
             if a > reach or b < rear:
                 need = max(0.0, a) / speed
                 raise RoadError(f"road {self.name}: its features lie at x = {a:g}..{b:g} m, but in --duration "
-                                f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:.4g}..{reach:.4g} m; "
+                                f"{duration:g} s at {speed * 3.6:g} km/h the axles cover x = {rear:.4g}.."
+                                f"{reach:.4g} m; "
                                 f"use --duration > {need:.3g} s or move the feature (at=)")
         period = self.shortest_period(speed)
         if period is None:
@@ -347,7 +350,8 @@ class RandomRoad(Road):
         length = speed * step * (int(round(duration / step)) + 1)
         if math.floor(self.n_max * length + 1e-9) < max(1, math.ceil(self.n_min * length - 1e-9)):
             raise RoadError(f"road {self.name}: --duration {duration:g} s is too short for its band "
-                            f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > {1 / (f_max - self.n_min * speed):.3g}")
+                            f"{self.n_min * speed:g}-{f_max:g} Hz: use --duration > "
+                            f"{1 / (f_max - self.n_min * speed):.3g}")
         return []
 
 
@@ -382,9 +386,9 @@ def sparse_idft(c: np.ndarray, m0: int, nt: int) -> np.ndarray:
     M = c.shape[-1]
     N = _fast_len(nt + M - 1)
 
-    def chirp(l):                       # exp(i pi l^2 / nt) for integer l
-        l = np.asarray(l, dtype=np.int64)
-        return np.exp(1j * np.pi * ((l * l) % (2 * nt)) / nt)
+    def chirp(j):                       # exp(i pi j^2 / nt) for integer j
+        j = np.asarray(j, dtype=np.int64)
+        return np.exp(1j * np.pi * ((j * j) % (2 * nt)) / nt)
 
     a = np.zeros(c.shape[:-1] + (N,), dtype=complex)
     a[..., :M] = c * chirp(np.arange(M))
@@ -534,15 +538,57 @@ class SineSweep(Road):
         return np.where(inside, self.amplitude * np.cos(ph) * dph, 0.0)
 
 
+def _end_slope(h0, h1, m0, m1) -> float:
+    """PCHIP's one-sided three-point slope at an end, shape-preserving (scipy's _edge_case)."""
+    d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+    if np.sign(d) != np.sign(m0):
+        return 0.0
+    if np.sign(m0) != np.sign(m1) and abs(d) > 3 * abs(m0):
+        return 3 * m0
+    return d
+
+
+def pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The slopes of the PCHIP interpolant of (x, y) at its points (scipy.interpolate.
+    PchipInterpolator's: zero where the secants change sign or one is zero, else their weighted
+    harmonic mean), computed in blocks of CSV_BLOCK_ROWS (memory: the result, 8 B per point)."""
+    n = x.size
+    out = np.empty(n)
+    hk0, mk0 = x[1] - x[0], (y[1] - y[0]) / (x[1] - x[0])
+    if n == 2:
+        out[:] = mk0
+        return out
+    for a in range(1, n - 1, CSV_BLOCK_ROWS):          # interior points a .. b-1
+        b = min(a + CSV_BLOCK_ROWS, n - 1)
+        hk = np.diff(x[a - 1:b + 1])
+        mk = np.diff(y[a - 1:b + 1]) / hk
+        keep = (np.sign(mk[1:]) == np.sign(mk[:-1])) & (mk[1:] != 0) & (mk[:-1] != 0)
+        w1, w2 = 2 * hk[1:] + hk[:-1], hk[1:] + 2 * hk[:-1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            whmean = (w1 / mk[:-1] + w2 / mk[1:]) / (w1 + w2)
+            out[a:b] = np.where(keep, 1.0 / whmean, 0.0)
+    h1, m1 = x[2] - x[1], (y[2] - y[1]) / (x[2] - x[1])
+    out[0] = _end_slope(hk0, h1, mk0, m1)
+    hl, ml = x[-1] - x[-2], (y[-1] - y[-2]) / (x[-1] - x[-2])
+    hp, mp = x[-2] - x[-3], (y[-2] - y[-3]) / (x[-2] - x[-3])
+    out[-1] = _end_slope(hl, hp, ml, mp)
+    return out
+
+
 class MeasuredRoad(Road):
     """A measured profile (distance m, elevation m) resampled by a monotone cubic
     (PCHIP) interpolant; before the first and after the last point the
-    elevation is held."""
+    elevation is held.
+
+    The interpolant is scipy's PchipInterpolator's (Fritsch-Butland slopes, Moler's end
+    slopes), written out here (``pchip_slopes``, ``_hermite``) so that a long profile costs
+    24 B per row held and about as much while it is built: scipy's object holds 40 B per row and
+    needs 96 B per row of temporaries to build (a 400 MB CSV peaked at 2.8 GB);
+    tests/test_road.py checks the two agree to 1e-12."""
 
     name = "csv"
 
     def __init__(self, distance, elevation, name: str = "csv"):
-        from scipy.interpolate import PchipInterpolator
         d = np.asarray(distance, dtype=float)
         z = np.asarray(elevation, dtype=float)
         if d.size < 2:
@@ -560,20 +606,39 @@ class MeasuredRoad(Road):
                             "it would not excite the truck")
         self.name = name
         self._spacing = float(np.median(np.diff(d)))
+        self._d, self._z = d, z
+        self._m = pchip_slopes(d, z)
         self._d0, self._d1 = d[0], d[-1]
-        self._f = PchipInterpolator(d, z, extrapolate=False)
-        self._df = self._f.derivative()
         self._z0, self._z1 = z[0], z[-1]
 
     def elevation(self, x):
         x = np.asarray(x, dtype=float)
-        z = self._f(np.clip(x, self._d0, self._d1))
+        z = self._hermite(np.clip(x, self._d0, self._d1), 0)
         return np.where(x < self._d0, self._z0, np.where(x > self._d1, self._z1, z))
 
     def slope(self, x):
         x = np.asarray(x, dtype=float)
-        s = self._df(np.clip(x, self._d0, self._d1))
+        s = self._hermite(np.clip(x, self._d0, self._d1), 1)
         return np.where((x < self._d0) | (x > self._d1), 0.0, s)
+
+    def _hermite(self, x: np.ndarray, nu: int) -> np.ndarray:
+        """The cubic Hermite interpolant (nu = 0) or its slope (nu = 1) at x within the profile,
+        in blocks of CSV_BLOCK_ROWS points (its temporaries do not grow with a run's length)."""
+        d, z, m = self._d, self._z, self._m
+        flat = x.ravel()
+        out = np.empty(flat.shape)
+        for a in range(0, flat.size, CSV_BLOCK_ROWS):
+            xb = flat[a:a + CSV_BLOCK_ROWS]
+            i = np.clip(np.searchsorted(d, xb, side="right") - 1, 0, d.size - 2)
+            h = d[i + 1] - d[i]
+            t = (xb - d[i]) / h
+            z0, z1, m0, m1 = z[i], z[i + 1], m[i] * h, m[i + 1] * h
+            if nu == 0:     # h00 z0 + h10 h m0 + h01 z1 + h11 h m1
+                out[a:a + xb.size] = z0 + t * (m0 + t * (3 * (z1 - z0) - 2 * m0 - m1 + t * (2 * (z0 - z1) + m0 + m1)))
+            else:
+                out[a:a + xb.size] = (m0 + t * (2 * (3 * (z1 - z0) - 2 * m0 - m1) + 3 * t * (2 * (z0 - z1) + m0 + m1))
+                                      ) / h
+        return out.reshape(x.shape)
 
     def support(self):
         return self._d0, self._d1
@@ -589,14 +654,16 @@ class MeasuredRoad(Road):
         path = Path(path)
         regular_file(path, "road CSV")           # a FIFO or a device would block
         try:
+            rows = csv_rows(path)                 # the first pass: the columns are made once, at their size
             with path.open(newline="", encoding="utf-8-sig") as fh:   # -sig: a byte-order mark is not data
-                d, z = cls._read_rows(fh, path)
+                d, z = cls._read_rows(fh, path, rows)
         except UnicodeDecodeError as exc:
             raise RoadError(f"road CSV {path}: not UTF-8 text (byte {exc.start})") from None
         except OSError as exc:
             raise RoadError(f"road CSV {path}: cannot read it: {exc.strerror or exc}") from None
         if not d.size:
-            raise RoadError(f"road CSV {path} is empty: expected rows of 'distance_m, elevation_m'")
+            raise RoadError(f"road CSV {path} " + ("is empty" if not rows else "has no data rows (only a header, "
+                            "comments or blank lines)") + ": expected rows of 'distance_m, elevation_m'")
         try:
             return cls(d, z, name=f"csv:{path.name}")
         except RoadError as exc:
@@ -604,12 +671,16 @@ class MeasuredRoad(Road):
             raise RoadError(f"road CSV {path}: {msg}") from None
 
     @staticmethod
-    def _read_rows(fh, path):
-        """(distance, elevation) arrays, parsed by numpy's C parser in blocks of lines (memory:
-        the columns and one block); a block that does not parse is read again row by row for
-        a message with its line number."""
+    def _read_rows(fh, path, rows: int):
+        """(distance, elevation) arrays, parsed by numpy's C parser in blocks of lines into two
+        columns of ``rows`` (the file's line count, an upper bound of its data rows) made before
+        reading: memory 16 B per row and one block, no concatenation.  A block that does not parse
+        is read again row by row for a message with its line number.  numpy's warnings (a block
+        of comments only) are not printed: an empty profile is said by the caller."""
         import itertools
-        blocks, line0, first = [], 0, True
+        import warnings
+        d, z = np.empty(rows), np.empty(rows)
+        n, line0, first = 0, 0, True
         while True:
             lines = list(itertools.islice(fh, CSV_BLOCK_ROWS))
             if not lines:
@@ -623,15 +694,19 @@ class MeasuredRoad(Road):
                     except ValueError:
                         lines[k] = "\n"
             try:
-                block = np.loadtxt(lines, delimiter=",", comments="#", usecols=(0, 1), ndmin=2, quotechar='"')
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")          # "input contained no data"
+                    block = np.loadtxt(lines, delimiter=",", comments="#", usecols=(0, 1), ndmin=2,
+                                       quotechar='"')
             except ValueError:
                 MeasuredRoad._row_error(lines, line0, path)
                 raise
-            blocks.append(block)
+            if n + len(block) > rows:    # the file grew since it was counted: a longer column
+                d, z = np.resize(d, n + len(block)), np.resize(z, n + len(block))
+            d[n:n + len(block)], z[n:n + len(block)] = block[:, 0], block[:, 1]
+            n += len(block)
             line0 += len(lines)
-        both = np.concatenate(blocks) if blocks else np.empty((0, 2))
-        del blocks
-        return both[:, 0].copy(), both[:, 1].copy()
+        return d[:n], z[:n]
 
     @staticmethod
     def _row_error(lines, line0, path):
