@@ -45,6 +45,9 @@ MAX_ELEVATION = 1e4
 # block's temporaries), with a margin; scipy's PchipInterpolator needed 113 (2.34 GB for that file)
 CSV_BYTES_PER_ROW = 40
 CSV_BLOCK_ROWS = 1 << 16
+# memory of one block of lines while it is parsed, bytes: its Python strings (about 70 B a line)
+# and numpy's parse of it (measured 4.5 MB for 65536 lines), with a margin
+CSV_BLOCK_BYTES = 8e6
 
 
 class RoadError(ValueError):
@@ -104,7 +107,7 @@ def spec_input_bytes(spec: str) -> float:
     if kind.strip().lower() != "csv" or not rest:
         return 0.0
     regular_file(rest, "road CSV")
-    return float(csv_rows(rest)) * CSV_BYTES_PER_ROW
+    return float(csv_rows(rest)) * CSV_BYTES_PER_ROW + CSV_BLOCK_BYTES
 
 
 def _round_down(x: float) -> str:

@@ -163,10 +163,10 @@ def test_a_fifo_or_a_device_is_refused_without_being_opened(capsys, tmp_path, fi
 
 
 def test_a_csv_profile_counts_in_the_memory_estimate_before_it_is_read(capsys, tmp_path, monkeypatch):
-    from harness.road import CSV_BYTES_PER_ROW, spec_input_bytes
+    from harness.road import CSV_BLOCK_BYTES, CSV_BYTES_PER_ROW, spec_input_bytes
     p = tmp_path / "long.csv"
     p.write_text("".join(f"{k * 0.01:.2f},{0.001 * (k % 7)}\n" for k in range(20000)))
-    assert spec_input_bytes(f"csv:{p}") == 20000 * CSV_BYTES_PER_ROW
+    assert spec_input_bytes(f"csv:{p}") == 20000 * CSV_BYTES_PER_ROW + CSV_BLOCK_BYTES
     read = []
     import harness.road
     monkeypatch.setattr(harness.road.MeasuredRoad, "from_csv", classmethod(lambda cls, path: read.append(path)))
