@@ -440,10 +440,13 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
         with _compiler_temp(tmp / "cc"):
             _package(FACADE, MODEL_FILES, MODEL_IDENTIFIER, staged, tmp, twin(staged.name))
             if with_reference:
-                from harness import reference   # needs the FMU itself: built and run here
-                reference.add_reference_results(staged, out)
-                if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
-                    reference.add_reference_results(twin(staged.name), out3)
+                from harness import interrupts, reference   # needs the FMU itself: built and run here
+                # FMPy runs the FMU's Python in this process: a signal waits for the end of the replay
+                # (a second or two) rather than land inside the model as an FMU error
+                with interrupts.deferred():
+                    reference.add_reference_results(staged, out)
+                    if with_fmi3:                   # FMPy runs the FMI 3.0 FMU for its own files
+                        reference.add_reference_results(twin(staged.name), out3)
             _install(staged, out / fmu.name)
             if with_fmi3:
                 _install(twin(staged.name), out3 / fmu.name)

@@ -358,7 +358,7 @@ def test_sigint_during_build_leaves_the_destination_and_tmpdir_as_they_were(tmp_
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = {**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp)}
-    for delay in (3.0, 8.0):                        # packing the first FMU; compiling or packing later ones
+    for delay in (3.0, 7.0):                # packing the first FMU; its reference replay or the others (14+ s)
         proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "build", "--dest", str(dest)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
