@@ -337,7 +337,7 @@ class _RidePlan:
 
 def _ride_plan(args) -> _RidePlan:
     """Every check of a ride before the run: options, road, size, output folder."""
-    from harness.options import fmu_option
+    from harness.fmu_file import fmu_option
     fmu_option(args.fmu)             # a given --fmu's file, by its name (a default one is built if stale)
     control = None
     if args.controller or any(item.startswith("controller.") for item in args.set):

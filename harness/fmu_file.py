@@ -49,6 +49,21 @@ def check_fmu_file(path: Path) -> Path:
     return path
 
 
+def fmu_option(value, option: str = "--fmu") -> Optional[Path]:
+    """The FMU file an option names, checked before any work (a readable regular file, not a
+    broken link, a link loop, a FIFO or a folder; a zip with a modelDescription.xml): its Path,
+    None for None.  BadFile naming the option and the value (ride, sweep, harness.active.ssp)."""
+    if value is None:
+        return None
+    from harness.errors import BadFile
+    from harness.road import regular_file
+    try:
+        regular_file(value, "FMU")          # a broken link, a loop, a FIFO: said as such
+        return check_fmu_file(Path(value))
+    except (ValueError, FMUError, OSError) as exc:
+        raise BadFile(f"{option} {value}: {exc}") from None
+
+
 def check_fmu_variables(path: Path, names: Sequence[str], option: str = "--fmu") -> None:
     """Raise FMUError unless the FMU at ``path`` has the variables ``names`` (an FMU of
     another model is named as such, before it is run)."""

@@ -14,7 +14,7 @@ import argparse
 import math
 from typing import Collection, Dict, List, Mapping, Sequence, Tuple
 
-from harness.errors import BadFile, BadOption, OutOfRange
+from harness.errors import BadOption, OutOfRange
 
 
 def parse_sets(items: Sequence[str], known: Collection[str], prefix: str = "", what: str = "parameter",
@@ -140,18 +140,3 @@ def ride_settle(duration: float, step: float, settle, random_road: bool) -> floa
                     f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
                     "or a longer --duration")
 
-
-def fmu_option(value, option: str = "--fmu"):
-    """The FMU file an option names, checked before any work (a readable regular file, not a link
-    loop, a FIFO or a folder; a zip with a modelDescription.xml): its Path, None for None.
-    BadFile naming the option and the value."""
-    if value is None:
-        return None
-    from pathlib import Path
-    from fmu_src.road_profiles import UnreadableFile, regular_file
-    from harness.fmu_file import FMUError, check_fmu_file
-    try:
-        regular_file(value, "FMU")          # a broken link, a loop, a FIFO: said as such
-        return check_fmu_file(Path(value))
-    except (UnreadableFile, FMUError, OSError) as exc:
-        raise BadFile(f"{option} {value}: {exc}") from None

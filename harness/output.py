@@ -370,18 +370,18 @@ def _holds_no_files(path: Path) -> bool:
     here = os.path.realpath(path)
     best, kind = "", ""
     try:
-        with open("/proc/self/mountinfo") as fh:
-            for line in fh:
-                left, sep, right = line.partition(" - ")
-                fields = left.split()
-                if not sep or len(fields) < 5:
-                    continue
-                mount = fields[4].replace("\\040", " ")
-                inside = here == mount or here.startswith(mount.rstrip("/") + "/")
-                if inside and len(mount) >= len(best):
-                    best, kind = mount, right.split()[0]
+        table = Path("/proc/self/mountinfo").read_text()
     except OSError:
         return False
+    for line in table.splitlines():
+        left, sep, right = line.partition(" - ")
+        fields = left.split()
+        if not sep or len(fields) < 5 or not right.split():
+            continue
+        mount = fields[4].replace("\\040", " ")
+        inside = here == mount or here.startswith(mount.rstrip("/") + "/")
+        if inside and len(mount) >= len(best):
+            best, kind = mount, right.split()[0]
     return kind in _VIRTUAL_FS
 
 

@@ -154,7 +154,8 @@ PROG = "python -m harness.active.ssp"
 def main(argv=None) -> int:
     """The command line: every option checked before anything is written, the way `truckcab`
     checks its own (harness.options: one-line errors naming the option, exit 2)."""
-    from harness.options import FMU_SEED, OneLineParser, fmu_option
+    from harness.fmu_file import fmu_option
+    from harness.options import FMU_SEED, OneLineParser
     ap = OneLineParser(prog=PROG, description="write the active cab system as an SSP 1.0 file")
     ap.add_argument("--dest", default=None, help="output .ssp (default dist/TruckCabActive.ssp beside the FMUs)")
     ap.add_argument("--road", default="paper", help="RoadProfile's road spec, as `truckcab ride --road` "

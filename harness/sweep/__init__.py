@@ -543,7 +543,7 @@ def _workers(text: str) -> int:
 
 
 def cli(args) -> int:
-    from harness.options import fmu_option
+    from harness.fmu_file import fmu_option
     from harness.sweep.study import load_study
     study = load_study(args.study)
     fmu_option(args.fmu)            # a given --fmu is checked even when only frequency cases run
