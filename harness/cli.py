@@ -600,7 +600,9 @@ def _reproduce_options(p):
          "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
          "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s.")
 def cmd_reproduce(args) -> int:
-    from harness.paper import reproduce
+    from harness.paper import nonlinear, reproduce
+    if not args.quick:     # the FMU runs' memory before any stage (reproduce has no --step: nonlinear's 1 ms)
+        nonlinear.check_size(len(nonlinear.cases("stated")), args.duration, nonlinear.DEFAULT_STEP, step_option=None)
     return reproduce.cli(args)
 
 

@@ -98,7 +98,10 @@ def cases(reading: str = "stated") -> List[Dict]:
     return rows
 
 
-def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
+DEFAULT_STEP = 0.001       # s, the communication step of the FMU runs (reproduce's, which has no --step)
+
+
+def run_cases(rows: List[Dict], duration: float = 120.0, step: float = DEFAULT_STEP, seed: int = 0,
               settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated",
               progress: bool = False) -> List[Dict]:
     """Run each case through the FMU on the paper road (as the reading defines it; in parallel processes)."""

@@ -38,7 +38,6 @@ from harness.output import atomic_write_text, run_folder, strict_json
 G = paper.G
 QUICK_N_PER_HZ = 50
 FULL_N_PER_HZ = 200
-FMU_STEP = 0.001          # s, the communication step of the FMU runs (Tables 4-5)
 METRIC_SHORT = {"az_w85_rms": "az", "ax_w85_rms": "ax", "defl_front_rms": "y front", "defl_rear_rms": "y rear"}
 
 
@@ -71,7 +70,7 @@ def nonlinear_tables(reading: str, n_per_hz: int, fmu_seeds: Sequence[int] = (),
     printed[("linear", 1.0)] = next(r for r in paper.rows() if r.key == "t3-conventional-1e+06")
     runs = []
     for seed in fmu_seeds:
-        runs.append(nl.run_cases(cases, duration, FMU_STEP, seed=seed, processes=processes, reading=reading,
+        runs.append(nl.run_cases(cases, duration, seed=seed, processes=processes, reading=reading,
                                  progress=progress))
     out = []
     for i, c in enumerate(cases):
@@ -503,8 +502,6 @@ def _md_findings(doc: Dict, R: Sequence[str]) -> List[str]:
 
 
 def cli(args) -> int:
-    if not args.quick:           # the FMU runs' memory, before any stage (reproduce has no --step: 1 ms)
-        nl.check_size(len(nl.cases("stated")), args.duration, FMU_STEP, step_option=None)
     folder = run_folder(args.out, "reproduce", 20e6, files=("reproduction.md",), folders=("figures",))
     with folder:
         doc = run(folder.tmp, quick=args.quick, seeds=args.seeds, duration=args.duration, progress=True)
