@@ -39,6 +39,11 @@ CASES = [
     (["optimize", "--set", "k5=1e7"], "--set k5=1e+07: a start point of the search must lie in its box"),
     (["nonlinear", "--duration", "5"], "--duration 5: must be a number > 10"),
     (["nonlinear", "--step", "0.1"], "--step 0.1: must be a number > 0 and <= 0.0125"),
+    # issue 29: the option named, not a derived parameter or the road's own words alone
+    (["tradeoff", "--ratios", "1e-6,1e6"], "--ratios '1e-6,1e6': k_s/k = 1e-06 is out of range"),
+    (["tradeoff", "--road-psd", "iso8608:Z"], "--road-psd 'iso8608:Z': road class 'Z' is unknown"),
+    (["optimize", "--road-psd", "csv:/nonexistent"], "--road-psd 'csv:/nonexistent': use paper or iso8608:A..H"),
+    (["nonlinear", "--step", "1e-300"], "--duration 120 s at --step 1e-300 s is 1.2e+302 steps"),
 ]
 
 
@@ -54,7 +59,8 @@ def test_bad_option_one_line_exit_2_nothing_on_stdout(capsys, argv, words):
 
 
 def test_duration_zero_does_not_blame_settle(capsys):
-    for argv in (["ride", "--duration", "0"], ["ride", "--duration", "3"], ["ride", "--duration", "0.5", "--step", "0.1"]):
+    for argv in (["ride", "--duration", "0"], ["ride", "--duration", "3"],
+                 ["ride", "--duration", "0.5", "--step", "0.1"]):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert "--duration" in err and "--settle " not in err.split("give")[0], err
@@ -97,7 +103,8 @@ def test_road_errors_name_the_option_and_csv_errors_the_file(capsys, csvs):
         (["ride", "--road", "lunar", "--duration", "3"], "truckcab ride: error: --road lunar: road 'lunar' is unknown"),
         (["ride", "--road", "csv:/nonexistent.csv", "--duration", "3"],
          "--road csv:/nonexistent.csv: road CSV /nonexistent.csv does not exist"),
-        (["ride", "--road", f"csv:{bad}", "--duration", "3"], f"road CSV {bad}, line 2: expected 'distance, elevation'"),
+        (["ride", "--road", f"csv:{bad}", "--duration", "3"],
+         f"road CSV {bad}, line 2: expected 'distance, elevation'"),
         (["ride", "--road", f"csv:{dec}", "--duration", "3"], f"road CSV {dec}: the measured profile's distances"),
         (["ride", "--road", f"csv:{one}", "--duration", "3"], f"road CSV {one}: a measured profile needs at least 2"),
         (["ride", "--road", "bump:at=1000", "--duration", "3"], "--road bump:at=1000: its features lie at"),
