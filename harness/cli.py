@@ -77,23 +77,12 @@ CLIError = BadOption        # the command line's error class before harness.erro
 # ---------------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage block): 'truckcab CMD: error: ...', exit 2."""
-
-    def error(self, message):
-        # "argument --seed: -1: must be ..." -> "--seed -1: must be ..."
-        opt, sep, rest = message.partition(": ")
-        if sep and opt.startswith("argument "):
-            message = f"{opt[len('argument '):].split('/')[0]} {rest}"
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-# number(...) and SPEED_KMH live in harness.options (the explore page checks its typed speed with them)
-from harness.options import SPEED_KMH, number, ride_settle  # noqa: E402
+# the parser with one-line errors, the numeric option types (number, SPEED_KMH, SEED) and ride's
+# settle check live in harness.options (the explore page and the `python -m harness...` tools use them)
+from harness.options import SEED, SPEED_KMH, OneLineParser as _Parser, number, ride_settle  # noqa: E402
 
 DURATION = number(0.0, 1e9, lo_open=True)
 STEP = number(0.0, 1.0, lo_open=True)
-SEED = number(0, 2 ** 32 - 1, integer=True)
 SETTLE = number(0.0, 1e9)
 RHO = number(0.0, 1e12)
 
@@ -351,6 +340,8 @@ class _RidePlan:
 
 def _ride_plan(args) -> _RidePlan:
     """Every check of a ride before the run: options, road, size, output folder."""
+    from harness.fmu_file import fmu_option
+    fmu_option(args.fmu)             # a given --fmu's file, by its name (a default one is built if stale)
     control = None
     if args.controller or any(item.startswith("controller.") for item in args.set):
         from harness import active      # CabController.fmu in the loop (harness/active/cosim.py)
@@ -369,7 +360,8 @@ def _ride_plan(args) -> _RidePlan:
     # a controller run has its own default folder: it must not replace the passive run's files
     folder = run_folder(args.out, "ride" if control is None else f"ride-{control['law']}",
                         csv_size(rows, 5 + len(outputs)) + 5e6,
-                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"))
+                        files=("ride.csv", "time_history.png", "psd.png", "metrics.json"),
+                        fix="shorten --duration, use a larger --step or choose another --out")
     title = (f"{args.suspension} cab mount" if control is None else f"{control['law']} cab control") + \
         f", road {args.road}, {args.speed_kmh:g} km/h"
     return _RidePlan(control, params, road, settle, warnings, outputs, rows, folder, title,
@@ -613,7 +605,9 @@ def _reproduce_options(p):
          "OUT/reproduction.md and OUT/figures/ (default OUT truckcab_out/reproduce; the committed\n"
          "report is docs/reproduction/). About 3 min on 2 cores; --quick about 5 s.")
 def cmd_reproduce(args) -> int:
-    from harness.paper import reproduce
+    from harness.paper import nonlinear, reproduce
+    if not args.quick:     # the FMU runs' memory before any stage (reproduce has no --step: nonlinear's 1 ms)
+        nonlinear.check_size(len(nonlinear.cases("stated")), args.duration, nonlinear.DEFAULT_STEP, step_option=None)
     return reproduce.cli(args)
 
 
@@ -752,7 +746,8 @@ def cmd_build(args) -> int:
     from harness import build as build_fmu
     from harness.progress import Progress
     with Progress(None, "building the FMUs" + ("" if args.no_reference else " and the reference results")):
-        build_fmu.build(args.dest, with_reference=not args.no_reference)
+        build_fmu.build(args.dest, with_reference=not args.no_reference,
+                        option=f"--dest {args.dest}" if args.dest else None)
     return 0
 
 

@@ -2,9 +2,11 @@
 
 ``parse_sets`` reads ``--set NAME=VALUE`` items for TruckCab (``k5=120e3``) and for
 CabController (``controller.c_sky=10e3``); the commands differ only in the
-names they know and the prefix.  ``number`` and ``SPEED_KMH`` are the argparse types of the
+names they know and the prefix.  ``number``, ``SPEED_KMH`` and ``SEED`` are the argparse types of the
 numeric options (``--speed-kmh``, ``--duration`` ...); the explore page checks its typed speed
 with ``SPEED_KMH`` too, so it gives the command line's message (``option_message``).
+``OneLineParser`` is the argument parser of `truckcab` and of every `python -m harness...` tool
+(one-line usage errors).
 """
 from __future__ import annotations
 
@@ -58,6 +60,18 @@ def check_set_ranges(sets: Mapping[str, float]) -> None:
                              f"{spec.range_text()} ({spec.description.lower()})") from None
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block): 'PROG: error: --seed -1: must be ...', exit 2.
+    `truckcab` and every `python -m harness...` tool parse with it."""
+
+    def error(self, message):
+        # "argument --seed: -1: must be ..." -> "--seed -1: must be ..."
+        opt, sep, rest = message.partition(": ")
+        if sep and opt.startswith("argument "):
+            message = f"{opt[len('argument '):].split('/')[0]} {rest}"
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, integer: bool = False):
     """argparse type: a finite number (an integer if ``integer``) in [lo, hi] ((lo, hi] if lo_open)."""
     kind = "an integer" if integer else "a number"
@@ -86,6 +100,9 @@ def SPEED_KMH(text: str):
 
 
 SPEED_KMH.__name__ = "number"
+
+SEED = number(0, 2 ** 32 - 1, integer=True)       # a random road's seed in the harness (numpy takes >= 0)
+FMU_SEED = number(0, 2 ** 31 - 1, integer=True)   # RoadProfile.fmu's seed: an fmi2Integer (32-bit signed)
 
 
 def option_message(option: str, exc: argparse.ArgumentTypeError) -> str:
@@ -122,3 +139,4 @@ def ride_settle(duration: float, step: float, settle, random_road: bool) -> floa
     raise BadOption(f"--settle {settle:g}: leaves {left:.3g} s of the {duration:g} s run for the metrics, "
                     f"they need at least {MIN_WINDOW:g} s: use --settle <= {duration - MIN_WINDOW:g} "
                     "or a longer --duration")
+

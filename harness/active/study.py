@@ -14,7 +14,6 @@ and saves the numbers as JSON beside the figure):
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -197,12 +196,19 @@ def part_delay(out: Path, duration=15.0) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from harness.options import OneLineParser
+    from harness.output import OutputError, check_folder
+    ap = OneLineParser(prog="python -m harness.active.study", description=__doc__.splitlines()[0])
     ap.add_argument("part", choices=["table", "spectra", "tradeoff", "exactness", "delay"])
     ap.add_argument("--out", default="docs/figures")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:                            # the folder checked (and made) before the study's minutes of work
+        check_folder(out)
+        out.mkdir(parents=True, exist_ok=True)
+    except (OutputError, OSError) as exc:
+        print(f"{ap.prog}: error: --out {args.out}: {exc}", file=sys.stderr)
+        return 2
     globals()[f"part_{args.part}"](out)
     return 0
 

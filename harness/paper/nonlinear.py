@@ -98,7 +98,10 @@ def cases(reading: str = "stated") -> List[Dict]:
     return rows
 
 
-def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, seed: int = 0,
+DEFAULT_STEP = 0.001       # s, the communication step of the FMU runs (reproduce's, which has no --step)
+
+
+def run_cases(rows: List[Dict], duration: float = 120.0, step: float = DEFAULT_STEP, seed: int = 0,
               settle: float = 5.0, processes: Optional[int] = None, fmu=None, reading: str = "stated",
               progress: bool = False) -> List[Dict]:
     """Run each case through the FMU on the paper road (as the reading defines it; in parallel processes)."""
@@ -119,14 +122,16 @@ def run_cases(rows: List[Dict], duration: float = 120.0, step: float = 0.001, se
 
 def format_tables(rows: List[Dict]) -> str:
     lines = ["Table 4 (ours, the paper's in brackets): spring laws sized to the rho = 1e6 optimum's peak force",
-             "| spring | k_l / k_op | az w85, g | ax w85, g | defl front, mm | defl rear, mm | k_eq front, kN/m | k_eq rear, kN/m |",
+             "| spring | k_l / k_op | az w85, g | ax w85, g | defl front, mm | defl rear, mm | k_eq front, kN/m "
+             "| k_eq rear, kN/m |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["law"] == "square-law damper":
             continue
         p = paper.TABLE4.get((r["law"], r["alpha"]))
         m = r["metrics"]
-        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3,
+                m["defl_rear_rms"] * 1e3,
                 r["k_eq_front"] / 1e3, r["k_eq_rear"] / 1e3)
         printed = p if p else (None,) * 6     # not `paper`: that is the module (Table 5 below needs it)
         scale = (1, 1, 10, 10, 1, 1)          # paper deflections in cm
@@ -138,11 +143,23 @@ def format_tables(rows: List[Dict]) -> str:
         lines += ["", "Table 5 (ours, the paper's in brackets): square-law dampers sized to the optimum's peak force",
                   "| az w85, g | ax w85, g | defl front, mm | defl rear, mm | c_eq front, kNs/m | c_eq rear, kNs/m |",
                   "|---|---|---|---|---|---|"]
-        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3, m["defl_rear_rms"] * 1e3,
+        ours = (m["az_w85_rms"] / paper.G, m["ax_w85_rms"] / paper.G, m["defl_front_rms"] * 1e3,
+                m["defl_rear_rms"] * 1e3,
                 r["c_eq_front"] / 1e3, r["c_eq_rear"] / 1e3)
         scale = (1, 1, 10, 10, 1, 1)
         lines.append("| " + " | ".join(f"{o:.3f} ({pp * s:.3f})" for o, pp, s in zip(ours, paper.T5, scale)) + " |")
     return "\n".join(lines)
+
+
+def check_size(n_cases: int, duration: float, step: float, processes: Optional[int] = None,
+               step_option: Optional[str] = "--step") -> None:
+    """Refuse, before any run, FMU runs whose records do not fit in memory (OutOfRange naming
+    --duration and ``step_option``; None: the caller's step is fixed): each worker holds its
+    run's record while this process keeps every finished one."""
+    from harness.resources import check_run_size, usable_cpus
+    workers = processes or min(n_cases, usable_cpus())
+    check_run_size(duration, step, len(OUTPUTS), records=n_cases + workers, processes=workers + 1,
+                   step_option=step_option)
 
 
 def cli(args) -> int:
@@ -153,14 +170,17 @@ def cli(args) -> int:
         from harness.simulate import check_fmu_variables, ensure_fmu
         fmu = ensure_fmu(fmu)
         check_fmu_variables(fmu, OUTPUTS, "--fmu")
-    rows = run_cases(cases(reading), args.duration, args.step, args.seed, fmu=fmu, reading=reading, progress=True)
+    todo = cases(reading)
+    check_size(len(todo), args.duration, args.step)
+    rows = run_cases(todo, args.duration, args.step, args.seed, fmu=fmu, reading=reading, progress=True)
     base, psd = readings.setup(reading)
     if args.json:
         print(strict_json({"command": "nonlinear", "reading": reading, "peaks": peaks(base, psd),
                           "cases": [{k: v for k, v in r.items()} for r in rows]}))
     else:
         pk = peaks(base, psd)
-        print(f"reading {reading}; peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/{pk['y6'] * 1e3:.2f} mm, "
+        print(f"reading {reading}; peaks (3 sigma of the linear optimum): y = {pk['y5'] * 1e3:.2f}/"
+              f"{pk['y6'] * 1e3:.2f} mm, "
               f"v = {pk['v5']:.3f}/{pk['v6']:.3f} m/s (front/rear); {args.duration:g} s of the paper road, "
               f"seed {args.seed}")
         print(format_tables(rows))
