@@ -154,7 +154,8 @@ def _temp_entries(tmp: str):
 def clean_temp_leftovers() -> int:
     """What dead runs left in the temporary directory: FMU extraction folders
     (truckcab_fmu_PID_*), FMU copies of sweep workers (truckcab-DIGEST-PID.fmu), the
-    sweeps' dask folders (truckcab_dask_PID_*) and the builds' work folders (truckcab_build_PID_*); returns how many were removed.  Every command
+    sweeps' dask folders (truckcab_dask_PID_*) and the builds' work folders (truckcab_build_PID_*);
+    returns how many were removed.  Every command
     calls it at its start (harness.cli.main), and every FMU session and sweep before it makes its own."""
     n = 0
     for path, pid in list(_temp_entries(tempfile.gettempdir())):

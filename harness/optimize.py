@@ -263,7 +263,8 @@ def format_table3(results: Sequence[Optimum]) -> str:
             cell(fmt(m["defl_front_rms"], 1e3, 2), fmt(p["defl_f_cm"], 10, 2)),
             cell(fmt(m["defl_rear_rms"], 1e3, 2), fmt(p["defl_r_cm"], 10, 2)),
             cell(fmt(q["k5"], 1e-3, 1), fmt(p["k5"], 1, 1)), cell(fmt(q["k6"], 1e-3, 1), fmt(p["k6"], 1, 1)),
-            cell(fmt(q.get("k55"), 1e-3, 0), fmt(p["k55"], 1, 0)), cell(fmt(q.get("k66"), 1e-3, 0), fmt(p["k66"], 1, 0)),
+            cell(fmt(q.get("k55"), 1e-3, 0), fmt(p["k55"], 1, 0)),
+            cell(fmt(q.get("k66"), 1e-3, 0), fmt(p["k66"], 1, 0)),
             cell(fmt(q["c5"], 1e-3, 2), fmt(p["c5"], 1, 2)), cell(fmt(q["c6"], 1e-3, 2), fmt(p["c6"], 1, 2)),
             f"{o.J:.4g}", str(o.evaluations)]) + " |")
     return "\n".join(lines)
@@ -307,7 +308,7 @@ def cli(args, params: Dict[str, float]) -> int:
     print(f"{o.method} on J = sigma_aw^2 + rho (sigma_yf^2 + sigma_yr^2)/2, rho = {o.rho:g} "
           f"(sigma_aw older-ISO weighted, m/s2; y in m), {o.suspension} mount")
     print("start: " + ", ".join(f"{k} = {v:.5g}" for k, v in start.items())
-          + (f"; fixed: " + ", ".join(f"{k} = {v:.5g}" if not isinstance(v, str) else f"{k} = {v}"
+          + ("; fixed: " + ", ".join(f"{k} = {v:.5g}" if not isinstance(v, str) else f"{k} = {v}"
                                    for k, v in base.items() if k != "speed") if len(base) > 1 else ""))
     shown = sorted(set(range(0, len(o.log), max(1, len(o.log) // 12))) | {len(o.log) - 1}) if o.log else []
     for it, J, step in (o.log[i] for i in shown):      # about 12 iterations and the last, each once
