@@ -38,7 +38,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is need
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
     exe = tmp_path_factory.mktemp("native") / "native_core_driver"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
+    # -O1: the generated model code is long and runs once per parameter set
+    subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
                     str(DRIVER), *map(str, SOURCES), "-lm", "-o", str(exe)], check=True)
     return exe
 
@@ -165,18 +166,19 @@ def third_step_matrices(model, h):
 def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, alternative=False):
     """The Stepper as TruckCab.fmu's facade drives it: outputs after initialization, then per
     step: inputs set, the step (fast path, else the generic one), the outputs.  alternative:
-    with third_step_matrices (how far the engine's own rounding in the exponential moves it)."""
+    the generic path (tm.rk4_step, Phi x + Gamma w) with third_step_matrices: the engine's own
+    other formulation, how far its rounding moves the outputs."""
     m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
     saved = tm.step_matrices
     if alternative:
         tm.step_matrices = third_step_matrices
     try:
-        return _python_run(m, front_only, max_substep, w0, hs, ws)
+        return _python_run(m, front_only, max_substep, w0, hs, ws, generic=alternative)
     finally:
         tm.step_matrices = saved
 
 
-def _python_run(m, front_only, max_substep, w0, hs, ws):
+def _python_run(m, front_only, max_substep, w0, hs, ws, generic=False):
     st = ts.Stepper(lambda: m)
     st.max_substep = max_substep
     st.road_front_only = front_only
@@ -187,12 +189,12 @@ def _python_run(m, front_only, max_substep, w0, hs, ws):
         st.u[:], st.v[:], st.f[:] = w[:4], w[4:8], w[8:]
         st.inputs_changed()
         try:
-            if not st.fast_step(st.t, h):
+            if generic or not st.fast_step(st.t, h):
                 st.step(st.t, h)
         except ts.StepError as exc:
             ys.append(str(exc))
             break
-        ys.append(st.y if st.y is not None else st.outputs())
+        ys.append(st.generic_outputs() if generic else st.y if st.y is not None else st.outputs())
     return ys
 
 
@@ -236,7 +238,7 @@ def compare(py, nat):
     return float(err[k]), tm.OUTPUT_NAMES[k]
 
 
-def equality_runs(core, n_sets, seed, steps):
+def equality_runs(core, n_sets, seed, steps, substep_budget):
     rng = np.random.default_rng(seed)
     worst = (0.0, "", None)
     worst_ill = (0.0, "", 0.0, None)
@@ -247,14 +249,21 @@ def equality_runs(core, n_sets, seed, steps):
         # the step: fixed (log-uniform over 1e-4 .. 1e-2) or variable; shorter runs for the RK4
         variable = k % 5 == 4
         h = 10 ** rng.uniform(-4, -2)
-        n = steps if not nonlinear else max(10, steps // 4)
-        hs = list(10 ** rng.uniform(-4, -2, size=n)) if variable else [h] * n
+        max_substep = float(10 ** rng.uniform(-4, -2))
+        n, h_cap = steps, math.inf
+        if nonlinear:
+            # the Python RK4 (~10-30 us a substep) bounds the run: at most substep_budget substeps,
+            # at least 3 steps, shorter steps for the stiffest sets
+            m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+            sub = min(max_substep, 0.2 / m.fastest_pole)
+            h_cap = (substep_budget // 3 - 0.5) * sub       # not a whole number of substeps: ceil() is safe
+            n = int(np.clip(substep_budget // math.ceil(min(h if not variable else 1e-2, h_cap) / sub), 3, steps))
+        hs = list(np.minimum(10 ** rng.uniform(-4, -2, size=n), h_cap)) if variable else [min(h, h_cap)] * n
         amp = 0.02 if not nonlinear else 0.005
         ws = road(rng, n + 1, hs + [hs[-1]], "bump" if k % 2 else "random", amp)
         # start from rest on a flat road: the equilibrium is then x = 0 exactly in both, and the
         # runs compare the stepping (the equilibrium of a loaded start: test_equilibrium_*)
         ws[0] = 0.0
-        max_substep = float(10 ** rng.uniform(-4, -2))
         args = (sus, fore_aft, front_only, p, max_substep, ws[0], hs, ws[1:])
         py = python_run(*args)
         err, name = compare(py, native_run(core, *args))
@@ -263,10 +272,10 @@ def equality_runs(core, n_sets, seed, steps):
         kinds["front_only"] += front_only
         case = (k, sus, fore_aft, front_only, nonlinear, variable, name, err)
         if err > TOL:
-            # A set so stiff (|A| h up to 1e7) that the rounding of the matrix exponential alone
-            # moves the Python engine's own outputs by more than 1e-10 (expm(Aa h) against
-            # expm(Aa h / 3)^3, both exact in exact arithmetic): no independent implementation
-            # can hold 1e-9 there.  Held to 10x that spread instead, and counted.
+            # A set so stiff (|A| h up to 1e7) that rounding alone moves the Python engine's own
+            # outputs by more than 1e-10 (its fast path against its generic path with expm(Aa h)
+            # computed as expm(Aa h / 3)^3, the same in exact arithmetic): no independent
+            # implementation can hold 1e-9 there.  Held to 10x that spread instead, and counted.
             sens = compare(py, python_run(*args, alternative=True))[0]
             assert err <= 10 * sens, (case, sens)
             kinds["ill_conditioned"] += 1
@@ -278,12 +287,12 @@ def equality_runs(core, n_sets, seed, steps):
 
 
 def test_equal_to_the_python_stepper_over_200_random_sets(core):
-    worst, kinds = equality_runs(core, 216, seed=27, steps=40)
+    worst, kinds = equality_runs(core, 204, seed=27, steps=6, substep_budget=150)
     print(f"\nnative core vs Stepper: {kinds}, worst {worst[1]} {worst[0]:.3g} in set {worst[2]}")
     assert kinds["sets"] >= 200 and kinds["nonlinear"] >= 40 and kinds["front_only"] >= 100
 
 
 @pytest.mark.slow
 def test_equal_to_the_python_stepper_long_runs(core):
-    worst, kinds = equality_runs(core, 240, seed=2701, steps=400)
+    worst, kinds = equality_runs(core, 240, seed=2701, steps=400, substep_budget=20000)
     print(f"\nnative core vs Stepper (long): {kinds}, worst {worst[1]} {worst[0]:.3g} in set {worst[2]}")
