@@ -296,3 +296,202 @@ def test_equal_to_the_python_stepper_over_200_random_sets(core):
 def test_equal_to_the_python_stepper_long_runs(core):
     worst, kinds = equality_runs(core, 240, seed=2701, steps=400, substep_budget=20000)
     print(f"\nnative core vs Stepper (long): {kinds}, worst {worst[1]} {worst[0]:.3g} in set {worst[2]}")
+
+
+# ---------------------------------------------------------------------------------------------
+# the generated code is the Python model's
+# ---------------------------------------------------------------------------------------------
+
+def test_generated_code_follows_the_python_sources():
+    """truckcab_gen.c records the digest of the Python files it was generated from: a change to
+    the model (a parameter, a mount type, an output, an equation) fails here until
+    `python fmu_src/native/gen_native.py` is run again."""
+    digest = gen_native.source_digest()
+    for name in ("truckcab_gen.c", "truckcab_gen.h"):
+        assert f"sources sha256 {digest}" in (NATIVE / name).read_text(), (
+            f"{name} is stale: run `{gen_native.COMMAND}` and commit the result")
+
+
+@pytest.mark.slow
+def test_generated_code_is_up_to_date(tmp_path):
+    """Regenerating gives the committed files byte for byte (~20 s of sympy)."""
+    gen_native.main(["--out", str(tmp_path)])
+    for name in ("truckcab_gen.c", "truckcab_gen.h"):
+        assert (tmp_path / name).read_text() == (NATIVE / name).read_text(), f"{name} differs"
+
+
+def test_tables_are_the_facade_variables():
+    """Every parameter of tm.PARAMS is in the native table with its value reference, unit,
+    range and start; the variable table has every variable of TruckCab.fmu."""
+    text = (NATIVE / "truckcab_gen.c").read_text()
+    for q in tm.PARAMS:
+        line = next(ln for ln in text.splitlines() if ln.startswith(f'    {{"{q.name}", "{q.unit}"'))
+        assert f'"{q.range_text()}", {vr(q.name)}u, {float(q.default)!r},' in line, line
+    vr("m_c")
+    for name, k in VR.items():
+        assert f'    {{"{name}", ' in text and f"{k}u, " in text, name
+
+
+def test_matrices_equal_build_model(core):
+    rng = np.random.default_rng(5)
+    for k in range(12):
+        sus, fore_aft, _, p = draw_case(rng, k)
+        assert core.one("reset") == "ok"
+        for c in [f"string {vr('suspension')} {sus}", f"string {vr('cab_fore_aft')} {fore_aft}"] + [
+                f"real {vr(n)} {v!r}" for n, v in p.items()]:
+            assert core.one(c) == "ok", c
+        ans = core.ask("mats", 12)
+        got = {a.split()[0]: np.array([float(x) for x in a.split()[1:]]) for a in ans[1:]}
+        m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+        assert int(ans[0].split()[1]) == m.n_states
+        for name, stride in (("A", 20), ("Bz", 4), ("Bv", 4), ("Bf", 2), ("G", 2), ("Cy", 20), ("Dz", 4),
+                             ("Dv", 4), ("Df", 2), ("Hy", 2), ("mount_rows", 9)):
+            ref = getattr(m, name)
+            c = got[name].reshape(-1, stride)[:ref.shape[0], :ref.shape[1]]
+            assert np.abs(c - ref).max() <= 1e-14 * np.abs(ref).max(), (k, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# numerics
+# ---------------------------------------------------------------------------------------------
+
+def test_expm_and_spectral_radius(core):
+    import scipy.linalg
+    rng = np.random.default_rng(8)
+    for n, scale in ((2, 0.01), (5, 1.0), (20, 3.0), (30, 0.1), (30, 50.0)):
+        a = rng.normal(size=(n, n)) * scale
+        text = " ".join(repr(float(x)) for x in a.ravel())
+        e = np.array([float(x) for x in core.one(f"expm {n} {text}").split()[1:]]).reshape(n, n)
+        ref = scipy.linalg.expm(a)
+        assert np.abs(e - ref).max() <= 1e-12 * np.abs(ref).max(), (n, scale)
+        if n <= 20:
+            r = float(core.one(f"radius {n} {text}").split()[1])
+            assert r == pytest.approx(np.abs(np.linalg.eigvals(a)).max(), rel=1e-12)
+
+
+@pytest.mark.parametrize("v", [1e-6, 0.01, 1e20, 123456.0, 1.5e-5, -0.0, 1e16, 9999999999999998.0, 0.1,
+                               80 / 3.6, math.nan, -math.inf, 5e-324, 1.7976931348623157e308, 1e-4, -2.5])
+def test_repr_is_pythons(core, v):
+    assert core.one(f"repr {v!r}") == f"s {v!r}"
+
+
+# ---------------------------------------------------------------------------------------------
+# bad values: the Python FMU's messages, nothing changed
+# ---------------------------------------------------------------------------------------------
+
+def python_message(fn):
+    try:
+        fn()
+    except tm.ParameterError as exc:
+        return str(exc)
+    return None
+
+
+def test_range_messages_are_the_python_ones(core):
+    rng = np.random.default_rng(11)
+    for q in tm.PARAMS:
+        bad = [math.nan, math.inf]
+        if q.lower is not None:
+            bad += [q.lower - abs(q.lower) * 0.5 - 1.0] + ([q.lower] if q.lower_open else [])
+        if q.upper is not None:
+            bad += [q.upper * (1 + rng.uniform(0.01, 3))]
+        for v in bad:
+            want = python_message(lambda: tm.check_ranges({q.name: v}))
+            assert want is not None
+            assert core.one(f"real {vr(q.name)} {v!r}") == "err " + want
+    assert core.one(f"real {vr('max_substep')} 0.5") == (
+        "err max_substep = 0.5 s is out of range: must be >= 1e-06 and <= 0.01")
+    assert core.one(f"real {vr('road_z_2')} nan") == "err road_z_2 = nan is not finite"
+    assert core.one(f"real {vr('seat_az')} 1") == "err seat_az is an output and cannot be set"
+    assert core.one(f"string {vr('suspension')} soft") == (
+        "err suspension = 'soft' is not allowed: use one of conventional, eic, ecd")
+    assert core.one(f"string {vr('cab_fore_aft')} roof") == "err " + python_message(
+        lambda: tm.check_structure("cab_fore_aft", "roof"))
+
+
+@pytest.mark.parametrize("sus,over", [
+    ("conventional", {"k5": 0.0}), ("eic", {"c6": 0.0}), ("ecd", {"kq5": 1.0}), ("eic", {"cn6": 2.0}),
+    ("conventional", {"k6": 0.0, "kc6": 0.0}), ("ecd", {"k5": 0.0})])
+def test_combination_messages_are_the_python_ones(core, sus, over):
+    want = python_message(lambda: tm.check_combination({**tm.DEFAULTS, **over}, sus))
+    assert want is not None
+    for c in [f"string {vr('suspension')} {sus}"] + [f"real {vr(k)} {v!r}" for k, v in over.items()]:
+        assert core.one(c) == "ok"                       # before initialization: any order
+    assert core.one("init 0") == "err " + want
+    assert core.one("out").startswith("err ")            # no model, no NaN either
+
+
+def test_after_initialization_a_change_must_leave_a_valid_model(core):
+    assert core.one("init 0") == "ok"
+    want = python_message(lambda: tm.check_combination({**tm.DEFAULTS, "k5": 0.0}, "conventional"))
+    assert core.one(f"real {vr('k5')} 0") == "err " + want
+    assert core.one(f"string {vr('suspension')} eic") == (
+        "err suspension is a fixed parameter: set it before initialization or after fmi2Reset")
+    assert core.one(f"real {vr('k5')} 1.5e5") == "ok"     # tunable
+    assert core.ask("run 1\n0.001 " + " ".join(["0.0"] * 10))[0].startswith("y ")
+    assert core.ask("run 1\n-1 " + " ".join(["0.0"] * 10))[0] == (
+        "err communication step size = -1.0 s: must be > 0 and finite")
+
+
+# ---------------------------------------------------------------------------------------------
+# initialization mode, equilibrium, state
+# ---------------------------------------------------------------------------------------------
+
+LOADED = [0.01, -0.004, 0.006, 0.002, 0.0, 0.0, 0.0, 0.0, 300.0, -150.0]
+
+
+@pytest.mark.parametrize("sus,extra,front_only", [
+    ("conventional", {}, False), ("eic", {}, False), ("ecd", {"cab_fore_aft": "tractor_cg"}, False),
+    ("conventional", {"kq5": 2e6, "kc6": 5e8, "cn5": 2e4}, False), ("conventional", {"k5": 0.0, "kc5": 5e8}, False),
+    ("conventional", {}, True), ("eic", {"kq5": 0.0}, True)])
+def test_equilibrium_and_initialization_mode_outputs(core, sus, extra, front_only):
+    """A loaded start (road and actuator forces non-zero): the outputs read before
+    initialization (issue 32) equal those after it, and both the Python engine's."""
+    fore_aft = extra.pop("cab_fore_aft", "mount_plane") if "cab_fore_aft" in extra else "mount_plane"
+    p = {**tm.DEFAULTS, **extra}
+    cmds = [f"string {vr('suspension')} {sus}", f"string {vr('cab_fore_aft')} {fore_aft}",
+            f"bool {vr('road_front_only')} {int(front_only)}"] + [f"real {vr(k)} {v!r}" for k, v in extra.items()]
+    cmds += [f"real {vr(n)} {x!r}" for n, x in zip(INPUTS, LOADED)]
+    for c in cmds:
+        assert core.one(c) == "ok"
+    before = floats(core.one("out"))
+    assert core.one("init 0") == "ok"
+    after = floats(core.one("out"))
+    py = np.array(python_run(sus, fore_aft, front_only, p, 1e-3, np.array(LOADED), [], [])[0])
+    assert np.all(np.isfinite(before))
+    assert np.abs(before - after).max() <= 1e-12 * np.abs(py).max()
+    # each output to 1e-9 of itself, plus 1e-12 of the largest (rates and forces that are zero in
+    # exact arithmetic come out as rounding, ~1e-11 N of a 300 N force)
+    assert np.all(np.abs(after - py) <= 1e-9 * np.abs(py) + 1e-12 * np.abs(py).max())
+
+
+@pytest.mark.parametrize("sus,extra,front_only", [
+    ("conventional", {}, False), ("ecd", {}, True), ("conventional", {"kq5": 2e6, "cn6": 1e4}, False),
+    ("conventional", {"kc5": 5e8}, True)])
+def test_state_round_trips_and_restores_in_another_instance(core, sus, extra, front_only):
+    rng = np.random.default_rng(4)
+    hs = list(10 ** rng.uniform(-4, -2.3, size=60))
+    ws = road(rng, 61, hs + [hs[-1]], "random", 0.01)
+    for c in [f"string {vr('suspension')} {sus}", f"bool {vr('road_front_only')} {int(front_only)}"] + [
+            f"real {vr(k)} {v!r}" for k, v in extra.items()]:
+        assert core.one(c) == "ok"
+    assert core.one("init 0") == "ok"
+
+    def run(a, b):
+        lines = [f"run {b - a}"] + [" ".join(repr(float(x)) for x in (h, *w)) for h, w in zip(hs[a:b], ws[a + 1:b + 1])]
+        return [floats(y) for y in core.ask("\n".join(lines), b - a)]
+    run(0, 30)
+    assert core.one("save 0").startswith("ok ")
+    first = run(30, 60)
+    assert core.one("load 0") == "ok"
+    assert np.array_equal(np.array(run(30, 60)), np.array(first))          # bit for bit
+    assert core.one("load_into_new 0") == "ok"
+    assert np.array_equal(np.array(run(30, 60)), np.array(first))
+
+
+def test_a_bad_state_is_refused_and_changes_nothing(core, driver, tmp_path):
+    assert core.one("init 0") == "ok"
+    assert core.one("load 3").startswith("err FMU state: not a TruckCab state")
+    y = core.one("out")
+    assert core.ask("run 1\n0.002 " + " ".join(["0.0"] * 10))[0].startswith("y ")
+    assert y.startswith("y ")

@@ -46,7 +46,9 @@ int main(void) {
     size_t slot_size[8] = {0};
     double y[TC_N_OUT];
     if (!m) return 1;
-    while (fgets(line, sizeof line, stdin)) {
+    for (;;) {
+        fflush(stdout);                       /* every answer out before the next command is read */
+        if (!fgets(line, sizeof line, stdin)) break;
         char cmd[32];
         int used = 0;
         line[strcspn(line, "\n")] = 0;
@@ -148,7 +150,6 @@ int main(void) {
         } else {
             printf("err unknown command %s\n", cmd);
         }
-        fflush(stdout);
     }
     for (int k = 0; k < 8; k++) free(slot[k]);
     tc_free(m);
