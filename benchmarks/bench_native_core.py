@@ -33,7 +33,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "fmu_src"))
-    import truckcab_fmu                                   # the value references
+    import truckcab_fmu  # the value references
     vr = {v.name: k for k, v in truckcab_fmu.TruckCab(instance_name="bench").vars.items()}
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "driver"

@@ -9,7 +9,6 @@ and bump roads, fixed steps of 1e-4 .. 1e-2 s and variable steps.  Every output 
 with the Stepper's within 1e-9 of its peak over the run.
 """
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -29,7 +28,8 @@ TOL = 1e-9
 NONLINEAR_KEYS = ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6")
 
 sys.path.insert(0, str(NATIVE))
-import gen_native  # noqa: E402
+import gen_native
+
 sys.path.remove(str(NATIVE))
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to compile the native core")
@@ -396,7 +396,7 @@ def test_range_messages_are_the_python_ones(core):
         if q.upper is not None:
             bad += [q.upper * (1 + rng.uniform(0.01, 3))]
         for v in bad:
-            want = python_message(lambda: tm.check_ranges({q.name: v}))
+            want = python_message(lambda q=q, v=v: tm.check_ranges({q.name: v}))
             assert want is not None
             assert core.one(f"real {vr(q.name)} {v!r}") == "err " + want
     assert core.one(f"real {vr('max_substep')} 0.5") == (

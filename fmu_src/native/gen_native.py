@@ -159,7 +159,7 @@ def generate():
           f"#define TC_N_SUSPENSIONS {len(sus_types)}", f"#define TC_N_FORE_AFT {len(fore_afts)}",
           f"#define TC_MAX_SUBSTEP_DEFAULT {stepping.MAX_SUBSTEP_DEFAULT!r}",
           f"#define TC_EQUILIBRIUM_TOL {stepping.EQUILIBRIUM_TOL!r}",
-          f"#define TC_CACHE_KEY_SCALE 1e12  /* the step caches' key: round(h * 1e12) */", ""]
+          "#define TC_CACHE_KEY_SCALE 1e12  /* the step caches' key: round(h * 1e12) */", ""]
     for name in ("suspension", "cab_fore_aft", "road_front_only", "max_substep"):
         h.append(f"#define TC_VR_{name.upper()} {vr_of[name]}u")
     h.append(f"#define TC_VR_FIRST_INPUT {vr_of['road_z_1']}u  /* road_z_1..4, road_v_1..4, cab_force_front/rear */")
@@ -258,7 +258,7 @@ def generate():
             n = m.A.shape[0]
             targets, exprs = [], []
 
-            def add(field, mat, stride):
+            def add(field, mat, stride, targets=targets, exprs=exprs):
                 for i in range(mat.shape[0]):
                     for j in range(mat.shape[1]):
                         targets.append(f"o->{field}[{i * stride + j}]")
