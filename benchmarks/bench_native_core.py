@@ -37,7 +37,8 @@ def main(argv=None):
     vr = {v.name: k for k, v in truckcab_fmu.TruckCab(instance_name="bench").vars.items()}
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "driver"
-        subprocess.run(["gcc", "-std=c99", "-O2", f"-I{NATIVE}", str(ROOT / "tests" / "c_host" / "native_core_driver.c"),
+        driver = ROOT / "tests" / "c_host" / "native_core_driver.c"
+        subprocess.run(["gcc", "-std=c99", "-O2", f"-I{NATIVE}", str(driver),
                         str(NATIVE / "tc_model.c"), str(NATIVE / "truckcab_gen.c"), "-lm", "-o", str(exe)], check=True)
         print(f"native core, one step of {a.dt:g} s (set 10 inputs, step, read 41 outputs), best of {a.repeat}:")
         for label, (sus, extra) in CASES.items():

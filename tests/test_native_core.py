@@ -28,7 +28,7 @@ TOL = 1e-9
 NONLINEAR_KEYS = ("kq5", "kq6", "kc5", "kc6", "cn5", "cn6")
 
 sys.path.insert(0, str(NATIVE))
-import gen_native
+import gen_native  # noqa: E402 -- build-time module of fmu_src/native, imported from its folder
 
 sys.path.remove(str(NATIVE))
 
