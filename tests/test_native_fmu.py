@@ -678,13 +678,19 @@ def test_native_sources_compile_without_a_warning(tmp_path, compiler):
 def test_every_fmi2_function_in_every_state(build_c_host, native2, tmp_path):
     """tests/c_host/fmi2_states.c (every fmi2 function in every state, every forbidden argument) on the
     native FMU, with tests/test_hostile_states.py's expectations (its tables, read from that module).
-    One difference, on purpose: after a failed initialization (k5 = 0 without a nonlinear spring) the
-    outputs cannot be computed, and fmi2GetReal says why with fmi2Error; the Python FMU returns OK
-    there (issue 32: never a value with status OK that is not one)."""
+    After a failed initialization (k5 = 0 without a nonlinear spring) the
+    outputs cannot be computed, and fmi2GetReal says why with fmi2Error, as the Python FMU does
+    (issue 32: never a value with status OK that is not one)."""
     import test_hostile_states as hs
     host = build_c_host("fmi2_states.c", "-Wextra", "-Werror", libs=("-ldl", "-lm"))
-    calls, args = hs._run(host, native2, tmp_path, "seat_az", "k5", 0.0)
+    calls, args, outputs = hs._run(host, native2, tmp_path, "seat_az", "k5", 0.0)
     assert len(calls) == len(hs.ALLOWED) * 5
+    # every output in every state: numbers where the standard allows reading them, never NaN with OK
+    assert set(outputs) == hs.LIVE
+    assert outputs[hs.I][0] == hs.ERROR
+    for state in (hs.N, hs.S, hs.T):
+        assert outputs[state][:2] == (hs.OK, 0), (state, outputs[state])
+    assert outputs[hs.E][0] == hs.ERROR and "k5 = 0 N/m" in outputs[hs.E][2], outputs[hs.E]
     for (fn, state), (status, msg) in calls.items():
         if (fn, state) == ("fmi2GetReal", hs.E):
             assert status == hs.ERROR and "k5 = 0 N/m leaves the front cab mount without a spring" in msg, msg
