@@ -509,6 +509,9 @@ def test_binary_check_refuses_a_newer_symbol(tmp_path):
         assert "glob needs GLIBC_2.27" in problems, problems
 
 
+REQUIRES = {"TruckCab": ("numpy", "scipy"), "RoadProfile": ("numpy",), "CabController": ("numpy", "scipy")}
+
+
 @pytest.mark.parametrize("identifier", IDENTIFIERS)
 def test_documentation_says_what_the_receiver_needs(fmu_path, identifier):
     """documentation/index.html in every FMU: the machine's needs (glibc, the Python range
@@ -523,8 +526,11 @@ def test_documentation_says_what_the_receiver_needs(fmu_path, identifier):
         env = z.read("resources/python_environment.txt").decode()
     text = html.unescape(re.sub(r"<[^>]+>", " ", page))
     text = " ".join(text.split())
-    assert "requires=numpy,scipy" in env
-    for phrase in ("glibc 2.17 or newer", "CPython 3.8 or newer with numpy and scipy",
+    # what each FMU's own Python files import (RoadProfile's road needs no scipy since its CSV
+    # interpolation is numpy's)
+    requires = REQUIRES[identifier]
+    assert f"requires={','.join(requires)}\n" in env
+    for phrase in ("glibc 2.17 or newer", f"CPython 3.8 or newer with {' and '.join(requires)}",
                    f"built with Python {sys.version.split()[0]}", "ran it with CPython 3.8.18, 3.10.13, 3.11.7, 3.12.1 and 3.13.0", "TRUCKCAB_PYTHON",
                    "the interpreter recorded when the FMU was built", "python3 on the host's PATH",
                    "TRUCKCAB_LIBPYTHON", "set alone it is refused", "Guarantees", "fmi2Error"):
