@@ -416,3 +416,12 @@ def test_a_killed_sweep_worker_is_one_line_and_the_sweep_completes(tmp_path, fmu
     lost = [ln for ln in err.splitlines() if "was lost" in ln]
     assert len(lost) == 1 and f"(pid {victim})" in lost[0] and "retried on the other workers" in lost[0], err
     assert "Traceback" not in err and "CommClosedError" not in err
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "\n\n"])
+def test_an_empty_study_file_is_refused_in_one_line(tmp_path, text):
+    from harness.sweep.study import StudyError, load_study
+    study = tmp_path / "empty.toml"
+    study.write_text(text)
+    with pytest.raises(StudyError, match=r"^study file .*empty\.toml has no keys: a study says at least what to vary"):
+        load_study(study)

@@ -250,28 +250,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     return (fmi3Instance)x;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
-                                          UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
-                                          UNUSED fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                               MODEL_IDENTIFIER " supports co-simulation only");
-    return NULL;
-}
-
-fmi3Instance fmi3InstantiateScheduledExecution(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
-                                               UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
-                                               UNUSED fmi3Boolean loggingOn,
-                                               fmi3InstanceEnvironment instanceEnvironment,
-                                               fmi3LogMessageCallback logMessage,
-                                               UNUSED fmi3ClockUpdateCallback clockUpdate,
-                                               UNUSED fmi3LockPreemptionCallback lockPreemption,
-                                               UNUSED fmi3UnlockPreemptionCallback unlockPreemption) {
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                               MODEL_IDENTIFIER " supports co-simulation only");
-    return NULL;
-}
-
 void fmi3FreeInstance(fmi3Instance instance) {
     if (instance) free_inst((Inst *)instance);
 }

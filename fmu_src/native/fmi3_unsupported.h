@@ -2,7 +2,7 @@
    one list for both FMI 3.0 fronts (fmu_src/fmi3_bridge.c of the Python FMUs and
    fmu_src/native/fmi3_native.c of the native one).  The including front defines
    NOT_SUPPORTED(NAME, WHY, PARAMS) (a function NAME PARAMS that refuses with WHY, its instance
-   parameter named i) and UNUSED first; PARAMS are the standard's parameter lists. */
+   parameter named i), UNUSED and MODEL_IDENTIFIER first; PARAMS are the standard's parameter lists. */
 #ifndef TRUCKCAB_FMI3_UNSUPPORTED_H
 #define TRUCKCAB_FMI3_UNSUPPORTED_H
 
@@ -83,5 +83,28 @@ NOT_SUPPORTED(fmi3GetNumberOfContinuousStates, WHY_ME, (fmi3Instance i, UNUSED s
 NOT_SUPPORTED(fmi3GetOutputDerivatives, "maxOutputDerivativeOrder = 0",
               (fmi3Instance i, UNUSED const fmi3ValueReference vr[], UNUSED size_t nvr,
                UNUSED const fmi3Int32 orders[], UNUSED fmi3Float64 values[], UNUSED size_t nValues))
+
+/* Model Exchange and Scheduled Execution: refused at instantiation, said through the host's logger. */
+fmi3Instance fmi3InstantiateModelExchange(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
+                                          UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
+                                          UNUSED fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                               MODEL_IDENTIFIER " supports co-simulation only");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(UNUSED fmi3String instanceName, UNUSED fmi3String instantiationToken,
+                                               UNUSED fmi3String resourcePath, UNUSED fmi3Boolean visible,
+                                               UNUSED fmi3Boolean loggingOn,
+                                               fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage,
+                                               UNUSED fmi3ClockUpdateCallback clockUpdate,
+                                               UNUSED fmi3LockPreemptionCallback lockPreemption,
+                                               UNUSED fmi3UnlockPreemptionCallback unlockPreemption) {
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                               MODEL_IDENTIFIER " supports co-simulation only");
+    return NULL;
+}
 
 #endif

@@ -531,6 +531,9 @@ def load_study(path) -> Study:
         raise StudyError(f"study file {path}: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise StudyError(f"study file {path}: cannot read it: {exc.strerror or exc}") from None
+    if not data:                            # an empty file (or comments only) is a mistake, not a default study
+        raise StudyError(f"study file {path} has no keys: a study says at least what to vary "
+                         "(truckcab sweep --help shows the keys)")
     try:
         return Study.from_dict(data)
     except StudyError as exc:
