@@ -1,6 +1,6 @@
 """Per-step time of the native model core in a C host (tests/c_host/native_core_driver.c).
 
-    python benchmarks/bench_native_core.py [--steps N] [--dt H] [--repeat R]
+    python benchmarks/bench_native_core.py [--steps N] [--dt H] [--repeat R] [--cflags=-O3]
 
 One step = set the 10 inputs, tc_step, read the 41 outputs, timed in C over N steps after a
 warm-up (the step maps cached).  Cases: the default conventional mounts (linear: the exact step,
@@ -31,15 +31,17 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=200000)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cflags", default="-O2", help="optimization flags for gcc (default -O2)")
     a = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "fmu_src"))
     import truckcab_fmu  # the value references
     vr = {v.name: k for k, v in truckcab_fmu.TruckCab(instance_name="bench").vars.items()}
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "driver"
-        subprocess.run(["gcc", "-std=c99", "-O2", f"-I{NATIVE}", str(ROOT / "tests" / "c_host" / "native_core_driver.c"),
+        subprocess.run(["gcc", "-std=c99", *a.cflags.split(), f"-I{NATIVE}", str(ROOT / "tests" / "c_host" / "native_core_driver.c"),
                         str(NATIVE / "tc_model.c"), str(NATIVE / "truckcab_gen.c"), "-lm", "-o", str(exe)], check=True)
-        print(f"native core, one step of {a.dt:g} s (set 10 inputs, step, read 41 outputs), best of {a.repeat}:")
+        print(f"native core (gcc {a.cflags}), one step of {a.dt:g} s (set 10 inputs, step, read 41 outputs), "
+              f"best of {a.repeat}:")
         for label, (sus, extra) in CASES.items():
             cmds = [f"string {vr['suspension']} {sus}"] + [f"real {vr[k]} {v!r}" for k, v in extra.items()]
             cmds += ["init 0", f"bench 1000 {a.dt!r}"] + [f"bench {a.steps} {a.dt!r}"] * a.repeat

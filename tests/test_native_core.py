@@ -12,6 +12,7 @@ import math
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +52,19 @@ class Core:
         self.p = subprocess.Popen([str(exe)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1)
 
     def ask(self, line, n_answers=1):
-        self.p.stdin.write(line + "\n")
-        self.p.stdin.flush()
-        return [self.p.stdout.readline().rstrip("\n") for _ in range(n_answers)]
+        """Send line(s), read n_answers lines.  A long batch is written by a thread: the
+        driver answers while it reads, and both pipes would fill up otherwise."""
+        def write():
+            self.p.stdin.write(line + "\n")
+            self.p.stdin.flush()
+        if len(line) < 16384:
+            write()
+            return [self.p.stdout.readline().rstrip("\n") for _ in range(n_answers)]
+        writer = threading.Thread(target=write)
+        writer.start()
+        out = [self.p.stdout.readline().rstrip("\n") for _ in range(n_answers)]
+        writer.join()
+        return out
 
     def one(self, line):
         return self.ask(line)[0]

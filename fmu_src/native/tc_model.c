@@ -20,6 +20,8 @@
 #define NY_MAX (NA_MAX + 8)        /* [X, F1, F2, F3, F4] of the RK4 stage maps */
 #define NZ (NIN + NX + 2)          /* z = [u, v, f, x, F_nl] */
 #define N_CACHE 16                 /* entries of each per-step-size cache (least recently used dropped) */
+#define SROWS 64                   /* rows of a linear step map, padded: a constant trip count lets gcc -O2
+                                    * vectorize the hot loop (x+ and y+ are 18..20 + 41 rows) */
 #define EXPM_NMAX 64
 
 /* ------------------------------------------------------------------------------------------
@@ -535,7 +537,7 @@ typedef struct {                 /* the LinearStep or RK4Step for one h (Stepper
     double key, h;
     unsigned long used;
     int n_sub;
-    double S[NA_MAX * (NX + NOUT)];      /* linear: column j of [Gamma|Phi ; C_h] at S + j (NX + NOUT) */
+    double S[NA_MAX * SROWS];            /* linear: column j of [Gamma|Phi ; C_h] at S + j SROWS */
     double Xn[NA_MAX * NY_MAX];          /* RK4: Y -> X after a substep, row-major (na x ny) */
     double E[4][4 * NY_MAX];             /* RK4: E1 (4 x na), E2..E4 (4 x na + 2 (k - 1)) */
     double C[NOUT * (NA_MAX + 2)];       /* RK4: outputs after the step over [u, v, f, x, F] */
@@ -814,7 +816,6 @@ static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
     const int n = m->n, na = m->na;
     if (!m->nonlinear) {
         const Disc *dm = step_matrices(m, h);
-        const int rows = n + NOUT;
         double Mx[NX * NA_MAX];
         if (!dm) return fail(err, en, "the matrix exponential for the step h = %g s failed", h);
         /* M = [Gamma | Phi]; S = [M ; Cw + C[:, N_IN:] M] stored by columns */
@@ -822,8 +823,9 @@ static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
             for (int j = 0; j < NIN; j++) Mx[i * na + j] = dm->gamma[i * NIN + j];
             for (int j = 0; j < n; j++) Mx[i * na + NIN + j] = dm->phi[i * NX + j];
         }
+        memset(d->S, 0, sizeof d->S);
         for (int j = 0; j < na; j++) {
-            double *col = d->S + (size_t)j * rows;
+            double *col = d->S + (size_t)j * SROWS;
             for (int i = 0; i < n; i++) col[i] = Mx[i * na + j];
             for (int i = 0; i < NOUT; i++) {
                 double acc = 0.0;
@@ -1346,16 +1348,15 @@ static int all_finite(const double *v, int n) {
 
 static int fast_step(TcModel *m, double t, double h, char *err, size_t en) {
     const int n = m->n, na = m->na;
-    double xnew[NX], buf[NX + NOUT], f_end[2];
+    double xnew[NX], buf[SROWS], f_end[2];
     StepMap *d = step_map(m, h, err, en);
     if (!d) return -1;
     if (!m->nonlinear) {
-        const int rows = n + NOUT;
         /* [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product */
-        for (int i = 0; i < rows; i++) buf[i] = 0.0;
+        for (int i = 0; i < SROWS; i++) buf[i] = 0.0;
         for (int j = 0; j < na; j++) {
-            const double wj = m->z[j], *col = d->S + (size_t)j * rows;
-            for (int i = 0; i < rows; i++) buf[i] += col[i] * wj;
+            const double wj = m->z[j], *col = d->S + (size_t)j * SROWS;
+            for (int i = 0; i < SROWS; i++) buf[i] += col[i] * wj;
         }
         if (!all_finite(buf, n)) goto nonfinite;
         memcpy(m->z + NIN, buf, sizeof(double) * (size_t)n);

@@ -23,7 +23,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "tc_model.h"
+#include "../../fmu_src/native/tc_model.h"   /* compiles from anywhere (tests/test_c_warnings.py) */
 
 static char line[1 << 16];
 
