@@ -13,7 +13,10 @@ Prints (``--json``: the same numbers as one JSON object)
   time over the steps, linear and nonlinear (targets: <= 1 us and <= 3 us);
 * `truckcab ride` (defaults, 180 s of the paper road) in fresh processes with ``--fmu
   dist/native/TruckCab.fmu`` and with the default FMU: wall time, real-time factor (target >= 120),
-  and whether the printed metrics are the same to the printed digits.
+  and whether the printed metrics are the same to the printed digits;
+* the ride's simulation alone (road generation, FMU instance, the 180 000 steps) in this process:
+  what is left of the command without Python's start, its imports, the metrics, the CSV and the
+  three figures.
 
 Nothing here is a test: run it by hand, on an idle machine for the absolute figures.
 """
@@ -57,9 +60,10 @@ def _inputs(n: int) -> np.ndarray:
 class Loop:
     """One FMU instance, initialized, and the harness's step_loop over n steps."""
 
-    def __init__(self, path: Path, params: dict):
+    def __init__(self, path: Path, params: dict, many: bool = True):
         from harness.simulate import FMUSession
         self.s = FMUSession(path, rebuild="never")
+        self.many = many                # False: the native FMU too by one ctypes call per FMI call
         self.params = params
         self.in_vr = [self.s.vr[n] for n in INPUTS]
         self.out_vr = [self.s.vr[n] for n in OUTPUTS]
@@ -71,9 +75,16 @@ class Loop:
             s.set(list(self.params), list(self.params.values()))
         s.call(s.fmu.exitInitializationMode)
         out = np.empty((u.shape[0], len(OUTPUTS)))
-        t0 = time.perf_counter()
-        step_loop(s.fmu, self.in_vr, u, self.out_vr, out, 0.0, DT)
-        return (time.perf_counter() - t0) / (u.shape[0] - 1), out
+        import harness.simulate as sim
+        saved = sim._step_many
+        if not self.many:
+            sim._step_many = lambda fmu: None
+        try:
+            t0 = time.perf_counter()
+            step_loop(s.fmu, self.in_vr, u, self.out_vr, out, 0.0, DT)
+            return (time.perf_counter() - t0) / (u.shape[0] - 1), out
+        finally:
+            sim._step_many = saved
 
     def close(self):
         self.s.close()
@@ -84,7 +95,8 @@ def harness_steps(paths: dict, steps: int, rounds: int) -> dict:
     u = _inputs(steps)
     res = {}
     for kind, params in (("linear", {}), ("nonlinear", NONLINEAR)):
-        loops = {name: Loop(p, params) for name, p in paths.items()}
+        loops = {name: Loop(p[0], params, p[1]) if isinstance(p, tuple) else Loop(p, params)
+                 for name, p in paths.items()}
         best = {name: np.inf for name in loops}
         outs = {}
         try:
@@ -153,6 +165,19 @@ def ride(fmu: Path, repeat: int) -> dict:
     return {"wall_s": best, "real_time_factor": 180.0 / best, "printed": printed}
 
 
+def ride_simulation(fmu: Path, repeat: int) -> dict:
+    """The simulation inside `truckcab ride` (its defaults: the paper road, 180 s, 1 ms), in this
+    process: road generation, FMU extraction and instantiation, the steps; the best wall time."""
+    from harness.simulate import simulate
+    speed = tm.DEFAULTS["speed"]
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        simulate(road_from_spec("paper", speed, seed=0), speed, 180.0, DT, {}, "conventional", fmu=fmu)
+        best = min(best, time.perf_counter() - t0)
+    return {"wall_s": best, "real_time_factor": 180.0 / best}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -167,8 +192,11 @@ def main(argv=None) -> int:
     nat2, nat3 = native.default_native_path(2), native.default_native_path(3)
     for p in (nat2, nat3):
         ensure_fmu(p)
-    res = {"harness_loop": harness_steps({"python": py, "native": nat2, "native_fmi3": nat3, "python_fmi3":
-                                          build.default_fmu3_path()}, args.steps, args.rounds)}
+    # native: step_loop's one C call per run of steps (truckcab_step_many); native_calls: the same
+    # FMU by three ctypes calls a step, as every other FMU (TruckCab.fmu's rows)
+    res = {"harness_loop": harness_steps({"python": py, "native": nat2, "native_calls": (nat2, False),
+                                          "native_fmi3": nat3, "python_fmi3": build.default_fmu3_path()},
+                                         args.steps, args.rounds)}
     with tempfile.TemporaryDirectory() as d:
         import zipfile
         d = Path(d)
@@ -180,6 +208,8 @@ def main(argv=None) -> int:
     res["ride"] = {k: {"wall_s": v["wall_s"], "real_time_factor": v["real_time_factor"]} for k, v in rides.items()}
     res["ride"]["same_printed_metrics"] = rides["python"]["printed"] == rides["native"]["printed"]
     res["ride"]["printed"] = rides["native"]["printed"]
+    res["ride_simulation"] = {"python": ride_simulation(py, args.ride_repeat),
+                              "native": ride_simulation(nat2, args.ride_repeat)}
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
@@ -197,6 +227,10 @@ def main(argv=None) -> int:
         r = res["ride"][k]
         print(f"  {k:7s} {r['wall_s']:.2f} s wall, {r['real_time_factor']:.0f}x real time")
     print(f"  same printed metrics: {res['ride']['same_printed_metrics']}")
+    print("the ride's simulation alone (road, FMU instance, 180 000 steps; in this process):")
+    for k in ("python", "native"):
+        r = res["ride_simulation"][k]
+        print(f"  {k:7s} {r['wall_s']:.2f} s wall, {r['real_time_factor']:.0f}x real time")
     return 0
 
 

@@ -31,7 +31,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=200000)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--cflags", default="-O2", help="optimization flags for gcc (default -O2)")
+    ap.add_argument("--cflags", default="-O3", help="optimization flags for gcc (default -O3, as the FMU is built)")
     a = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "fmu_src"))
     import truckcab_fmu  # the value references

@@ -590,12 +590,15 @@ def build(dest: Path | str | None = None, with_reference: bool = True, quiet: bo
 NATIVE_SRC = SRC / "native"
 NATIVE_DIR = "native"                                       # dist/native/ beside dist/TruckCab.fmu
 NATIVE_FRONT2, NATIVE_FRONT3 = "fmi2_native.c", "fmi3_native.c"
-NATIVE_FRONT_HEADERS = ["fmi_native_common.h", "fmi_front_log.h", "fmi2_states.h", "fmi3_unsupported.h"]
+NATIVE_FRONT_HEADERS = ["fmi_native_common.h", "fmi_front_log.h", "fmi2_states.h", "fmi3_unsupported.h",
+                        "fmi_step_many.h"]
 NATIVE_GUID_HEADER = "fmu_guid.h"
 NATIVE_PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
 MINGW = "x86_64-w64-mingw32-gcc"
 NATIVE_ALLOWED_NEEDED = {"libc.so.6", "libm.so.6", "ld-linux-x86-64.so.2"}
-NATIVE_CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra"]
+# -O3: gcc then vectorizes the RK4 and output products too (half the -O2 step time; same results: no
+# reassociation, and baseline x86-64 has no FMA to contract into)
+NATIVE_CFLAGS = ["-O3", "-std=c99", "-Wall", "-Wextra"]
 NATIVE_GENERATION_TOOL = "TruckCab harness/build.py (C core generated from fmu_src/truckcab_model.py)"
 
 
@@ -718,7 +721,7 @@ on the receiving machine. Version {html.escape(root.get("version", ""))}, genera
 <li>binaries/{win}: Windows x86-64 (cross-compiled with MinGW-w64); imports only {html.escape(dlls)}.</li>
 <li>Other platforms (macOS, aarch64, ...): compile sources/ ({sources}) with any C99 compiler and the FMI
 {fmi}.0 headers, for example
-<code>cc -shared -fPIC -O2 -std=c99 -I&lt;fmi headers&gt; -Isources sources/*.c -lm</code>.</li>
+<code>cc -shared -fPIC -O3 -std=c99 -I&lt;fmi headers&gt; -Isources sources/*.c -lm</code>.</li>
 </ul>
 <h2>Guarantees</h2>
 <ul>

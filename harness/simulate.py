@@ -437,6 +437,10 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
     if inputs.shape[1] != len(in_vr):
         raise ValueError(f"inputs have {inputs.shape[1]} columns for {len(in_vr)} value references")
     comp = fmu.component
+    many = _step_many(fmu)
+    if many is not None:                         # the native FMU: the same calls, looped in C
+        _step_loop_many(fmu, many, comp, in_vr, inputs, out_vr, out, start_time, dt, progress)
+        return
     vr_in = (ctypes.c_uint * len(in_vr))(*in_vr)
     vr_out = (ctypes.c_uint * len(out_vr))(*out_vr)
     vin, vout = ctypes.addressof(vr_in), ctypes.addressof(vr_out)
@@ -458,6 +462,51 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
             raise FMUError(f"the FMU failed in the step from t = {start_time + k * dt:.9g} s")
         if progress is not None and k % 512 == 0:
             progress(k + 1)
+
+
+def _step_many(fmu):
+    """The native FMU's ``truckcab_step_many`` (fmu_src/native/fmi_step_many.h), or None: one C
+    call that makes a run of fmi2SetReal, fmi2DoStep, fmi2GetReal (or their FMI 3.0 twins) with
+    the front's own functions, so the outputs are those of the separate calls bit for bit."""
+    import ctypes
+    from ctypes import c_double, c_size_t, c_void_p
+    try:
+        fn = fmu.dll.truckcab_step_many
+    except AttributeError:                       # TruckCab.fmu (Python) or any other FMU
+        return None
+    fn.restype = ctypes.c_int
+    fn.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p, c_size_t, c_void_p, c_size_t, c_void_p, c_size_t,
+                   c_size_t, c_size_t, c_double, c_double, ctypes.POINTER(c_size_t)]
+    return fn
+
+
+# steps per truckcab_step_many call: progress and interrupts are seen between calls (~3 ms each)
+MANY_STEPS = 4096
+
+
+def _step_loop_many(fmu, many, comp, in_vr, inputs, out_vr, out, start_time, dt, progress):
+    """step_loop over ``truckcab_step_many``: the outputs at t0 by one get, then the steps in
+    runs of MANY_STEPS (step k from start_time + k dt, as step_loop's)."""
+    import ctypes
+    n, nin, nout = inputs.shape[0], len(in_vr), len(out_vr)
+    vr_in = (ctypes.c_uint * nin)(*in_vr)
+    vr_out = (ctypes.c_uint * nout)(*out_vr)
+    get = fmu.getReal if hasattr(fmu, "getReal") else fmu.getFloat64
+    try:
+        out[0] = get(list(out_vr))
+    except Exception:
+        raise FMUError("the FMU's outputs cannot be read at the start time") from None
+    done = ctypes.c_size_t(0)
+    row_in, row_out = inputs.strides[0] // 8, out.strides[0] // 8
+    for k0 in range(0, n - 1, MANY_STEPS):
+        m = min(MANY_STEPS, n - 1 - k0)
+        status = many(comp, vr_in, nin, inputs.ctypes.data + k0 * inputs.strides[0], row_in, vr_out, nout,
+                      out.ctypes.data + (k0 + 1) * out.strides[0], row_out, k0, m, start_time, dt,
+                      ctypes.byref(done))
+        if status > 1:
+            raise FMUError(f"the FMU failed in the step from t = {start_time + (k0 + done.value) * dt:.9g} s")
+        if progress is not None:
+            progress(k0 + m)
 
 
 def _step_loop3(fmu, comp, vin, nin, a_in, row_in, vout, nout, a_out, row_out, n, start_time, dt, progress):

@@ -716,3 +716,61 @@ def test_every_fmi2_function_in_every_state(build_c_host, native2, tmp_path):
     assert args["after_the_bad_arguments_DoStep"][0] == hs.OK
     assert "communication step size = -0.001 s" in args["DoStep_h_negative"][1]
     assert "vr[] is NULL with n = 1" in args["GetReal_vr_NULL"][1]
+
+
+# ------------------------------------------------------------------ many steps in one call
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_step_many_equals_the_separate_calls_bit_for_bit(native2, native3, monkeypatch, fmi):
+    """harness.simulate.step_loop hands the native FMU whole runs of steps (truckcab_step_many,
+    fmi_step_many.h); the outputs must be those of one fmi*SetReal/DoStep/GetReal call each, to
+    the bit, across the runs' joins (MANY_STEPS made odd here) and from a start time that is
+    not 0; with nonlinear mounts and the road delay line too."""
+    from harness import simulate as sim
+    path = native2 if fmi == 2 else native3
+    rng = np.random.default_rng(fmi)
+    n, dt, t0 = 2000, 7e-4, 3.25
+    z = np.cumsum(rng.normal(0.0, 1e-4, (n, 4)), axis=0)
+    v = np.gradient(z, dt, axis=0)
+    act = rng.normal(0.0, 200.0, (n, 2))
+    outputs = ("seat_az", "seat_ax", "cab_defl_front", "cab_defl_rear", "cab_force_front", "axle_z_3")
+    cases = [dict(params={}), dict(params={"kq5": 2e6, "cn6": 1e4}),
+             dict(params={}, road_front_only=True)]
+    monkeypatch.setattr(sim, "MANY_STEPS", 333)
+    for case in cases:
+        front = case.get("road_front_only", False)
+        zz, vv = (z[:, :1], v[:, :1]) if front else (z, v)
+        runs = []
+        for many in (True, False):
+            if not many:
+                monkeypatch.setattr(sim, "_step_many", lambda fmu: None)
+            with sim.FMUSession(path) as s:
+                assert (sim._step_many(s.fmu) is not None) == many
+                runs.append(s.run(zz, vv, dt=dt, params=case["params"], outputs=outputs, road_front_only=front,
+                                  start_time=t0, actuator=act))
+            monkeypatch.undo()
+            monkeypatch.setattr(sim, "MANY_STEPS", 333)
+        for o in outputs:
+            assert np.array_equal(runs[0][o], runs[1][o]), (case, o)
+        assert np.ptp(runs[0]["seat_az"]) > 0
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_step_many_stops_at_the_failing_step_as_the_separate_calls_do(native2, native3, monkeypatch, fmi):
+    """A non-finite input in row 500: both loops raise FMUError naming the FMU's message, which
+    names the input, and the failing step's time is the same."""
+    from harness import simulate as sim
+    path = native2 if fmi == 2 else native3
+    n, dt = 900, 1e-3
+    z, v = np.zeros((n, 4)), np.zeros((n, 4))
+    v[500, 2] = np.nan
+    monkeypatch.setattr(sim, "MANY_STEPS", 128)
+    messages = []
+    for many in (True, False):
+        if not many:
+            monkeypatch.setattr(sim, "_step_many", lambda fmu: None)
+        with sim.FMUSession(path) as s:
+            with pytest.raises(sim.FMUError) as exc:
+                s.run(z, v, dt=dt)
+            messages.append(str(exc.value))
+    assert messages[0] == messages[1]
+    assert "road_v_3" in messages[0] and "not finite" in messages[0], messages[0]

@@ -473,3 +473,18 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *
     *v = x->last_time;
     return fmi2OK;
 }
+
+/* ------------------------------ many steps in one call (not FMI) ------------------------------ */
+#include "fmi_step_many.h"
+
+static int set2(void *c, const unsigned *vr, size_t n, const double *v) { return fmi2SetReal(c, vr, n, v); }
+static int step2(void *c, double t, double h) { return fmi2DoStep(c, t, h, fmi2True); }
+static int get2(void *c, const unsigned *vr, size_t n, double *v) { return fmi2GetReal(c, vr, n, v); }
+
+FMI2_Export int truckcab_step_many(fmi2Component c, const fmi2ValueReference in_vr[], size_t nin,
+                                   const fmi2Real *inputs, size_t in_stride, const fmi2ValueReference out_vr[],
+                                   size_t nout, fmi2Real *outputs, size_t out_stride, size_t first,
+                                   size_t n, fmi2Real t0, fmi2Real h, size_t *done) {
+    return tc_step_many_loop(c, set2, step2, get2, in_vr, nin, inputs, in_stride, out_vr, nout, outputs,
+                             out_stride, first, n, t0, h, done);
+}

@@ -557,4 +557,23 @@ fmi3Status fmi3SetClock(fmi3Instance i, const fmi3ValueReference vr[], size_t nv
 
 #define NOT_SUPPORTED(NAME, WHY, PARAMS) \
     fmi3Status NAME PARAMS { return unsupported(i, #NAME, WHY); }
+/* ------------------------------ many steps in one call (not FMI) ------------------------------ */
+#include "fmi_step_many.h"
+
+static int set3(void *c, const unsigned *vr, size_t n, const double *v) { return fmi3SetFloat64(c, vr, n, v, n); }
+static int step3(void *c, double t, double h) {
+    fmi3Boolean event, terminate, early;
+    fmi3Float64 last;
+    return fmi3DoStep(c, t, h, fmi3True, &event, &terminate, &early, &last);
+}
+static int get3(void *c, const unsigned *vr, size_t n, double *v) { return fmi3GetFloat64(c, vr, n, v, n); }
+
+FMI3_Export int truckcab_step_many(fmi3Instance c, const fmi3ValueReference in_vr[], size_t nin,
+                                   const fmi3Float64 *inputs, size_t in_stride, const fmi3ValueReference out_vr[],
+                                   size_t nout, fmi3Float64 *outputs, size_t out_stride, size_t first,
+                                   size_t n, fmi3Float64 t0, fmi3Float64 h, size_t *done) {
+    return tc_step_many_loop(c, set3, step3, get3, in_vr, nin, inputs, in_stride, out_vr, nout, outputs,
+                             out_stride, first, n, t0, h, done);
+}
+
 #include "fmi3_unsupported.h"
