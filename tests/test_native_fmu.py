@@ -619,6 +619,34 @@ def test_win64_under_wine_equals_linux64(native_host, wine_host, unzipped_native
     assert err <= 1e-12, (worst, err)
 
 
+@pytest.mark.slow
+@needs_valgrind
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_c_host_step_many_equals_separate_calls_valgrind_clean_and_exported_on_win64(native_host, wine_host,
+                                                                                      unzipped_native, tmp_path, fmi):
+    """truckcab_step_many from a plain C host: the outputs of separate calls (bit for bit; the step
+    times are t0 + k h there and a running sum in the separate loop: both within the core's 1e-9
+    check), clean under valgrind, and exported by the win64 DLL too (dllexport) with the same rows."""
+    wine, exe, env = wine_host
+    guid, extra = _guid(unzipped_native, fmi), ["--string", "51=conventional", "--param", "103=2e5"]
+    so, dll = _so(unzipped_native, fmi), unzipped_native[fmi] / "binaries" / native.PLATFORMS[fmi][1] / "TruckCab.dll"
+    sep = _host_cmd(native_host, so, fmi, guid, tmp_path, road="random", prefix="s", extra=extra)
+    many = _host_cmd(native_host, so, fmi, guid, tmp_path, road="random", prefix="m", extra=extra + ["--many", "1"])
+    assert subprocess.run(sep, capture_output=True, text=True, check=False, env=BARE).returncode == 0
+    log = tmp_path / "memcheck.txt"
+    run = memcheck(many, log, env=BARE)
+    errors, text = memcheck_reports(log)
+    assert not errors, errors[0]
+    assert run.returncode == 0, text[-4000:]
+    win = _host_cmd(exe, dll, fmi, guid, tmp_path, road="random", prefix="w", extra=extra + ["--many", "1"])
+    r = subprocess.run([wine, *win], capture_output=True, text=True, check=False, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    a, b, w = (np.loadtxt(tmp_path / f"{k}out.txt") for k in "smw")
+    assert a.shape == b.shape == w.shape == (400, 1 + len(OUTPUTS))
+    assert np.array_equal(a[:, 1:], b[:, 1:])
+    assert _peak_error(w[:, 1:], b[:, 1:])[0] <= 1e-12
+
+
 # ------------------------------------------------------------------ the harness
 @pytest.mark.slow
 def test_ride_takes_the_native_fmus_with_the_same_metrics(fmu_path, native2, native3, tmp_path, capsys):

@@ -6,7 +6,7 @@
  *   native_host --fmi 2|3 --lib PATH --guid G [--steps N] [--dt H] [--dts FILE]
  *               [--param VR=VALUE]... [--string VR=TEXT]... [--bool VR=0|1]...
  *               [--input VR]... [--inputs FILE] [--output VR]... [--out FILE]
- *               [--state-at K] [--timing 1]
+ *               [--state-at K] [--timing 1] [--many 1]
  *
  * PATH is the binary itself (binaries/<platform>/TruckCab.so or .dll).  --inputs: one row per step
  * (one value per --input).  --dts: one step size per step (a variable-step run; overrides --dt).
@@ -15,6 +15,8 @@
  * second instance that repeats steps K+1.. with the same inputs; its rows are written after the
  * first instance's (the test compares the two continuations).  --timing 1: print
  * "native_host: loop_s=S steps=N" to stderr, the wall time of the first instance's step loop.
+ * --many 1: the fixed-step run by one call of the binary's truckcab_step_many (not FMI:
+ * fmu_src/native/fmi_step_many.h) instead of a SetReal/DoStep/GetReal per step.
  * Exit status: 0 all calls OK, 3 an FMI call failed, 4 the instance was not created, 2 usage or
  * loading error.
  */
@@ -157,7 +159,7 @@ typedef struct {
     int fmi, n_par, n_str, n_bool, n_in, n_out;
     const char *lib, *guid, *inputs, *out, *dts;
     long steps, state_at;
-    int timing;
+    int timing, many;
     double dt;
     VR par_vr[MAXV], str_vr[MAXV], bool_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
     double par[MAXV];
@@ -219,6 +221,7 @@ static int parse(int argc, char **argv, Opt *o) {
         else if (!strcmp(a, "--out")) o->out = v;
         else if (!strcmp(a, "--state-at")) o->state_at = strtol(v, NULL, 10);
         else if (!strcmp(a, "--timing")) o->timing = atoi(v);
+        else if (!strcmp(a, "--many")) o->many = atoi(v);
         else if (!strcmp(a, "--input") && o->n_in < MAXV) o->in_vr[o->n_in++] = (VR)strtoul(v, NULL, 10);
         else if (!strcmp(a, "--output") && o->n_out < MAXV) o->out_vr[o->n_out++] = (VR)strtoul(v, NULL, 10);
         else if (!strcmp(a, "--param") && eq && o->n_par < MAXV) {
@@ -233,6 +236,10 @@ static int parse(int argc, char **argv, Opt *o) {
         } else { fprintf(stderr, "native_host: bad option %s %s\n", a, v); return 0; }
     }
     if (!o->lib || (o->fmi != 2 && o->fmi != 3)) { fprintf(stderr, "native_host: --lib and --fmi 2|3\n"); return 0; }
+    if (o->many && (o->dts || o->state_at >= 0 || o->n_in == 0)) {
+        fprintf(stderr, "native_host: --many 1 needs --input, and neither --dts nor --state-at\n");
+        return 0;
+    }
     return 1;
 }
 
@@ -276,6 +283,23 @@ int main(int argc, char **argv) {
             c = c2;
             s0 = o.state_at + 1;
             t = t_state;
+        }
+        if (o.many) {                            /* all steps in one call; rows written after it */
+            typedef int (*Many)(void *, const VR *, size_t, const double *, size_t, const VR *, size_t, double *,
+                                size_t, size_t, size_t, double, double, size_t *);
+            Many many = (Many)need(&f, "truckcab_step_many", "truckcab_step_many");
+            double *ys = calloc((size_t)o.steps * (size_t)(o.n_out ? o.n_out : 1), sizeof(double));
+            size_t done = 0;
+            good = ys && ok((Status)many(c, o.in_vr, (size_t)o.n_in, u, (size_t)o.n_in, o.out_vr, (size_t)o.n_out, ys,
+                                         (size_t)o.n_out, 0, (size_t)o.steps, 0.0, o.dt, &done), "truckcab_step_many");
+            for (size_t s = 0; fout && s < done; s++) {
+                fprintf(fout, "%.17g", 0.0 + (double)(s + 1) * o.dt);
+                for (int j = 0; j < o.n_out; j++) fprintf(fout, " %.17g", ys[s * (size_t)o.n_out + (size_t)j]);
+                fputc('\n', fout);
+            }
+            free(ys);
+            if (o.timing) fprintf(stderr, "native_host: loop_s=%.9f steps=%ld\n", now() - t_loop, o.steps);
+            break;
         }
         for (long s = s0; good && s < o.steps; s++) {
             good = (o.n_in == 0 ||
