@@ -24,6 +24,10 @@ Laws (the command f_cmd, N, per mount):
                    continuous Riccati equation for
                    J = E[a_w^2/a_ref^2 + sum_j y_j^2/y_ref^2 + sum_j f_cmd,j^2/f_ref^2],
                    a_w the ISO 2631-1 Wk-weighted seat acceleration, a_ref = 1 m/s2.
+                   The filter's input is the design model's seat_az, Caz x + Daz f, from the
+                   state measurements and the controller's own force, not the seat_az input
+                   (it has direct feedthrough from the force: its value would depend on the
+                   host's coupling order); no law reads seat_az now.
 
 Actuator: the command is saturated to |f| <= f_max, then a first-order lag
 f' = 2 pi f_b (f_cmd - f) gives the force (semi-active: the lag acts on the
@@ -138,14 +142,23 @@ def weighting_ss() -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 @dataclass
 class LinearLaw:
-    """f_cmd = Ky y + Kf f + Kw x_w (y the INPUTS vector), x_w' = Aw x_w + Bw seat_az."""
+    """f_cmd = Ky y + Kf f + Kw x_w (y the INPUTS vector, f the actuator forces),
+    x_w' = Aw x_w + Bw a,  a = Wy y + Wf f  the weighting filter's input (m/s2)."""
 
     Ky: np.ndarray      # (2, n_in)
     Kf: np.ndarray      # (2, 2)
     Kw: np.ndarray      # (2, n_w)
     Aw: np.ndarray      # (n_w, n_w)
     Bw: np.ndarray      # (n_w, 1)
+    Wy: Optional[np.ndarray] = None     # (1, n_in); None: zeros (no filter)
+    Wf: Optional[np.ndarray] = None     # (1, 2)
     A_design: Optional[np.ndarray] = None
+
+    def __post_init__(self):
+        if self.Wy is None:
+            self.Wy = np.zeros((1, len(INPUTS)))
+        if self.Wf is None:
+            self.Wf = np.zeros((1, 2))
 
 
 def design_model(model: Optional["tm.TruckModel"] = None) -> "tm.TruckModel":
@@ -221,7 +234,13 @@ def lqr_design(p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) 
     K = np.linalg.solve(R, B.T @ P)
     Ky = np.zeros((2, len(INPUTS)))
     Ky[:, I_STATE] = -K[:, :n]
-    return LinearLaw(Ky=Ky, Kf=-K[:, n:n + 2], Kw=-K[:, n + 2:], Aw=Aw, Bw=Bw, A_design=A - B @ K)
+    # the filter's input: the design model's seat_az row Caz x + Daz f (what the augmented plant assumes)
+    # from the state measurements and the controller's own force, not the measured seat_az input: that has
+    # direct feedthrough from the force, so its value would depend on the host's coupling order
+    Wy, Wf = np.zeros((1, len(INPUTS))), np.zeros((1, 2))
+    Wy[0, I_STATE], Wf[0] = Caz[0], Daz[0]
+    return LinearLaw(Ky=Ky, Kf=-K[:, n:n + 2], Kw=-K[:, n + 2:], Aw=Aw, Bw=Bw, Wy=Wy, Wf=Wf,
+                     A_design=A - B @ K)
 
 
 def linear_law(law: str, p: Mapping[str, float], model: Optional["tm.TruckModel"] = None) -> LinearLaw:
@@ -318,7 +337,7 @@ class Controller:
             self.c = a * self.c + (1 - a) * cmd
             return
         if phi is not None:
-            self.xw = phi @ self.xw + gam * y[I_AZ]
+            self.xw = phi @ self.xw + gam * (self.lin.Wy[0] @ y + self.lin.Wf[0] @ self.f)
         self.f = a * self.f + (1 - a) * cmd
 
     def state(self) -> Dict[str, np.ndarray]:

@@ -156,6 +156,28 @@ def test_coupling_delay_error_is_first_order_in_the_step(cab_system):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("law", ["passive", "skyhook", "groundhook", "lqr"])
+def test_every_law_but_the_semi_active_damper_is_the_same_in_every_coupling_order(fmu_path, law):
+    """No law reads an output with direct feedthrough (the LQR's Wk filter takes the design model's
+    seat_az from the state measurements and its own force, not TruckCab's seat_az), so jacobi (FMPy's
+    SSP simulator, libcosim, ecos) and consistent (OMSimulator) give the same run, to rounding."""
+    sig = ("seat_az", "cab_defl_front", "cab_defl_rate_rear", "tractor_pitch")
+    runs = []
+    with active.system(law, {}, road_params={"road": "paper", "seed": 5, "speed": SPEED}, fmu=fmu_path) as s:
+        for order in ("jacobi", "consistent"):
+            runs.append(s.run(0.001, 1500, record={"truck": sig, "controller": list(cc.FORCES)}, order=order,
+                              sample="step"))
+    for comp, names in (("truck", sig), ("controller", cc.FORCES)):
+        for n in names:
+            a, b = runs[0][comp][n], runs[1][comp][n]
+            peak = np.max(np.abs(a))
+            assert peak > 0 or law == "passive", n
+            assert np.max(np.abs(a - b)) <= 1e-12 * max(peak, 1e-300) or np.array_equal(a, b), (n, _rel(a, b))
+    if law == "lqr":
+        assert np.max(np.abs(runs[0]["controller"]["cab_force_front"])) > 100.0
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("law, cparams", [("lqr", {}), ("semi-active", {"c_sky": 15e3})])
 def test_ssp_in_libcosim_and_ecospy_matches_the_fmpy_master(fmu_path, tmp_path, law, cparams):
     """Both hosts couple as the master's jacobi order; libcosim's observer samples

@@ -6,7 +6,7 @@ controller FMU runs (fmu_src/cab_control.py), actuator lag included,
 saturation off: states X = [x, f, x_w],
 
     f_cmd = Ky y + Kf f + Kw x_w,     y = Cm x + Dm f + Dmz u + Dmv u'   (the measurements)
-    f'    = 2 pi f_b (f_cmd - f),     x_w' = Aw x_w + Bw seat_az
+    f'    = 2 pi f_b (f_cmd - f),     x_w' = Aw x_w + Bw (Wy y + Wf f)   (the LQR's Wk filter)
 
 It is a TruckModel again (A, Bz, Bv, Cy, Dz, Dv replaced; outputs: TruckCab's
 plus the two actuator forces), so truckcab_model.frequency_response and
@@ -64,6 +64,10 @@ def closed_loop_model(model: tm.TruckModel, law: str, cparams: Optional[Mapping[
     A[n:n + 2, n:n + 2] = wa * (lin.Ky @ Dm + lin.Kf - np.eye(2))
     A[n:n + 2, n + 2:] = wa * lin.Kw
     Bz[n:n + 2], Bv[n:n + 2] = wa * lin.Ky @ Dmz, wa * lin.Ky @ Dmv
+    # the filter's input as the controller computes it (the design model's seat_az from the measurements)
+    A[n + 2:, :n] = lin.Bw @ lin.Wy @ Cm
+    A[n + 2:, n:n + 2] = lin.Bw @ (lin.Wy @ Dm + lin.Wf)
+    Bz[n + 2:], Bv[n + 2:] = lin.Bw @ lin.Wy @ Dmz, lin.Bw @ lin.Wy @ Dmv
     no = len(model.output_names)
     Cy = np.zeros((no + 2, N))
     Cy[:no, :n], Cy[:no, n:n + 2] = model.Cy, model.Df
