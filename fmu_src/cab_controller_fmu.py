@@ -13,7 +13,8 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
 import cab_control as cc
 import truckcab_model as tm
-from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
+from fmi_plumbing import (GuardedSlave, InputError, attr_setter, by_number, check_number, item_getter, item_setter,
+                          number_description)
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
@@ -55,9 +56,7 @@ class CabController(GuardedSlave):
         # (registered last: the value references before it stay as they were)
         # a host that drops String parameters (OMSimulator's SSP import) chooses the law by number
         self.add_integer("law_id", lambda: self.law_id, attr_setter(self, "law_id"), start=0,
-                         description="Control law by number, for hosts without String parameters: 0 = as law "
-                         "says; " + ", ".join(f"{k} = {name}" for k, name in enumerate(cc.LAWS, start=1))
-                         + " (overrides law)")
+                         description=number_description("Control law", cc.LAWS, "law"))
 
         # value reference -> position in y, for the fast path of set_real
         self._in_pos = {vr: cc.INPUTS.index(v.name) for vr, v in self.vars.items() if v.name in cc.INPUTS}
@@ -97,13 +96,11 @@ class CabController(GuardedSlave):
     @property
     def active_law(self) -> str:
         """The law in force: law_id's if it is not 0, else law's."""
-        return cc.LAWS[self.law_id - 1] if self.law_id else self.law
+        return by_number(cc.LAWS, self.law_id, self.law)
 
     def validate_set(self, name, value):
         if name == "law_id":
-            if not 0 <= value <= len(cc.LAWS):
-                raise InputError(f"law_id = {value!r} is out of range: must be >= 0 and <= {len(cc.LAWS)} "
-                                 f"(0: as law says; {', '.join(f'{k}: {n}' for k, n in enumerate(cc.LAWS, 1))})")
+            check_number(name, value, cc.LAWS, "law")
         elif name == "law":
             if value not in cc.LAWS:
                 raise InputError(f"law = {value!r} is not allowed: use one of {', '.join(cc.LAWS)}")

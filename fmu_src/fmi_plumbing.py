@@ -79,6 +79,25 @@ def attr_setter(owner, attr: str, then: Optional[Callable[[], None]] = None) -> 
     return set_
 
 
+# -- Integer twins of String parameters (hosts that drop String bindings: OMSimulator's SSP import) --
+def by_number(names: Sequence[str], number: int, chosen: str) -> str:
+    """The choice in force: names[number - 1] for number 1..len(names), else ``chosen`` (0: the String's)."""
+    return names[number - 1] if number else chosen
+
+
+def check_number(name: str, value: int, names: Sequence[str], twin: str) -> None:
+    """Raise InputError unless ``value`` is 0..len(names) (the Integer twin ``name`` of String ``twin``)."""
+    if not 0 <= value <= len(names):
+        raise InputError(f"{name} = {value!r} is out of range: must be >= 0 and <= {len(names)} "
+                         f"(0: as {twin} says; {', '.join(f'{k}: {n}' for k, n in enumerate(names, 1))})")
+
+
+def number_description(what: str, names: Sequence[str], twin: str) -> str:
+    """The model description's text of an Integer twin."""
+    return (f"{what} by number, for hosts without String parameters: 0 = as {twin} says; "
+            + ", ".join(f"{k} = {n}" for k, n in enumerate(names, start=1)) + f" (overrides {twin})")
+
+
 class GuardedSlave(Fmi2Slave):
     """Fmi2Slave whose calls never raise and whose model description is complete.
 

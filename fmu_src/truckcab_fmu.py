@@ -15,7 +15,8 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 
 import truckcab_model as tm
-from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter, model_failed, step_call
+from fmi_plumbing import (GuardedSlave, InputError, attr_setter, by_number, check_number, item_getter, item_setter,
+                          model_failed, number_description, step_call)
 from pythonfmu.variables import Real
 from road_input import FrontHistory
 from truckcab_stepping import EQUILIBRIUM_TOL, N_IN, StepError, Stepper
@@ -28,6 +29,9 @@ ROAD_Z = [f"road_z_{i}" for i in range(1, 5)]
 ROAD_V = [f"road_v_{i}" for i in range(1, 5)]
 ACTUATORS = ["cab_force_front", "cab_force_rear"]
 AXLE_NAMES = ["tractor front axle", "tractor rear axle", "semitrailer first axle", "semitrailer second axle"]
+# the String parameters' Integer twins (for hosts that drop String bindings): name -> (String, its choices)
+TWINS = {"suspension_id": ("suspension", tm.SUSPENSION_TYPES),
+         "cab_fore_aft_id": ("cab_fore_aft", tm.STRUCTURES["cab_fore_aft"])}
 
 
 @functools.lru_cache(maxsize=None)
@@ -118,7 +122,9 @@ def _initial_dependencies():
         for sus in tm.SUSPENSION_TYPES[1:]:
             for i in np.flatnonzero(_differs(ref, maps[sus, fore_aft])):
                 deps[tm.OUTPUT_NAMES[i]].add("suspension")
-    known = order + ["suspension", "cab_fore_aft", "road_front_only"] + [p.name for p in tm.PARAMS]
+    for d in deps.values():                            # an Integer twin chooses what its String does
+        d |= {twin for twin, (string, _) in TWINS.items() if string in d}
+    known = order + ["suspension", "cab_fore_aft", "road_front_only"] + [p.name for p in tm.PARAMS] + list(TWINS)
     return {k: sorted(v, key=known.index) for k, v in deps.items()}
 
 
@@ -135,8 +141,10 @@ class TruckCab(GuardedSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.params = dict(tm.DEFAULTS)
-        self.suspension = "conventional"
-        self.cab_fore_aft = tm.STRUCTURE_DEFAULTS["cab_fore_aft"]
+        # the String parameters' values and their Integer twins (0: the String's); the choices in force are
+        # the properties suspension and cab_fore_aft
+        self.choice = {"suspension": "conventional", "cab_fore_aft": tm.STRUCTURE_DEFAULTS["cab_fore_aft"],
+                       **{twin: 0 for twin in TWINS}}
         self._model = None
         # time, state, inputs (u, v, f: views into its packed vector z), outputs, the step
         self.stepper = Stepper(lambda: self.model)
@@ -151,6 +159,16 @@ class TruckCab(GuardedSlave):
     x = property(lambda self: self.stepper.x, doc="The state (a view into stepper.z), None before initialization.")
     t = property(lambda self: self.stepper.t, doc="The current time, s.")
     _fastc = property(lambda self: self.stepper.cache, doc="The stepper's step and output maps.")
+
+    @property
+    def suspension(self) -> str:
+        """The suspension type in force: suspension_id's if it is not 0, else suspension's."""
+        return by_number(tm.SUSPENSION_TYPES, self.choice["suspension_id"], self.choice["suspension"])
+
+    @property
+    def cab_fore_aft(self) -> str:
+        """The cab's fore-aft structure in force: cab_fore_aft_id's if it is not 0, else cab_fore_aft's."""
+        return by_number(tm.STRUCTURES["cab_fore_aft"], self.choice["cab_fore_aft_id"], self.choice["cab_fore_aft"])
 
     # -- variables ---------------------------------------------------------
     def _register(self):
@@ -179,11 +197,12 @@ class TruckCab(GuardedSlave):
             self._out_row[var.value_reference] = k
         # a new setting drops the stepper's step and output maps
         # (the suspension is part of the model: Initialization Mode's outputs may have built one already)
-        self.add_string("suspension", lambda: self.suspension, attr_setter(self, "suspension", self._forget_model),
+        self.add_string("suspension", item_getter(self, "choice", "suspension"),
+                        item_setter(self, "choice", "suspension", self._forget_model),
                         description="Cab suspension type: conventional | eic (elastically isolated "
                         "conventional) | ecd (elastically connected damper)")
-        self.add_string("cab_fore_aft", lambda: self.cab_fore_aft,
-                        attr_setter(self, "cab_fore_aft", self._forget_model),
+        self.add_string("cab_fore_aft", item_getter(self, "choice", "cab_fore_aft"),
+                        item_setter(self, "choice", "cab_fore_aft", self._forget_model),
                         description=tm.STRUCTURE_DESCRIPTIONS["cab_fore_aft"])
         self.add_boolean("road_front_only", lambda: st.road_front_only,
                          attr_setter(st, "road_front_only", st.clear_caches),
@@ -198,6 +217,12 @@ class TruckCab(GuardedSlave):
                           item_setter(self, "params", p.name, self._forget_model), causality=PAR,
                           unit=p.unit, description=p.description, start=p.default,
                           min=p.lower, max=p.upper)
+        # (registered last: the value references before them stay as they were)
+        what = {"suspension": "Cab suspension type", "cab_fore_aft": "The cab's fore-aft structure"}
+        for twin, (string, names) in TWINS.items():
+            self.add_integer(twin, item_getter(self, "choice", twin),
+                             item_setter(self, "choice", twin, self._forget_model), start=0,
+                             description=number_description(what[string], names, string))
 
     def _forget_model(self):
         self._model = None
@@ -330,6 +355,8 @@ class TruckCab(GuardedSlave):
                 tm.check_structure(name, value)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
+        elif name in TWINS:
+            check_number(name, value, TWINS[name][1], TWINS[name][0])
         elif name == "suspension":
             if value not in tm.SUSPENSION_TYPES:
                 raise InputError(f"suspension = {value!r} is not allowed: use one of "
@@ -377,7 +404,7 @@ class TruckCab(GuardedSlave):
     # -- FMU state -------------------------------------------------------
     def state_dict(self):
         st = self.stepper
-        return {"params": dict(self.params), "suspension": self.suspension, "cab_fore_aft": self.cab_fore_aft,
+        return {"params": dict(self.params), **self.choice,
                 "road_front_only": st.road_front_only, "max_substep": st.max_substep,
                 "u": st.u.copy(), "v": st.v.copy(), "f": st.f.copy(), "t": st.t,
                 "x": None if st.x is None else st.x.copy(), "s_out": st.s_out,
@@ -386,12 +413,11 @@ class TruckCab(GuardedSlave):
     def load_state_dict(self, s):
         validate_state(s)          # as strictly as fmi2Set*: nothing changes unless all of it is valid
         st = self.stepper
-        fore_aft = s.get("cab_fore_aft", tm.STRUCTURE_DEFAULTS["cab_fore_aft"])   # absent in older states
-        rebuild = s["params"] != self.params or s["suspension"] != self.suspension or fore_aft != self.cab_fore_aft
+        before = (self.suspension, self.cab_fore_aft)
+        self.choice = state_choice(s)
+        rebuild = s["params"] != self.params or (self.suspension, self.cab_fore_aft) != before
         substep = float(s["max_substep"])
         self.params = dict(s["params"])
-        self.suspension = s["suspension"]
-        self.cab_fore_aft = fore_aft
         st.road_front_only = bool(s["road_front_only"])
         if substep != st.max_substep:
             st.clear_caches()               # the RK4 maps hold the substep count
@@ -411,7 +437,18 @@ class TruckCab(GuardedSlave):
 STATE_KEYS = ("params", "suspension", "road_front_only", "max_substep", "u", "v", "f", "t", "x", "s_out",
               "history")
 # keys a state may lack (states saved before they existed): the default is taken
-OPTIONAL_STATE_KEYS = ("cab_fore_aft",)
+OPTIONAL_STATE_KEYS = ("cab_fore_aft",) + tuple(TWINS)
+
+
+def state_choice(s) -> dict:
+    """A state's String parameters and Integer twins (TruckCab.choice), defaults for the keys it lacks."""
+    return {"suspension": s["suspension"], "cab_fore_aft": s.get("cab_fore_aft", tm.STRUCTURE_DEFAULTS["cab_fore_aft"]),
+            **{twin: s.get(twin, 0) for twin in TWINS}}
+
+
+def state_suspension(s) -> str:
+    """The suspension type in force in a (validated) state."""
+    return by_number(tm.SUSPENSION_TYPES, s.get("suspension_id", 0), s["suspension"])
 
 
 def _finite_vector(s, key, n):
@@ -450,9 +487,17 @@ def validate_state(s) -> None:
     if s["suspension"] not in tm.SUSPENSION_TYPES:
         raise InputError(f"FMU state: suspension = {s['suspension']!r} is not allowed: use one of "
                          f"{', '.join(tm.SUSPENSION_TYPES)}")
+    for twin, (string, names) in TWINS.items():
+        v = s.get(twin, 0)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InputError(f"FMU state: {twin} = {v!r} is not an integer")
+        try:
+            check_number(twin, v, names, string)
+        except InputError as exc:
+            raise InputError(f"FMU state: {exc}") from None
     try:
         tm.check_ranges(params)
-        tm.check_combination(params, s["suspension"])
+        tm.check_combination(params, state_suspension(s))
     except (tm.ParameterError, TypeError, ValueError) as exc:
         raise InputError(f"FMU state: {exc}") from None
     if not isinstance(s["road_front_only"], bool):
@@ -467,7 +512,7 @@ def validate_state(s) -> None:
     _finite_number(s, "t")
     _finite_number(s, "s_out", 0.0)
     if s["x"] is not None:
-        _finite_vector(s, "x", tm.state_count(s["suspension"]))
+        _finite_vector(s, "x", tm.state_count(state_suspension(s)))
     h = s["history"]
     if not isinstance(h, dict) or not all(k in h for k in ("t", "z", "v", "z_flat")):
         raise InputError("FMU state: history must have t, z, v and z_flat")
