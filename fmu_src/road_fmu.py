@@ -14,13 +14,42 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 
 import road_profiles as rp
-from fmi_plumbing import GuardedSlave, InputError, attr_setter, item_getter, item_setter
+from fmi_plumbing import (GuardedSlave, InputError, attr_setter, check_number, item_getter, item_setter,
+                          number_description)
 
 OUT = Fmi2Causality.output
 PAR = Fmi2Causality.parameter
 SEED_RANGE = (0, 2 ** 31 - 1)       # numpy's generator seeds are >= 0; fmi2Integer is 32-bit signed
 BOUNDS = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
           "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
+
+# The road by numbers, for hosts that drop String parameters (OMSimulator's SSP import): road_id k > 0 is
+# ROAD_KINDS[k - 1]; an event's numbers are the event_* / sweep_* parameters (EVENT_SPEC: which is which).
+# Not encodable: csv:PATH (a file; use the String road or feed TruckCab from a table).
+ROAD_KINDS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH") + ("bump", "pothole", "step", "sweep")
+EVENT_SPEC = {"bump": (("height", "event_size"), ("length", "event_length"), ("at", "event_at")),
+              "pothole": (("depth", "event_size"), ("length", "event_length"), ("at", "event_at")),
+              "step": (("height", "event_size"), ("at", "event_at")),
+              "sweep": (("amplitude", "event_size"), ("f0", "sweep_f0"), ("f1", "sweep_f1"),
+                        ("length", "event_length"), ("at", "event_at"))}
+# name: (start, unit, min, max, description); the starts are the bump's (and the sweep's f0, f1) defaults
+EVENT_PARAMS = {
+    "event_size": (0.05, "m", -1.0, 1.0, "road_id's event: bump height, pothole depth, step height or sweep "
+                   "amplitude"),
+    "event_length": (0.5, "m", 0.0, 1e9, "road_id's event: bump or pothole length, or sweep length"),
+    "event_at": (20.0, "m", 0.0, 1e9, "road_id's event: where it starts along the road (the front axle starts "
+                 "at 0)"),
+    "sweep_f0": (0.5, "Hz", 0.0, 1e4, "road_id's sweep: start frequency at the run's speed"),
+    "sweep_f1": (20.0, "Hz", 0.0, 1e4, "road_id's sweep: end frequency at the run's speed"),
+}
+
+
+def road_by_number(road_id: int, event) -> str:
+    """The road spec road_id and the event parameters (a dict) choose (road_id >= 1)."""
+    kind = ROAD_KINDS[road_id - 1]
+    if kind not in EVENT_SPEC:
+        return kind
+    return f"{kind}:" + ",".join(f"{key}={event[name]!r}" for key, name in EVENT_SPEC[kind])
 
 
 class RoadProfile(GuardedSlave):
@@ -34,6 +63,8 @@ class RoadProfile(GuardedSlave):
         self.seed = 0
         self.p = {"speed": 80 / 3.6, "x2": 3.65, "x3": 12.75, "x4": 13.9, "profile_length": 2000.0,
                   "f_min": 0.1, "f_max": 40.0}
+        self.road_id = 0
+        self.event = {name: spec[0] for name, spec in EVENT_PARAMS.items()}
         self.t = 0.0
         self._profile = None
         self._y = np.zeros(8)
@@ -60,6 +91,18 @@ class RoadProfile(GuardedSlave):
         for i in range(4):
             self.add_real(f"road_v_{i + 1}", self._out(4 + i), causality=OUT, unit="m/s",
                           description=f"Road vertical rate under axle {i + 1}")
+        # (registered last: the value references before them stay as they were)
+        self.add_integer("road_id", lambda: self.road_id, attr_setter(self, "road_id"), start=0,
+                         description=number_description("Road", ROAD_KINDS, "road") + "; an event's numbers are "
+                         "event_size, event_length, event_at, sweep_f0, sweep_f1 (csv:PATH has no number)")
+        for name, (start, unit, lo, hi, text) in EVENT_PARAMS.items():
+            self.add_real(name, item_getter(self, "event", name), item_setter(self, "event", name), causality=PAR,
+                          variability=Fmi2Variability.fixed, unit=unit, description=text, start=start, min=lo, max=hi)
+
+    @property
+    def road_spec(self) -> str:
+        """The road in force: road_id's (with the event parameters) if it is not 0, else road's."""
+        return road_by_number(self.road_id, self.event) if self.road_id else self.road
 
     def _out(self, k):
         def get():
@@ -74,7 +117,7 @@ class RoadProfile(GuardedSlave):
         initialization mode then starts TruckCab in equilibrium with it).  A
         setting that initialization would refuse raises InputError (the getter
         reports it, with the values NaN and fmi2Error: never a made-up road)."""
-        key = (self.road, self.seed, tuple(self.p.values()), self.start_time)
+        key = (self.road_spec, self.seed, tuple(self.p.values()), self.start_time)
         if getattr(self, "_preview_key", None) != key:
             self._preview_key, self._preview_error = key, None
             try:
@@ -90,6 +133,13 @@ class RoadProfile(GuardedSlave):
                 rp.road_from_spec(value, 20.0)
             except ValueError as exc:
                 raise InputError(str(exc)) from None
+        elif name == "road_id":
+            check_number(name, value, ROAD_KINDS, "road")
+        elif name in EVENT_PARAMS:
+            lo, hi = EVENT_PARAMS[name][2:4]
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise InputError(f"{name} = {value!r} {EVENT_PARAMS[name][1]} is out of range: must be >= {lo:g} "
+                                 f"and <= {hi:g} (its min/max in the model description)")
         elif name == "seed":
             if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
                 raise InputError(f"seed = {value!r} is out of range: must be >= {SEED_RANGE[0]} and "
@@ -108,17 +158,22 @@ class RoadProfile(GuardedSlave):
 
     def initial_dependencies(self):
         # the road at the start time under axle i: its spec, seed, band, speed and the axle's place
-        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max"]
+        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max", "road_id", *EVENT_PARAMS]
         return {f"road_{q}_{i + 1}": common + ([f"x{i + 1}"] if i else []) for q in "zv" for i in range(4)}
 
     def initialize(self):
         if not self.p["f_min"] < self.p["f_max"]:
             raise InputError(f"f_min = {self.p['f_min']} must be below f_max = {self.p['f_max']}")
+        spec = self.road_spec
         try:
-            prof = rp.road_from_spec(self.road, self.p["speed"], seed=int(self.seed),
+            prof = rp.road_from_spec(spec, self.p["speed"], seed=int(self.seed),
                                      f_band=(self.p["f_min"], self.p["f_max"]))
         except ValueError as exc:
-            raise InputError(str(exc)) from None
+            if not self.road_id:
+                raise InputError(str(exc)) from None
+            names = ", ".join(f"{key} = {name}" for key, name in EVENT_SPEC.get(spec.partition(":")[0], ()))
+            raise InputError(f"road_id = {self.road_id} chooses {spec!r}{f' ({names})' if names else ''}: "
+                             f"{exc}") from None
         if isinstance(prof, rp.RandomRoad):
             # its components (frequency grid, PSD, random phases) once, not at every step
             prof = rp.SumOfSines(*prof.components(self.p["profile_length"]), name=prof.name)
@@ -135,10 +190,17 @@ class RoadProfile(GuardedSlave):
             raise InputError(f"output {name} = {self._y[k]!r} is not finite at t = {self.t} s")
 
     def state_dict(self):
-        return {"t": self.t, "road": self.road, "seed": self.seed, "p": dict(self.p)}
+        return {"t": self.t, "road": self.road, "seed": self.seed, "p": dict(self.p), "road_id": self.road_id,
+                "event": dict(self.event)}
 
     def load_state_dict(self, s):
+        # road_id and event are absent in states saved before they existed
+        road_id, event = s.get("road_id", 0), {**{n: e[0] for n, e in EVENT_PARAMS.items()}, **s.get("event", {})}
+        if isinstance(road_id, bool) or not isinstance(road_id, int) or not 0 <= road_id <= len(ROAD_KINDS):
+            raise InputError(f"FMU state: road_id = {road_id!r} is out of range: must be >= 0 and "
+                             f"<= {len(ROAD_KINDS)}")
         self.road, self.seed, self.p = s["road"], s["seed"], dict(s["p"])
+        self.road_id, self.event = road_id, event
         self.t = s["t"]
         if self.mode == "step":
             self.initialize()
