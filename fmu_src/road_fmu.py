@@ -23,35 +23,6 @@ SEED_RANGE = (0, 2 ** 31 - 1)       # numpy's generator seeds are >= 0; fmi2Inte
 BOUNDS = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
           "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
 
-# The road by numbers, for hosts that drop String parameters (OMSimulator's SSP import): road_id k > 0 is
-# ROAD_KINDS[k - 1]; an event's numbers are the event_* / sweep_* parameters (EVENT_SPEC: which is which).
-# Not encodable: csv:PATH (a file; use the String road or feed TruckCab from a table).
-ROAD_KINDS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH") + ("bump", "pothole", "step", "sweep")
-EVENT_SPEC = {"bump": (("height", "event_size"), ("length", "event_length"), ("at", "event_at")),
-              "pothole": (("depth", "event_size"), ("length", "event_length"), ("at", "event_at")),
-              "step": (("height", "event_size"), ("at", "event_at")),
-              "sweep": (("amplitude", "event_size"), ("f0", "sweep_f0"), ("f1", "sweep_f1"),
-                        ("length", "event_length"), ("at", "event_at"))}
-# name: (start, unit, min, max, description); the starts are the bump's (and the sweep's f0, f1) defaults
-EVENT_PARAMS = {
-    "event_size": (0.05, "m", -1.0, 1.0, "road_id's event: bump height, pothole depth, step height or sweep "
-                   "amplitude"),
-    "event_length": (0.5, "m", 0.0, 1e9, "road_id's event: bump or pothole length, or sweep length"),
-    "event_at": (20.0, "m", 0.0, 1e9, "road_id's event: where it starts along the road (the front axle starts "
-                 "at 0)"),
-    "sweep_f0": (0.5, "Hz", 0.0, 1e4, "road_id's sweep: start frequency at the run's speed"),
-    "sweep_f1": (20.0, "Hz", 0.0, 1e4, "road_id's sweep: end frequency at the run's speed"),
-}
-
-
-def road_by_number(road_id: int, event) -> str:
-    """The road spec road_id and the event parameters (a dict) choose (road_id >= 1)."""
-    kind = ROAD_KINDS[road_id - 1]
-    if kind not in EVENT_SPEC:
-        return kind
-    return f"{kind}:" + ",".join(f"{key}={event[name]!r}" for key, name in EVENT_SPEC[kind])
-
-
 class RoadProfile(GuardedSlave):
     """Road elevation and rate under the four axles of TruckCab."""
 
@@ -64,7 +35,7 @@ class RoadProfile(GuardedSlave):
         self.p = {"speed": 80 / 3.6, "x2": 3.65, "x3": 12.75, "x4": 13.9, "profile_length": 2000.0,
                   "f_min": 0.1, "f_max": 40.0}
         self.road_id = 0
-        self.event = {name: spec[0] for name, spec in EVENT_PARAMS.items()}
+        self.event = {name: spec[0] for name, spec in rp.EVENT_PARAMS.items()}
         self.t = 0.0
         self._profile = None
         self._y = np.zeros(8)
@@ -93,16 +64,16 @@ class RoadProfile(GuardedSlave):
                           description=f"Road vertical rate under axle {i + 1}")
         # (registered last: the value references before them stay as they were)
         self.add_integer("road_id", lambda: self.road_id, attr_setter(self, "road_id"), start=0,
-                         description=number_description("Road", ROAD_KINDS, "road") + "; an event's numbers are "
+                         description=number_description("Road", rp.ROAD_KINDS, "road") + "; an event's numbers are "
                          "event_size, event_length, event_at, sweep_f0, sweep_f1 (csv:PATH has no number)")
-        for name, (start, unit, lo, hi, text) in EVENT_PARAMS.items():
+        for name, (start, unit, lo, hi, text) in rp.EVENT_PARAMS.items():
             self.add_real(name, item_getter(self, "event", name), item_setter(self, "event", name), causality=PAR,
                           variability=Fmi2Variability.fixed, unit=unit, description=text, start=start, min=lo, max=hi)
 
     @property
     def road_spec(self) -> str:
         """The road in force: road_id's (with the event parameters) if it is not 0, else road's."""
-        return road_by_number(self.road_id, self.event) if self.road_id else self.road
+        return rp.road_by_number(self.road_id, self.event) if self.road_id else self.road
 
     def _out(self, k):
         def get():
@@ -134,11 +105,11 @@ class RoadProfile(GuardedSlave):
             except ValueError as exc:
                 raise InputError(str(exc)) from None
         elif name == "road_id":
-            check_number(name, value, ROAD_KINDS, "road")
-        elif name in EVENT_PARAMS:
-            lo, hi = EVENT_PARAMS[name][2:4]
+            check_number(name, value, rp.ROAD_KINDS, "road")
+        elif name in rp.EVENT_PARAMS:
+            lo, hi = rp.EVENT_PARAMS[name][2:4]
             if not (math.isfinite(value) and lo <= value <= hi):
-                raise InputError(f"{name} = {value!r} {EVENT_PARAMS[name][1]} is out of range: must be >= {lo:g} "
+                raise InputError(f"{name} = {value!r} {rp.EVENT_PARAMS[name][1]} is out of range: must be >= {lo:g} "
                                  f"and <= {hi:g} (its min/max in the model description)")
         elif name == "seed":
             if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
@@ -158,7 +129,7 @@ class RoadProfile(GuardedSlave):
 
     def initial_dependencies(self):
         # the road at the start time under axle i: its spec, seed, band, speed and the axle's place
-        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max", "road_id", *EVENT_PARAMS]
+        common = ["road", "seed", "speed", "profile_length", "f_min", "f_max", "road_id", *rp.EVENT_PARAMS]
         return {f"road_{q}_{i + 1}": common + ([f"x{i + 1}"] if i else []) for q in "zv" for i in range(4)}
 
     def initialize(self):
@@ -171,7 +142,7 @@ class RoadProfile(GuardedSlave):
         except ValueError as exc:
             if not self.road_id:
                 raise InputError(str(exc)) from None
-            names = ", ".join(f"{key} = {name}" for key, name in EVENT_SPEC.get(spec.partition(":")[0], ()))
+            names = ", ".join(f"{key} = {name}" for key, name in rp.EVENT_SPEC.get(spec.partition(":")[0], ()))
             raise InputError(f"road_id = {self.road_id} chooses {spec!r}{f' ({names})' if names else ''}: "
                              f"{exc}") from None
         if isinstance(prof, rp.RandomRoad):
@@ -195,10 +166,10 @@ class RoadProfile(GuardedSlave):
 
     def load_state_dict(self, s):
         # road_id and event are absent in states saved before they existed
-        road_id, event = s.get("road_id", 0), {**{n: e[0] for n, e in EVENT_PARAMS.items()}, **s.get("event", {})}
-        if isinstance(road_id, bool) or not isinstance(road_id, int) or not 0 <= road_id <= len(ROAD_KINDS):
+        road_id, event = s.get("road_id", 0), {**{n: e[0] for n, e in rp.EVENT_PARAMS.items()}, **s.get("event", {})}
+        if isinstance(road_id, bool) or not isinstance(road_id, int) or not 0 <= road_id <= len(rp.ROAD_KINDS):
             raise InputError(f"FMU state: road_id = {road_id!r} is out of range: must be >= 0 and "
-                             f"<= {len(ROAD_KINDS)}")
+                             f"<= {len(rp.ROAD_KINDS)}")
         self.road, self.seed, self.p = s["road"], s["seed"], dict(s["p"])
         self.road_id, self.event = road_id, event
         self.t = s["t"]

@@ -25,7 +25,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -737,6 +737,52 @@ class MeasuredRoad(Road):
 ROAD_SPEC_HELP = ("paper | iso8608:A..H | csv:PATH | bump:height=0.05,length=0.5,at=20 | "
                   "pothole:depth=0.05,length=0.5,at=20 | step:height=0.02,at=20 | "
                   "sweep:amplitude=0.005,f0=0.5,f1=20,length=1000")
+
+
+# The road by numbers, for hosts that drop String parameters (OMSimulator's SSP import): road_id k > 0 is
+# ROAD_KINDS[k - 1]; an event's numbers are the event_* / sweep_* parameters (EVENT_SPEC: which is which).
+# Not encodable: csv:PATH (a file; use the String road or feed TruckCab from a table).
+ROAD_KINDS = ("paper",) + tuple(f"iso8608:{c}" for c in "ABCDEFGH") + ("bump", "pothole", "step", "sweep")
+EVENT_SPEC = {"bump": (("height", "event_size"), ("length", "event_length"), ("at", "event_at")),
+              "pothole": (("depth", "event_size"), ("length", "event_length"), ("at", "event_at")),
+              "step": (("height", "event_size"), ("at", "event_at")),
+              "sweep": (("amplitude", "event_size"), ("f0", "sweep_f0"), ("f1", "sweep_f1"),
+                        ("length", "event_length"), ("at", "event_at"))}
+# name: (start, unit, min, max, description); the starts are the bump's (and the sweep's f0, f1) defaults
+EVENT_PARAMS = {
+    "event_size": (0.05, "m", -1.0, 1.0, "road_id's event: bump height, pothole depth, step height or sweep "
+                   "amplitude"),
+    "event_length": (0.5, "m", 0.0, 1e9, "road_id's event: bump or pothole length, or sweep length"),
+    "event_at": (20.0, "m", 0.0, 1e9, "road_id's event: where it starts along the road (the front axle starts "
+                 "at 0)"),
+    "sweep_f0": (0.5, "Hz", 0.0, 1e4, "road_id's sweep: start frequency at the run's speed"),
+    "sweep_f1": (20.0, "Hz", 0.0, 1e4, "road_id's sweep: end frequency at the run's speed"),
+}
+
+
+def road_by_number(road_id: int, event: Mapping[str, float]) -> str:
+    """The road spec road_id and the event parameters (a dict) choose (road_id >= 1)."""
+    kind = ROAD_KINDS[road_id - 1]
+    if kind not in EVENT_SPEC:
+        return kind
+    return f"{kind}:" + ",".join(f"{key}={event[name]!r}" for key, name in EVENT_SPEC[kind])
+
+
+def road_numbers(spec: str) -> Optional[Dict[str, float]]:
+    """road_id and the event parameters that choose the road ``spec`` (RoadProfile's numbers; every
+    event field explicit, its default where the spec leaves it out), None for csv:PATH (no number).
+    road_from_spec refuses a bad spec (RoadError)."""
+    kind = spec.partition(":")[0].strip().lower()
+    if kind == "csv":
+        return None
+    road = road_from_spec(spec, 80 / 3.6)
+    if kind in ("paper", "iso8608"):
+        return {"road_id": ROAD_KINDS.index(road.name) + 1}
+    fields = {key: getattr(road, key) for key in ("height", "length", "at", "amplitude", "f0", "f1")
+              if hasattr(road, key)}
+    if kind == "pothole":
+        fields["depth"] = -fields.pop("height")
+    return {"road_id": ROAD_KINDS.index(kind) + 1, **{name: float(fields[key]) for key, name in EVENT_SPEC[kind]}}
 
 
 def band_for(speed: float, f_min: float = 0.1, f_max: float = 40.0) -> Tuple[float, float]:

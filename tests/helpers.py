@@ -252,7 +252,7 @@ def active_host_case(fmu_path, tmp_path, law, cparams):
     cases = {"case": ssp.case(law, cparams, road="paper", seed=2)}
     path = ssp.write_ssp(tmp_path / "active.ssp", cases, fmu=fmu_path)
     c = cases["case"]
-    truck = {k: v for k, v in c["truck"].items() if k != "suspension"}
+    truck = ssp.master_arguments(c)["params"]
     return path, c, truck
 
 

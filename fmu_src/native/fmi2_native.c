@@ -261,24 +261,30 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     return fmi2OK;
 }
 
-/* No Integer variables: OK for none, else fmi2Error naming the value reference. */
-static fmi2Status no_integer(fmi2Component c, const char *fn, const fmi2ValueReference vr[], size_t n,
-                             const void *v) {
-    BEGIN(c, fn, !strcmp(fn, "fmi2GetInteger") ? A_GET : A_SET);
-    if (null_array(x, fn, vr, "vr", n) || null_array(x, fn, v, "value", n)) return fmi2Error;
-    if (n == 0) return fmi2OK;
-    NfErr e;
-    nf_readable(vr[0], "Integer", "Integer", &e);
-    reportf(x, fmi2Error, "%s: %s (%s has no Integer variables)", fn, e.text, MODEL_IDENTIFIER);
-    return fmi2Error;
-}
-
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    return no_integer(c, "fmi2GetInteger", vr, n, v);
+    BEGIN(c, "fmi2GetInteger", A_GET);
+    if (null_array(x, "fmi2GetInteger", vr, "vr", n) || null_array(x, "fmi2GetInteger", v, "value", n))
+        return fmi2Error;
+    NfErr e;
+    for (size_t i = 0; i < n; i++)
+        if (!nf_readable(vr[i], "Integer", "Integer", &e)) {
+            reportf(x, fmi2Error, "fmi2GetInteger: %s", e.text);
+            return fmi2Error;
+        }
+    for (size_t i = 0; i < n; i++) v[i] = nf_get_integer(x->m, vr[i]);
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-    return no_integer(c, "fmi2SetInteger", vr, n, v);
+    BEGIN(c, "fmi2SetInteger", A_SET);
+    if (null_array(x, "fmi2SetInteger", vr, "vr", n) || null_array(x, "fmi2SetInteger", v, "value", n))
+        return fmi2Error;
+    NfErr e;
+    if (!nf_set_integers(x->m, phase(x), vr, n, v, "Integer", &e)) {
+        reportf(x, fmi2Error, "fmi2SetInteger: %s", e.text);
+        return fmi2Error;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {

@@ -15,7 +15,7 @@
  *  - Every pointer, array length (nValues must equal nValueReferences: every variable is a scalar),
  *    time, step size and value reference is checked before the model sees it; the instantiation
  *    token must be the model description's (TC_GUID, compiled in; a mismatch names both).
- *  - Types: Float64, Boolean, String as the model description declares; the independent variable
+ *  - Types: Float64, Int32, Boolean, String as the model description declares; the independent variable
  *    `time` (value reference TC_N_VARS) is read from the front's clock and never set; the other
  *    types have no variables (fmi3Error naming the value reference).
  *  - Outputs are computable in Initialization Mode (the static equilibrium the first step starts
@@ -364,6 +364,34 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return fmi3OK;
 }
 
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 v[],
+                        size_t nv) {
+    BEGIN(instance, "fmi3GetInt32", GET_STATES);
+    if (VALUE_ARGS("fmi3GetInt32", vr, nvr, v, nv) || time_of_other_type(x, "fmi3GetInt32", vr, nvr))
+        return fmi3Error;
+    NfErr e;
+    for (size_t i = 0; i < nvr; i++)
+        if (!nf_readable(vr[i], "Integer", "Int32", &e)) {
+            notef(x, fmi3Error, "fmi3GetInt32: %s", e.text);
+            return fmi3Error;
+        }
+    for (size_t i = 0; i < nvr; i++) v[i] = nf_get_integer(x->m, vr[i]);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 v[],
+                        size_t nv) {
+    BEGIN(instance, "fmi3SetInt32", SET_STATES);
+    if (VALUE_ARGS("fmi3SetInt32", vr, nvr, v, nv) || time_of_other_type(x, "fmi3SetInt32", vr, nvr))
+        return fmi3Error;
+    NfErr e;
+    if (!nf_set_integers(x->m, phase(x), vr, nvr, v, "Int32", &e)) {
+        notef(x, fmi3Error, "fmi3SetInt32: %s", e.text);
+        return fmi3Error;
+    }
+    return fmi3OK;
+}
+
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String v[],
                          size_t nv) {
     BEGIN(instance, "fmi3GetString", GET_STATES);
@@ -514,8 +542,8 @@ static fmi3Status no_such_type(fmi3Instance instance, const char *fn, int allowe
     if (VALUE_ARGS(fn, vr, nvr, v, nv)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
     const TcVarInfo *var = vr[0] == TIME_VR ? NULL : nf_var(vr[0]);
-    notef(x, fmi3Error, "%s: value reference %u%s%s%s is not a variable of this type (%s has Float64, Boolean and "
-          "String variables only); nothing was done", fn, vr[0], var || vr[0] == TIME_VR ? " (" : "",
+    notef(x, fmi3Error, "%s: value reference %u%s%s%s is not a variable of this type (%s has Float64, Boolean, "
+          "Int32 and String variables only); nothing was done", fn, vr[0], var || vr[0] == TIME_VR ? " (" : "",
           vr[0] == TIME_VR ? "time" : var ? var->name : "", var || vr[0] == TIME_VR ? ")" : "", MODEL_IDENTIFIER);
     return fmi3Error;
 }
@@ -533,7 +561,6 @@ NO_TYPE(Int8, fmi3Int8)
 NO_TYPE(UInt8, fmi3UInt8)
 NO_TYPE(Int16, fmi3Int16)
 NO_TYPE(UInt16, fmi3UInt16)
-NO_TYPE(Int32, fmi3Int32)
 NO_TYPE(UInt32, fmi3UInt32)
 NO_TYPE(Int64, fmi3Int64)
 NO_TYPE(UInt64, fmi3UInt64)

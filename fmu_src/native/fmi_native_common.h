@@ -162,6 +162,23 @@ static int nf_set_booleans(TcModel *m, int phase, const unsigned vr[], size_t n,
     return 1;
 }
 
+static int nf_set_integers(TcModel *m, int phase, const unsigned vr[], size_t n, const int v[],
+                           const char *type_label, NfErr *e) {
+    for (size_t i = 0; i < n; i++) {
+        if (!nf_settable(vr[i], "Integer", type_label, phase, e)) return 0;
+        if (tc_check_integer(m, vr[i], v[i], e->text, sizeof e->text) != 0) return 0;
+    }
+    for (size_t i = 0; i < n; i++)        /* checked above: these cannot fail */
+        tc_set_integer(m, vr[i], v[i], e->text, sizeof e->text);
+    return 1;
+}
+
+static int nf_get_integer(TcModel *m, unsigned vr) {
+    int v = 0;
+    tc_get_integer(m, vr, &v);
+    return v;
+}
+
 static int nf_set_strings(TcModel *m, int phase, const unsigned vr[], size_t n, const char *const v[],
                           const char *type_label, NfErr *e) {
     for (size_t i = 0; i < n; i++) {

@@ -160,7 +160,7 @@ def generate():
           f"#define TC_MAX_SUBSTEP_DEFAULT {stepping.MAX_SUBSTEP_DEFAULT!r}",
           f"#define TC_EQUILIBRIUM_TOL {stepping.EQUILIBRIUM_TOL!r}",
           "#define TC_CACHE_KEY_SCALE 1e12  /* the step caches' key: round(h * 1e12) */", ""]
-    for name in ("suspension", "cab_fore_aft", "road_front_only", "max_substep"):
+    for name in ("suspension", "cab_fore_aft", "road_front_only", "max_substep", *facade.TWINS):
         h.append(f"#define TC_VR_{name.upper()} {vr_of[name]}u")
     h.append(f"#define TC_VR_FIRST_INPUT {vr_of['road_z_1']}u  /* road_z_1..4, road_v_1..4, cab_force_front/rear */")
     h.append(f"#define TC_VR_FIRST_OUTPUT {vr_of[tm.OUTPUT_NAMES[0]]}u  /* tm.OUTPUTS order */")
@@ -230,6 +230,8 @@ def generate():
             start = {"suspension": "conventional", "cab_fore_aft": tm.STRUCTURE_DEFAULTS["cab_fore_aft"]}[v.name]
         elif kind == "Boolean":
             start = "false"
+        elif kind == "Integer":
+            start = "0"
         elif v.name == "max_substep":
             start = repr(stepping.MAX_SUBSTEP_DEFAULT)
         dep = " ".join(deps[v.name]) if v.name in deps else None

@@ -546,7 +546,9 @@ typedef struct {                 /* the LinearStep or RK4Step for one h (Stepper
 struct TcModel {
     /* configuration */
     double p[TC_N_PARAMS];
-    int suspension, fore_aft, road_front_only;
+    int suspension, fore_aft, road_front_only;   /* suspension, fore_aft: the choices in force (choose()) */
+    int suspension_name, fore_aft_name;          /* the String variables' choices */
+    int suspension_id, fore_aft_id;              /* their Integer twins: 0 = the string's, k = name k - 1 */
     double max_substep;
     /* inputs, state, F_nl: z = [u, v, f, x, F] (the Stepper's packed vector) */
     double z[NZ];
@@ -597,10 +599,18 @@ static void forget_model(TcModel *m) {
     m->y_valid = 0;
 }
 
+/* The suspension and fore-aft structure in force: an Integer twin's if it is not 0, else the string's. */
+static void choose(TcModel *m) {
+    m->suspension = m->suspension_id ? m->suspension_id - 1 : m->suspension_name;
+    m->fore_aft = m->fore_aft_id ? m->fore_aft_id - 1 : m->fore_aft_name;
+}
+
 void tc_reset(TcModel *m) {
     for (int i = 0; i < TC_N_PARAMS; i++) m->p[i] = tc_params[i].start;
-    m->suspension = TC_SUS_CONVENTIONAL;
-    m->fore_aft = TC_FA_MOUNT_PLANE;
+    m->suspension_name = TC_SUS_CONVENTIONAL;
+    m->fore_aft_name = TC_FA_MOUNT_PLANE;
+    m->suspension_id = m->fore_aft_id = 0;
+    choose(m);
     m->road_front_only = 0;
     m->max_substep = TC_MAX_SUBSTEP_DEFAULT;
     memset(m->z, 0, sizeof m->z);
@@ -1227,16 +1237,59 @@ int tc_check_string(const TcModel *m, unsigned vr, const char *v, char *err, siz
 
 int tc_set_string(TcModel *m, unsigned vr, const char *v, char *err, size_t n) {
     if (tc_check_string(m, vr, v, err, n)) return -1;
-    if (vr == TC_VR_SUSPENSION) m->suspension = name_index(tc_suspension_names, TC_N_SUSPENSIONS, v);
-    else m->fore_aft = name_index(tc_fore_aft_names, TC_N_FORE_AFT, v);
+    if (vr == TC_VR_SUSPENSION) m->suspension_name = name_index(tc_suspension_names, TC_N_SUSPENSIONS, v);
+    else m->fore_aft_name = name_index(tc_fore_aft_names, TC_N_FORE_AFT, v);
+    choose(m);
     forget_model(m);
     return 0;
 }
 
 const char *tc_get_string(const TcModel *m, unsigned vr) {
-    if (vr == TC_VR_SUSPENSION) return tc_suspension_names[m->suspension];
-    if (vr == TC_VR_CAB_FORE_AFT) return tc_fore_aft_names[m->fore_aft];
+    if (vr == TC_VR_SUSPENSION) return tc_suspension_names[m->suspension_name];
+    if (vr == TC_VR_CAB_FORE_AFT) return tc_fore_aft_names[m->fore_aft_name];
     return NULL;
+}
+
+/* The names an Integer twin chooses from (NULL: vr is no twin), their count and the String's name. */
+static const char *const *twin_names(unsigned vr, int *count, const char **string) {
+    if (vr == TC_VR_SUSPENSION_ID) { *count = TC_N_SUSPENSIONS; *string = "suspension"; return tc_suspension_names; }
+    if (vr == TC_VR_CAB_FORE_AFT_ID) { *count = TC_N_FORE_AFT; *string = "cab_fore_aft"; return tc_fore_aft_names; }
+    return NULL;
+}
+
+int tc_check_integer(const TcModel *m, unsigned vr, int v, char *err, size_t n) {
+    int count;
+    const char *string;
+    const char *const *names = twin_names(vr, &count, &string);
+    if (!names) return fail(err, n, "value reference %u is not an Integer variable", vr);
+    if (fixed_refused(m, vr, err, n)) return -1;
+    if (v < 0 || v > count) {      /* fmi_plumbing.check_number's message */
+        char list[200] = "";
+        for (int i = 0; i < count; i++) {
+            char item[64];
+            snprintf(item, sizeof item, "%s%d: %s", i ? ", " : "", i + 1, names[i]);
+            strncat(list, item, sizeof list - strlen(list) - 1);
+        }
+        return fail(err, n, "%s = %d is out of range: must be >= 0 and <= %d (0: as %s says; %s)", var_name(vr), v,
+                    count, string, list);
+    }
+    return 0;
+}
+
+int tc_set_integer(TcModel *m, unsigned vr, int v, char *err, size_t n) {
+    if (tc_check_integer(m, vr, v, err, n)) return -1;
+    if (vr == TC_VR_SUSPENSION_ID) m->suspension_id = v;
+    else m->fore_aft_id = v;
+    choose(m);
+    forget_model(m);
+    return 0;
+}
+
+int tc_get_integer(const TcModel *m, unsigned vr, int *v) {
+    if (vr == TC_VR_SUSPENSION_ID) *v = m->suspension_id;
+    else if (vr == TC_VR_CAB_FORE_AFT_ID) *v = m->fore_aft_id;
+    else return -1;
+    return 0;
 }
 
 int tc_set_boolean(TcModel *m, unsigned vr, int v, char *err, size_t n) {
@@ -1527,6 +1580,10 @@ size_t tc_get_state(const TcModel *m, void *buf, size_t size, int front_mode, do
     h.n_hist = (unsigned)m->hist_n;
     h.suspension = m->suspension;
     h.fore_aft = m->fore_aft;
+    h.suspension_name = m->suspension_name;
+    h.fore_aft_name = m->fore_aft_name;
+    h.suspension_id = m->suspension_id;
+    h.fore_aft_id = m->fore_aft_id;
     h.road_front_only = m->road_front_only;
     h.initialized = m->initialized;
     h.n_states = m->initialized ? m->n : 0;
@@ -1558,6 +1615,13 @@ int tc_set_state(TcModel *m, const void *buf, size_t size, int *front_mode, doub
         return fail(err, n, "FMU state: %zu bytes, its header says %u", size, h.size);
     if (h.suspension < 0 || h.suspension >= TC_N_SUSPENSIONS || h.fore_aft < 0 || h.fore_aft >= TC_N_FORE_AFT)
         return fail(err, n, "FMU state: suspension or cab_fore_aft is not one of the allowed values");
+    if (h.suspension_name < 0 || h.suspension_name >= TC_N_SUSPENSIONS || h.fore_aft_name < 0 ||
+        h.fore_aft_name >= TC_N_FORE_AFT || h.suspension_id < 0 || h.suspension_id > TC_N_SUSPENSIONS ||
+        h.fore_aft_id < 0 || h.fore_aft_id > TC_N_FORE_AFT ||
+        h.suspension != (h.suspension_id ? h.suspension_id - 1 : h.suspension_name) ||
+        h.fore_aft != (h.fore_aft_id ? h.fore_aft_id - 1 : h.fore_aft_name))
+        return fail(err, n, "FMU state: suspension_id or cab_fore_aft_id is out of range, or the choice in force "
+                    "is not theirs");
     for (int i = 0; i < TC_N_PARAMS; i++)
         if (check_range(i, h.p[i], msg, sizeof msg)) return fail(err, n, "FMU state: %s", msg);
     if (check_combination(h.p, h.suspension, msg, sizeof msg)) return fail(err, n, "FMU state: %s", msg);
@@ -1605,8 +1669,11 @@ int tc_set_state(TcModel *m, const void *buf, size_t size, int *front_mode, doub
         int rebuild = memcmp(h.p, m->p, sizeof h.p) || h.suspension != m->suspension || h.fore_aft != m->fore_aft;
         if (h.max_substep != m->max_substep) clear_maps(m);
         memcpy(m->p, h.p, sizeof m->p);
-        m->suspension = h.suspension;
-        m->fore_aft = h.fore_aft;
+        m->suspension_name = h.suspension_name;
+        m->fore_aft_name = h.fore_aft_name;
+        m->suspension_id = h.suspension_id;
+        m->fore_aft_id = h.fore_aft_id;
+        choose(m);
         m->road_front_only = h.road_front_only;
         m->max_substep = h.max_substep;
         memcpy(m->z, h.in, sizeof h.in);

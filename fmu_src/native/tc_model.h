@@ -30,7 +30,7 @@
 #include "truckcab_gen.h"
 
 #define TC_STATE_MAGIC 0x54435331u     /* "TCS1" */
-#define TC_STATE_VERSION 1u
+#define TC_STATE_VERSION 2u     /* 2: the Integer twins suspension_id, cab_fore_aft_id */
 
 typedef struct TcModel TcModel;
 
@@ -52,6 +52,11 @@ int tc_get_real(TcModel *m, unsigned vr, double *v, char *err, size_t n);
 int tc_check_string(const TcModel *m, unsigned vr, const char *v, char *err, size_t n);
 int tc_set_string(TcModel *m, unsigned vr, const char *v, char *err, size_t n);
 const char *tc_get_string(const TcModel *m, unsigned vr);          /* NULL: not a string variable */
+/* suspension_id, cab_fore_aft_id (Integer twins of the strings: 0 = the string's choice, k = name k - 1),
+ * fixed once initialized; a value out of 0..count refused with its range. */
+int tc_check_integer(const TcModel *m, unsigned vr, int v, char *err, size_t n);
+int tc_set_integer(TcModel *m, unsigned vr, int v, char *err, size_t n);
+int tc_get_integer(const TcModel *m, unsigned vr, int *v);                 /* -1: not an Integer variable */
 int tc_set_boolean(TcModel *m, unsigned vr, int v, char *err, size_t n);
 int tc_get_boolean(const TcModel *m, unsigned vr, int *v);
 
@@ -92,6 +97,7 @@ const TcMats *tc_matrices(TcModel *m, char *err, size_t n);
 typedef struct {
     unsigned int magic, version, size, n_hist;
     int suspension, fore_aft, road_front_only, initialized, n_states, front_mode;
+    int suspension_name, fore_aft_name, suspension_id, fore_aft_id;   /* the strings' choices, the twins */
     double front_start_time, max_substep, t, s_out, hist_z_flat;
     double p[TC_N_PARAMS];
     double in[TC_N_IN];

@@ -13,15 +13,17 @@ ParameterSets), one named set per case so that a host can choose it
 OMSimulator the last, so ``write_ssp(..., only=NAME)`` (``--set NAME``) writes a
 file with that one set.  What every tool reads (docs/hosts.md, "OMSimulator"):
 
-* the controller's law twice, as the String ``law`` and as the Integer ``law_id``
+* every String parameter twice, as the String and as its Integer twin: the controller's
+  ``law`` and ``law_id``, TruckCab's ``suspension`` and ``suspension_id`` (``cab_fore_aft``
+  and ``cab_fore_aft_id`` when set), RoadProfile's ``road`` and ``road_id`` with an event's
+  numbers (event_size, event_length, event_at, sweep_f0, sweep_f1; a csv: road has no number)
   (OMSimulator drops String bindings: "Unknown ParameterBinding-type");
 * OMSimulator's vendor annotation in the root system (oms:FixedStepMaster with the
   step: it ignores --stepSize for an SSP, and without the annotation it refuses the
   file, "[NewSystem] internal error"), and one in the DefaultExperiment (its own
   defaults: without it every load warns "Wrong/deprecated content"); the other tools
   skip the annotations.
-RoadProfile's ``road`` and TruckCab's ``suspension`` have no number: in OMSimulator
-they stay at their defaults (paper, conventional).
+A csv: road has no number: in OMSimulator RoadProfile keeps its default road (paper).
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ from typing import Any, Dict, Mapping, Optional, Sequence
 
 from fmu_src import cab_control as cc
 from fmu_src import truckcab_model as tm
+from fmu_src.road_profiles import road_numbers
 from harness import active
 
 SSD_NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
@@ -129,10 +132,24 @@ def case(law: str = "passive", cparams: Optional[Mapping[str, float]] = None,
     p = {**(params or {}), "speed": float(speed)}
     tm.check_parameters(p, suspension)
     x = tm.axle_positions({**tm.DEFAULTS, **p})
-    return {"road": {"road": road, "seed": int(seed), "speed": float(speed),
+    # every String parameter also as its Integer twin (OMSimulator drops String bindings)
+    truck = {"suspension": suspension, "suspension_id": tm.SUSPENSION_TYPES.index(suspension) + 1, **p}
+    if "cab_fore_aft" in p:
+        truck["cab_fore_aft_id"] = tm.STRUCTURES["cab_fore_aft"].index(p["cab_fore_aft"]) + 1
+    return {"road": {"road": road, **(road_numbers(road) or {}), "seed": int(seed), "speed": float(speed),
                      "x2": float(x[1]), "x3": float(x[2]), "x4": float(x[3])},
-            "controller": {"law": law, "law_id": cc.LAWS.index(law) + 1, **cp},   # law_id: for OMSimulator
-            "truck": {"suspension": suspension, **p}}
+            "controller": {"law": law, "law_id": cc.LAWS.index(law) + 1, **cp},
+            "truck": truck}
+
+
+def master_arguments(c: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
+    """A case's values as harness.active.system's keyword arguments (law, cparams, params, suspension,
+    road_params): the Integer twins dropped from the controller and the truck (the Strings say the same)."""
+    twins = ("law", "law_id", "suspension", "suspension_id", "cab_fore_aft_id")
+    return {"law": c["controller"]["law"],
+            "cparams": {k: v for k, v in c["controller"].items() if k not in twins},
+            "params": {k: v for k, v in c["truck"].items() if k not in twins},
+            "suspension": c["truck"]["suspension"], "road_params": dict(c["road"])}
 
 
 def write_ssp(path: Path, cases: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu: Optional[Path] = None,
