@@ -1,19 +1,20 @@
-"""Issue 32: the project's SSP in OpenModelica's OMSimulator, against the FMPy master.
+"""Issue 32: the project's SSP in OpenModelica's OMSimulator, against FMPy's SSP simulation.
 
 Runs only where TRUCKCAB_OMSIMULATOR names the OMSimulator binary (OMSimulator is not a Python
 package and is not installed here; docs/hosts.md, "OMSimulator", says what it needs).  Each case
 writes the active SSP with one parameter set (OMSimulator applies only the last set it reads),
-OMSimulator's annotation carrying the step (it ignores --stepSize for an SSP), the law as the
-Integer law_id (it drops String bindings), and runs it: RoadProfile -> TruckCab (the passive set:
-the controller's forces are zero) and the closed loop with CabController (skyhook, LQR), FMI 2.0
-and 3.0.  OMSimulator exits 0 even when the simulation failed, so its log is searched for errors
-and its result file for every communication point.  It writes two rows per communication point:
-the first right after the step, the last after the input transfer; they are compared with the
-FMPy master (harness.active.system) sampled the same two ways, to 1e-9 of each signal's peak, in
-the coupling OMSimulator's fixed-step master uses: its transfer follows the outputs' dependencies,
-so TruckCab's seat_az (direct feedthrough from the actuator force) reaches the controller computed
-with the force just transferred -- the master's order="consistent".  (With jacobi, FMPy's own SSP
-simulator's order, the LQR case differs by 2e-2 of the seat_az peak: the LQR reads seat_az.)
+OMSimulator's annotation carrying the step (it ignores --stepSize for an SSP), every String
+parameter also as its Integer twin (it drops String bindings: law_id, suspension_id, road_id), and
+runs it: RoadProfile -> TruckCab (the passive set: the controller's forces are zero), the closed loop
+with CabController (skyhook, LQR), and a non-default suspension (eic) on a non-default road
+(iso8608:B) chosen by the twins alone, FMI 2.0 and 3.0.  OMSimulator exits 0 even when the
+simulation failed, so its log is searched for errors and its result file for every communication
+point.  It writes two rows per communication point: the first right after the step, the last after
+the input transfer; they are compared with the FMPy master (harness.active.system) sampled the same
+two ways, to 1e-9 of each signal's peak, in the coupling of FMPy's own SSP simulator (jacobi).
+OMSimulator's transfer follows the outputs' dependencies instead (the master's order="consistent");
+the two agree because no law reads an output with direct feedthrough (the LQR's Wk filter takes the
+design model's seat_az from the states and its own force: docs/active.md).
 """
 import os
 import subprocess
@@ -31,11 +32,20 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not OMS, reason="TRUCKCAB_OMSIMULATOR is not set (it names the OMSimulator binary; docs/hosts.md, OMSimulator)")]
 STEP, STOP = ssp.STEP_SIZE, 2.0
 N = int(round(STOP / STEP))
-SIGNALS = ["seat_az", "cab_defl_front", "cab_defl_rate_rear", "cab_vz_front", "tractor_pitch"]
+SIGNALS = ["seat_az", "cab_defl_front", "cab_defl_rate_rear", "cab_vz_front", "tractor_pitch", "cab_stroke_front",
+           "road_z_1"]
 # what OMSimulator prints when a run failed although it exits 0
 FAILURE_WORDS = ("error", "returned NAN", "failed", "Unable to")
-# its one expected error: the String bindings (law, road, suspension) it drops; law_id stands in for law
+# its one expected error: the String bindings (law, road, suspension) it drops; their Integer twins stand in
 DROPPED_STRING = "Unknown ParameterBinding-type"
+SPEED = 80 / 3.6
+
+
+def omsimulator_cases():
+    """The study's passive, skyhook and lqr sets (paper road, seed 2) and eic on iso8608:B (passive law)."""
+    cases = {k: v for k, v in ssp.study_cases(seed=2, speed=SPEED).items() if k in ("passive", "skyhook", "lqr")}
+    cases["eic_iso8608B"] = ssp.case("passive", suspension="eic", road="iso8608:B", seed=2, speed=SPEED)
+    return cases
 
 
 def read_oms_csv(path, component="truck"):
@@ -63,10 +73,12 @@ def oms():
 
 
 @pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("name", ["passive", "skyhook", "lqr"])
-def test_the_ssp_in_omsimulator_equals_the_fmpy_master(oms, fmu_path, tmp_path, version, name):
+@pytest.mark.parametrize("name", ["passive", "skyhook", "lqr", "eic_iso8608B"])
+def test_the_ssp_in_omsimulator_equals_fmpys_ssp_simulation(oms, fmu_path, tmp_path, version, name):
+    from fmu_src import road_profiles as rp
     fmu = Path(fmu_path) if version == 2 else Path(fmu_path).parent / "fmi3" / "TruckCab.fmu"
-    cases = ssp.study_cases(seed=2)
+    cases = omsimulator_cases()
+    c = cases[name]
     path = ssp.write_ssp(tmp_path / f"{name}{version}.ssp", cases, fmu=fmu, stop_time=STOP, only=name)
     result = tmp_path / f"{name}{version}.csv"
     run = subprocess.run([str(oms), str(path), f"--resultFile={result}", f"--stopTime={STOP!r}"],
@@ -74,20 +86,18 @@ def test_the_ssp_in_omsimulator_equals_the_fmpy_master(oms, fmu_path, tmp_path, 
     log = run.stdout + run.stderr
     lines = log.splitlines()
     dropped = sum(DROPPED_STRING in line for line in lines)
+    strings = sum(isinstance(v, str) for comp in c.values() for v in comp.values())
     # its closing count ("info:    3 errors") must be the dropped String bindings, no other error
     assert f"info:    {dropped} errors" in lines, log[-3000:]
     bad = [line for line in lines if any(w.lower() in line.lower() for w in FAILURE_WORDS)
            and DROPPED_STRING not in line and line != f"info:    {dropped} errors"]
-    assert run.returncode == 0 and dropped == 3 and not bad, log[-3000:]
+    assert run.returncode == 0 and dropped == strings == 3 and not bad, log[-3000:]
     got = read_oms_csv(result)
-    c = cases[name]
-    law = c["controller"]["law"]
-    cp = {k: v for k, v in c["controller"].items() if k not in ("law", "law_id")}
-    truck = {k: v for k, v in c["truck"].items() if k != "suspension"}
+    args = ssp.master_arguments(c)
     worst = {}
     for sample in ("step", "transfer"):
-        with active.system(law, cp, truck, c["truck"]["suspension"], road_params=c["road"], fmu=fmu) as s:
-            ref = s.run(STEP, N, record={"truck": SIGNALS, "controller": list(cc.FORCES)}, order="consistent",
+        with active.system(fmu=fmu, **args) as s:
+            ref = s.run(STEP, N, record={"truck": SIGNALS, "controller": list(cc.FORCES)}, order="jacobi",
                         sample=sample)
         g = got[sample]
         assert list(g["k"]) == list(range(N + 1)), "OMSimulator did not reach every communication point"
@@ -96,7 +106,15 @@ def test_the_ssp_in_omsimulator_equals_the_fmpy_master(oms, fmu_path, tmp_path, 
             err = np.max(np.abs(g[sig] - want)) / np.max(np.abs(want))
             worst[f"{sample}:{sig}"] = err
             assert err <= 1e-9, (sample, sig, err)
-    if law != "passive":
+    if args["law"] != "passive":
         assert np.abs(ref["controller"]["cab_force_front"]).max() > 100.0     # the loop is closed
-    print(f"omsimulator | FMI {version}.0 {name} | largest difference from the FMPy master, of the peak: "
-          f"{max(worst.values()):.2g} ({max(worst, key=worst.get)})")
+    # the twins chose what the Strings say: the road is RoadProfile's road (independent of both
+    # masters: the profile itself at x = v t), the eic's stroke is not its deflection
+    t = STEP * np.arange(N + 1)
+    prof = rp.road_from_spec(c["road"]["road"], SPEED, seed=2)
+    z = rp.SumOfSines(*prof.components(2000.0)).elevation(SPEED * t)
+    assert np.max(np.abs(got["transfer"]["road_z_1"] - z)) <= 1e-9 * np.max(np.abs(z))
+    eic = np.max(np.abs(got["step"]["cab_stroke_front"] - got["step"]["cab_defl_front"]))
+    assert (eic > 1e-3 * np.max(np.abs(got["step"]["cab_defl_front"]))) == (args["suspension"] == "eic")
+    print(f"omsimulator | FMI {version}.0 {name} | largest difference from FMPy's SSP simulation (jacobi), of the "
+          f"peak: {max(worst.values()):.2g} ({max(worst, key=worst.get)})")
