@@ -13,6 +13,7 @@ from harness import param_table
 from harness.cli import main
 
 FMU_ONLY = {"suspension", "road_front_only", "max_substep"}      # FMU settings the harness sets from its options
+FMU_ONLY |= {"suspension_id", "cab_fore_aft_id"}                  # the Strings' Integer twins, for other hosts
 
 
 def _variables(fmu_path):
