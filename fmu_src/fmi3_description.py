@@ -13,7 +13,9 @@ FMI 2.0:
 * `suspension` and the controller's `law` stay String parameters: their
   values are names, which FMI 3.0's String type carries directly, so a host
   sets the same text as for FMI 2.0 and the slave checks it (an Enumeration
-  would need an integer mapping in every host and in the slave).
+  would need an integer mapping in every host and in the slave); their
+  Integer twins (`suspension_id`, `law_id`, ...: hosts that drop Strings)
+  are Int32.
 * FMI 3.0 asks for exactly one independent variable: `time` (s) gets the
   value reference after the slave's last one; the FMU's binary answers it.
 * UnitDefinitions with base units, the default experiment, LogCategories,

@@ -311,8 +311,8 @@ def _changed(a, b):
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_initial_unknowns_say_what_each_output_depends_on(open_fmu, fmus, version):
-    """Change each known (input, parameter, suspension, cab_fore_aft, road_front_only) by 10 % (a zero
-    one to mid-range) in Initialization Mode, for every mount and structure: the outputs that change
+    """Change each known (input, parameter, suspension, cab_fore_aft, their Integer twins, road_front_only)
+    by 10 % (a zero one to mid-range) in Initialization Mode, for every mount and structure: the outputs that change
     are those whose InitialUnknowns list it.  The nonlinear terms (kq, kc, cn) may change fewer
     outputs than declared (they are declared as the linear element they add to); only conventional
     mounts take them."""
@@ -334,15 +334,18 @@ def test_initial_unknowns_say_what_each_output_depends_on(open_fmu, fmus, versio
         knowns["road_front_only"] = True
         knowns["cab_fore_aft"] = "tractor_cg" if fore_aft == "mount_plane" else "mount_plane"
         knowns["suspension"] = "ecd" if sus != "ecd" else "eic"
-        for k, value in knowns.items():
+        # the Integer twins (0: the String's choice): the other structure and mount type by number
+        twins = {"cab_fore_aft_id": tm.STRUCTURES["cab_fore_aft"].index(knowns["cab_fore_aft"]) + 1,
+                 "suspension_id": tm.SUSPENSION_TYPES.index(knowns["suspension"]) + 1}
+        for k, value in {**knowns, **twins}.items():
             old = INPUTS.get(k, tm.DEFAULTS.get(k, {"road_front_only": False, "cab_fore_aft": fore_aft,
-                                                     "suspension": sus}.get(k)))
-            s.set(**{k: value})
+                                                     "suspension": sus}.get(k, 0)))
+            s.set_int(k, value) if k in twins else s.set(**{k: value})
             for name in _changed(base, s.get()):
                 observed[name].add(k)
                 if k in nonlinear:
                     assert k in declared[name], (sus, fore_aft, k, name)
-            s.set(**{k: old})
+            s.set_int(k, old) if k in twins else s.set(**{k: old})
         assert np.array_equal(s.get(), base)
         s.close()
     n_declared = 0
@@ -374,18 +377,18 @@ def test_initial_unknowns_of_the_controller_and_the_road(open_fmu, fmus, version
     else:
         start = {"road": "bump:height=0.05,length=30,at=0", "speed": 10.0, "x2": 4.0, "x3": 6.0, "x4": 8.0}
         knowns = {"road": "bump:height=0.05,length=31,at=0", "speed": 11.0, "x2": 5.0, "x3": 7.0, "x4": 9.0,
-                  "seed": 3, "f_min": 0.2}
+                  "seed": 3, "f_min": 0.2, "road_id": 3}
     s.set(**start)
     base = s.get()
     for k, value in knowns.items():
-        if k in ("seed", "law_id"):
+        if k in ("seed", "law_id", "road_id"):
             s.set_int(k, value)
         else:
             s.set(**{k: value})
         got = s.get()
         for i in np.flatnonzero(np.abs(got - base) > 1e-12 * (1 + np.abs(base))):
             assert declared[s.outputs[i]] is not None and k in declared[s.outputs[i]], (k, s.outputs[i])
-        if k in ("seed", "law_id"):
+        if k in ("seed", "law_id", "road_id"):
             s.set_int(k, 0)
         else:
             s.set(**{k: start.get(k, 0.0 if s.var[k].causality == "input" else float(s.var[k].start)
