@@ -4,7 +4,9 @@ For hosts that have no road source of their own: connect its road_z_i and
 road_v_i outputs to TruckCab's inputs.  The profile is any road of the
 harness (road_profiles.road_from_spec): the paper's PSD, ISO 8608 classes,
 bumps, potholes, steps, sweeps.  Outputs are the values at the current
-time; the front axle is at x = speed * time, axle j at x - x_j.
+time; the front axle is at x = speed * time, axle j at x - x_j.  A host
+without String parameters chooses the road by the Integer road_id and the
+event's Real numbers (road_profiles.ROAD_KINDS, EVENT_SPEC).
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ PAR = Fmi2Causality.parameter
 SEED_RANGE = (0, 2 ** 31 - 1)       # numpy's generator seeds are >= 0; fmi2Integer is 32-bit signed
 BOUNDS = {"speed": (0.0, 100.0), "x2": (0.0, 100.0), "x3": (0.0, 100.0), "x4": (0.0, 100.0),
           "profile_length": (1.0, 1e6), "f_min": (1e-3, 1e3), "f_max": (1e-3, 1e3)}
+
 
 class RoadProfile(GuardedSlave):
     """Road elevation and rate under the four axles of TruckCab."""
