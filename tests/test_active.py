@@ -155,6 +155,29 @@ def test_coupling_delay_error_is_first_order_in_the_step(cab_system):
     assert err[0] / err[1] == pytest.approx(2.0, rel=0.2)
 
 
+@pytest.mark.parametrize("law", cc.LAWS)
+def test_no_law_reads_the_measured_seat_az(law):
+    """seat_az has direct feedthrough from the force; the LQR's Wk filter takes the design model's
+    Caz x + Daz f instead, which for a consistent measurement is the same number."""
+    rng = np.random.default_rng(1)
+    m = tm.build_model()
+    x, f = rng.normal(size=m.n_states) * 1e-2, np.array([300.0, -200.0])
+    y = m.Cy @ x + m.Df @ f                                   # consistent measurements (no road feedthrough)
+    meas = np.array([y[m.output_index(n)] for n in cc.INPUTS])
+    runs = []
+    for az in (meas[cc.I_AZ], 1e3):
+        c = cc.Controller(law, {})
+        c.f[:] = f
+        for _ in range(3):
+            c.step(np.r_[meas[:cc.I_AZ], az, meas[cc.I_AZ + 1:]], 0.002)
+        runs.append(np.r_[c.f, c.c, c.xw])
+    assert np.array_equal(runs[0], runs[1])
+    if law == "lqr":
+        lin = cc.linear_law("lqr", cc.check_parameters("lqr", {}))
+        assert float(lin.Wy[0] @ meas + lin.Wf[0] @ f) == pytest.approx(meas[cc.I_AZ], rel=1e-12)
+        assert np.any(runs[0][4:])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("law", ["passive", "skyhook", "groundhook", "lqr"])
 def test_every_law_but_the_semi_active_damper_is_the_same_in_every_coupling_order(fmu_path, law):
