@@ -709,9 +709,95 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
     Aa[:n, n + 2 * N_ROAD:] = model.Bf
     Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
-    import scipy.linalg                  # here, not at module import: the FMU's startup (issue 18)
-    E = scipy.linalg.expm(Aa * h)
+    Ah = Aa * h
+    if np.abs(Ah).sum(axis=0).max() > DD_EXPM_NORM:
+        E = expm_double_double(Ah)
+    else:
+        import scipy.linalg              # here, not at module import: the FMU's startup (issue 18)
+        E = scipy.linalg.expm(Ah)
     return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+# ---------------------------------------------------------------------------
+# The exponential of a stiff step in double-double arithmetic (issue 27)
+# ---------------------------------------------------------------------------
+#
+# Scaling and squaring in double loses about eps ||Aa h||_1 of the slow modes (the rounding of
+# the scaled Pade approximant, carried through s squarings): 1e-9 .. 5e-8 of the outputs' peak on
+# the stiff parameter sets (poles up to 4e10 rad/s, ||Aa h||_1 up to 5e9).  Above DD_EXPM_NORM the
+# exponential is computed in double-double (a value is hi + lo, ~32 digits): a Taylor polynomial
+# of degree 30 of Aa h / 2^s with ||Aa h / 2^s||_1 <= 1 (truncation 1/31! = 1.2e-34), then s
+# squarings, rounded to double at the end.  Written by hand: numpy and scipy have no extended
+# exponential (longdouble is 80-bit at best and gained 5x); fmu_src/native/tc_model.c's
+# tc_expm_dd is the same algorithm in the same operation order.  Below the threshold scipy's
+# expm is kept: the default sets (||Aa h||_1 <= 164 at h = 1e-2) stay bit for bit.
+
+DD_EXPM_NORM = 1e3
+DD_TAYLOR_DEGREE = 30
+_DD_SPLIT = 134217729.0                   # 2^27 + 1: Dekker's split of a double into two halves
+
+
+def _two_prod(a, b):
+    """p = fl(a b) and the exact error a b - p (Dekker, elementwise)."""
+    p = a * b
+    t = _DD_SPLIT * a
+    ah = t - (t - a)
+    al = a - ah
+    t = _DD_SPLIT * b
+    bh = t - (t - b)
+    bl = b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _fast_two_sum(a, b):
+    s = a + b
+    return s, b - (s - a)
+
+
+def _dd_add(ah, al, bh, bl):
+    s, e = _two_sum(ah, bh)
+    t, f = _two_sum(al, bl)
+    s, e = _fast_two_sum(s, e + t)
+    return _fast_two_sum(s, e + f)
+
+
+def _dd_matmul(Ah, Al, Bh, Bl):
+    """(Ah + Al)(Bh + Bl) in double-double, (n, n) each; the sum over l in order 0 .. n-1."""
+    n = Ah.shape[0]
+    Ch, Cl = np.zeros((n, n)), np.zeros((n, n))
+    for k in range(n):
+        ah, al, bh, bl = Ah[:, k:k + 1], Al[:, k:k + 1], Bh[k:k + 1, :], Bl[k:k + 1, :]
+        p, e = _two_prod(ah, bh)
+        p, e = _fast_two_sum(p, e + (ah * bl + al * bh))
+        Ch, Cl = _dd_add(Ch, Cl, p, e)
+    return Ch, Cl
+
+
+def expm_double_double(A: np.ndarray) -> np.ndarray:
+    """exp(A) of a square A (n, n) in double-double, rounded to double (section comment)."""
+    n = A.shape[0]
+    norm = float(np.abs(A).sum(axis=0).max())
+    s = max(0, math.frexp(norm)[1]) if norm > 0 else 0       # ||A||_1 < 2^s
+    As = A * 2.0 ** -s                                       # exact
+    zero, eye = np.zeros((n, n)), np.eye(n)
+    Xh, Xl = eye.copy(), zero.copy()
+    for k in range(DD_TAYLOR_DEGREE, 0, -1):                 # Horner: X = I + As X / k
+        Ph, Pl = _dd_matmul(As, zero, Xh, Xl)
+        q1 = Ph / k                                          # (Ph + Pl) / k in double-double
+        p1, p2 = _two_prod(q1, np.full((n, n), float(k)))
+        r, e = _two_sum(Ph, -p1)
+        q2 = (r + ((e - p2) + Pl)) / k
+        q1, q2 = _fast_two_sum(q1, q2)
+        Xh, Xl = _dd_add(eye, zero, q1, q2)
+    for _ in range(s):
+        Xh, Xl = _dd_matmul(Xh, Xl, Xh, Xl)
+    return Xh + Xl
 
 
 def rk4_substeps(model: TruckModel, h: float, h_max: float = 1e-3) -> int:

@@ -357,6 +357,94 @@ done:
     return rc;
 }
 
+/* exp(A) in double-double, rounded to double: tm.expm_double_double in the same operation order
+ * (its section comment: why, and the method).  Written by hand: there is no extended-precision
+ * exponential to use.  The products whose rounding the error-free transformations rely on are
+ * kept apart with volatile, so a compiler that contracts a * b + c into an fma (-ffp-contract=fast
+ * where the target has one) gives the same bits as numpy. */
+static void two_prod(double a, double b, double *p, double *e) {
+    volatile double pv = a * b, ta = 134217729.0 * a, tb = 134217729.0 * b;
+    const double ah = ta - (ta - a), al = a - ah, bh = tb - (tb - b), bl = b - bh;
+    volatile double hh = ah * bh, hl = ah * bl, lh = al * bh, ll = al * bl;
+    *p = pv;
+    *e = ((hh - pv) + hl + lh) + ll;
+}
+
+static void two_sum(double a, double b, double *s, double *e) {
+    const double t = a + b, bb = t - a;
+    *e = (a - (t - bb)) + (b - bb);
+    *s = t;
+}
+
+static void fast_two_sum(double a, double b, double *s, double *e) {
+    const double t = a + b;
+    *e = b - (t - a);
+    *s = t;
+}
+
+static void dd_add(double ah, double al, double bh, double bl, double *sh, double *sl) {
+    double s, e, t, f;
+    two_sum(ah, bh, &s, &e);
+    two_sum(al, bl, &t, &f);
+    fast_two_sum(s, e + t, &s, &e);
+    fast_two_sum(s, e + f, sh, sl);
+}
+
+/* C = A B in double-double, (n x n) each, C apart from A and B; the sum over k in order 0 .. n-1 */
+static void dd_matmul(const double *Ah, const double *Al, const double *Bh, const double *Bl, double *Ch,
+                      double *Cl, int n) {
+    for (int i = 0; i < n * n; i++) Ch[i] = Cl[i] = 0.0;
+    for (int k = 0; k < n; k++)
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) {
+                const double ah = Ah[i * n + k], al = Al[i * n + k], bh = Bh[k * n + j], bl = Bl[k * n + j];
+                volatile double x = ah * bl, y = al * bh;
+                double p, e;
+                two_prod(ah, bh, &p, &e);
+                fast_two_sum(p, e + (x + y), &p, &e);
+                dd_add(Ch[i * n + j], Cl[i * n + j], p, e, &Ch[i * n + j], &Cl[i * n + j]);
+            }
+}
+
+int tc_expm_dd(const double *A, int n, double *E) {
+    const int n2 = n * n;
+    double norm = 0.0, *buf;
+    double *As, *zero, *Xh, *Xl, *Ph, *Pl;
+    int s = 0;
+    if (n < 1 || n > EXPM_NMAX) return -1;
+    buf = malloc(sizeof(double) * (size_t)n2 * 6);
+    if (!buf) return -1;
+    As = buf; zero = As + n2; Xh = zero + n2; Xl = Xh + n2; Ph = Xl + n2; Pl = Ph + n2;
+    for (int j = 0; j < n; j++) {                          /* ||A||_1, the column sums in row order */
+        double c = 0.0;
+        for (int i = 0; i < n; i++) c += fabs(A[i * n + j]);
+        if (c > norm) norm = c;
+    }
+    if (norm > 0.0) { frexp(norm, &s); s = s < 0 ? 0 : s; }   /* ||A||_1 < 2^s */
+    for (int i = 0; i < n2; i++) { As[i] = ldexp(A[i], -s); zero[i] = 0.0; Xh[i] = 0.0; Xl[i] = 0.0; }
+    for (int i = 0; i < n; i++) Xh[i * n + i] = 1.0;
+    for (int k = TC_DD_TAYLOR_DEGREE; k >= 1; k--) {        /* Horner: X = I + As X / k */
+        const double dk = (double)k;
+        dd_matmul(As, zero, Xh, Xl, Ph, Pl, n);
+        for (int i = 0; i < n2; i++) {
+            double q1 = Ph[i] / dk, q2, p1, p2, r, e;
+            two_prod(q1, dk, &p1, &p2);
+            two_sum(Ph[i], -p1, &r, &e);
+            q2 = (r + ((e - p2) + Pl[i])) / dk;
+            fast_two_sum(q1, q2, &q1, &q2);
+            dd_add(i % (n + 1) == 0 ? 1.0 : 0.0, 0.0, q1, q2, &Xh[i], &Xl[i]);
+        }
+    }
+    for (int k = 0; k < s; k++) {
+        dd_matmul(Xh, Xl, Xh, Xl, Ph, Pl, n);
+        memcpy(Xh, Ph, sizeof(double) * (size_t)n2);
+        memcpy(Xl, Pl, sizeof(double) * (size_t)n2);
+    }
+    for (int i = 0; i < n2; i++) E[i] = Xh[i] + Xl[i];
+    free(buf);
+    return 0;
+}
+
 /* Eigenvalues by balancing, reduction to Hessenberg form by elimination and the shifted QR
  * algorithm (the classic balanc / elmhes / hqr sequence); returns max |lambda| or -1. */
 double tc_spectral_radius(const double *A0, int n) {
@@ -791,7 +879,7 @@ static const Disc *step_matrices(TcModel *m, double h) {
         for (int j = 0; j < 2; j++) Aa[i * na + n + 8 + j] = m->mats.Bf[i * 2 + j] * h;
     }
     for (int j = 0; j < 4; j++) Aa[(n + j) * na + n + 4 + j] = h;
-    if (tc_expm(Aa, na, E)) return NULL;
+    if (norm1(Aa, na) > TC_DD_EXPM_NORM ? tc_expm_dd(Aa, na, E) : tc_expm(Aa, na, E)) return NULL;
     d = lru;
     d->key = key;
     d->h = h;

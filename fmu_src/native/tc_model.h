@@ -110,6 +110,7 @@ const char *tc_repr(double v, char *buf);
 /* Numerics, exposed for the tests: E = expm(A) for an n x n row-major A (n <= 64), as
  * scipy.linalg.expm computes it; returns 0, or -1 when a solve is singular. */
 int tc_expm(const double *A, int n, double *E);
+int tc_expm_dd(const double *A, int n, double *E);      /* exp(A) in double-double (stiff steps) */
 /* Largest |eigenvalue| of an n x n row-major A (n <= TC_NX_MAX); -1 if it does not converge. */
 double tc_spectral_radius(const double *A, int n);
 
