@@ -169,29 +169,17 @@ def augmented(model):
     return Aa
 
 
-def third_step_matrices(model, h):
-    """tm.step_matrices as expm(Aa h / 3)^3: the same exact discretization with other rounding
-    (halving would repeat scipy's own scaling and squaring bit for bit)."""
-    import scipy.linalg
-    n = model.n_states
-    E = scipy.linalg.expm(augmented(model) * (h / 3.0))
-    E = E @ E @ E
-    return E[:n, :n].copy(), E[:n, n:].copy()
-
-
-def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, alternative=False):
+def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, perturb_a=None):
     """The Stepper as TruckCab.fmu's facade drives it: outputs after initialization, then per
-    step: inputs set, the step (fast path, else the generic one), the outputs.  alternative:
-    the generic path (tm.rk4_step, Phi x + Gamma w) with third_step_matrices: the engine's own
-    other formulation, how far its rounding moves the outputs."""
+    step: inputs set, the step (fast path, else the generic one), the outputs.  perturb_a: a seed;
+    every non-zero entry of A is then moved by one rounding (relative 2^-53, random signs): how far
+    the problem itself moves the outputs when its matrix is rounded otherwise (the native core's
+    A, built by the generated C, differs from build_model's by a few ulps)."""
     m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
-    saved = tm.step_matrices
-    if alternative:
-        tm.step_matrices = third_step_matrices
-    try:
-        return _python_run(m, front_only, max_substep, w0, hs, ws, generic=alternative)
-    finally:
-        tm.step_matrices = saved
+    if perturb_a is not None:
+        flip = np.random.default_rng(perturb_a).choice([-1.0, 1.0], size=m.A.shape)
+        m.A = m.A * (1.0 + flip * 2.0 ** -53)
+    return _python_run(m, front_only, max_substep, w0, hs, ws)
 
 
 def _python_run(m, front_only, max_substep, w0, hs, ws, generic=False):
@@ -294,12 +282,12 @@ def equality_runs(core, n_sets, seed, steps, substep_budget):
         kinds["front_only"] += front_only
         case = (k, sus, fore_aft, front_only, nonlinear, variable, name, err)
         if err > TOL:
-            # A set so stiff (|Aa h| up to 9e7) that the matrix exponential in double, scipy's as
-            # much as the native one, is 1e-9 .. 5e-8 off the exact one (test_stiff_sets_*): held
-            # to 10x the Python engine's own spread there (its fast path against its generic path
-            # with expm(Aa h) computed as expm(Aa h / 3)^3, the same in exact arithmetic), and counted.
-            sens = compare(py, python_run(*args, alternative=True))[0]
-            assert err <= 10 * sens, (case, sens)
+            # An ill-conditioned set: one rounding of A moves its outputs by ~1e-9 or more, and the
+            # two engines' A differ by a few ulps (the generated C's expressions against numpy's
+            # products; the exponentials are the same double-double one on stiff steps and agree
+            # bit for bit on the same matrix).  Held to 10x that sensitivity, and counted.
+            sens = compare(py, python_run(*args, perturb_a=k))[0]
+            assert sens > TOL / 5 and err <= 10 * sens, (case, sens)
             kinds["ill_conditioned"] += 1
             worst_ill = max(worst_ill, (err, name, sens, case))
         elif err > worst[0]:
@@ -349,44 +337,24 @@ def exact_run(args, digits=60):
 
 @pytest.mark.slow
 def test_stiff_sets_against_an_exact_reference(core):
-    """Three of the default test's stiff sets (41: ECD, 85: EIC, 113: ECD; |Aa h|_1 = 2.7e6 on 85, 3.4e6
-    on 113) against a 60-digit run (about 15 s of mpmath each).  Both engines miss 1e-9 there, the Python one as much
-    as the native one: the native core is no further from the exact outputs than 10x the Python
-    engine is (plus 1e-9).  The exact matrices rounded to double and stepped by the Python engine in
-    double are within 1e-9 on sets 85 and 113: so it is the double-precision exponential (scipy's,
-    and the native mirror of it) that loses the digits, not the stepping.  On set 41 the problem itself
-    is ill-conditioned (one rounding of A moves the exact outputs by 1.2e-8; docs/native.md)."""
-    mpmath = pytest.importorskip("mpmath")
-    exact_matrices = {}
-
-    def rounded_exact(model, h):
-        """tm.step_matrices from the 60-digit exponential, rounded to double"""
-        Aa = augmented(model)
-        key = (Aa.tobytes(), h)
-        if key not in exact_matrices:
-            with mpmath.workdps(60):
-                exact_matrices[key] = np.array(mpmath.expm(mpmath.matrix(Aa.tolist()) * mpmath.mpf(h)).tolist(),
-                                               float)
-        E, n = exact_matrices[key], model.n_states
-        return E[:n, :n].copy(), E[:n, n:].copy()
-
+    """Three of the default test's stiff sets (41: ECD, 85: EIC, 113: ECD; ||Aa h||_1 = 1.1e7, 2.7e6,
+    3.4e6) against a 60-digit run (about 15 s of mpmath each).  With scipy's expm in double both
+    engines were 5e-10 .. 3e-8 off it (eps ||Aa h||_1 carried through the squarings); with the
+    double-double exponential of stiff steps (tm.expm_double_double, tc_expm_dd) sets 85 and 113
+    are within 1e-10.  Set 41 is ill-conditioned: one rounding of A moves its outputs by ~1e-8, so
+    both engines are held to 10x that there (and to each other by the equality test's escape)."""
+    pytest.importorskip("mpmath")
     picked = {k: args for k, args, _ in drawn_runs(114, 27, 6, 150) if k in (41, 85, 113)}
     for k, args in picked.items():
         exact = exact_run(args)
         py, nat = python_run(*args), native_run(core, *args)
         e_py, e_nat = compare(exact, py)[0], compare(exact, nat)[0]
         print(f"\nset {k}: Python engine {e_py:.2g}, native core {e_nat:.2g} of the peak from the exact run")
-        assert max(e_py, e_nat) > 1e-10, k            # a stiff set: the premise of this test
-        assert e_nat <= 10 * e_py + 1e-9, (k, e_py, e_nat)
-        if k in (85, 113):
-            saved = tm.step_matrices
-            tm.step_matrices = rounded_exact
-            try:
-                m = tm.build_model({**args[3], "cab_fore_aft": args[1]}, args[0])
-                stepped = _python_run(m, args[2], args[4], args[5], args[6], args[7], generic=True)
-            finally:
-                tm.step_matrices = saved
-            assert compare(exact, stepped)[0] <= 1e-9, k
+        if k == 41:
+            sens = compare(py, python_run(*args, perturb_a=1))[0]
+            assert sens > 1e-9 and max(e_py, e_nat) <= 10 * sens, (k, sens, e_py, e_nat)
+        else:
+            assert max(e_py, e_nat) <= 1e-10, (k, e_py, e_nat)
 
 
 # ---------------------------------------------------------------------------------------------
