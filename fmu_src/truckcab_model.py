@@ -768,15 +768,19 @@ def _dd_add(ah, al, bh, bl):
 
 
 def _dd_matmul(Ah, Al, Bh, Bl):
-    """(Ah + Al)(Bh + Bl) in double-double, (n, n) each; the sum over l in order 0 .. n-1."""
-    n = Ah.shape[0]
-    Ch, Cl = np.zeros((n, n)), np.zeros((n, n))
-    for k in range(n):
-        ah, al, bh, bl = Ah[:, k:k + 1], Al[:, k:k + 1], Bh[k:k + 1, :], Bl[k:k + 1, :]
-        p, e = _two_prod(ah, bh)
-        p, e = _fast_two_sum(p, e + (ah * bl + al * bh))
-        Ch, Cl = _dd_add(Ch, Cl, p, e)
-    return Ch, Cl
+    """(Ah + Al)(Bh + Bl) in double-double, (n, n) each.  The n products of each entry are summed
+    pairwise ([0 + 1, 2 + 3, ...], the odd last one carried, until one is left): vectorized here,
+    the same order in tc_model.c's loops."""
+    ah, al, bh, bl = Ah[:, :, None], Al[:, :, None], Bh[None, :, :], Bl[None, :, :]   # (i, k, j)
+    p, e = _two_prod(ah, bh)
+    Sh, Sl = _fast_two_sum(p, e + (ah * bl + al * bh))
+    while Sh.shape[1] > 1:
+        m = Sh.shape[1] // 2
+        h2, l2 = _dd_add(Sh[:, 0:2 * m:2], Sl[:, 0:2 * m:2], Sh[:, 1:2 * m:2], Sl[:, 1:2 * m:2])
+        if Sh.shape[1] % 2:
+            h2, l2 = np.concatenate((h2, Sh[:, -1:]), axis=1), np.concatenate((l2, Sl[:, -1:]), axis=1)
+        Sh, Sl = h2, l2
+    return Sh[:, 0], Sl[:, 0]
 
 
 def expm_double_double(A: np.ndarray) -> np.ndarray:

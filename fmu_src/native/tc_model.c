@@ -390,20 +390,30 @@ static void dd_add(double ah, double al, double bh, double bl, double *sh, doubl
     fast_two_sum(s, e + f, sh, sl);
 }
 
-/* C = A B in double-double, (n x n) each, C apart from A and B; the sum over k in order 0 .. n-1 */
+/* C = A B in double-double, (n x n) each, C apart from A and B.  The n products of each entry
+ * are summed pairwise as tm._dd_matmul sums them ([0 + 1, 2 + 3, ...], the odd last carried). */
 static void dd_matmul(const double *Ah, const double *Al, const double *Bh, const double *Bl, double *Ch,
                       double *Cl, int n) {
-    for (int i = 0; i < n * n; i++) Ch[i] = Cl[i] = 0.0;
-    for (int k = 0; k < n; k++)
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) {
+    double sh[EXPM_NMAX], sl[EXPM_NMAX];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            int len = n;
+            for (int k = 0; k < n; k++) {
                 const double ah = Ah[i * n + k], al = Al[i * n + k], bh = Bh[k * n + j], bl = Bl[k * n + j];
                 volatile double x = ah * bl, y = al * bh;
                 double p, e;
                 two_prod(ah, bh, &p, &e);
-                fast_two_sum(p, e + (x + y), &p, &e);
-                dd_add(Ch[i * n + j], Cl[i * n + j], p, e, &Ch[i * n + j], &Cl[i * n + j]);
+                fast_two_sum(p, e + (x + y), &sh[k], &sl[k]);
             }
+            while (len > 1) {
+                const int m = len / 2;
+                for (int k = 0; k < m; k++) dd_add(sh[2 * k], sl[2 * k], sh[2 * k + 1], sl[2 * k + 1], &sh[k], &sl[k]);
+                if (len % 2) { sh[m] = sh[len - 1]; sl[m] = sl[len - 1]; }
+                len = m + len % 2;
+            }
+            Ch[i * n + j] = sh[0];
+            Cl[i * n + j] = sl[0];
+        }
 }
 
 int tc_expm_dd(const double *A, int n, double *E) {
