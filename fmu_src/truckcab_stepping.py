@@ -90,6 +90,7 @@ N_Z = N_IN + NX_MAX + 2                   # z: inputs, the largest state, F_nl (
 MAX_SUBSTEP_DEFAULT = 1e-3                # s, the largest RK4 substep
 CACHE_LIMIT = 256                         # entries of disc / cache
 EQUILIBRIUM_TOL = 1e-3                    # m/s2 (rad/s2): residual acceleration worth a warning
+EQUILIBRIUM_ROUNDING = 1e-12              # static mount forces below this of the load's scale are rounding
 
 Law = Tuple[float, float, float, float, float, float]
 
@@ -188,6 +189,86 @@ class OutputMap:
     na: int
 
 
+def _mount_root(kq: float, kc: float, s: float, f0: float) -> float:
+    """The root t of kq t|t| + kc t^3 - s t - f0 (increasing for s <= 0), m: by bisection from
+    [-1e-9, 1e-9] doubled until it brackets (to 1e3 m at most); exact for f0 = 0."""
+    def g(t):
+        return kq * t * abs(t) + kc * (t * t * t) - s * t - f0
+    hi = 1e-9
+    while g(hi) < 0.0 or g(-hi) > 0.0:
+        hi *= 2.0
+        if hi > 1e3:
+            break
+    lo, mid = -hi, 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        gm = g(mid)
+        if gm == 0.0 or mid == lo or mid == hi:
+            break
+        if gm < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return mid
+
+
+def static_equilibrium(m: tm.TruckModel, load: np.ndarray) -> Tuple[np.ndarray, float]:
+    """The static equilibrium x (n,) of x' = A x + G F_nl(x) + load = 0 with the velocities zero,
+    and the residual acceleration it leaves (m/s2, rad/s2).  load (n,): the constant inputs'
+    accelerations (Bz z0 + Bf f for a road and actuator forces; M^-1 times the weights for the
+    sag under gravity, harness/constrained.py).  fmu_src/native/tc_model.c's equilibrium is the
+    same computation.
+
+    Linear mounts: one least-squares solve of A x = -load.  Nonlinear springs (conventional
+    mounts): the unknowns are the two mount deflections y.  For a given y the statics are linear,
+    [P Gv; D 0] [q; F] = [-c; y] (P, Gv the velocity rows of A and G, D the mount rows), so the
+    nonlinear part of the mount force needed is F = F0 + S y, and the law must give it:
+    h(y) = kq y|y| + kc y^3 - F0 - S y = 0.  Solved per mount by bisection for a start (h is
+    monotone: a cube law's flat zero defeats a Jacobian there, and a least-squares start moved
+    the two FMUs' runs apart by 2.4e-5, issue 27), then by Newton on the 2 x 2 system."""
+    n = m.n_states
+    x = np.linalg.lstsq(m.A, -load, rcond=None)[0] if np.any(load) else np.zeros(n)
+    if not m.nonlinear or not np.any(load):
+        return x, 0.0
+    nq = tm.N_Q
+    v = slice(nq, 2 * nq)
+    p = m.params
+    kq, kc = np.array([p["kq5"], p["kq6"]]), np.array([p["kc5"], p["kc6"]])
+    K = np.zeros((nq + 2, nq + 2))
+    K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = m.A[v, :nq], m.G[v], m.mount_rows
+    rhs = np.zeros((nq + 2, 3))
+    rhs[:nq, 0] = -(m.A[v, 2 * nq:] @ x[2 * nq:] + load[v])
+    rhs[nq, 1] = rhs[nq + 1, 2] = 1.0
+    try:
+        sol = np.linalg.solve(K, rhs)                # columns: y = 0, then d/dy1, d/dy2
+    except np.linalg.LinAlgError:                    # no static support: the owner warns
+        return x, math.inf
+    F0, S = sol[nq:, 0].copy(), sol[nq:, 1:]
+    # A road alone loads the cab with nothing: F0 is then rounding (~1e-16 of the load's force
+    # scale), which a cube law's root would turn into a deflection (3e-13 N: 1e-7 m).  Zero it.
+    scale = np.abs(rhs[:nq, 0]).max() / np.abs(m.G[v]).max()
+    F0[np.abs(F0) <= EQUILIBRIUM_ROUNDING * scale] = 0.0
+
+    def h(y):
+        return kq * y * np.abs(y) + kc * (y * y * y) - F0 - S @ y
+    y = np.array([_mount_root(kq[j], kc[j], S[j, j], F0[j]) for j in range(2)])   # the start: each alone
+    r = h(y)
+    for _ in range(50):                              # Newton with both mounts coupled
+        J = np.diag(2.0 * kq * np.abs(y) + 3.0 * kc * y ** 2) - S
+        if not np.any(r) or np.linalg.det(J) == 0.0:
+            break
+        dy = np.linalg.solve(J, -r)
+        y_new = y + dy
+        r_new = h(y_new)
+        if not np.abs(r_new).max() < np.abs(r).max():
+            break
+        y, r = y_new, r_new
+    q = sol[:nq, 0] + sol[:nq, 1:] @ y
+    x = np.concatenate((q, np.zeros(nq), x[2 * nq:]))
+    acc = m.derivative(x, np.zeros(4), np.zeros(4), np.zeros(2)) + load
+    return x, float(np.abs(acc[v]).max())
+
+
 class Stepper:
     """Time, state, inputs and outputs of one TruckCab instance, and how a step advances them.
 
@@ -280,24 +361,7 @@ class Stepper:
         """Static equilibrium for road elevation z0 and actuator force f (x' = 0, velocities
         zero) and the residual acceleration it leaves."""
         m = self.model
-        rhs = -(m.Bz @ z0 + m.Bf @ self.f)
-        if not np.any(rhs):
-            return np.zeros(m.n_states), 0.0
-        # a purely nonlinear mount (k5 = 0, Table 4's first rows) leaves A singular
-        x = np.linalg.lstsq(m.A, rhs, rcond=None)[0]
-        if not m.nonlinear:
-            return x, 0.0
-        import scipy.optimize
-        nq = tm.N_Q
-
-        def residual(q):      # static: accelerations zero with velocities zero
-            xx = np.concatenate((q, np.zeros(nq), x[2 * nq:]))
-            return m.derivative(xx, z0, np.zeros(4), self.f)[nq:2 * nq]
-
-        # Levenberg-Marquardt: the cube law's Jacobian is singular at zero deflection
-        sol = scipy.optimize.root(residual, x[:nq], method="lm", options={"xtol": 1e-14, "ftol": 1e-14})
-        x = np.concatenate((sol.x, np.zeros(nq), x[2 * nq:]))
-        return x, float(np.abs(residual(sol.x)).max())
+        return static_equilibrium(m, m.Bz @ z0 + m.Bf @ self.f)
 
     # -- the fast step ------------------------------------------------------------
     def fast_step(self, t: float, h: float) -> bool:

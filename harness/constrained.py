@@ -33,6 +33,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from fmu_src import truckcab_model as tm
+from fmu_src import truckcab_stepping as ts
 from harness import frequency as fq, travel
 from harness.errors import BadOption, UserError
 from harness.optimize import BOUNDS, design_variables, objective
@@ -68,20 +69,12 @@ def static_sag(model: tm.TruckModel) -> np.ndarray:
     """Each mount's static compression (front, rear), m (+ = compressed), under gravity on every
     body, the road level: the equilibrium x' = 0 of the model's own state equations with the
     weights as generalized forces (EIC: the series springs carry the load too; ECD: the damper's
-    leg carries none).  Nonlinear springs: solved as truckcab_stepping's equilibrium is."""
+    leg carries none).  The equilibrium is truckcab_stepping.static_equilibrium, the FMUs' own."""
     n = tm.N_Q
     weight = -G * sum(b.mass * b.z for b in model.bodies.values())          # generalized forces (9,)
-    rhs = np.zeros(model.n_states)
-    rhs[n:2 * n] = -np.linalg.solve(model.M, weight)
-    x = np.linalg.lstsq(model.A, rhs, rcond=None)[0]
-    if model.nonlinear:
-        import scipy.optimize
-
-        def residual(q):
-            xx = np.concatenate((q, np.zeros(n), x[2 * n:]))
-            return model.derivative(xx, np.zeros(4), np.zeros(4), np.zeros(2))[n:2 * n] - rhs[n:2 * n]
-        q = scipy.optimize.root(residual, x[:n], method="lm", options={"xtol": 1e-14, "ftol": 1e-14}).x
-        x = np.concatenate((q, np.zeros(n), x[2 * n:]))
+    load = np.zeros(model.n_states)
+    load[n:2 * n] = np.linalg.solve(model.M, weight)
+    x = ts.static_equilibrium(model, load)[0]
     return -(model.mount_rows @ x[:n])
 
 

@@ -159,6 +159,7 @@ def generate():
           f"#define TC_N_SUSPENSIONS {len(sus_types)}", f"#define TC_N_FORE_AFT {len(fore_afts)}",
           f"#define TC_MAX_SUBSTEP_DEFAULT {stepping.MAX_SUBSTEP_DEFAULT!r}",
           f"#define TC_EQUILIBRIUM_TOL {stepping.EQUILIBRIUM_TOL!r}",
+          f"#define TC_EQUILIBRIUM_ROUNDING {stepping.EQUILIBRIUM_ROUNDING!r}",
           f"#define TC_DD_EXPM_NORM {tm.DD_EXPM_NORM!r}  /* ||Aa h||_1 above which the exponential is double-double */",
           f"#define TC_DD_TAYLOR_DEGREE {tm.DD_TAYLOR_DEGREE}",
           "#define TC_CACHE_KEY_SCALE 1e12  /* the step caches' key: round(h * 1e12) */", ""]

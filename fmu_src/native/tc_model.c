@@ -1157,72 +1157,83 @@ static double equilibrium(const TcModel *m, const double *z0, double *x) {
         memcpy(x, rhs, sizeof(double) * (size_t)n);
     }
     if (!m->nonlinear) return 0.0;
-    /* a purely nonlinear mount (k5 = 0) leaves A singular: start from rest then.
-     * Levenberg-Marquardt on the accelerations with velocities zero, forward-difference Jacobian
-     * (the root is unique: the springs are monotone) */
     {
-        double q[NQ], r[NQ], rn[NQ], J[NQ * NQ], qn[NQ], mu = 1e-3, ssq = 0.0;
-        for (int k = 0; k < NQ; k++) q[k] = singular ? 0.0 : x[k];
-        static_residual(m, q, x, z0, r);
-        for (int i = 0; i < NQ; i++) ssq += r[i] * r[i];
-        if (!singular) {
-            /* A near-singular A (k5 = 0 with a weak k6) gives a huge linear solution where Python's
-             * lstsq gives the least-norm one: start from rest when that is closer */
-            double q0[NQ] = {0.0}, r0[NQ], s0 = 0.0;
-            static_residual(m, q0, x, z0, r0);
-            for (int i = 0; i < NQ; i++) s0 += r0[i] * r0[i];
-            if (!(ssq <= s0)) { memcpy(q, q0, sizeof q); memcpy(r, r0, sizeof r); ssq = s0; }
+        /* ts.static_equilibrium's nonlinear part (its docstring): the two mount deflections y are
+         * the unknowns; [P Gv; D 0] [q; F] = [-c; y] gives F = F0 + S y; per-mount bisection for a
+         * start, then Newton on kq y|y| + kc y^3 - F0 - S y = 0 */
+        enum { NK = NQ + 2 };
+        double K[NK * NK], R[NK * 3], F0[2], S[4], y[2], r[2], kq[2], kc[2], cmax = 0.0, gmax = 0.0, res[NQ];
+        int pv[NK];
+        const double *D = s->mount_rows;
+        kq[0] = m->p[param_index("kq5")]; kq[1] = m->p[param_index("kq6")];
+        kc[0] = m->p[param_index("kc5")]; kc[1] = m->p[param_index("kc6")];
+        memset(K, 0, sizeof K);
+        memset(R, 0, sizeof R);
+        for (int i = 0; i < NQ; i++) {
+            const int row = NQ + i;
+            double a = 0.0, b = 0.0, c = 0.0;
+            for (int j = 0; j < NQ; j++) K[i * NK + j] = s->A[row * NX + j];
+            for (int j = 0; j < 2; j++) { K[i * NK + NQ + j] = s->G[row * 2 + j]; gmax = fmax(gmax, fabs(s->G[row * 2 + j])); }
+            for (int j = 0; j < 4; j++) a += s->Bz[row * 4 + j] * z0[j];
+            for (int j = 0; j < 2; j++) b += s->Bf[row * 2 + j] * f[j];
+            for (int k = 2 * NQ; k < n; k++) c += s->A[row * NX + k] * x[k];
+            R[i * 3] = -(c + (a + b));
+            cmax = fmax(cmax, fabs(R[i * 3]));
         }
-        for (int it = 0; it < 400 && ssq > 0.0; it++) {
-            double JtJ[NQ * NQ], g[NQ], dq[NQ], diag[NQ], step = 0.0, qs = 0.0;
-            int accepted = 0;
-            for (int k = 0; k < NQ; k++) {
-                double qk = q[k], e = 1.4901161193847656e-08 * fmax(fabs(qk), 1e-6);
-                q[k] = qk + e;
-                static_residual(m, q, x, z0, rn);
-                q[k] = qk;
-                for (int i = 0; i < NQ; i++) J[i * NQ + k] = (rn[i] - r[i]) / e;
-            }
-            for (int a = 0; a < NQ; a++) {
-                g[a] = 0.0;
-                for (int i = 0; i < NQ; i++) g[a] -= J[i * NQ + a] * r[i];
-                for (int b = 0; b < NQ; b++) {
-                    double acc = 0.0;
-                    for (int i = 0; i < NQ; i++) acc += J[i * NQ + a] * J[i * NQ + b];
-                    JtJ[a * NQ + b] = acc;
-                }
-                diag[a] = JtJ[a * NQ + a] > 0.0 ? JtJ[a * NQ + a] : 1.0;
-            }
-            for (int tries = 0; tries < 40 && !accepted; tries++) {
-                double Mm[NQ * NQ], cur = 0.0;
-                int pv[NQ];
-                memcpy(Mm, JtJ, sizeof Mm);
-                for (int a = 0; a < NQ; a++) Mm[a * NQ + a] += mu * diag[a];
-                memcpy(dq, g, sizeof dq);
-                if (lu_factor(Mm, NQ, pv)) { mu *= 10.0; continue; }
-                lu_solve(Mm, NQ, pv, dq, 1);
-                for (int k = 0; k < NQ; k++) qn[k] = q[k] + dq[k];
-                static_residual(m, qn, x, z0, rn);
-                for (int i = 0; i < NQ; i++) cur += rn[i] * rn[i];
-                if (cur < ssq) {
-                    for (int k = 0; k < NQ; k++) { step = fmax(step, fabs(dq[k])); qs = fmax(qs, fabs(qn[k])); }
-                    memcpy(q, qn, sizeof q);
-                    memcpy(r, rn, sizeof r);
-                    ssq = cur;
-                    mu = fmax(mu * 0.1, 1e-15);
-                    accepted = 1;
-                } else {
-                    mu *= 10.0;
-                }
-            }
-            if (!accepted || step <= 1e-15 * qs) break;      /* no further decrease: converged */
+        for (int j = 0; j < 2; j++)
+            for (int k = 0; k < NQ; k++) K[(NQ + j) * NK + k] = D[j * NQ + k];
+        R[NQ * 3 + 1] = R[(NQ + 1) * 3 + 2] = 1.0;
+        if (lu_factor(K, NK, pv)) return INFINITY;               /* the owner warns: a transient */
+        lu_solve(K, NK, pv, R, 3);
+        for (int j = 0; j < 2; j++) {
+            F0[j] = R[(NQ + j) * 3];
+            S[j * 2] = R[(NQ + j) * 3 + 1];
+            S[j * 2 + 1] = R[(NQ + j) * 3 + 2];
+            if (fabs(F0[j]) <= TC_EQUILIBRIUM_ROUNDING * (cmax / gmax)) F0[j] = 0.0;   /* rounding: no load */
         }
-        for (int k = 0; k < NQ; k++) { x[k] = q[k]; x[NQ + k] = 0.0; }
-        return max_abs(r, NQ);
+        for (int j = 0; j < 2; j++) {                             /* the start: mount j alone */
+            double hi = 1e-9, lo, mid = 0.0;
+#define TC_G(t) (kq[j] * (t) * fabs(t) + kc[j] * ((t) * (t) * (t)) - S[j * 2 + j] * (t) - F0[j])
+            while (TC_G(hi) < 0.0 || TC_G(-hi) > 0.0) {
+                hi *= 2.0;
+                if (hi > 1e3) break;
+            }
+            lo = -hi;
+            for (int it = 0; it < 200; it++) {
+                double gm;
+                mid = 0.5 * (lo + hi);
+                gm = TC_G(mid);
+                if (gm == 0.0 || mid == lo || mid == hi) break;
+                if (gm < 0.0) lo = mid; else hi = mid;
+            }
+#undef TC_G
+            y[j] = mid;
+        }
+#define TC_H(i, v) (kq[i] * v[i] * fabs(v[i]) + kc[i] * (v[i] * v[i] * v[i]) - F0[i] - (S[i * 2] * v[0] + S[i * 2 + 1] * v[1]))
+        r[0] = TC_H(0, y); r[1] = TC_H(1, y);
+        for (int it = 0; it < 50; it++) {                       /* Newton with both mounts coupled */
+            double J[4], det, yn[2], rn[2];
+            J[0] = 2.0 * kq[0] * fabs(y[0]) + 3.0 * kc[0] * y[0] * y[0] - S[0];
+            J[1] = -S[1];
+            J[2] = -S[2];
+            J[3] = 2.0 * kq[1] * fabs(y[1]) + 3.0 * kc[1] * y[1] * y[1] - S[3];
+            det = J[0] * J[3] - J[1] * J[2];
+            if ((r[0] == 0.0 && r[1] == 0.0) || det == 0.0) break;
+            yn[0] = y[0] + (-r[0] * J[3] + r[1] * J[1]) / det;
+            yn[1] = y[1] + (-r[1] * J[0] + r[0] * J[2]) / det;
+            rn[0] = TC_H(0, yn); rn[1] = TC_H(1, yn);
+            if (!(fmax(fabs(rn[0]), fabs(rn[1])) < fmax(fabs(r[0]), fabs(r[1])))) break;
+            y[0] = yn[0]; y[1] = yn[1]; r[0] = rn[0]; r[1] = rn[1];
+        }
+#undef TC_H
+        for (int k = 0; k < NQ; k++) {
+            x[k] = R[k * 3] + (R[k * 3 + 1] * y[0] + R[k * 3 + 2] * y[1]);
+            x[NQ + k] = 0.0;
+        }
+        static_residual(m, x, x, z0, res);
+        return max_abs(res, NQ);
     }
 }
-
-/* -- variables ------------------------------------------------------------------------------ */
 
 static int is_param(unsigned vr) { return vr >= TC_VR_FIRST_PARAM && vr < TC_VR_FIRST_PARAM + TC_N_PARAMS; }
 static int is_input(unsigned vr) { return vr - TC_VR_FIRST_INPUT < (unsigned)NIN; }   /* unsigned wrap: vr >= first */
