@@ -58,18 +58,15 @@ NONLINEAR_ARGV = ("nonlinear", "--duration", "12", "-q")
 
 
 def test_nonlinear_numbers(capsys, fmus):
-    """The JSON's numbers of every case but the purely nonlinear springs (k5 = k6 = 0) to 1e-9; those two
-    to 1e-4 (they differ by up to 2.4e-5, not explained yet: docs/native.md)."""
+    """The JSON's numbers of every case to 1e-9, the purely nonlinear springs (k5 = k6 = 0) included (they
+    were 2.4e-5 apart while the two FMUs' static equilibria were two Levenberg-Marquardt solves)."""
     ref = json.loads(_cli(capsys, *NONLINEAR_ARGV, "--json", "--fmu", str(fmus["python"])))
     for k in ("native2", "native3"):
         got = json.loads(_cli(capsys, *NONLINEAR_ARGV, "--json", "--fmu", str(fmus[k])))
         for r, g in zip(ref["cases"], got["cases"]):
-            pure = r["params"].get("k5", 1.0) == 0.0
-            _close(g, r, f"{k} {r['law']} {r['alpha']}", rel=1e-4 if pure else REL)
+            _close(g, r, f"{k} {r['law']} {r['alpha']}")
 
 
-@pytest.mark.xfail(strict=True, reason="k5 = k6 = 0 cube law: k_eq_rear prints 7.333 with the native FMU, 7.332 "
-                   "with TruckCab.fmu (2.4e-5 apart; open, docs/native.md)")
 def test_nonlinear_tables_print_the_same(capsys, fmus):
     """The printed Tables 4-5 (3 decimals) character for character."""
     text = {k: _cli(capsys, *NONLINEAR_ARGV, "--fmu", str(p)) for k, p in fmus.items()}
