@@ -428,6 +428,26 @@ def test_expm_and_spectral_radius(core):
             assert r == pytest.approx(np.abs(np.linalg.eigvals(a)).max(), rel=1e-12)
 
 
+def test_double_double_expm_of_a_stiff_matrix(core):
+    """tm.expm_double_double on a stiff 8 x 8 matrix (poles -1 .. -1e8, ||A||_1 ~ 1e9) within 4 ulps of
+    the largest entry from a 40-digit mpmath exponential of the same double matrix, where scipy's expm
+    in double is off by far more; tc_expm_dd gives the same bits."""
+    mpmath = pytest.importorskip("mpmath")
+    import scipy.linalg
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(8, 8))
+    a = V @ np.diag(-np.logspace(0, 8, 8)) @ np.linalg.inv(V)
+    with mpmath.workdps(40):
+        ref = np.array(mpmath.expm(mpmath.matrix(a.tolist())).tolist(), float)
+    scale = np.abs(ref).max()
+    e = tm.expm_double_double(a)
+    assert np.abs(e - ref).max() <= 4 * np.spacing(scale), np.abs(e - ref).max() / scale
+    assert np.abs(scipy.linalg.expm(a) - ref).max() > 1e4 * np.spacing(scale)     # what it is for
+    text = " ".join(repr(float(x)) for x in a.ravel())
+    c = np.array([float(x) for x in core.one(f"expmdd 8 {text}").split()[1:]]).reshape(8, 8)
+    assert np.array_equal(c, e)
+
+
 @pytest.mark.parametrize("v", [1e-6, 0.01, 1e20, 123456.0, 1.5e-5, -0.0, 1e16, 9999999999999998.0, 0.1,
                                80 / 3.6, math.nan, -math.inf, 5e-324, 1.7976931348623157e308, 1e-4, -2.5])
 def test_repr_is_pythons(core, v):

@@ -12,6 +12,7 @@
  *                                                   restores it into a fresh instance that replaces this one
  *   mats                                            "A ..." the continuous matrices of tc_matrices
  *   expm N a11 ... aNN                              "E ..." tc_expm
+ *   expmdd N a11 ... aNN                            "E ..." tc_expm_dd (double-double)
  *   radius N a11 ... aNN                            "r VALUE" tc_spectral_radius
  *   repr VALUE                                      "s TEXT" tc_repr
  *   bench N H LINEAR                                time N steps of H: "t SECONDS_PER_STEP"
@@ -113,14 +114,15 @@ int main(void) {
             print_vec("Df", s->Df, TC_N_OUT * TC_N_ACT);
             print_vec("Hy", s->Hy, TC_N_OUT * 2);
             print_vec("mount_rows", s->mount_rows, 2 * TC_N_Q);
-        } else if (!strcmp(cmd, "expm") || !strcmp(cmd, "radius")) {
+        } else if (!strcmp(cmd, "expm") || !strcmp(cmd, "expmdd") || !strcmp(cmd, "radius")) {
             char *s = (char *)arg, *e;
             int n = (int)strtol(s, &e, 10);
             double *a = malloc(sizeof(double) * (size_t)(n * n)), *E = malloc(sizeof(double) * (size_t)(n * n));
             s = e;
             for (int i = 0; i < n * n; i++) { a[i] = strtod(s, &e); s = e; }
             if (cmd[0] == 'e') {
-                if (tc_expm(a, n, E)) printf("err expm\n"); else print_vec("E", E, n * n);
+                if ((cmd[4] ? tc_expm_dd(a, n, E) : tc_expm(a, n, E))) printf("err expm\n");
+                else print_vec("E", E, n * n);
             } else {
                 printf("r %.17g\n", tc_spectral_radius(a, n));
             }
