@@ -710,7 +710,12 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     Aa[:n, n + 2 * N_ROAD:] = model.Bf
     Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
     Ah = Aa * h
-    if np.abs(Ah).sum(axis=0).max() > DD_EXPM_NORM:
+    norm = np.abs(Ah).sum(axis=0).max()
+    if norm > MAX_EXPM_NORM:
+        raise StepTooLong(f"the step h = {h!r} s is too long for these parameters: |Aa h|_1 = {norm:.3g} > "
+                          f"{MAX_EXPM_NORM:g}, where its exponential cannot be computed to double precision; "
+                          f"use steps <= {h * MAX_EXPM_NORM / norm:.3g} s")
+    if norm > DD_EXPM_NORM:
         E = expm_double_double(Ah)
     else:
         import scipy.linalg              # here, not at module import: the FMU's startup (issue 18)
@@ -733,6 +738,15 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
 # expm is kept: the default sets (||Aa h||_1 <= 164 at h = 1e-2) stay bit for bit.
 
 DD_EXPM_NORM = 1e3
+# above this even the double-double exponential loses double precision (its ~1e-32 relative
+# rounding times ||Aa h||_1): such a step is refused (a 1e300 s step gave garbage velocities)
+MAX_EXPM_NORM = 1e15
+
+
+class StepTooLong(ValueError):
+    """tm.step_matrices: the step is too long for its exponential to be computed (message: the step,
+    the norm and the longest step that can be taken)."""
+
 DD_TAYLOR_DEGREE = 30
 _DD_SPLIT = 134217729.0                   # 2^27 + 1: Dekker's split of a double into two halves
 

@@ -325,7 +325,10 @@ class Stepper:
         key = size_key(h)
         hit = self.disc.get(key)
         if hit is None:
-            hit = tm.step_matrices(self.model, h)
+            try:
+                hit = tm.step_matrices(self.model, h)
+            except tm.StepTooLong as exc:
+                raise StepError(str(exc)) from None
             self.disc[key] = hit
             if len(self.disc) > CACHE_LIMIT:
                 self.disc.popitem(last=False)

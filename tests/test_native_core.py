@@ -242,7 +242,7 @@ def compare(py, nat):
     return float(err[k]), tm.OUTPUT_NAMES[k]
 
 
-def drawn_runs(n_sets, seed, steps, substep_budget):
+def drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps=None):
     """The random runs of the equality tests: (k, args of python_run / native_run, nonlinear)."""
     rng = np.random.default_rng(seed)
     for k in range(n_sets):
@@ -260,7 +260,12 @@ def drawn_runs(n_sets, seed, steps, substep_budget):
             sub = min(max_substep, 0.2 / m.fastest_pole)
             h_cap = (substep_budget // 3 - 0.5) * sub       # not a whole number of substeps: ceil() is safe
             n = int(np.clip(substep_budget // math.ceil(min(h if not variable else 1e-2, h_cap) / sub), 3, steps))
-        hs = list(np.minimum(10 ** rng.uniform(-4, -2, size=n), h_cap)) if variable else [min(h, h_cap)] * n
+        if variable and distinct_steps:
+            # long variable-step runs revisit a pool of step sizes: each new size of a stiff set
+            # costs a double-double exponential (0.1 s in Python), each revisit a cache hit
+            hs = list(np.minimum(rng.choice(10 ** rng.uniform(-4, -2, size=distinct_steps), size=n), h_cap))
+        else:
+            hs = list(np.minimum(10 ** rng.uniform(-4, -2, size=n), h_cap)) if variable else [min(h, h_cap)] * n
         amp = 0.02 if not nonlinear else 0.005
         ws = road(rng, n + 1, hs + [hs[-1]], "bump" if k % 2 else "random", amp)
         # start from rest on a flat road: the equilibrium is then x = 0 exactly in both, and the
@@ -269,11 +274,11 @@ def drawn_runs(n_sets, seed, steps, substep_budget):
         yield k, (sus, fore_aft, front_only, p, max_substep, ws[0], hs, ws[1:]), nonlinear
 
 
-def equality_runs(core, n_sets, seed, steps, substep_budget):
+def equality_runs(core, n_sets, seed, steps, substep_budget, distinct_steps=None):
     worst = (0.0, "", None)
     worst_ill = (0.0, "", 0.0, None)
     kinds = {"sets": 0, "nonlinear": 0, "front_only": 0, "ill_conditioned": 0}
-    for k, args, nonlinear in drawn_runs(n_sets, seed, steps, substep_budget):
+    for k, args, nonlinear in drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps):
         sus, fore_aft, front_only, variable = args[0], args[1], args[2], k % 5 == 4
         py = python_run(*args)
         err, name = compare(py, native_run(core, *args))
@@ -305,7 +310,7 @@ def test_equal_to_the_python_stepper_over_200_random_sets(core):
 
 @pytest.mark.slow
 def test_equal_to_the_python_stepper_long_runs(core):
-    worst, kinds = equality_runs(core, 240, seed=2701, steps=400, substep_budget=20000)
+    worst, kinds = equality_runs(core, 240, seed=2701, steps=400, substep_budget=20000, distinct_steps=12)
     print(f"\nnative core vs Stepper (long): {kinds}, worst {worst[1]} {worst[0]:.3g} in set {worst[2]}")
 
 

@@ -802,3 +802,20 @@ def test_step_many_stops_at_the_failing_step_as_the_separate_calls_do(native2, n
             messages.append(str(exc.value))
     assert messages[0] == messages[1]
     assert "road_v_3" in messages[0] and "not finite" in messages[0], messages[0]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_step_too_long_for_the_exponential_is_refused_alike(fmu_path, fmu3_path, native2, native3, fmi):
+    """A step with |Aa h|_1 > 1e15 (here 1e20 s): beyond it even the double-double exponential loses
+    double precision (1e300 s gave velocities of 1e271 m/s).  Both FMUs refuse it with the same text,
+    naming the longest step that can be taken."""
+    from harness import simulate as sim
+    texts = []
+    for path in ((fmu_path, native2) if fmi == 2 else (fmu3_path, native3)):
+        with sim.FMUSession(path) as s:
+            with pytest.raises(sim.FMUError) as exc:
+                s.run(np.zeros((3, 4)), np.zeros((3, 4)), dt=1e20)
+        text = str(exc.value)
+        texts.append(text[text.index("the step h = "):])
+    assert texts[0] == texts[1], texts
+    assert "is too long for these parameters" in texts[0] and "use steps <= " in texts[0], texts[0]

@@ -266,11 +266,10 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (null_array(x, "fmi2GetInteger", vr, "vr", n) || null_array(x, "fmi2GetInteger", v, "value", n))
         return fmi2Error;
     NfErr e;
-    for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], "Integer", "Integer", &e)) {
-            reportf(x, fmi2Error, "fmi2GetInteger: %s", e.text);
-            return fmi2Error;
-        }
+    if (!nf_all_readable(vr, n, "Integer", "Integer", &e)) {
+        reportf(x, fmi2Error, "fmi2GetInteger: %s", e.text);
+        return fmi2Error;
+    }
     for (size_t i = 0; i < n; i++) v[i] = nf_get_integer(x->m, vr[i]);
     return fmi2OK;
 }
@@ -292,11 +291,10 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (null_array(x, "fmi2GetBoolean", vr, "vr", n) || null_array(x, "fmi2GetBoolean", v, "value", n))
         return fmi2Error;
     NfErr e;
-    for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], "Boolean", "Boolean", &e)) {
-            reportf(x, fmi2Error, "fmi2GetBoolean: %s", e.text);
-            return fmi2Error;
-        }
+    if (!nf_all_readable(vr, n, "Boolean", "Boolean", &e)) {
+        reportf(x, fmi2Error, "fmi2GetBoolean: %s", e.text);
+        return fmi2Error;
+    }
     for (size_t i = 0; i < n; i++) v[i] = nf_get_boolean(x->m, vr[i]) ? fmi2True : fmi2False;
     return fmi2OK;
 }
@@ -321,11 +319,10 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (null_array(x, "fmi2GetString", vr, "vr", n) || null_array(x, "fmi2GetString", v, "value", n))
         return fmi2Error;
     NfErr e;
-    for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], "String", "String", &e)) {
-            reportf(x, fmi2Error, "fmi2GetString: %s", e.text);
-            return fmi2Error;
-        }
+    if (!nf_all_readable(vr, n, "String", "String", &e)) {
+        reportf(x, fmi2Error, "fmi2GetString: %s", e.text);
+        return fmi2Error;
+    }
     for (size_t i = 0; i < n; i++) v[i] = tc_get_string(x->m, vr[i]);
     return fmi2OK;
 }

@@ -340,11 +340,10 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (VALUE_ARGS("fmi3GetBoolean", vr, nvr, v, nv) || time_of_other_type(x, "fmi3GetBoolean", vr, nvr))
         return fmi3Error;
     NfErr e;
-    for (size_t i = 0; i < nvr; i++)
-        if (!nf_readable(vr[i], "Boolean", "Boolean", &e)) {
-            notef(x, fmi3Error, "fmi3GetBoolean: %s", e.text);
-            return fmi3Error;
-        }
+    if (!nf_all_readable(vr, nvr, "Boolean", "Boolean", &e)) {
+        notef(x, fmi3Error, "fmi3GetBoolean: %s", e.text);
+        return fmi3Error;
+    }
     for (size_t i = 0; i < nvr; i++) v[i] = nf_get_boolean(x->m, vr[i]) ? fmi3True : fmi3False;
     return fmi3OK;
 }
@@ -370,11 +369,10 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     if (VALUE_ARGS("fmi3GetInt32", vr, nvr, v, nv) || time_of_other_type(x, "fmi3GetInt32", vr, nvr))
         return fmi3Error;
     NfErr e;
-    for (size_t i = 0; i < nvr; i++)
-        if (!nf_readable(vr[i], "Integer", "Int32", &e)) {
-            notef(x, fmi3Error, "fmi3GetInt32: %s", e.text);
-            return fmi3Error;
-        }
+    if (!nf_all_readable(vr, nvr, "Integer", "Int32", &e)) {
+        notef(x, fmi3Error, "fmi3GetInt32: %s", e.text);
+        return fmi3Error;
+    }
     for (size_t i = 0; i < nvr; i++) v[i] = nf_get_integer(x->m, vr[i]);
     return fmi3OK;
 }
@@ -398,11 +396,10 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     if (VALUE_ARGS("fmi3GetString", vr, nvr, v, nv) || time_of_other_type(x, "fmi3GetString", vr, nvr))
         return fmi3Error;
     NfErr e;
-    for (size_t i = 0; i < nvr; i++)
-        if (!nf_readable(vr[i], "String", "String", &e)) {
-            notef(x, fmi3Error, "fmi3GetString: %s", e.text);
-            return fmi3Error;
-        }
+    if (!nf_all_readable(vr, nvr, "String", "String", &e)) {
+        notef(x, fmi3Error, "fmi3GetString: %s", e.text);
+        return fmi3Error;
+    }
     for (size_t i = 0; i < nvr; i++) v[i] = tc_get_string(x->m, vr[i]);
     return fmi3OK;
 }

@@ -81,6 +81,13 @@ static int nf_readable(unsigned vr, const char *type, const char *type_label, Nf
     return 1;
 }
 
+/* every vr[0 .. n-1] is readable as nf_readable says (the getters check all before reading any) */
+static int nf_all_readable(const unsigned vr[], size_t n, const char *type, const char *type_label, NfErr *e) {
+    for (size_t i = 0; i < n; i++)
+        if (!nf_readable(vr[i], type, type_label, e)) return 0;
+    return 1;
+}
+
 /* Strict UTF-8 (no overlong forms, no surrogates, <= U+10FFFF). */
 static int nf_utf8_ok(const char *s) {
     const unsigned char *p = (const unsigned char *)s;
@@ -212,8 +219,7 @@ static int nf_get_reals(TcModel *m, const unsigned vr[], size_t n, double out[],
         }
         return 1;
     }
-    for (size_t i = 0; i < n; i++)
-        if (!nf_readable(vr[i], "Real", type_label, e)) return 0;
+    if (!nf_all_readable(vr, n, "Real", type_label, e)) return 0;
     for (size_t i = 0; i < n; i++) {
         if (tc_get_real(m, vr[i], &out[i], e->text, sizeof e->text) != 0) return 0;
         if (!isfinite(out[i]))

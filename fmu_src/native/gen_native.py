@@ -162,6 +162,7 @@ def generate():
           f"#define TC_EQUILIBRIUM_ROUNDING {stepping.EQUILIBRIUM_ROUNDING!r}",
           f"#define TC_DD_EXPM_NORM {tm.DD_EXPM_NORM!r}  /* ||Aa h||_1 above which the exponential is double-double */",
           f"#define TC_DD_TAYLOR_DEGREE {tm.DD_TAYLOR_DEGREE}",
+          f"#define TC_MAX_EXPM_NORM {tm.MAX_EXPM_NORM!r}  /* ||Aa h||_1 above which a step is refused */",
           "#define TC_CACHE_KEY_SCALE 1e12  /* the step caches' key: round(h * 1e12) */", ""]
     for name in ("suspension", "cab_fore_aft", "road_front_only", "max_substep", *facade.TWINS):
         h.append(f"#define TC_VR_{name.upper()} {vr_of[name]}u")

@@ -879,8 +879,8 @@ static void model_outputs(const TcModel *m, const double *x, const double *u, co
 static double cache_key(double h) { return nearbyint(h * TC_CACHE_KEY_SCALE); }   /* round(h * 1e12) */
 
 /* tm.step_matrices for h, cached (Stepper.step_matrices). */
-static const Disc *step_matrices(TcModel *m, double h) {
-    double key = cache_key(h), Aa[NY_MAX * NY_MAX], E[NY_MAX * NY_MAX];
+static const Disc *step_matrices(TcModel *m, double h, char *err, size_t en) {
+    double key = cache_key(h), Aa[NY_MAX * NY_MAX], E[NY_MAX * NY_MAX], norm;
     Disc *d = NULL, *lru = &m->disc[0];
     const int n = m->n, na = n + NIN;
     for (int i = 0; i < N_CACHE; i++) {
@@ -899,7 +899,18 @@ static const Disc *step_matrices(TcModel *m, double h) {
         for (int j = 0; j < 2; j++) Aa[i * na + n + 8 + j] = m->mats.Bf[i * 2 + j] * h;
     }
     for (int j = 0; j < 4; j++) Aa[(n + j) * na + n + 4 + j] = h;
-    if (norm1(Aa, na) > TC_DD_EXPM_NORM ? tc_expm_dd(Aa, na, E) : tc_expm(Aa, na, E)) return NULL;
+    norm = norm1(Aa, na);
+    if (norm > TC_MAX_EXPM_NORM) {
+        char r[40];
+        fail(err, en, "the step h = %s s is too long for these parameters: |Aa h|_1 = %.3g > %g, where its "
+             "exponential cannot be computed to double precision; use steps <= %.3g s", tc_repr(h, r), norm,
+             TC_MAX_EXPM_NORM, h * TC_MAX_EXPM_NORM / norm);
+        return NULL;
+    }
+    if (norm > TC_DD_EXPM_NORM ? tc_expm_dd(Aa, na, E) : tc_expm(Aa, na, E)) {
+        fail(err, en, "the matrix exponential for the step h = %g s failed", h);
+        return NULL;
+    }
     d = lru;
     d->key = key;
     d->h = h;
@@ -923,9 +934,9 @@ static double out_coef(const TcModel *m, int i, int j, double s_out) {
 static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
     const int n = m->n, na = m->na;
     if (!m->nonlinear) {
-        const Disc *dm = step_matrices(m, h);
+        const Disc *dm = step_matrices(m, h, err, en);
         double Mx[NX * NA_MAX];
-        if (!dm) return fail(err, en, "the matrix exponential for the step h = %g s failed", h);
+        if (!dm) return -1;
         /* M = [Gamma | Phi]; S = [M ; Cw + C[:, N_IN:] M] stored by columns */
         for (int i = 0; i < n; i++) {
             for (int j = 0; j < NIN; j++) Mx[i * na + j] = dm->gamma[i * NIN + j];
@@ -1592,8 +1603,8 @@ static int piece_step(TcModel *m, double t, double h, char *err, size_t en) {
             if (nsub < 1) return fail(err, en, "the RK4 substep count for h = %g s cannot be found", len);
             rk4_generic(m, x, u0, v0, len, nsub);
         } else {
-            const Disc *dm = step_matrices(m, len);
-            if (!dm) return fail(err, en, "the matrix exponential for the step h = %g s failed", len);
+            const Disc *dm = step_matrices(m, len, err, en);
+            if (!dm) return -1;
             for (int j = 0; j < 4; j++) { w[j] = u0[j]; w[4 + j] = v0[j]; }
             w[8] = m->z[8];
             w[9] = m->z[9];
