@@ -426,7 +426,8 @@ def step_loop(fmu, in_vr: Sequence[int], inputs: np.ndarray, out_vr: Sequence[in
     Per step: fmi2SetReal, fmi2DoStep, fmi2GetReal, called directly on preallocated value
     reference arrays and on the rows of ``inputs``/``out`` themselves (no Python lists,
     no copies).  Raises FMUError naming the call that failed.
-    progress: optional callable(steps done), called every 512 steps.
+    progress: optional callable(steps done), called every 512 steps (every MANY_STEPS on the
+    native FMU, whose ``truckcab_step_many`` makes the same three calls per step in C).
     """
     import ctypes
     from ctypes import c_double, c_int, c_size_t, c_void_p
