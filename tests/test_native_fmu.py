@@ -530,6 +530,28 @@ def test_c_host_equals_fmpy_and_restores_a_serialized_state_in_another_instance(
     assert np.array_equal(out[:400, 1:], want)
 
 
+@pytest.mark.parametrize("mounts", ["linear", "nonlinear"])
+def test_a_few_outputs_read_are_the_bits_of_all_outputs_read(native_host, unzipped_native, tmp_path, mounts):
+    """After a fast step the native FMU computes only the outputs a host reads (each its own row of
+    the step's map, summed in the same order): a few read in another order, or one alone, must be
+    the same bits as all 41 read."""
+    so, guid = _so(unzipped_native, 2), _guid(unzipped_native, 2)
+    kq5 = 10 + len(OUTPUTS) + 4 + [p.name for p in tm.PARAMS].index("kq5")   # inputs, outputs, 4 choices, params
+    extra = [] if mounts == "linear" else ["--param", f"{kq5}=2e6"]
+    full = _host_cmd(native_host, so, 2, guid, tmp_path, road="random", extra=extra)
+    run = subprocess.run(full, capture_output=True, text=True, env=BARE)
+    assert run.returncode == 0, run.stderr
+    all_out = np.loadtxt(tmp_path / "out.txt")
+    base = full[:full.index("--output")]
+    for name, picked in (("few", ["cab_defl_rear", "seat_az", "tractor_pitch", "seat_ax"]), ("one", ["cab_z"])):
+        cmd = base + sum((["--output", str(10 + OUTPUTS.index(n))] for n in picked), []) + extra
+        cmd[cmd.index("--out") + 1] = str(tmp_path / f"{name}.txt")
+        run = subprocess.run(cmd, capture_output=True, text=True, env=BARE)
+        assert run.returncode == 0, run.stderr
+        got = np.loadtxt(tmp_path / f"{name}.txt", ndmin=2)
+        assert np.array_equal(got[:, 1:], all_out[:, [1 + OUTPUTS.index(n) for n in picked]]), name
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_c_host_fresh_processes_without_environment_exit_zero(native_host, unzipped_native, tmp_path, fmi):

@@ -205,14 +205,12 @@ static int nf_set_strings(TcModel *m, int phase, const unsigned vr[], size_t n, 
 static int nf_is_output(unsigned vr) { return vr - TC_VR_FIRST_OUTPUT < TC_N_OUT; }
 
 static int nf_get_reals(TcModel *m, const unsigned vr[], size_t n, double out[], const char *type_label, NfErr *e) {
-    /* the hot path (outputs after each step): all outputs once, then picked */
+    /* the hot path (outputs after each step): only the outputs asked for (tc_output) */
     size_t k = 0;
     while (k < n && nf_is_output(vr[k])) k++;
     if (k == n && n > 1) {
-        double y[TC_N_OUT];
-        if (tc_outputs(m, y, e->text, sizeof e->text) != 0) return 0;
         for (size_t i = 0; i < n; i++) {
-            out[i] = y[vr[i] - TC_VR_FIRST_OUTPUT];
+            if (tc_output(m, (int)(vr[i] - TC_VR_FIRST_OUTPUT), &out[i], e->text, sizeof e->text) != 0) return 0;
             if (!isfinite(out[i]))
                 return nf_fail(e, "%s = %g is not finite (the model's state is not valid)", tc_vars[vr[i]].name,
                                out[i]);
@@ -237,6 +235,7 @@ static int nf_get_boolean(TcModel *m, unsigned vr) {
 /* After initialization or a step: every output finite, else the message naming the first that is not. */
 static int nf_outputs_finite(TcModel *m, NfErr *e) {
     double y[TC_N_OUT];
+    if (tc_outputs_bounded(m)) return 1;      /* a fast step's outputs, bounded: not computed here */
     if (tc_outputs(m, y, e->text, sizeof e->text) != 0) return 0;
     for (unsigned k = 0; k < TC_N_OUT; k++)
         if (!isfinite(y[k]))

@@ -22,6 +22,8 @@
 #define N_CACHE 16                 /* entries of each per-step-size cache (least recently used dropped) */
 #define SROWS 64                   /* rows of a linear step map, padded: a constant trip count lets gcc -O2
                                     * vectorize the hot loop (x+ and y+ are 18..20 + 41 rows) */
+#define XROWS 24                   /* the state rows of S computed by a step (n <= 20), padded likewise */
+typedef char xrows_cover_the_state[XROWS >= TC_NX_MAX ? 1 : -1];
 #define EXPM_NMAX 64
 
 /* ------------------------------------------------------------------------------------------
@@ -639,6 +641,7 @@ typedef struct {                 /* the LinearStep or RK4Step for one h (Stepper
     double Xn[NA_MAX * NY_MAX];          /* RK4: Y -> X after a substep, row-major (na x ny) */
     double E[4][4 * NY_MAX];             /* RK4: E1 (4 x na), E2..E4 (4 x na + 2 (k - 1)) */
     double C[NOUT * (NA_MAX + 2)];       /* RK4: outputs after the step over [u, v, f, x, F] */
+    double ymax[NA_MAX + 2];             /* per column of the outputs' map: max |coefficient| (NaN kept) */
 } StepMap;
 
 struct TcModel {
@@ -653,7 +656,12 @@ struct TcModel {
     double t, s_out;
     int initialized;
     double y[NOUT];
+    /* 0: to be computed (the generic path), 1: in y, 2 / 3: pending after a fast step, computed
+     * only when read (a host reads a few of the 41): 2 = rows n.. of y_map->S over y_w (the
+     * linear step's [u, v, f, x] before it), 3 = y_map->C over y_w (= z after an RK4 step) */
     int y_valid;
+    const StepMap *y_map;
+    double y_w[NA_MAX + 2];
     double f_at_x[2];
     int f_at_x_valid;
     /* road_front_only: the front road's history, segments off .. off + n_hist - 1 */
@@ -684,7 +692,10 @@ static const char *var_name(unsigned vr) {
     return vr < TC_N_VARS ? tc_vars[vr].name : "?";
 }
 
+static void materialize_outputs(TcModel *m);
+
 static void clear_maps(TcModel *m) {
+    materialize_outputs(m);             /* pending outputs read a map: computed before it is dropped */
     for (int i = 0; i < N_CACHE; i++) m->maps[i].used = 0;
     m->last = NULL;
 }
@@ -931,6 +942,17 @@ static double out_coef(const TcModel *m, int i, int j, double s_out) {
     return s->Cy[i * NX + j - NIN];
 }
 
+/* max |v[k stride]| over k < n; NaN if any is NaN (the bound of outputs_bounded must then fail) */
+static double abs_max(const double *v, int n, int stride) {
+    double a = 0.0;
+    for (int k = 0; k < n; k++) {
+        const double x = fabs(v[(size_t)k * (size_t)stride]);
+        if (x > a || x != x) a = x;
+        if (a != a) break;
+    }
+    return a;
+}
+
 static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
     const int n = m->n, na = m->na;
     if (!m->nonlinear) {
@@ -951,6 +973,7 @@ static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
                 for (int k = 0; k < n; k++) acc += out_coef(m, i, NIN + k, h) * Mx[k * na + j];
                 col[n + i] = (j < NIN ? out_coef(m, i, j, h) : 0.0) + acc;
             }
+            d->ymax[j] = abs_max(col + n, NOUT, 1);
         }
         d->n_sub = 0;
         return 0;
@@ -1007,6 +1030,7 @@ static int build_map(TcModel *m, StepMap *d, double h, char *err, size_t en) {
             d->C[i * (na + 2) + na] = m->mats.Hy[i * 2];
             d->C[i * (na + 2) + na + 1] = m->mats.Hy[i * 2 + 1];
         }
+        for (int j = 0; j < na + 2; j++) d->ymax[j] = abs_max(d->C + j, NOUT, na + 2);
         d->n_sub = nsub;
         return 0;
     }
@@ -1319,12 +1343,7 @@ int tc_get_real(TcModel *m, unsigned vr, double *v, char *err, size_t n) {
     if (is_input(vr)) { *v = m->z[vr - TC_VR_FIRST_INPUT]; return 0; }
     if (vr == TC_VR_MAX_SUBSTEP) { *v = m->max_substep; return 0; }
     if (is_param(vr)) { *v = m->p[vr - TC_VR_FIRST_PARAM]; return 0; }
-    if (is_output(vr)) {
-        double y[NOUT];
-        int rc = tc_outputs(m, y, err, n);
-        *v = y[vr - TC_VR_FIRST_OUTPUT];
-        return rc;
-    }
+    if (is_output(vr)) return tc_output(m, (int)(vr - TC_VR_FIRST_OUTPUT), v, err, n);
     *v = 0.0;
     return fail(err, n, "value reference %u is not a Real variable", vr);
 }
@@ -1521,19 +1540,21 @@ static int all_finite(const double *v, int n) {
 
 static int fast_step(TcModel *m, double t, double h, char *err, size_t en) {
     const int n = m->n, na = m->na;
-    double xnew[NX], buf[SROWS], f_end[2];
+    double xnew[NX], buf[XROWS], f_end[2];
     StepMap *d = step_map(m, h, err, en);
     if (!d) return -1;
     if (!m->nonlinear) {
-        /* [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product */
-        for (int i = 0; i < SROWS; i++) buf[i] = 0.0;
+        /* [x+; y+] = S [u, v, f, x]: the step now (rows 0..n-1), the outputs at its end when
+         * read (rows n.., the same sums in the same order: pending_row) */
+        for (int i = 0; i < XROWS; i++) buf[i] = 0.0;
         for (int j = 0; j < na; j++) {
             const double wj = m->z[j], *col = d->S + (size_t)j * SROWS;
-            for (int i = 0; i < SROWS; i++) buf[i] += col[i] * wj;
+            for (int i = 0; i < XROWS; i++) buf[i] += col[i] * wj;
         }
         if (!all_finite(buf, n)) goto nonfinite;
+        memcpy(m->y_w, m->z, sizeof(double) * (size_t)na);
         memcpy(m->z + NIN, buf, sizeof(double) * (size_t)n);
-        memcpy(m->y, buf + n, sizeof m->y);
+        m->y_valid = 2;
     } else {
         rk4_maps(m, d, xnew, f_end);
         if (!all_finite(xnew, n)) goto nonfinite;
@@ -1541,16 +1562,12 @@ static int fast_step(TcModel *m, double t, double h, char *err, size_t en) {
         m->z[na] = m->f_at_x[0] = f_end[0];
         m->z[na + 1] = m->f_at_x[1] = f_end[1];
         m->f_at_x_valid = 1;
-        for (int i = 0; i < NOUT; i++) {
-            const double *row = d->C + (size_t)i * (na + 2);
-            double a = 0.0;
-            for (int j = 0; j < na + 2; j++) a += row[j] * m->z[j];
-            m->y[i] = a;
-        }
+        memcpy(m->y_w, m->z, sizeof(double) * (size_t)(na + 2));
+        m->y_valid = 3;
     }
+    m->y_map = d;
     m->t = t + h;
     m->s_out = h;
-    m->y_valid = 1;
     return 0;
 nonfinite: {
         char r[40];
@@ -1649,7 +1666,44 @@ int tc_step(TcModel *m, double t, double h, char *err, size_t en) {
     return m->road_front_only ? piece_step(m, t, h, err, en) : fast_step(m, t, h, err, en);
 }
 
+/* Output i of a pending fast step (y_valid 2 or 3): the fast step's own sum, in its order. */
+static double pending_row(const TcModel *m, int i) {
+    const StepMap *d = m->y_map;
+    double a = 0.0;
+    if (m->y_valid == 2) {
+        const double *col = d->S + m->n + i;
+        for (int j = 0; j < m->na; j++) a += col[(size_t)j * SROWS] * m->y_w[j];
+    } else {
+        const double *row = d->C + (size_t)i * (m->na + 2);
+        for (int j = 0; j < m->na + 2; j++) a += row[j] * m->y_w[j];
+    }
+    return a;
+}
+
+static void materialize_outputs(TcModel *m) {
+    if (m->y_valid < 2) return;
+    for (int i = 0; i < NOUT; i++) m->y[i] = pending_row(m, i);
+    m->y_valid = 1;
+}
+
+int tc_outputs_bounded(const TcModel *m) {
+    if (m->y_valid < 2) return 0;
+    const int nw = m->y_valid == 2 ? m->na : m->na + 2;
+    double b = 0.0;
+    for (int j = 0; j < nw; j++) b += m->y_map->ymax[j] * fabs(m->y_w[j]);
+    return b <= 1e300;
+}
+
+int tc_output(TcModel *m, int i, double *v, char *err, size_t en) {
+    if (m->y_valid >= 2) { *v = pending_row(m, i); return 0; }
+    double y[NOUT];
+    int rc = tc_outputs(m, y, err, en);
+    *v = y[i];
+    return rc;
+}
+
 int tc_outputs(TcModel *m, double *y, char *err, size_t en) {
+    materialize_outputs(m);
     if (m->y_valid) { memcpy(y, m->y, sizeof m->y); return 0; }
     if (model_update(m) < 0) {
         memset(y, 0, sizeof(double) * NOUT);

@@ -84,6 +84,12 @@ double tc_time(const TcModel *m);
 /* All TC_N_OUT outputs (tm.OUTPUTS order) at the current time.  Returns 0, or -1 with zeros in
  * y when they cannot be computed (before initialization with an invalid combination). */
 int tc_outputs(TcModel *m, double *y, char *err, size_t n);
+/* Output i (0 <= i < TC_N_OUT) alone: after a fast step only its own row is computed, to the
+ * same bits as tc_outputs'. */
+int tc_output(TcModel *m, int i, double *v, char *err, size_t n);
+/* 1 when every output is certainly finite without computing them (after a fast step: the sum of
+ * |coefficient| |input| bounds each output below 1e300); 0: compute them to know. */
+int tc_outputs_bounded(const TcModel *m);
 
 /* The state (n_states values, NULL before initialization) and the model's continuous matrices
  * for the current parameters (NULL when the combination is invalid). */
