@@ -268,8 +268,9 @@ def third_octave_rms_signal(a, fs: float, centres: Sequence[float] = THIRD_OCTAV
     ideal band filters over the record, i.e. Parseval on one FFT of the whole record (bins
     with lo <= f < hi), so the bands' energies add up exactly to the energy of the record
     band-limited to [lo of the first, hi of the last]."""
+    from scipy import fft          # numpy's pocketfft, the same bits, twice as fast on a record's odd lengths
     a = np.asarray(a, dtype=float)
-    spec = np.fft.rfft(a)
+    spec = fft.rfft(a)
     e = 2.0 * (spec.real ** 2 + spec.imag ** 2) / a.size ** 2     # mean square per bin (one-sided)
     if a.size % 2 == 0:
         e[-1] *= 0.5                                             # the Nyquist bin is its own mirror
@@ -293,7 +294,8 @@ def weighted_rms_1985_from_psd(f, psd, axis: str = "z", f_lo: float = 0.1, f_hi:
 def weight_signal_1985(a, fs: float, axis: str = "z", f_lo: float = 0.1, f_hi: float = 30.0) -> np.ndarray:
     """Older-ISO weighting applied in the frequency domain (it has no rational
     filter form): FFT, multiply by the weighting inside [f_lo, f_hi], inverse FFT."""
+    from scipy import fft          # as in third_octave_rms_signal
     a = np.asarray(a, dtype=float)
     f = np.fft.rfftfreq(a.size, 1.0 / fs)
     w = weighting_1985(f, axis) * ((f >= f_lo) & (f <= f_hi))
-    return np.fft.irfft(np.fft.rfft(a) * w, n=a.size)
+    return fft.irfft(fft.rfft(a) * w, n=a.size)
