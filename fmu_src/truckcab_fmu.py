@@ -19,7 +19,7 @@ from fmi_plumbing import (GuardedSlave, InputError, attr_setter, by_number, chec
                           model_failed, number_description, step_call)
 from pythonfmu.variables import Real
 from road_input import FrontHistory
-from truckcab_stepping import EQUILIBRIUM_TOL, N_IN, StepError, Stepper
+from truckcab_stepping import EQUILIBRIUM_TOL, N_IN, StepError, Stepper, stepping_model
 
 IN = Fmi2Causality.input
 OUT = Fmi2Causality.output
@@ -372,7 +372,8 @@ class TruckCab(GuardedSlave):
     def model(self) -> tm.TruckModel:
         if self._model is None:
             try:
-                self._model = tm.build_model({**self.params, "cab_fore_aft": self.cab_fore_aft}, self.suspension)
+                # the native core's matrices, bit for bit (truckcab_stepping.stepping_model)
+                self._model = stepping_model({**self.params, "cab_fore_aft": self.cab_fore_aft}, self.suspension)
             except tm.ParameterError as exc:
                 raise InputError(str(exc)) from None
         return self._model

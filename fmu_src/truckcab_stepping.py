@@ -72,7 +72,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
@@ -210,6 +210,80 @@ def _mount_root(kq: float, kc: float, s: float, f0: float) -> float:
         else:
             hi = mid
     return mid
+
+
+def invert_like_core(M: List[float], n: int) -> List[float]:
+    """inv(M) for M (n x n, a flat row-major list) as fmu_src/native/tc_model.c's ``invert`` computes
+    it, operation by operation with Python floats (same bits): LU with partial pivoting (the first
+    largest |pivot|), then the forward and back substitutions on the identity's columns, row-wise.
+    Written by hand: numpy's inv (LAPACK, blocked) rounds otherwise.  Raises ZeroDivisionError
+    for a singular M."""
+    a = list(M)
+    piv = []
+    for k in range(n):                              # lu_factor
+        p, best = k, abs(a[k * n + k])
+        for i in range(k + 1, n):
+            if abs(a[i * n + k]) > best:
+                best, p = abs(a[i * n + k]), i
+        piv.append(p)
+        if best == 0.0 or not math.isfinite(best):
+            raise ZeroDivisionError("the mass matrix is singular")
+        if p != k:
+            a[k * n:k * n + n], a[p * n:p * n + n] = a[p * n:p * n + n], a[k * n:k * n + n]
+        for i in range(k + 1, n):
+            a[i * n + k] /= a[k * n + k]
+            lv = a[i * n + k]
+            if lv != 0.0:
+                for j in range(k + 1, n):
+                    a[i * n + j] -= lv * a[k * n + j]
+    b = [1.0 if i == j else 0.0 for i in range(n) for j in range(n)]
+    for k in range(n):                              # lu_solve: the row swaps
+        if piv[k] != k:
+            q = piv[k]
+            b[k * n:k * n + n], b[q * n:q * n + n] = b[q * n:q * n + n], b[k * n:k * n + n]
+    for i in range(n):                              # L (unit lower) forward
+        for k in range(i):
+            lv = a[i * n + k]
+            if lv != 0.0:
+                for j in range(n):
+                    b[i * n + j] -= lv * b[k * n + j]
+    for i in range(n - 1, -1, -1):                  # U backward
+        for k in range(i + 1, n):
+            uv = a[i * n + k]
+            if uv != 0.0:
+                for j in range(n):
+                    b[i * n + j] -= uv * b[k * n + j]
+        for j in range(n):
+            b[i * n + j] /= a[i * n + i]
+    return b
+
+
+def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
+    """The model the engine steps: tm.build_model (the checks, the equations, everything else) with
+    A, Bz, Bv, Bf, G, Cy, Dz, Dv, Df, Hy and the mount rows evaluated as the native core evaluates
+    them (truckcab_gen.py: the generated C's statements in Python, inv(M) by invert_like_core), so
+    the two engines step the same doubles.  They equal build_model's to rounding (a few ulps);
+    ill-conditioned sets amplify those ulps (issue 27)."""
+    try:                             # imported here: the generator imports this module to write it
+        from . import truckcab_gen as gen
+    except ImportError:
+        import truckcab_gen as gen
+    m = tm.build_model(params, suspension)
+    p = [float(m.params[q.name]) for q in tm.PARAMS]
+    fa = tm.STRUCTURES["cab_fore_aft"].index(tm.structure(m.params))
+    try:
+        n, f = gen.matrices(gen.SUSPENSIONS.index(suspension), fa, p, invert_like_core(gen.mass(fa, p), tm.N_Q))
+    except (ZeroDivisionError, OverflowError):
+        return m                     # a degenerate set the C fills with inf/NaN: build_model's own then
+    nx, n_out = gen.NX_MAX, gen.N_OUT
+
+    def mat(name, rows, stride, cols):
+        return np.array(f[name], float).reshape(-1, stride)[:rows, :cols]
+    return replace(m, A=mat("A", n, nx, n), Bz=mat("Bz", n, tm.N_ROAD, tm.N_ROAD), Bv=mat("Bv", n, tm.N_ROAD, tm.N_ROAD),
+                   Bf=mat("Bf", n, tm.N_ACT, tm.N_ACT), G=mat("G", n, tm.N_ACT, tm.N_ACT), Cy=mat("Cy", n_out, nx, n),
+                   Dz=mat("Dz", n_out, tm.N_ROAD, tm.N_ROAD), Dv=mat("Dv", n_out, tm.N_ROAD, tm.N_ROAD),
+                   Df=mat("Df", n_out, tm.N_ACT, tm.N_ACT), Hy=mat("Hy", n_out, 2, 2),
+                   mount_rows=mat("mount_rows", 2, tm.N_Q, tm.N_Q))
 
 
 def static_equilibrium(m: tm.TruckModel, load: np.ndarray) -> Tuple[np.ndarray, float]:

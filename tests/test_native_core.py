@@ -39,8 +39,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is need
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
     exe = tmp_path_factory.mktemp("native") / "native_core_driver"
-    # -O1: the generated model code is long and runs once per parameter set
-    subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
+    # -O1: the generated model code is long and runs once per parameter set; -ffp-contract=off as
+    # the FMU's build: no fused multiply-add, every product rounded as in Python
+    subprocess.run(["gcc", "-std=c99", "-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
                     str(DRIVER), *map(str, SOURCES), "-lm", "-o", str(exe)], check=True)
     return exe
 
@@ -174,8 +175,9 @@ def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, perturb_a=
     step: inputs set, the step (fast path, else the generic one), the outputs.  perturb_a: a seed;
     every non-zero entry of A is then moved by one rounding (relative 2^-53, random signs): how far
     the problem itself moves the outputs when its matrix is rounded otherwise (the native core's
-    A, built by the generated C, differs from build_model's by a few ulps)."""
-    m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+    A, built by the generated C, differs from build_model's by a few ulps).  The model is the
+    facade's: ts.stepping_model, the native core's matrices bit for bit."""
+    m = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
     if perturb_a is not None:
         flip = np.random.default_rng(perturb_a).choice([-1.0, 1.0], size=m.A.shape)
         m.A = m.A * (1.0 + flip * 2.0 ** -53)
@@ -371,17 +373,17 @@ def test_generated_code_follows_the_python_sources():
     the model (a parameter, a mount type, an output, an equation) fails here until
     `python fmu_src/native/gen_native.py` is run again."""
     digest = gen_native.source_digest()
-    for name in ("truckcab_gen.c", "truckcab_gen.h"):
-        assert f"sources sha256 {digest}" in (NATIVE / name).read_text(), (
-            f"{name} is stale: run `{gen_native.COMMAND}` and commit the result")
+    for path in (NATIVE / "truckcab_gen.c", NATIVE / "truckcab_gen.h", ROOT / "fmu_src" / "truckcab_gen.py"):
+        assert f"sources sha256 {digest}" in path.read_text(), (
+            f"{path.name} is stale: run `{gen_native.COMMAND}` and commit the result")
 
 
 @pytest.mark.slow
 def test_generated_code_is_up_to_date(tmp_path):
-    """Regenerating gives the committed files byte for byte (~20 s of sympy)."""
+    """Regenerating gives the committed files byte for byte (~20 s of sympy), the Python twin too."""
     gen_native.main(["--out", str(tmp_path)])
-    for name in ("truckcab_gen.c", "truckcab_gen.h"):
-        assert (tmp_path / name).read_text() == (NATIVE / name).read_text(), f"{name} differs"
+    for name, there in (("truckcab_gen.c", NATIVE), ("truckcab_gen.h", NATIVE), ("truckcab_gen.py", ROOT / "fmu_src")):
+        assert (tmp_path / name).read_text() == (there / name).read_text(), f"{name} differs"
 
 
 def test_tables_are_the_facade_variables():
@@ -398,6 +400,7 @@ def test_tables_are_the_facade_variables():
 
 def test_matrices_equal_build_model(core):
     rng = np.random.default_rng(5)
+    differ = 0
     for k in range(12):
         sus, fore_aft, _, p = draw_case(rng, k)
         assert core.one("reset") == "ok"
@@ -407,12 +410,18 @@ def test_matrices_equal_build_model(core):
         ans = core.ask("mats", 12)
         got = {a.split()[0]: np.array([float(x) for x in a.split()[1:]]) for a in ans[1:]}
         m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+        twin = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
         assert int(ans[0].split()[1]) == m.n_states
         for name, stride in (("A", 20), ("Bz", 4), ("Bv", 4), ("Bf", 2), ("G", 2), ("Cy", 20), ("Dz", 4),
                              ("Dv", 4), ("Df", 2), ("Hy", 2), ("mount_rows", 9)):
             ref = getattr(m, name)
             c = got[name].reshape(-1, stride)[:ref.shape[0], :ref.shape[1]]
+            # the generated C is build_model's equations: equal to rounding
             assert np.abs(c - ref).max() <= 1e-14 * np.abs(ref).max(), (k, name)
+            # the Python engine steps the generated statements (truckcab_gen.py): the same bits
+            assert np.array_equal(c, getattr(twin, name)), (k, name, np.abs(c - getattr(twin, name)).max())
+            differ += int(np.sum(c != ref))
+    assert differ > 0                        # build_model's numpy products round otherwise: why the twin
 
 
 # ---------------------------------------------------------------------------------------------

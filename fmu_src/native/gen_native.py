@@ -21,6 +21,7 @@ ones the Python FMU uses.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import types
 from pathlib import Path
@@ -35,6 +36,18 @@ SRC = HERE.parent
 COMMAND = "python fmu_src/native/gen_native.py"
 NX_MAX = 20
 SOURCES = ("truckcab_model.py", "truckcab_fmu.py", "truckcab_stepping.py", "fmi_plumbing.py")
+PY_NAME = "truckcab_gen.py"          # the Python twin, written to fmu_src/
+PY_DOC = """
+The native core's model code (fmu_src/native/truckcab_gen.c) in Python, for the Python engine.
+
+The same statements as the C, in the same order: the same common subexpressions, the same
+expression strings (C's + - * / and parentheses read the same in Python; fabs is abs), evaluated
+with Python floats, so they round as the C does (compiled with -ffp-contract=off: no fused
+multiply-add).  truckcab_stepping.stepping_model steps these matrices, so both engines step the
+same doubles (issue 27: ill-conditioned sets amplify a few ulps of A).  tm.build_model stays the
+source of the equations: the generator runs it over sympy symbols.  Flat row-major lists in the
+layout of the C's TcMats (FIELDS).
+"""
 
 
 def _load():
@@ -110,15 +123,36 @@ def _c(expr) -> str:
     return _Printer().doprint(expr)
 
 
-def _assignments(targets, exprs, tmp="t") -> list:
-    """C statements 'target = expr;' for the non-zero exprs, common subexpressions first."""
+def _statements(targets, exprs, tmp="t") -> list:
+    """(name, C expression, is_temporary) for the non-zero exprs, common subexpressions first."""
     pairs = [(t, sp.sympify(e)) for t, e in zip(targets, exprs) if sp.sympify(e) != 0]
     if not pairs:
         return []
     subs, reduced = sp.cse([e for _, e in pairs], symbols=sp.numbered_symbols(tmp), optimizations="basic")
-    lines = [f"    const double {s} = {_c(e)};" for s, e in subs]
-    lines += [f"    {t} = {_c(e)};" for (t, _), e in zip(pairs, reduced)]
-    return lines
+    return [(str(s), _c(e), True) for s, e in subs] + [(t, _c(e), False) for (t, _), e in zip(pairs, reduced)]
+
+
+def _assignments(statements) -> list:
+    """C statements 'target = expr;' (temporaries as const double)."""
+    return [f"    const double {t} = {e};" if tmp else f"    {t} = {e};" for t, e, tmp in statements]
+
+
+_C_TO_PY = {"fabs": "abs", "sqrt": "math.sqrt", "pow": "math.pow"}
+
+
+def _py(cexpr: str) -> str:
+    """A C expression of the printer as Python: the same operators, parentheses and literals
+    (C's + - * / and unary minus bind as Python's; a C double literal is a Python float literal),
+    libm's functions as math's.  Anything else the C might print is refused here."""
+    for word in re.findall(r"[A-Za-z_]\w*(?=\()", cexpr):
+        assert word in _C_TO_PY, f"no Python twin for the C function {word}() in {cexpr}"
+    assert not re.search(r"M_[A-Z]|\d[fFlL]\b|[?:%]", cexpr), cexpr
+    return re.sub(r"\b(fabs|sqrt|pow)\(", lambda mt: _C_TO_PY[mt.group(1)] + "(", cexpr)
+
+
+def _py_assignments(statements, indent="    ") -> list:
+    """The same statements as Python (o->X[k] as X[k])."""
+    return [f"{indent}{t.replace('o->', '')} = {_py(e)}" for t, e, _ in statements]
 
 
 def _cstr(s: str) -> str:
@@ -246,15 +280,33 @@ def generate():
                  f"{_num(meta.max)}}},")
     c += ["};", ""]
 
+    # the Python twin (module doc): the same statements, evaluated with Python floats
+    fields = [("A", NX_MAX * NX_MAX), ("Bz", NX_MAX * tm.N_ROAD), ("Bv", NX_MAX * tm.N_ROAD),
+              ("Bf", NX_MAX * tm.N_ACT), ("G", NX_MAX * tm.N_ACT), ("Cy", n_out * NX_MAX), ("Dz", n_out * tm.N_ROAD),
+              ("Dv", n_out * tm.N_ROAD), ("Df", n_out * tm.N_ACT), ("Hy", n_out * 2), ("mount_rows", 2 * tm.N_Q)]
+    py = ["# " + ln.lstrip("/* ").rstrip(" */") for ln in head.splitlines()]
+    py += ["# ruff: noqa: E501", '"""' + PY_DOC.strip() + '\n"""',
+           "import math  # noqa: F401 -- for libm functions the C may call", "",
+           f"N_Q = {tm.N_Q}", f"NX_MAX = {NX_MAX}", f"N_OUT = {n_out}",
+           f"SUSPENSIONS = {tuple(sus_types)!r}", f"FORE_AFT = {tuple(fore_afts)!r}",
+           "# TcMats' fields: (name, length); rows of A, Bz, Bv, Bf, G over NX_MAX, of Cy over NX_MAX columns",
+           f"FIELDS = {tuple(fields)!r}", "", ""]
+
     # M per structure
     c += ["void tc_gen_mass(int fore_aft, const double *p, double *M) {",
           "    memset(M, 0, sizeof(double) * TC_N_Q * TC_N_Q);"]
+    py += ["def mass(fore_aft, p):", '    """tc_gen_mass: M (9 x 9, a flat row-major list) for FORE_AFT[fore_aft]."""',
+           f"    M = [0.0] * {tm.N_Q * tm.N_Q}"]
     for k, fa in enumerate(fore_afts):
         m = symbolic_model(tm, psym, sus_types[0], fa)
         c.append(f"    {'if' if k == 0 else 'else if'} (fore_aft == {k}) {{  /* {fa} */")
-        c += ["    " + ln for ln in _assignments([f"M[{i}]" for i in range(tm.N_Q * tm.N_Q)], m.M.ravel())]
+        stm = _statements([f"M[{i}]" for i in range(tm.N_Q * tm.N_Q)], m.M.ravel())
+        c += ["    " + ln for ln in _assignments(stm)]
         c.append("    }")
+        py.append(f"    {'if' if k == 0 else 'elif'} fore_aft == {k}:  # {fa}")
+        py += _py_assignments(stm, "        ")
     c += ["}", ""]
+    py += ["    return M", "", ""]
 
     # the matrices per suspension and structure
     names = []
@@ -283,13 +335,23 @@ def generate():
             fn = f"mats_{sus}_{fa}"
             names.append((s_i, f_i, fn))
             c += [f"static void {fn}(const double *p, const double *mi, TcMats *o) {{", f"    o->n = {n};"]
-            c += _assignments(targets, exprs)
+            stm = _statements(targets, exprs)
+            c += _assignments(stm)
             c += ["}", ""]
+            py += [f"def _{fn}(p, mi):"]
+            py += [f"    {f} = [0.0] * {size}" for f, size in fields]
+            py += _py_assignments(stm)
+            py += [f"    return {n}, {{" + ", ".join(f"{f!r}: {f}" for f, _ in fields) + "}", "", ""]
     c += ["void tc_gen_matrices(int suspension, int fore_aft, const double *p, const double *mi, TcMats *out) {",
           "    memset(out, 0, sizeof *out);"]
     for s_i, f_i, fn in names:
         c.append(f"    if (suspension == {s_i} && fore_aft == {f_i}) {fn}(p, mi, out);")
     c += ["}", ""]
+    py += ["_MATRICES = {" + ", ".join(f"({s_i}, {f_i}): _{fn}" for s_i, f_i, fn in names) + "}", "", "",
+           "def matrices(suspension, fore_aft, p, mi):",
+           '    """tc_gen_matrices for SUSPENSIONS[suspension], FORE_AFT[fore_aft], the parameters p (tm.PARAMS',
+           "    order) and mi = inv(M) (flat, 81): (n, {field: flat list}), the layout of TcMats (FIELDS).\"\"\"",
+           "    return _MATRICES[suspension, fore_aft](p, mi)", "", ""]
 
     # delays
     saved = tm.np
@@ -299,8 +361,11 @@ def generate():
     finally:
         tm.np = saved
     c += ["void tc_gen_delays(const double *p, double d[4]) {", "    d[0] = d[1] = d[2] = d[3] = 0.0;"]
-    c += _assignments([f"d[{i}]" for i in range(4)], delays)
+    stm = _statements([f"d[{i}]" for i in range(4)], delays)
+    c += _assignments(stm)
     c += ["}", ""]
+    py += ["def delays(p):", '    """tc_gen_delays: the road delay of each axle behind the front one, s (a list of 4)."""',
+           "    d = [0.0] * 4", *_py_assignments(stm), "    return d", "", ""]
 
     # nonlinear mount force: the model's own law, over deflections y and rates yd of the mounts
     ysym = [sp.Symbol("y[0]"), sp.Symbol("y[1]")]
@@ -317,24 +382,30 @@ def generate():
     finally:
         tm.np = saved
     c += ["void tc_gen_mount_force(const double *p, const double y[2], const double yd[2], double F[2]) {"]
-    c += _assignments(["F[0]", "F[1]"], force)
+    stm = _statements(["F[0]", "F[1]"], force)
+    c += _assignments(stm)
     c += ["}", ""]
+    py += ["def mount_force(p, y, yd):",
+           '    """tc_gen_mount_force: the nonlinear mount forces (front, rear), N, for deflections y and rates yd."""',
+           "    F = [0.0, 0.0]", *_py_assignments(stm), "    return F", ""]
     coeffs = sorted({s.name for e in force for s in sp.sympify(e).free_symbols if s.name.startswith("p[")},
                     key=lambda s: int(s[2:-1]))
     c += ["int tc_gen_nonlinear(const double *p) {",
           "    return " + " || ".join(f"{s} != 0.0" for s in coeffs) + ";", "}", ""]
-    return "\n".join(h), "\n".join(c)
+    return "\n".join(h), "\n".join(c), "\n".join(py)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE), help="directory to write truckcab_gen.c/.h into")
     a = ap.parse_args(argv)
-    header, source = generate()
+    header, source, python = generate()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "truckcab_gen.h").write_text(header)
     (out / "truckcab_gen.c").write_text(source)
+    # the Python twin beside the Python engine (fmu_src/), or into DIR with --out
+    (out / PY_NAME if a.out != str(HERE) else SRC / PY_NAME).write_text(python)
 
 
 if __name__ == "__main__":
