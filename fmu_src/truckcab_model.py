@@ -693,6 +693,26 @@ def damped_modes(model: TruckModel) -> List[Mode]:
 # ---------------------------------------------------------------------------
 
 
+def augmented_matrix(model: TruckModel) -> np.ndarray:
+    """Aa (n + 10, n + 10) of the autonomous system [x, u, v, f]: x' = A x + Bz u + Bv v + Bf f, u' = v."""
+    n = model.n_states
+    na = n + 2 * N_ROAD + N_ACT
+    Aa = np.zeros((na, na))
+    Aa[:n, :n] = model.A
+    Aa[:n, n:n + N_ROAD] = model.Bz
+    Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
+    Aa[:n, n + 2 * N_ROAD:] = model.Bf
+    Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
+    return Aa
+
+
+def step_norm(Ah: np.ndarray) -> float:
+    """||Aa h||_1 of the augmented matrix Aa h (largest column sum): above DD_EXPM_NORM the step is
+    stiff (its exponential double-double, and the Python engine sums its products in the native
+    core's order, truckcab_stepping.sum_rows)."""
+    return float(np.abs(Ah).sum(axis=0).max())
+
+
 def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     """Exact discretization over a step h for inputs linear in time.
 
@@ -702,15 +722,8 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     augmented autonomous system [x, u, v, f].
     """
     n = model.n_states
-    na = n + 2 * N_ROAD + N_ACT
-    Aa = np.zeros((na, na))
-    Aa[:n, :n] = model.A
-    Aa[:n, n:n + N_ROAD] = model.Bz
-    Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
-    Aa[:n, n + 2 * N_ROAD:] = model.Bf
-    Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
-    Ah = Aa * h
-    norm = np.abs(Ah).sum(axis=0).max()
+    Ah = augmented_matrix(model) * h
+    norm = step_norm(Ah)
     if norm > MAX_EXPM_NORM:
         raise StepTooLong(f"the step h = {h!r} s is too long for these parameters: |Aa h|_1 = {norm:.3g} > "
                           f"{MAX_EXPM_NORM:g}, where its exponential cannot be computed to double precision; "

@@ -146,7 +146,7 @@ def mount_law(p) -> Law:
 @dataclass
 class LinearStep:
     """The exact step over h for linear mounts: buf = S w, x+ = buf[:n], y+ = buf[n:]."""
-    __slots__ = ("h", "n", "x_slot", "S", "w", "buf", "x_new")
+    __slots__ = ("h", "n", "x_slot", "S", "w", "buf", "x_new", "ordered")
     h: float
     n: int                   # states
     x_slot: slice            # x in z: N_IN:na
@@ -154,6 +154,7 @@ class LinearStep:
     w: np.ndarray            # view z[:na]: [u, v, f, x]
     buf: np.ndarray          # (n + n_out,) the product
     x_new: np.ndarray        # view buf[:n]
+    ordered: bool            # a stiff step: S and S w summed in the native core's order (sum_rows)
 
 
 @dataclass
@@ -258,18 +259,44 @@ def invert_like_core(M: List[float], n: int) -> List[float]:
     return b
 
 
+def _gen():
+    """truckcab_gen, imported when first used: the generator imports this module to write it."""
+    try:
+        from . import truckcab_gen as gen
+    except ImportError:
+        import truckcab_gen as gen
+    return gen
+
+
+def _param_list(params) -> List[float]:
+    """The parameters in tm.PARAMS order, the native core's p[]."""
+    return [float(params[q.name]) for q in tm.PARAMS]
+
+
+def stepping_delays(params) -> np.ndarray:
+    """tm.axle_delays as the native core evaluates it (truckcab_gen.delays: 1/speed times the
+    positions, summed in sympy's order), s (4,): both engines then cut a road_front_only step at
+    the same times and read the same road."""
+    return np.array(_gen().delays(_param_list({**tm.DEFAULTS, **params})))
+
+
+def sum_rows(P: np.ndarray) -> np.ndarray:
+    """Each row of P summed left to right (a (rows,) array): the order of tc_model.c's loops
+    (`a += P[i][j]` for j = 0, 1, ...; no fused multiply-add).  With P = Phi * x this is Phi @ x
+    rounded as the native core rounds it; BLAS sums in its own blocked order, and an
+    ill-conditioned road_front_only run amplifies the difference of a few ulps to 1e-9."""
+    return np.cumsum(P, axis=1)[:, -1]
+
+
 def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
     """The model the engine steps: tm.build_model (the checks, the equations, everything else) with
     A, Bz, Bv, Bf, G, Cy, Dz, Dv, Df, Hy and the mount rows evaluated as the native core evaluates
     them (truckcab_gen.py: the generated C's statements in Python, inv(M) by invert_like_core), so
     the two engines step the same doubles.  They equal build_model's to rounding (a few ulps);
     ill-conditioned sets amplify those ulps (issue 27)."""
-    try:                             # imported here: the generator imports this module to write it
-        from . import truckcab_gen as gen
-    except ImportError:
-        import truckcab_gen as gen
+    gen = _gen()
     m = tm.build_model(params, suspension)
-    p = [float(m.params[q.name]) for q in tm.PARAMS]
+    p = _param_list(m.params)
     fa = tm.STRUCTURES["cab_fore_aft"].index(tm.structure(m.params))
     try:
         n, f = gen.matrices(gen.SUSPENSIONS.index(suspension), fa, p, invert_like_core(gen.mass(fa, p), tm.N_Q))
@@ -371,6 +398,7 @@ class Stepper:
         self.step_data = None         # the LinearStep / RK4Step last used
         self.out_data = None          # the OutputMap last used
         self.f_at_x = None            # F_nl at x (front, rear), kept between RK4 steps
+        self._delays = None           # (model, its stepping_delays)
 
     @property
     def model(self) -> tm.TruckModel:
@@ -463,7 +491,10 @@ class Stepper:
         linear = type(d) is LinearStep
         if linear:
             # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
-            d.S.dot(d.w, out=d.buf)
+            if d.ordered:
+                d.buf[:] = sum_rows(d.S * d.w)
+            else:
+                d.S.dot(d.w, out=d.buf)
             vals = d.buf.tolist()
             y = vals[d.n:]
         else:
@@ -513,9 +544,14 @@ class Stepper:
             # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
             C = output_matrix(m, h)
             Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
-            S = np.vstack((M, Cw + C[:, N_IN:] @ M))
+            # a stiff step (the native core's exponential, bit for bit) is as ill-conditioned as the
+            # problem gets: its products are summed in the native core's order too (sum_rows), so the
+            # engines stay equal; elsewhere numpy's BLAS (faster; the exponentials differ by ulps anyway)
+            ordered = tm.step_norm(tm.augmented_matrix(m) * h) > tm.DD_EXPM_NORM
+            CM = np.cumsum(C[:, N_IN:, None] * M[None, :, :], axis=1)[:, -1, :] if ordered else C[:, N_IN:] @ M
+            S = np.vstack((M, Cw + CM))
             buf = np.empty(S.shape[0])
-            return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n])
+            return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n], ordered=ordered)
         # RK4 on X = [u, v, f, x], X' = Aa X + Ga F(P X); the stages as maps of Y (module doc)
         nsub = tm.rk4_substeps(m, h, self.max_substep)
         hs = h / nsub
@@ -578,8 +614,11 @@ class Stepper:
 
     # -- the generic step ---------------------------------------------------------
     def delays(self) -> np.ndarray:
-        """Road delay of each axle behind the front one, s (4,)."""
-        return tm.axle_delays(self.model.params)
+        """Road delay of each axle behind the front one, s (4,): stepping_delays, per model."""
+        m = self.model
+        if self._delays is None or self._delays[0] is not m:
+            self._delays = (m, stepping_delays(m.params))
+        return self._delays[1]
 
     def step(self, t: float, h: float) -> None:
         """The step from t to t + h, piece by piece (road_front_only) by the exact step or
@@ -597,7 +636,8 @@ class Stepper:
                 x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
                 phi, gamma = self.step_matrices(length)
-                x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))
+                # summed in the native core's order (sum_rows): x+ = (Phi x) + (Gamma w)
+                x = sum_rows(phi * x) + sum_rows(gamma * np.concatenate((u0, v0, self.f)))
         check_finite(t, x, None)
         old = self.x.copy(), self.t, self.s_out
         self.put_state(x)
@@ -662,4 +702,10 @@ class Stepper:
         if self.x is None:
             return [math.nan] * len(tm.OUTPUTS)
         z, v = self.road_now()
-        return self.model.outputs(self.x, z, v, self.f).tolist()
+        m = self.model
+        # tm.TruckModel.outputs, summed in the native core's order (tc_model.c's model_outputs):
+        # a mount force is a difference of large terms, and BLAS's order moved it by 1e-9 of its peak
+        y = sum_rows(m.Cy * self.x) + sum_rows(m.Dz * z) + sum_rows(m.Dv * v) + sum_rows(m.Df * self.f)
+        if m.nonlinear:
+            y = y + m.Hy @ m.nonlinear_force(self.x)
+        return y.tolist()
