@@ -78,9 +78,11 @@ from typing import Callable, List, Optional, Tuple
 import numpy as np
 
 try:                                 # the harness and the tests: fmu_src.truckcab_stepping
+    from . import truckcab_gen as gen
     from . import truckcab_model as tm
     from .road_input import FrontHistory, pieces
 except ImportError:                  # TruckCab.fmu: flat in resources/, siblings by bare name
+    import truckcab_gen as gen
     import truckcab_model as tm
     from road_input import FrontHistory, pieces
 
@@ -161,7 +163,7 @@ class LinearStep:
 class RK4Step:
     """RK4 over h for nonlinear mounts, every stage a precomputed linear map of Y (module doc)."""
     __slots__ = ("h", "n", "x_slot", "n_sub", "na", "Y", "X_end", "E1", "stages", "Xn", "law", "C", "zv",
-                 "x_new")
+                 "x_new", "ordered")
     h: float
     n: int                   # states
     x_slot: slice            # x in z: N_IN:na
@@ -176,6 +178,7 @@ class RK4Step:
     C: np.ndarray            # (n_out, na + 2) outputs after the step over [u, v, f, x, F_nl]
     zv: np.ndarray           # view z[:na + 2]
     x_new: np.ndarray        # (n,) x after the step
+    ordered: bool            # a stiff step: the maps and the substeps' products in the native core's order
 
 
 @dataclass
@@ -259,15 +262,6 @@ def invert_like_core(M: List[float], n: int) -> List[float]:
     return b
 
 
-def _gen():
-    """truckcab_gen, imported when first used: the generator imports this module to write it."""
-    try:
-        from . import truckcab_gen as gen
-    except ImportError:
-        import truckcab_gen as gen
-    return gen
-
-
 def _param_list(params) -> List[float]:
     """The parameters in tm.PARAMS order, the native core's p[]."""
     return [float(params[q.name]) for q in tm.PARAMS]
@@ -277,7 +271,7 @@ def stepping_delays(params) -> np.ndarray:
     """tm.axle_delays as the native core evaluates it (truckcab_gen.delays: 1/speed times the
     positions, summed in sympy's order), s (4,): both engines then cut a road_front_only step at
     the same times and read the same road."""
-    return np.array(_gen().delays(_param_list({**tm.DEFAULTS, **params})))
+    return np.array(gen.delays(_param_list({**tm.DEFAULTS, **params})))
 
 
 def sum_rows(P: np.ndarray) -> np.ndarray:
@@ -288,13 +282,30 @@ def sum_rows(P: np.ndarray) -> np.ndarray:
     return np.cumsum(P, axis=1)[:, -1]
 
 
+def matmul_rows(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B with each entry summed over k = 0, 1, ... as tc_model.c's matmul sums it (sum_rows)."""
+    return np.cumsum(A[:, :, None] * B[None, :, :], axis=1)[:, -1, :]
+
+
+def dot_rows(A: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """A @ w summed as sum_rows sums it."""
+    return np.cumsum(A * w, axis=1)[:, -1]
+
+
+def stiff_step(m: tm.TruckModel, h: float) -> bool:
+    """||Aa h||_1 > tm.DD_EXPM_NORM: as ill-conditioned as a step gets (both engines take the
+    double-double exponential there).  The Python engine then sums the step's products in the
+    native core's order (sum_rows, matmul_rows: a few numpy calls more per step), so the engines
+    stay equal to 1e-9; elsewhere numpy's BLAS (faster; the Pade exponentials differ by ulps anyway)."""
+    return tm.step_norm(tm.augmented_matrix(m) * h) > tm.DD_EXPM_NORM
+
+
 def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
     """The model the engine steps: tm.build_model (the checks, the equations, everything else) with
     A, Bz, Bv, Bf, G, Cy, Dz, Dv, Df, Hy and the mount rows evaluated as the native core evaluates
     them (truckcab_gen.py: the generated C's statements in Python, inv(M) by invert_like_core), so
     the two engines step the same doubles.  They equal build_model's to rounding (a few ulps);
     ill-conditioned sets amplify those ulps (issue 27)."""
-    gen = _gen()
     m = tm.build_model(params, suspension)
     p = _param_list(m.params)
     fa = tm.STRUCTURES["cab_fore_aft"].index(tm.structure(m.params))
@@ -302,15 +313,13 @@ def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
         n, f = gen.matrices(gen.SUSPENSIONS.index(suspension), fa, p, invert_like_core(gen.mass(fa, p), tm.N_Q))
     except (ZeroDivisionError, OverflowError):
         return m                     # a degenerate set the C fills with inf/NaN: build_model's own then
-    nx, n_out = gen.NX_MAX, gen.N_OUT
-
-    def mat(name, rows, stride, cols):
-        return np.array(f[name], float).reshape(-1, stride)[:rows, :cols]
-    return replace(m, A=mat("A", n, nx, n), Bz=mat("Bz", n, tm.N_ROAD, tm.N_ROAD), Bv=mat("Bv", n, tm.N_ROAD, tm.N_ROAD),
-                   Bf=mat("Bf", n, tm.N_ACT, tm.N_ACT), G=mat("G", n, tm.N_ACT, tm.N_ACT), Cy=mat("Cy", n_out, nx, n),
-                   Dz=mat("Dz", n_out, tm.N_ROAD, tm.N_ROAD), Dv=mat("Dv", n_out, tm.N_ROAD, tm.N_ROAD),
-                   Df=mat("Df", n_out, tm.N_ACT, tm.N_ACT), Hy=mat("Hy", n_out, 2, 2),
-                   mount_rows=mat("mount_rows", 2, tm.N_Q, tm.N_Q))
+    assert n == m.n_states
+    mats = {}
+    for name, _ in gen.FIELDS:                  # build_model's shapes; rows over the state have stride NX_MAX
+        rows, cols = getattr(m, name).shape
+        stride = gen.NX_MAX if name in ("A", "Cy") else cols
+        mats[name] = np.array(f[name], float).reshape(-1, stride)[:rows, :cols]
+    return replace(m, **mats)
 
 
 def static_equilibrium(m: tm.TruckModel, load: np.ndarray) -> Tuple[np.ndarray, float]:
@@ -492,7 +501,7 @@ class Stepper:
         if linear:
             # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
             if d.ordered:
-                d.buf[:] = sum_rows(d.S * d.w)
+                d.buf[:] = dot_rows(d.S, d.w)
             else:
                 d.S.dot(d.w, out=d.buf)
             vals = d.buf.tolist()
@@ -544,11 +553,8 @@ class Stepper:
             # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
             C = output_matrix(m, h)
             Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
-            # a stiff step (the native core's exponential, bit for bit) is as ill-conditioned as the
-            # problem gets: its products are summed in the native core's order too (sum_rows), so the
-            # engines stay equal; elsewhere numpy's BLAS (faster; the exponentials differ by ulps anyway)
-            ordered = tm.step_norm(tm.augmented_matrix(m) * h) > tm.DD_EXPM_NORM
-            CM = np.cumsum(C[:, N_IN:, None] * M[None, :, :], axis=1)[:, -1, :] if ordered else C[:, N_IN:] @ M
+            ordered = stiff_step(m, h)          # the native core's order (stiff_step)
+            CM = matmul_rows(C[:, N_IN:], M) if ordered else C[:, N_IN:] @ M
             S = np.vstack((M, Cw + CM))
             buf = np.empty(S.shape[0])
             return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n], ordered=ordered)
@@ -569,48 +575,54 @@ class Stepper:
             e[:, na + 2 * i:na + 2 * i + 2] = np.eye(2)
             return e
 
-        K1 = Aa @ X + Ga @ F(0)
+        ordered = stiff_step(m, h)
+        mm = matmul_rows if ordered else np.matmul
+        K1 = mm(Aa, X) + Ga @ F(0)
         X2 = X + 0.5 * hs * K1
-        K2 = Aa @ X2 + Ga @ F(1)
+        K2 = mm(Aa, X2) + Ga @ F(1)
         X3 = X + 0.5 * hs * K2
-        K3 = Aa @ X3 + Ga @ F(2)
+        K3 = mm(Aa, X3) + Ga @ F(2)
         X4 = X + hs * K3
-        K4 = Aa @ X4 + Ga @ F(3)
+        K4 = mm(Aa, X4) + Ga @ F(3)
         Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
         Y = np.zeros(ny)
-        stages = [((P @ X2)[:, :na + 2].copy(), Y[:na + 2]), ((P @ X3)[:, :na + 4].copy(), Y[:na + 4]),
-                  ((P @ X4)[:, :na + 6].copy(), Y[:na + 6])]
+        stages = [(mm(P, X2)[:, :na + 2].copy(), Y[:na + 2]), (mm(P, X3)[:, :na + 4].copy(), Y[:na + 4]),
+                  (mm(P, X4)[:, :na + 6].copy(), Y[:na + 6])]
         C = np.hstack((output_matrix(m, h), m.Hy))    # outputs after the step, over [u, v, f, x, F(x)]
         return RK4Step(h=h, n=n, x_slot=xs, n_sub=nsub, na=na, Y=Y, X_end=np.empty(na), E1=P.copy(),
                        stages=stages, Xn=Xn, law=mount_law(m.params), C=C, zv=self.z[:na + 2],
-                       x_new=np.empty(n))
+                       x_new=np.empty(n), ordered=ordered)
 
     def _rk4(self, d: RK4Step) -> Tuple[float, float]:
         """d.n_sub RK4 substeps from z into d.x_new; returns the mount forces (F5, F6) there."""
         na, w, tmp, E1, Xn = d.na, d.Y, d.X_end, d.E1, d.Xn
         kq5, kq6, kc5, kc6, cn5, cn6 = d.law
-        stages = d.stages
+        stages, ordered = d.stages, d.ordered
+        dot = dot_rows if ordered else np.dot
         w[:na] = self.z[:na]
         f1 = self.f_at_x                            # the forces at the current x, from the last step
         for _ in range(d.n_sub):
             if f1 is None:
-                y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-                f1 = (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                      y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+                y5, y6, d5, d6 = dot(E1, w[:na]).tolist()
+                f1 = (kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5),
+                      kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6))
             w[na], w[na + 1] = f1
             f1 = None
             i = na + 2
             for E, wv in stages:                    # stage deflections/rates -> stage forces
-                y5, y6, d5, d6 = E.dot(wv).tolist()
-                w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-                w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+                y5, y6, d5, d6 = dot(E, wv).tolist()
+                w[i] = kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5)
+                w[i + 1] = kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6)
                 i += 2
-            Xn.dot(w, out=tmp)
+            if ordered:
+                tmp[:] = dot_rows(Xn, w)
+            else:
+                Xn.dot(w, out=tmp)
             w[:na] = tmp
         d.x_new[:] = w[N_IN:na]
         y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-        return (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+        return (kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5),
+                kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6))
 
     # -- the generic step ---------------------------------------------------------
     def delays(self) -> np.ndarray:
@@ -670,8 +682,8 @@ class Stepper:
             kq5, kq6, kc5, kc6, cn5, cn6 = law
             i = o.na
             y5, y6, d5, d6 = o.P.dot(o.w[:i]).tolist()
-            self.z[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-            self.z[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+            self.z[i] = kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5)
+            self.z[i + 1] = kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6)
         return o.C.dot(o.w).tolist()
 
     def _build_outputs(self, s_out: float) -> OutputMap:

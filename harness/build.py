@@ -59,7 +59,8 @@ from harness.errors import MissingTool
 SRC = Path(fmu_src.__file__).resolve().parent     # the FMU sources, found through their own package
 HERE = SRC.parent       # the checkout in a source tree (dist/ there), site-packages in an installed package
 FMI_VERSIONS = ("2.0", "3.0")       # the FMI versions of the FMUs built (co-simulation): dist/ and dist/fmi3/
-MODEL_FILES = ["truckcab_model.py", "truckcab_stepping.py", "fmi_plumbing.py", "road_input.py"]
+# truckcab_gen.py: the native core's generated matrices in Python (fmu_src/native/gen_native.py), stepped by both
+MODEL_FILES = ["truckcab_model.py", "truckcab_stepping.py", "truckcab_gen.py", "fmi_plumbing.py", "road_input.py"]
 FACADE = "truckcab_fmu.py"
 ROAD_FILES = ["road_profiles.py", "fmi_plumbing.py"]
 ROAD_FACADE = "road_fmu.py"
@@ -597,8 +598,11 @@ NATIVE_PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows
 MINGW = "x86_64-w64-mingw32-gcc"
 NATIVE_ALLOWED_NEEDED = {"libc.so.6", "libm.so.6", "ld-linux-x86-64.so.2"}
 # -O3: gcc then vectorizes the RK4 and output products too (half the -O2 step time; same results: no
-# reassociation, and baseline x86-64 has no FMA to contract into)
-NATIVE_CFLAGS = ["-O3", "-std=c99", "-Wall", "-Wextra"]
+# reassociation).  -ffp-contract=off: no a*b+c fused into one rounding (gcc contracts by default where the
+# target has FMA, aarch64 or -march=native): the Python engine rounds every product, and the two agree
+# bit for bit on the ill-conditioned sets only so (docs/native.md)
+NATIVE_CFLAGS = ["-O3", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra"]
+NATIVE_CFLAGS_TEXT = "-ffp-contract=off"       # what a receiver's build must keep
 NATIVE_GENERATION_TOOL = "TruckCab harness/build.py (C core generated from fmu_src/truckcab_model.py)"
 
 
@@ -689,7 +693,7 @@ def native_build_description(c_files: list[str]) -> str:
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
   <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}" description="C99, libc and libm only">
-    <SourceFileSet language="C99">
+    <SourceFileSet language="C99" compilerOptions="{NATIVE_CFLAGS_TEXT}">
 {files}
     </SourceFileSet>
     <Library name="m" description="the C math library (link with -lm where it is separate)"/>
@@ -721,7 +725,8 @@ on the receiving machine. Version {html.escape(root.get("version", ""))}, genera
 <li>binaries/{win}: Windows x86-64 (cross-compiled with MinGW-w64); imports only {html.escape(dlls)}.</li>
 <li>Other platforms (macOS, aarch64, ...): compile sources/ ({sources}) with any C99 compiler and the FMI
 {fmi}.0 headers, for example
-<code>cc -shared -fPIC -O3 -std=c99 -I&lt;fmi headers&gt; -Isources sources/*.c -lm</code>.</li>
+<code>cc -shared -fPIC -O3 {NATIVE_CFLAGS_TEXT} -std=c99 -I&lt;fmi headers&gt; -Isources sources/*.c -lm</code>
+({NATIVE_CFLAGS_TEXT}: no fused multiply-add, so the results are the Python FMU's to 1e-9).</li>
 </ul>
 <h2>Guarantees</h2>
 <ul>

@@ -277,29 +277,20 @@ def drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps=None):
 
 
 def equality_runs(core, n_sets, seed, steps, substep_budget, distinct_steps=None):
+    """Every set's every output within TOL of its peak (asserted); the worst set and the counts."""
     worst = (0.0, "", None)
-    worst_ill = (0.0, "", 0.0, None)
-    kinds = {"sets": 0, "nonlinear": 0, "front_only": 0, "ill_conditioned": 0}
+    kinds = {"sets": 0, "nonlinear": 0, "front_only": 0}
     for k, args, nonlinear in drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps):
         sus, fore_aft, front_only, variable = args[0], args[1], args[2], k % 5 == 4
-        py = python_run(*args)
-        err, name = compare(py, native_run(core, *args))
+        err, name = compare(python_run(*args), native_run(core, *args))
         kinds["sets"] += 1
         kinds["nonlinear"] += nonlinear
         kinds["front_only"] += front_only
         case = (k, sus, fore_aft, front_only, nonlinear, variable, name, err)
-        if err > TOL:
-            # An ill-conditioned set: one rounding of A moves its outputs by ~1e-9 or more, and the
-            # two engines' A differ by a few ulps (the generated C's expressions against numpy's
-            # products; the exponentials are the same double-double one on stiff steps and agree
-            # bit for bit on the same matrix).  Held to 10x that sensitivity, and counted.
-            sens = compare(py, python_run(*args, perturb_a=k))[0]
-            assert sens > TOL / 5 and err <= 10 * sens, (case, sens)
-            kinds["ill_conditioned"] += 1
-            worst_ill = max(worst_ill, (err, name, sens, case))
-        elif err > worst[0]:
-            worst = (err, name, case)
-    kinds["worst_ill_conditioned"] = worst_ill
+        # no escape for ill-conditioned sets: both engines step the same matrices (truckcab_gen.py)
+        # and sum the products of stiff steps and road_front_only pieces in one order (sum_rows)
+        assert err <= TOL, case
+        worst = max(worst, (err, name, case))
     return worst, kinds
 
 
@@ -349,7 +340,7 @@ def test_stiff_sets_against_an_exact_reference(core):
     engines were 5e-10 .. 3e-8 off it (eps ||Aa h||_1 carried through the squarings); with the
     double-double exponential of stiff steps (tm.expm_double_double, tc_expm_dd) sets 85 and 113
     are within 1e-10.  Set 41 is ill-conditioned: one rounding of A moves its outputs by ~1e-8, so
-    both engines are held to 10x that there (and to each other by the equality test's escape)."""
+    both engines are held to 10x that there (and to each other within 1e-9 by the equality test)."""
     pytest.importorskip("mpmath")
     picked = {k: args for k, args, _ in drawn_runs(114, 27, 6, 150) if k in (41, 85, 113)}
     for k, args in picked.items():

@@ -562,9 +562,12 @@ def test_sources_from_the_unzipped_fmu_compile_alone(native_host, unzipped_nativ
     xml = (unzipped_native[fmi] / "modelDescription.xml").read_text() if fmi == 2 else \
         (src / "buildDescription.xml").read_text()
     files = re.findall(r'<(?:File|SourceFile) name="([^"]+)"', xml)
+    if fmi == 3:       # no fused multiply-add (equality with the Python FMU), said where a host reads it
+        assert 'compilerOptions="-ffp-contract=off"' in xml
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     lib = tmp_path / "TruckCab.so"
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-std=c99",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}",
                     f"-I{src}", *(str(src / f) for f in files), "-o", str(lib), "-lm"], check=True)
     guid = _guid(unzipped_native, fmi)
     for where, so in (("built", lib), ("shipped", _so(unzipped_native, fmi))):

@@ -295,7 +295,7 @@ def test_wheel_and_sdist_contents(installed):
     with zipfile.ZipFile(installed.wheel) as z:
         names = set(z.namelist())
     for f in ["fmu_src/bridge_python.h", "fmu_src/bridge_python.c", "fmu_src/fmi2_bridge.c", "fmu_src/fmi3_bridge.c",
-              "fmu_src/model.md", "fmu_src/truckcab_model.py", "harness/__main__.py", "harness/cli.py", "build_fmu.py"]:
+              "fmu_src/model.md", "fmu_src/truckcab_model.py", "fmu_src/truckcab_gen.py", "harness/__main__.py", "harness/cli.py", "build_fmu.py"]:
         assert f in names, f
     assert not [n for n in names if n.endswith((".so", ".fmu")) or n.startswith(("tests/", "dist/", "docs/"))]
     with tarfile.open(installed.sdist) as t:

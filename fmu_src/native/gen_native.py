@@ -364,7 +364,7 @@ def generate():
     stm = _statements([f"d[{i}]" for i in range(4)], delays)
     c += _assignments(stm)
     c += ["}", ""]
-    py += ["def delays(p):", '    """tc_gen_delays: the road delay of each axle behind the front one, s (a list of 4)."""',
+    py += ["def delays(p):", '    """tc_gen_delays: the road delay of each axle behind the front one, s (4 floats)."""',
            "    d = [0.0] * 4", *_py_assignments(stm), "    return d", "", ""]
 
     # nonlinear mount force: the model's own law, over deflections y and rates yd of the mounts
