@@ -713,13 +713,14 @@ def step_norm(Ah: np.ndarray) -> float:
     return float(np.abs(Ah).sum(axis=0).max())
 
 
-def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
+def step_matrices(model: TruckModel, h: float, expm=None) -> Tuple[np.ndarray, np.ndarray]:
     """Exact discretization over a step h for inputs linear in time.
 
     Over [t, t+h] the road is u(t+s) = u0 + v0 s with rate v0 and the
     actuator force f0 is held.  Returns Phi (n, n) and Gamma (n, 10) with
     x(t+h) = Phi x(t) + Gamma [u0; v0; f0].  One matrix exponential of the
-    augmented autonomous system [x, u, v, f].
+    augmented autonomous system [x, u, v, f]: double-double when stiff, else ``expm``
+    (a function of the matrix; None: scipy.linalg.expm).
     """
     n = model.n_states
     Ah = augmented_matrix(model) * h
@@ -730,6 +731,8 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
                           f"use steps <= {h * MAX_EXPM_NORM / norm:.3g} s")
     if norm > DD_EXPM_NORM:
         E = expm_double_double(Ah)
+    elif expm is not None:
+        E = expm(Ah)
     else:
         import scipy.linalg              # here, not at module import: the FMU's startup (issue 18)
         E = scipy.linalg.expm(Ah)

@@ -104,6 +104,14 @@ def size_key(h: float):
     return round(h * 1e12) if 1e-9 <= h <= 1e9 else h
 
 
+def grid_length(h: float) -> float:
+    """A road_front_only piece's length h (s) on the caches' grid (size_key / 1e12 between 1 ns and
+    1e9 s): its matrices are then those of the grid length, whichever length of that key came into
+    the cache first (up to 5e-13 s off h; the engines' caches differ in size, and a stiff set moved
+    by 5e-9 when one engine recomputed a key for another length).  tc_model.c's grid_length."""
+    return size_key(h) / 1e12 if 1e-9 <= h <= 1e9 else h
+
+
 def check_finite(t: float, x, y) -> None:
     """Raise StepError naming the first non-finite entry of the state x or the outputs y (lists or
     arrays, None: not checked) after the step from t (s); nothing when all are finite (a sum that
@@ -300,6 +308,168 @@ def stiff_step(m: tm.TruckModel, h: float) -> bool:
     return tm.step_norm(tm.augmented_matrix(m) * h) > tm.DD_EXPM_NORM
 
 
+def _norm1(A: np.ndarray) -> float:
+    """tc_model.c's norm1: the largest column sum of |A|, each summed down the rows."""
+    return max(0.0, float(np.cumsum(np.abs(A), axis=0)[-1].max()))
+
+
+def _spin(absA: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """tc_model.c's spin: |A|^T w, each entry summed over the rows in order."""
+    return np.cumsum(absA * w[:, None], axis=0)[-1]
+
+
+def _ell(temp: float, norm_a: float, coeff: float, div: float) -> int:
+    """tc_model.c's ell: max(0, ceil(log2(temp / normA / coeff) / div)), 0 when not finite (libm's log2)."""
+    q = temp / norm_a / coeff
+    if not (0.0 < q < math.inf):
+        return 0
+    v = math.ceil(math.log2(q) / div)
+    return min(v, 1000000) if v > 0 else 0
+
+
+def _lu_factor(A: np.ndarray) -> Tuple[np.ndarray, List[int]]:
+    """tc_model.c's lu_factor (partial pivoting, the first largest |pivot|), rank-1 updates rounded
+    as its loops round them; raises ZeroDivisionError when singular."""
+    a = A.copy()
+    n = a.shape[0]
+    piv = []
+    for k in range(n):
+        p = k + int(np.argmax(np.abs(a[k:, k])))
+        best = abs(a[p, k])
+        if best == 0.0 or not math.isfinite(best):
+            raise ZeroDivisionError("singular matrix")
+        piv.append(p)
+        if p != k:
+            a[[k, p]] = a[[p, k]]
+        a[k + 1:, k] /= a[k, k]
+        a[k + 1:, k + 1:] -= a[k + 1:, k, None] * a[k, k + 1:]
+    return a, piv
+
+
+def _lu_solve_transposed(LU: np.ndarray, piv: List[int], B: np.ndarray) -> np.ndarray:
+    """tc_model.c's lu_solve_transposed: T^T X = B for T = P L U, each row's updates summed in its
+    loop order (x - y is x + (-y) exactly, so a cumulative sum of the negated terms)."""
+    b = B.copy()
+    n = LU.shape[0]
+    for i in range(n):                              # U^T (lower) forward
+        if i:
+            b[i] = np.cumsum(np.vstack((b[i], -(LU[:i, i, None] * b[:i]))), axis=0)[-1]
+        b[i] /= LU[i, i]
+    for i in range(n - 2, -1, -1):                  # L^T (unit upper) backward
+        b[i] = np.cumsum(np.vstack((b[i], -(LU[i + 1:, i, None] * b[i + 1:]))), axis=0)[-1]
+    for k in range(n - 1, -1, -1):                  # X = P z: the swaps in reverse
+        if piv[k] != k:
+            b[[k, piv[k]]] = b[[piv[k], k]]
+    return b
+
+
+_THETA = (1.495585217958292e-002, 2.539398330063230e-001, 9.504178996162932e-001, 2.097847961257068e+000,
+          4.250000000000000e+000)
+_COEFF = (1.1191048088221578e-11, 1.1167770708198077e-06, 4.9826124310493469e-01, 6.5662862500000000e+05,
+          1.2573361865339437e+19)
+_PADE = {3: (120.0, 60.0, 12.0), 5: (30240.0, 15120.0, 3360.0, 420.0, 30.0),
+         7: (17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0),
+         9: (17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0, 2162160.0, 110880.0, 3960.0, 90.0),
+         13: (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0, 129060195264000.0,
+              10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0)}
+
+
+def expm_like_core(A0: np.ndarray) -> np.ndarray:
+    """exp(A0) as fmu_src/native/tc_model.c's tc_expm computes it, operation by operation (the same
+    bits): scipy.linalg.expm's algorithm (Higham 2005 with Al-Mohy & Higham 2009: the Pade degree and
+    scaling from exact 1-norms of powers), with every product summed in the C's loop order
+    (matmul_rows) and the solve as the C's LU.  scipy computes the same approximant through BLAS
+    and LAPACK, a few ulps apart, and ill-conditioned road_front_only runs amplified those to 2.5e-9.
+    Written by hand for that reason; 1-3 ms at 30 x 30 (scipy: 0.2 ms), once per step size."""
+    n = A0.shape[0]
+    eye = np.arange(n)
+    absA = np.abs(A0)
+    w1 = _spin(absA, np.ones(n))
+    norm_a = max(0.0, float(w1.max()))
+    A, A2 = A0, matmul_rows(A0, A0)
+    A4 = matmul_rows(A2, A2)
+    A6 = matmul_rows(A2, A4)
+    d4, d6 = math.pow(_norm1(A4), 0.25), math.pow(_norm1(A6), 1.0 / 6.0)
+    eta0 = max(d4, d6)
+    m, s = 13, 0
+
+    def spins(w, k):
+        for _ in range(2 * k):
+            w = _spin(absA, w)
+        return w
+    if norm_a == 0.0:
+        m = 3
+    else:
+        w1 = spins(w1, 3)                           # |A|^7
+        if eta0 < _THETA[0] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[0], 6) == 0:
+            m = 3
+        else:
+            w1 = spins(w1, 2)                       # |A|^11
+            if eta0 < _THETA[1] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[1], 10) == 0:
+                m = 5
+    if m == 13:
+        A8 = matmul_rows(A4, A4)
+        d8 = math.pow(_norm1(A8), 0.125)
+        eta2 = max(d6, d8)
+        w1 = spins(w1, 2)                           # |A|^15
+        if eta2 < _THETA[2] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[2], 14) == 0:
+            m = 7
+        else:
+            w1 = spins(w1, 2)                       # |A|^19
+            if eta2 < _THETA[3] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[3], 18) == 0:
+                m = 9
+    if m == 13:
+        d10 = math.pow(_norm1(matmul_rows(A6, A4)), 0.1)
+        eta4 = min(eta2, max(d8, d10))
+        s = max(0, math.ceil(math.log2(eta4 / _THETA[4]))) if eta4 > 0.0 else 0
+        if s != 0:
+            absA = absA * math.pow(2.0, -s)
+            w1 = w1 * math.pow(2.0, -19.0 * s)
+            norm_a *= math.pow(2.0, -s)
+        w1 = spins(w1, 4)                           # |A|^27
+        s += _ell(max(0.0, float(w1.max())), norm_a, _COEFF[4], 26.0)
+        if s != 0:
+            A, A2 = A * math.pow(2.0, -s), A2 * math.pow(4.0, -s)
+            A4, A6 = A4 * math.pow(16.0, -s), A6 * math.pow(64.0, -s)
+    b = _PADE[m]
+    if m == 3:
+        U = matmul_rows(A, A2) + b[1] * A
+        V = b[2] * A2
+    elif m == 5:
+        T = A4 + b[3] * A2
+        T[eye, eye] += b[1]
+        U = matmul_rows(A, T)
+        V = b[4] * A4 + b[2] * A2
+    elif m == 7:
+        T = A6 + b[5] * A4 + b[3] * A2
+        T[eye, eye] += b[1]
+        V = b[6] * A6 + b[4] * A4 + b[2] * A2
+        U = matmul_rows(A, T)
+    elif m == 9:
+        T = A8 + b[7] * A6 + b[5] * A4 + b[3] * A2
+        V = b[8] * A8 + b[6] * A6 + b[4] * A4 + b[2] * A2
+        T[eye, eye] += b[1]
+        U = matmul_rows(A, T)
+    else:
+        N = b[7] * A6 + b[5] * A4 + b[3] * A2
+        Q = b[12] * A6 + b[10] * A4 + b[8] * A2
+        V = b[6] * A6 + b[4] * A4 + b[2] * A2
+        W = A6 + b[11] * A4 + b[9] * A2
+        N[eye, eye] += b[1]
+        V[eye, eye] += b[0]
+        V = V + matmul_rows(A6, Q)
+        N = N + matmul_rows(A6, W)
+        U = matmul_rows(A, N)
+    if m != 13:
+        V[eye, eye] += b[0]
+    LU, piv = _lu_factor((V - U).T)
+    E = _lu_solve_transposed(LU, piv, U) * 2.0
+    E[eye, eye] += 1.0
+    for _ in range(s):
+        E = matmul_rows(E, E)
+    return E
+
+
 def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
     """The model the engine steps: tm.build_model (the checks, the equations, everything else) with
     A, Bz, Bv, Bf, G, Cy, Dz, Dv, Df, Hy and the mount rows evaluated as the native core evaluates
@@ -431,13 +601,15 @@ class Stepper:
         self.s_out = 0.0
         self.y = None
 
-    def step_matrices(self, h: float) -> Tuple[np.ndarray, np.ndarray]:
-        """(Phi, Gamma) of tm.step_matrices for the current model, cached per h."""
+    def step_matrices(self, h: float, like_core: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+        """(Phi, Gamma) of tm.step_matrices for the current model, cached per h.  like_core: a
+        non-stiff exponential by expm_like_core (the native core's bits; road_front_only pieces)
+        instead of scipy's (10x faster)."""
         key = size_key(h)
         hit = self.disc.get(key)
         if hit is None:
             try:
-                hit = tm.step_matrices(self.model, h)
+                hit = tm.step_matrices(self.model, h, expm_like_core if like_core else None)
             except tm.StepTooLong as exc:
                 raise StepError(str(exc)) from None
             self.disc[key] = hit
@@ -647,7 +819,10 @@ class Stepper:
             if m.nonlinear:
                 x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
-                phi, gamma = self.step_matrices(length)
+                if self.road_front_only:            # the native core's bits (grid_length, expm_like_core)
+                    phi, gamma = self.step_matrices(grid_length(length), like_core=True)
+                else:
+                    phi, gamma = self.step_matrices(length)
                 # summed in the native core's order (sum_rows): x+ = (Phi x) + (Gamma w)
                 x = sum_rows(phi * x) + sum_rows(gamma * np.concatenate((u0, v0, self.f)))
         check_finite(t, x, None)

@@ -1580,6 +1580,12 @@ static void rk4_generic(const TcModel *m, double *x, const double *u0, const dou
     }
 }
 
+/* Stepper.grid_length: a piece's length on the step caches' grid of 1e-12 s (between 1 ns and 1e9 s),
+ * so its matrices do not depend on which length of that key came first into the cache. */
+static double grid_length(double len) {
+    return len >= 1e-9 && len <= 1e9 ? cache_key(len) / TC_CACHE_KEY_SCALE : len;
+}
+
 /* Stepper.step for road_front_only: the step in pieces with straight-line inputs. */
 static int piece_step(TcModel *m, double t, double h, char *err, size_t en) {
     const int n = m->n;
@@ -1603,7 +1609,7 @@ static int piece_step(TcModel *m, double t, double h, char *err, size_t en) {
             if (nsub < 1) return fail(err, en, "the RK4 substep count for h = %g s cannot be found", len);
             rk4_generic(m, x, u0, v0, len, nsub);
         } else {
-            const Disc *dm = step_matrices(m, len, err, en);
+            const Disc *dm = step_matrices(m, grid_length(len), err, en);
             if (!dm) return -1;
             for (int j = 0; j < 4; j++) { w[j] = u0[j]; w[4 + j] = v0[j]; }
             w[8] = m->z[8];
