@@ -37,12 +37,12 @@ Classical RK4 in n_sub = tm.rk4_substeps(model, h, max_substep) substeps of hs =
 on the augmented system X = [u, v, f, x] (na values), X' = Aa X + Ga F(P X), whose u' = v
 makes every stage's road u + v s exact.  F is the mount law per mount j,
 
-    F_j = y (kq_j |y| + kc_j y y) + cn_j d |d|      (y, d: the mount's deflection and its rate,
+    F_j = kq_j y |y| + kc_j (y y y) + cn_j d |d|    (y, d: the mount's deflection and its rate,
                                                      (y5, y6, d5, d6) = P X)
 
-(that order of floating-point operations, everywhere).  Every stage is a linear map of
-Y = [X, F1, F2, F3, F4] (na + 8 values: the stage forces, 2 each), precomputed once per h
-(``RK4Step``): stage k's mount deflections are E_k Y[:na + 2 (k - 1)], and the substep's
+(that order of floating-point operations, everywhere: the generated C's, tc_gen_mount_force).
+Every stage is a linear map of Y = [X, F1, F2, F3, F4] (na + 8 values: the stage forces, 2
+each), precomputed once per h (``RK4Step``): stage k's mount deflections are E_k Y[:na + 2 (k - 1)], and the substep's
 end is X+ = Xn Y.  Per substep: F1 = F(E1 X) (after the first substep: the forces at the end
 of the previous one; in a step's first substep the forces kept from the previous step,
 ``f_at_x``), F2 = F(E2 Y[:na+2]), F3 = F(E3 Y[:na+4]), F4 = F(E4 Y[:na+6]), X = Xn Y.
@@ -61,6 +61,18 @@ The generic path
 only one for ``road_front_only``, where the rear axles see the front road delayed and a step
 is split into pieces with straight-line inputs, road_input.pieces): per piece x+ = Phi x +
 Gamma [u; v; f] or tm.rk4_step.  tests/test_fast_paths.py holds the two to 1e-12.
+
+Equal to the native core (issue 27)
+-----------------------------------
+fmu_src/native/tc_model.c mirrors this engine; on ill-conditioned parameter sets a few ulps of
+difference grow to 1e-9 of an output, so where it decides, this engine computes the same doubles:
+the model's matrices are the generated C's statements (``stepping_model``, truckcab_gen.py, inv(M)
+by ``invert_like_core``); a stiff step (``stiff_step``: ||Aa h||_1 > tm.DD_EXPM_NORM, the
+double-double exponential in both) sums its products in the C's loop order (``sum_rows``,
+``dot_rows``, ``matmul_rows``: a cumulative sum, left to right); road_front_only pieces take
+their length on the caches' grid (``grid_length``), a non-stiff exponential as the C computes it
+(``expm_like_core``), that sum order, and the delays of truckcab_gen.delays.  Elsewhere numpy's
+BLAS and scipy's expm (faster; a few ulps apart, which well-conditioned sets do not amplify).
 
 Caches: ``disc`` (Phi, Gamma per h, least recently used of 256 dropped), ``cache`` (the
 LinearStep / RK4Step / OutputMap per h or s_out, cleared beyond 256 entries),

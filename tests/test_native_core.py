@@ -428,6 +428,10 @@ def test_expm_and_spectral_radius(core):
         e = np.array([float(x) for x in core.one(f"expm {n} {text}").split()[1:]]).reshape(n, n)
         ref = scipy.linalg.expm(a)
         assert np.abs(e - ref).max() <= 1e-12 * np.abs(ref).max(), (n, scale)
+        # the Python engine's twin of tc_expm (road_front_only pieces): the same bits, where scipy's
+        # BLAS/LAPACK round otherwise
+        assert np.array_equal(ts.expm_like_core(a), e), (n, scale)
+        assert n < 5 or not np.array_equal(ref, e)
         if n <= 20:
             r = float(core.one(f"radius {n} {text}").split()[1])
             assert r == pytest.approx(np.abs(np.linalg.eigvals(a)).max(), rel=1e-12)
