@@ -161,15 +161,6 @@ def road(rng, n, h_list, kind, amp):
     return w
 
 
-def augmented(model):
-    """(n + 10, n + 10) Aa of tm.step_matrices: x' = A x + Bz u + Bv v + Bf f, u' = v."""
-    n = model.n_states
-    Aa = np.zeros((n + 10, n + 10))
-    Aa[:n, :n], Aa[:n, n:n + 4], Aa[:n, n + 4:n + 8], Aa[:n, n + 8:] = model.A, model.Bz, model.Bv, model.Bf
-    Aa[n:n + 4, n + 4:n + 8] = np.eye(4)
-    return Aa
-
-
 def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, perturb_a=None):
     """The Stepper as TruckCab.fmu's facade drives it: outputs after initialization, then per
     step: inputs set, the step (fast path, else the generic one), the outputs.  perturb_a: a seed;
@@ -310,12 +301,13 @@ def test_equal_to_the_python_stepper_long_runs(core):
 def exact_run(args, digits=60):
     """The run of python_run(*args) without road_front_only in mpmath at `digits` digits: expm of
     the augmented matrix (mpmath's own Taylor scaling and squaring) and every step and output
-    product, over the same double matrices (tm.build_model's).  An independent reference."""
+    product, over the same double matrices (the ones both engines step, ts.stepping_model's).  An
+    independent reference."""
     mpmath = pytest.importorskip("mpmath")
     sus, fore_aft, front_only, p, _, w0, hs, ws = args
     assert not front_only
-    m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
-    n, Aa = m.n_states, augmented(m)
+    m = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
+    n, Aa = m.n_states, tm.augmented_matrix(m)
     with mpmath.workdps(digits):
         Cy, Dz, Dv, Df = (mpmath.matrix(a.tolist()) for a in (m.Cy, m.Dz, m.Dv, m.Df))
         expm = {}
