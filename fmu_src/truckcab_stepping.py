@@ -116,6 +116,13 @@ def size_key(h: float):
     return round(h * 1e12) if 1e-9 <= h <= 1e9 else h
 
 
+# s: a model whose step of this length is stiff (stiff_step; the largest max_substep) takes its
+# road_front_only pieces' exponentials as the native core computes them (expm_like_core, 10x scipy's
+# cost, a new piece length nearly every variable step); the default parameters are not (||Aa||_1 =
+# 1.5e4 /s), the equality tests' random sets all are (6e4 .. 1e11 /s)
+STIFF_MODEL_STEP = 1e-2
+
+
 def grid_length(h: float) -> float:
     """A road_front_only piece's length h (s) on the caches' grid (size_key / 1e12 between 1 ns and
     1e9 s): its matrices are then those of the grid length, whichever length of that key came into
@@ -589,7 +596,7 @@ class Stepper:
         self.step_data = None         # the LinearStep / RK4Step last used
         self.out_data = None          # the OutputMap last used
         self.f_at_x = None            # F_nl at x (front, rear), kept between RK4 steps
-        self._delays = None           # (model, its stepping_delays)
+        self._delays = None           # (model, its stepping_delays, stiff_model)
 
     @property
     def model(self) -> tm.TruckModel:
@@ -811,10 +818,14 @@ class Stepper:
     # -- the generic step ---------------------------------------------------------
     def delays(self) -> np.ndarray:
         """Road delay of each axle behind the front one, s (4,): stepping_delays, per model."""
+        return self._model_facts()[1]
+
+    def _model_facts(self):
+        """(model, stepping_delays, stiff_model) for the current model, computed once per model."""
         m = self.model
         if self._delays is None or self._delays[0] is not m:
-            self._delays = (m, stepping_delays(m.params))
-        return self._delays[1]
+            self._delays = (m, stepping_delays(m.params), stiff_step(m, STIFF_MODEL_STEP))
+        return self._delays
 
     def step(self, t: float, h: float) -> None:
         """The step from t to t + h, piece by piece (road_front_only) by the exact step or
@@ -832,7 +843,7 @@ class Stepper:
                 x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
                 if self.road_front_only:            # the native core's bits (grid_length, expm_like_core)
-                    phi, gamma = self.step_matrices(grid_length(length), like_core=True)
+                    phi, gamma = self.step_matrices(grid_length(length), like_core=self._model_facts()[2])
                 else:
                     phi, gamma = self.step_matrices(length)
                 # summed in the native core's order (sum_rows): x+ = (Phi x) + (Gamma w)
