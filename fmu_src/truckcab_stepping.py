@@ -117,9 +117,10 @@ def size_key(h: float):
 
 
 # s: a model whose step of this length is stiff (stiff_step; the largest max_substep) takes its
-# road_front_only pieces' exponentials as the native core computes them (expm_like_core, 10x scipy's
-# cost, a new piece length nearly every variable step); the default parameters are not (||Aa||_1 =
-# 1.5e4 /s), the equality tests' random sets all are (6e4 .. 1e11 /s)
+# road_front_only pieces' exponentials as the native core computes them (expm_like_core, 2 ms against
+# scipy's 0.05 ms, a new piece length nearly every variable step) and its pieces' and generic outputs'
+# products in the C's order (sum_rows, +17 us each); the default parameters are not (||Aa||_1 = 1.5e4 /s),
+# the equality tests' random sets nearly all are (6e4 .. 1e11 /s)
 STIFF_MODEL_STEP = 1e-2
 
 
@@ -832,6 +833,7 @@ class Stepper:
         tm.rk4_step.  The owner has checked t and the inputs; raises StepError (nothing
         changed) for a non-finite state."""
         m = self.model
+        stiff = self._model_facts()[2]
         if self.road_front_only:
             self.history.record(self.t, self.u[0], self.v[0])
             parts = pieces(self.t, h, self.delays(), self.history)
@@ -842,12 +844,13 @@ class Stepper:
             if m.nonlinear:
                 x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
+                w = np.concatenate((u0, v0, self.f))
                 if self.road_front_only:            # the native core's bits (grid_length, expm_like_core)
-                    phi, gamma = self.step_matrices(grid_length(length), like_core=self._model_facts()[2])
+                    phi, gamma = self.step_matrices(grid_length(length), like_core=stiff)
                 else:
                     phi, gamma = self.step_matrices(length)
-                # summed in the native core's order (sum_rows): x+ = (Phi x) + (Gamma w)
-                x = sum_rows(phi * x) + sum_rows(gamma * np.concatenate((u0, v0, self.f)))
+                # a stiff model: summed in the native core's order (sum_rows), x+ = (Phi x) + (Gamma w)
+                x = sum_rows(phi * x) + sum_rows(gamma * w) if stiff else phi @ x + gamma @ w
         check_finite(t, x, None)
         old = self.x.copy(), self.t, self.s_out
         self.put_state(x)
@@ -913,8 +916,10 @@ class Stepper:
             return [math.nan] * len(tm.OUTPUTS)
         z, v = self.road_now()
         m = self.model
-        # tm.TruckModel.outputs, summed in the native core's order (tc_model.c's model_outputs):
-        # a mount force is a difference of large terms, and BLAS's order moved it by 1e-9 of its peak
+        if not self._model_facts()[2]:
+            return m.outputs(self.x, z, v, self.f).tolist()
+        # a stiff model: tm.TruckModel.outputs summed in the native core's order (tc_model.c's
+        # model_outputs): a mount force is a difference of large terms, BLAS's order moved it by 1e-9
         y = sum_rows(m.Cy * self.x) + sum_rows(m.Dz * z) + sum_rows(m.Dv * v) + sum_rows(m.Df * self.f)
         if m.nonlinear:
             y = y + m.Hy @ m.nonlinear_force(self.x)
