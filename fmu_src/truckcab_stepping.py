@@ -317,7 +317,7 @@ def matmul_rows(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 def dot_rows(A: np.ndarray, w: np.ndarray) -> np.ndarray:
     """A @ w summed as sum_rows sums it."""
-    return np.cumsum(A * w, axis=1)[:, -1]
+    return sum_rows(A * w)
 
 
 def stiff_step(m: tm.TruckModel, h: float) -> bool:
@@ -850,7 +850,7 @@ class Stepper:
                 else:
                     phi, gamma = self.step_matrices(length)
                 # a stiff model: summed in the native core's order (sum_rows), x+ = (Phi x) + (Gamma w)
-                x = sum_rows(phi * x) + sum_rows(gamma * w) if stiff else phi @ x + gamma @ w
+                x = dot_rows(phi, x) + dot_rows(gamma, w) if stiff else phi @ x + gamma @ w
         check_finite(t, x, None)
         old = self.x.copy(), self.t, self.s_out
         self.put_state(x)
@@ -920,7 +920,7 @@ class Stepper:
             return m.outputs(self.x, z, v, self.f).tolist()
         # a stiff model: tm.TruckModel.outputs summed in the native core's order (tc_model.c's
         # model_outputs): a mount force is a difference of large terms, BLAS's order moved it by 1e-9
-        y = sum_rows(m.Cy * self.x) + sum_rows(m.Dz * z) + sum_rows(m.Dv * v) + sum_rows(m.Df * self.f)
+        y = dot_rows(m.Cy, self.x) + dot_rows(m.Dz, z) + dot_rows(m.Dv, v) + dot_rows(m.Df, self.f)
         if m.nonlinear:
             y = y + m.Hy @ m.nonlinear_force(self.x)
         return y.tolist()
