@@ -693,14 +693,8 @@ def damped_modes(model: TruckModel) -> List[Mode]:
 # ---------------------------------------------------------------------------
 
 
-def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Exact discretization over a step h for inputs linear in time.
-
-    Over [t, t+h] the road is u(t+s) = u0 + v0 s with rate v0 and the
-    actuator force f0 is held.  Returns Phi (n, n) and Gamma (n, 10) with
-    x(t+h) = Phi x(t) + Gamma [u0; v0; f0].  One matrix exponential of the
-    augmented autonomous system [x, u, v, f].
-    """
+def augmented_matrix(model: TruckModel) -> np.ndarray:
+    """Aa (n + 10, n + 10) of the autonomous system [x, u, v, f]: x' = A x + Bz u + Bv v + Bf f, u' = v."""
     n = model.n_states
     na = n + 2 * N_ROAD + N_ACT
     Aa = np.zeros((na, na))
@@ -709,14 +703,36 @@ def step_matrices(model: TruckModel, h: float) -> Tuple[np.ndarray, np.ndarray]:
     Aa[:n, n + N_ROAD:n + 2 * N_ROAD] = model.Bv
     Aa[:n, n + 2 * N_ROAD:] = model.Bf
     Aa[n:n + N_ROAD, n + N_ROAD:n + 2 * N_ROAD] = np.eye(N_ROAD)   # u' = v
-    Ah = Aa * h
-    norm = np.abs(Ah).sum(axis=0).max()
+    return Aa
+
+
+def step_norm(Ah: np.ndarray) -> float:
+    """||Aa h||_1 of the augmented matrix Aa h (largest column sum): above DD_EXPM_NORM the step is
+    stiff (its exponential double-double, and the Python engine sums its products in the native
+    core's order, truckcab_stepping.sum_rows)."""
+    return float(np.abs(Ah).sum(axis=0).max())
+
+
+def step_matrices(model: TruckModel, h: float, expm=None) -> Tuple[np.ndarray, np.ndarray]:
+    """Exact discretization over a step h for inputs linear in time.
+
+    Over [t, t+h] the road is u(t+s) = u0 + v0 s with rate v0 and the
+    actuator force f0 is held.  Returns Phi (n, n) and Gamma (n, 10) with
+    x(t+h) = Phi x(t) + Gamma [u0; v0; f0].  One matrix exponential of the
+    augmented autonomous system [x, u, v, f]: double-double when stiff, else ``expm``
+    (a function of the matrix; None: scipy.linalg.expm).
+    """
+    n = model.n_states
+    Ah = augmented_matrix(model) * h
+    norm = step_norm(Ah)
     if norm > MAX_EXPM_NORM:
         raise StepTooLong(f"the step h = {h!r} s is too long for these parameters: |Aa h|_1 = {norm:.3g} > "
                           f"{MAX_EXPM_NORM:g}, where its exponential cannot be computed to double precision; "
                           f"use steps <= {h * MAX_EXPM_NORM / norm:.3g} s")
     if norm > DD_EXPM_NORM:
         E = expm_double_double(Ah)
+    elif expm is not None:
+        E = expm(Ah)
     else:
         import scipy.linalg              # here, not at module import: the FMU's startup (issue 18)
         E = scipy.linalg.expm(Ah)

@@ -37,12 +37,12 @@ Classical RK4 in n_sub = tm.rk4_substeps(model, h, max_substep) substeps of hs =
 on the augmented system X = [u, v, f, x] (na values), X' = Aa X + Ga F(P X), whose u' = v
 makes every stage's road u + v s exact.  F is the mount law per mount j,
 
-    F_j = y (kq_j |y| + kc_j y y) + cn_j d |d|      (y, d: the mount's deflection and its rate,
+    F_j = kq_j y |y| + kc_j (y y y) + cn_j d |d|    (y, d: the mount's deflection and its rate,
                                                      (y5, y6, d5, d6) = P X)
 
-(that order of floating-point operations, everywhere).  Every stage is a linear map of
-Y = [X, F1, F2, F3, F4] (na + 8 values: the stage forces, 2 each), precomputed once per h
-(``RK4Step``): stage k's mount deflections are E_k Y[:na + 2 (k - 1)], and the substep's
+(that order of floating-point operations, everywhere: the generated C's, tc_gen_mount_force).
+Every stage is a linear map of Y = [X, F1, F2, F3, F4] (na + 8 values: the stage forces, 2
+each), precomputed once per h (``RK4Step``): stage k's mount deflections are E_k Y[:na + 2 (k - 1)], and the substep's
 end is X+ = Xn Y.  Per substep: F1 = F(E1 X) (after the first substep: the forces at the end
 of the previous one; in a step's first substep the forces kept from the previous step,
 ``f_at_x``), F2 = F(E2 Y[:na+2]), F3 = F(E3 Y[:na+4]), F4 = F(E4 Y[:na+6]), X = Xn Y.
@@ -62,6 +62,18 @@ only one for ``road_front_only``, where the rear axles see the front road delaye
 is split into pieces with straight-line inputs, road_input.pieces): per piece x+ = Phi x +
 Gamma [u; v; f] or tm.rk4_step.  tests/test_fast_paths.py holds the two to 1e-12.
 
+Equal to the native core (issue 27)
+-----------------------------------
+fmu_src/native/tc_model.c mirrors this engine; on ill-conditioned parameter sets a few ulps of
+difference grow to 1e-9 of an output, so where it decides, this engine computes the same doubles:
+the model's matrices are the generated C's statements (``stepping_model``, truckcab_gen.py, inv(M)
+by ``invert_like_core``); a stiff step (``stiff_step``: ||Aa h||_1 > tm.DD_EXPM_NORM, the
+double-double exponential in both) sums its products in the C's loop order (``sum_rows``,
+``dot_rows``, ``matmul_rows``: a cumulative sum, left to right); road_front_only pieces take
+their length on the caches' grid (``grid_length``), a non-stiff exponential as the C computes it
+(``expm_like_core``), that sum order, and the delays of truckcab_gen.delays.  Elsewhere numpy's
+BLAS and scipy's expm (faster; a few ulps apart, which well-conditioned sets do not amplify).
+
 Caches: ``disc`` (Phi, Gamma per h, least recently used of 256 dropped), ``cache`` (the
 LinearStep / RK4Step / OutputMap per h or s_out, cleared beyond 256 entries),
 ``step_data`` / ``out_data`` (the ones last used).  ``clear_caches`` drops the step and
@@ -72,15 +84,17 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
 try:                                 # the harness and the tests: fmu_src.truckcab_stepping
+    from . import truckcab_gen as gen
     from . import truckcab_model as tm
     from .road_input import FrontHistory, pieces
 except ImportError:                  # TruckCab.fmu: flat in resources/, siblings by bare name
+    import truckcab_gen as gen
     import truckcab_model as tm
     from road_input import FrontHistory, pieces
 
@@ -100,6 +114,22 @@ def size_key(h: float):
     1e9 s; outside that range h itself (round(h * 1e12) would overflow for a huge h and merge every
     tiny one into 0)."""
     return round(h * 1e12) if 1e-9 <= h <= 1e9 else h
+
+
+# s: a model whose step of this length is stiff (stiff_step; the largest max_substep) takes its
+# road_front_only pieces' exponentials as the native core computes them (expm_like_core, 2 ms against
+# scipy's 0.05 ms, a new piece length nearly every variable step) and its pieces' and generic outputs'
+# products in the C's order (sum_rows, +17 us each); the default parameters are not (||Aa||_1 = 1.5e4 /s),
+# the equality tests' random sets nearly all are (6e4 .. 1e11 /s)
+STIFF_MODEL_STEP = 1e-2
+
+
+def grid_length(h: float) -> float:
+    """A road_front_only piece's length h (s) on the caches' grid (size_key / 1e12 between 1 ns and
+    1e9 s): its matrices are then those of the grid length, whichever length of that key came into
+    the cache first (up to 5e-13 s off h; the engines' caches differ in size, and a stiff set moved
+    by 5e-9 when one engine recomputed a key for another length).  tc_model.c's grid_length."""
+    return size_key(h) / 1e12 if 1e-9 <= h <= 1e9 else h
 
 
 def check_finite(t: float, x, y) -> None:
@@ -146,7 +176,7 @@ def mount_law(p) -> Law:
 @dataclass
 class LinearStep:
     """The exact step over h for linear mounts: buf = S w, x+ = buf[:n], y+ = buf[n:]."""
-    __slots__ = ("h", "n", "x_slot", "S", "w", "buf", "x_new")
+    __slots__ = ("h", "n", "x_slot", "S", "w", "buf", "x_new", "ordered")
     h: float
     n: int                   # states
     x_slot: slice            # x in z: N_IN:na
@@ -154,13 +184,14 @@ class LinearStep:
     w: np.ndarray            # view z[:na]: [u, v, f, x]
     buf: np.ndarray          # (n + n_out,) the product
     x_new: np.ndarray        # view buf[:n]
+    ordered: bool            # a stiff step: S and S w summed in the native core's order (sum_rows)
 
 
 @dataclass
 class RK4Step:
     """RK4 over h for nonlinear mounts, every stage a precomputed linear map of Y (module doc)."""
     __slots__ = ("h", "n", "x_slot", "n_sub", "na", "Y", "X_end", "E1", "stages", "Xn", "law", "C", "zv",
-                 "x_new")
+                 "x_new", "ordered")
     h: float
     n: int                   # states
     x_slot: slice            # x in z: N_IN:na
@@ -175,6 +206,7 @@ class RK4Step:
     C: np.ndarray            # (n_out, na + 2) outputs after the step over [u, v, f, x, F_nl]
     zv: np.ndarray           # view z[:na + 2]
     x_new: np.ndarray        # (n,) x after the step
+    ordered: bool            # a stiff step: the maps and the substeps' products in the native core's order
 
 
 @dataclass
@@ -210,6 +242,274 @@ def _mount_root(kq: float, kc: float, s: float, f0: float) -> float:
         else:
             hi = mid
     return mid
+
+
+def invert_like_core(M: List[float], n: int) -> List[float]:
+    """inv(M) for M (n x n, a flat row-major list) as fmu_src/native/tc_model.c's ``invert`` computes
+    it, operation by operation with Python floats (same bits): LU with partial pivoting (the first
+    largest |pivot|), then the forward and back substitutions on the identity's columns, row-wise.
+    Written by hand: numpy's inv (LAPACK, blocked) rounds otherwise.  Raises ZeroDivisionError
+    for a singular M."""
+    a = list(M)
+    piv = []
+    for k in range(n):                              # lu_factor
+        p, best = k, abs(a[k * n + k])
+        for i in range(k + 1, n):
+            if abs(a[i * n + k]) > best:
+                best, p = abs(a[i * n + k]), i
+        piv.append(p)
+        if best == 0.0 or not math.isfinite(best):
+            raise ZeroDivisionError("the mass matrix is singular")
+        if p != k:
+            a[k * n:k * n + n], a[p * n:p * n + n] = a[p * n:p * n + n], a[k * n:k * n + n]
+        for i in range(k + 1, n):
+            a[i * n + k] /= a[k * n + k]
+            lv = a[i * n + k]
+            if lv != 0.0:
+                for j in range(k + 1, n):
+                    a[i * n + j] -= lv * a[k * n + j]
+    b = [1.0 if i == j else 0.0 for i in range(n) for j in range(n)]
+    for k in range(n):                              # lu_solve: the row swaps
+        if piv[k] != k:
+            q = piv[k]
+            b[k * n:k * n + n], b[q * n:q * n + n] = b[q * n:q * n + n], b[k * n:k * n + n]
+    for i in range(n):                              # L (unit lower) forward
+        for k in range(i):
+            lv = a[i * n + k]
+            if lv != 0.0:
+                for j in range(n):
+                    b[i * n + j] -= lv * b[k * n + j]
+    for i in range(n - 1, -1, -1):                  # U backward
+        for k in range(i + 1, n):
+            uv = a[i * n + k]
+            if uv != 0.0:
+                for j in range(n):
+                    b[i * n + j] -= uv * b[k * n + j]
+        for j in range(n):
+            b[i * n + j] /= a[i * n + i]
+    return b
+
+
+def _param_list(params) -> List[float]:
+    """The parameters in tm.PARAMS order, the native core's p[]."""
+    return [float(params[q.name]) for q in tm.PARAMS]
+
+
+def stepping_delays(params) -> np.ndarray:
+    """tm.axle_delays as the native core evaluates it (truckcab_gen.delays: 1/speed times the
+    positions, summed in sympy's order), s (4,): both engines then cut a road_front_only step at
+    the same times and read the same road."""
+    return np.array(gen.delays(_param_list({**tm.DEFAULTS, **params})))
+
+
+def sum_rows(P: np.ndarray) -> np.ndarray:
+    """Each row of P summed left to right (a (rows,) array): the order of tc_model.c's loops
+    (`a += P[i][j]` for j = 0, 1, ...; no fused multiply-add).  With P = Phi * x this is Phi @ x
+    rounded as the native core rounds it; BLAS sums in its own blocked order, and an
+    ill-conditioned road_front_only run amplifies the difference of a few ulps to 1e-9."""
+    return np.cumsum(P, axis=1)[:, -1]
+
+
+def matmul_rows(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B with each entry summed over k = 0, 1, ... as tc_model.c's matmul sums it (sum_rows)."""
+    return np.cumsum(A[:, :, None] * B[None, :, :], axis=1)[:, -1, :]
+
+
+def dot_rows(A: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """A @ w summed as sum_rows sums it."""
+    return sum_rows(A * w)
+
+
+def stiff_step(m: tm.TruckModel, h: float) -> bool:
+    """||Aa h||_1 > tm.DD_EXPM_NORM: as ill-conditioned as a step gets (both engines take the
+    double-double exponential there).  The Python engine then sums the step's products in the
+    native core's order (sum_rows, matmul_rows: a few numpy calls more per step), so the engines
+    stay equal to 1e-9; elsewhere numpy's BLAS (faster; the Pade exponentials differ by ulps anyway)."""
+    return tm.step_norm(tm.augmented_matrix(m) * h) > tm.DD_EXPM_NORM
+
+
+def _norm1(A: np.ndarray) -> float:
+    """tc_model.c's norm1: the largest column sum of |A|, each summed down the rows."""
+    return max(0.0, float(np.cumsum(np.abs(A), axis=0)[-1].max()))
+
+
+def _spin(absA: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """tc_model.c's spin: |A|^T w, each entry summed over the rows in order."""
+    return np.cumsum(absA * w[:, None], axis=0)[-1]
+
+
+def _ell(temp: float, norm_a: float, coeff: float, div: float) -> int:
+    """tc_model.c's ell: max(0, ceil(log2(temp / normA / coeff) / div)), 0 when not finite (libm's log2)."""
+    q = temp / norm_a / coeff
+    if not (0.0 < q < math.inf):
+        return 0
+    v = math.ceil(math.log2(q) / div)
+    return min(v, 1000000) if v > 0 else 0
+
+
+def _lu_factor(A: np.ndarray) -> Tuple[np.ndarray, List[int]]:
+    """tc_model.c's lu_factor (partial pivoting, the first largest |pivot|), rank-1 updates rounded
+    as its loops round them; raises ZeroDivisionError when singular."""
+    a = A.copy()
+    n = a.shape[0]
+    piv = []
+    for k in range(n):
+        p = k + int(np.argmax(np.abs(a[k:, k])))
+        best = abs(a[p, k])
+        if best == 0.0 or not math.isfinite(best):
+            raise ZeroDivisionError("singular matrix")
+        piv.append(p)
+        if p != k:
+            a[[k, p]] = a[[p, k]]
+        a[k + 1:, k] /= a[k, k]
+        a[k + 1:, k + 1:] -= a[k + 1:, k, None] * a[k, k + 1:]
+    return a, piv
+
+
+def _lu_solve_transposed(LU: np.ndarray, piv: List[int], B: np.ndarray) -> np.ndarray:
+    """tc_model.c's lu_solve_transposed: T^T X = B for T = P L U, each row's updates summed in its
+    loop order (x - y is x + (-y) exactly, so a cumulative sum of the negated terms)."""
+    b = B.copy()
+    n = LU.shape[0]
+    for i in range(n):                              # U^T (lower) forward
+        if i:
+            b[i] = np.cumsum(np.vstack((b[i], -(LU[:i, i, None] * b[:i]))), axis=0)[-1]
+        b[i] /= LU[i, i]
+    for i in range(n - 2, -1, -1):                  # L^T (unit upper) backward
+        b[i] = np.cumsum(np.vstack((b[i], -(LU[i + 1:, i, None] * b[i + 1:]))), axis=0)[-1]
+    for k in range(n - 1, -1, -1):                  # X = P z: the swaps in reverse
+        if piv[k] != k:
+            b[[k, piv[k]]] = b[[piv[k], k]]
+    return b
+
+
+_THETA = (1.495585217958292e-002, 2.539398330063230e-001, 9.504178996162932e-001, 2.097847961257068e+000,
+          4.250000000000000e+000)
+_COEFF = (1.1191048088221578e-11, 1.1167770708198077e-06, 4.9826124310493469e-01, 6.5662862500000000e+05,
+          1.2573361865339437e+19)
+_PADE = {3: (120.0, 60.0, 12.0), 5: (30240.0, 15120.0, 3360.0, 420.0, 30.0),
+         7: (17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0),
+         9: (17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0, 2162160.0, 110880.0, 3960.0, 90.0),
+         13: (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0, 129060195264000.0,
+              10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0)}
+
+
+def expm_like_core(A0: np.ndarray) -> np.ndarray:
+    """exp(A0) as fmu_src/native/tc_model.c's tc_expm computes it, operation by operation (the same
+    bits): scipy.linalg.expm's algorithm (Higham 2005 with Al-Mohy & Higham 2009: the Pade degree and
+    scaling from exact 1-norms of powers), with every product summed in the C's loop order
+    (matmul_rows) and the solve as the C's LU.  scipy computes the same approximant through BLAS
+    and LAPACK, a few ulps apart, and ill-conditioned road_front_only runs amplified those to 2.5e-9.
+    Written by hand for that reason; 1-3 ms at 30 x 30 (scipy: 0.2 ms), once per step size."""
+    n = A0.shape[0]
+    eye = np.arange(n)
+    absA = np.abs(A0)
+    w1 = _spin(absA, np.ones(n))
+    norm_a = max(0.0, float(w1.max()))
+    A, A2 = A0, matmul_rows(A0, A0)
+    A4 = matmul_rows(A2, A2)
+    A6 = matmul_rows(A2, A4)
+    d4, d6 = math.pow(_norm1(A4), 0.25), math.pow(_norm1(A6), 1.0 / 6.0)
+    eta0 = max(d4, d6)
+    m, s = 13, 0
+
+    def spins(w, k):
+        for _ in range(2 * k):
+            w = _spin(absA, w)
+        return w
+    if norm_a == 0.0:
+        m = 3
+    else:
+        w1 = spins(w1, 3)                           # |A|^7
+        if eta0 < _THETA[0] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[0], 6) == 0:
+            m = 3
+        else:
+            w1 = spins(w1, 2)                       # |A|^11
+            if eta0 < _THETA[1] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[1], 10) == 0:
+                m = 5
+    if m == 13:
+        A8 = matmul_rows(A4, A4)
+        d8 = math.pow(_norm1(A8), 0.125)
+        eta2 = max(d6, d8)
+        w1 = spins(w1, 2)                           # |A|^15
+        if eta2 < _THETA[2] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[2], 14) == 0:
+            m = 7
+        else:
+            w1 = spins(w1, 2)                       # |A|^19
+            if eta2 < _THETA[3] and _ell(max(0.0, float(w1.max())), norm_a, _COEFF[3], 18) == 0:
+                m = 9
+    if m == 13:
+        d10 = math.pow(_norm1(matmul_rows(A6, A4)), 0.1)
+        eta4 = min(eta2, max(d8, d10))
+        s = max(0, math.ceil(math.log2(eta4 / _THETA[4]))) if eta4 > 0.0 else 0
+        if s != 0:
+            absA = absA * math.pow(2.0, -s)
+            w1 = w1 * math.pow(2.0, -19.0 * s)
+            norm_a *= math.pow(2.0, -s)
+        w1 = spins(w1, 4)                           # |A|^27
+        s += _ell(max(0.0, float(w1.max())), norm_a, _COEFF[4], 26.0)
+        if s != 0:
+            A, A2 = A * math.pow(2.0, -s), A2 * math.pow(4.0, -s)
+            A4, A6 = A4 * math.pow(16.0, -s), A6 * math.pow(64.0, -s)
+    b = _PADE[m]
+    if m == 3:
+        U = matmul_rows(A, A2) + b[1] * A
+        V = b[2] * A2
+    elif m == 5:
+        T = A4 + b[3] * A2
+        T[eye, eye] += b[1]
+        U = matmul_rows(A, T)
+        V = b[4] * A4 + b[2] * A2
+    elif m == 7:
+        T = A6 + b[5] * A4 + b[3] * A2
+        T[eye, eye] += b[1]
+        V = b[6] * A6 + b[4] * A4 + b[2] * A2
+        U = matmul_rows(A, T)
+    elif m == 9:
+        T = A8 + b[7] * A6 + b[5] * A4 + b[3] * A2
+        V = b[8] * A8 + b[6] * A6 + b[4] * A4 + b[2] * A2
+        T[eye, eye] += b[1]
+        U = matmul_rows(A, T)
+    else:
+        N = b[7] * A6 + b[5] * A4 + b[3] * A2
+        Q = b[12] * A6 + b[10] * A4 + b[8] * A2
+        V = b[6] * A6 + b[4] * A4 + b[2] * A2
+        W = A6 + b[11] * A4 + b[9] * A2
+        N[eye, eye] += b[1]
+        V[eye, eye] += b[0]
+        V = V + matmul_rows(A6, Q)
+        N = N + matmul_rows(A6, W)
+        U = matmul_rows(A, N)
+    if m != 13:
+        V[eye, eye] += b[0]
+    LU, piv = _lu_factor((V - U).T)
+    E = _lu_solve_transposed(LU, piv, U) * 2.0
+    E[eye, eye] += 1.0
+    for _ in range(s):
+        E = matmul_rows(E, E)
+    return E
+
+
+def stepping_model(params, suspension: str = "conventional") -> tm.TruckModel:
+    """The model the engine steps: tm.build_model (the checks, the equations, everything else) with
+    A, Bz, Bv, Bf, G, Cy, Dz, Dv, Df, Hy and the mount rows evaluated as the native core evaluates
+    them (truckcab_gen.py: the generated C's statements in Python, inv(M) by invert_like_core), so
+    the two engines step the same doubles.  They equal build_model's to rounding (a few ulps);
+    ill-conditioned sets amplify those ulps (issue 27)."""
+    m = tm.build_model(params, suspension)
+    p = _param_list(m.params)
+    fa = tm.STRUCTURES["cab_fore_aft"].index(tm.structure(m.params))
+    try:
+        n, f = gen.matrices(gen.SUSPENSIONS.index(suspension), fa, p, invert_like_core(gen.mass(fa, p), tm.N_Q))
+    except (ZeroDivisionError, OverflowError):
+        return m                     # a degenerate set the C fills with inf/NaN: build_model's own then
+    assert n == m.n_states
+    mats = {}
+    for name, _ in gen.FIELDS:                  # build_model's shapes; rows over the state have stride NX_MAX
+        rows, cols = getattr(m, name).shape
+        stride = gen.NX_MAX if name in ("A", "Cy") else cols
+        mats[name] = np.array(f[name], float).reshape(-1, stride)[:rows, :cols]
+    return replace(m, **mats)
 
 
 def static_equilibrium(m: tm.TruckModel, load: np.ndarray) -> Tuple[np.ndarray, float]:
@@ -297,6 +597,7 @@ class Stepper:
         self.step_data = None         # the LinearStep / RK4Step last used
         self.out_data = None          # the OutputMap last used
         self.f_at_x = None            # F_nl at x (front, rear), kept between RK4 steps
+        self._delays = None           # (model, its stepping_delays, stiff_model)
 
     @property
     def model(self) -> tm.TruckModel:
@@ -320,13 +621,15 @@ class Stepper:
         self.s_out = 0.0
         self.y = None
 
-    def step_matrices(self, h: float) -> Tuple[np.ndarray, np.ndarray]:
-        """(Phi, Gamma) of tm.step_matrices for the current model, cached per h."""
+    def step_matrices(self, h: float, like_core: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+        """(Phi, Gamma) of tm.step_matrices for the current model, cached per h.  like_core: a
+        non-stiff exponential by expm_like_core (the native core's bits; road_front_only pieces)
+        instead of scipy's (10x faster)."""
         key = size_key(h)
         hit = self.disc.get(key)
         if hit is None:
             try:
-                hit = tm.step_matrices(self.model, h)
+                hit = tm.step_matrices(self.model, h, expm_like_core if like_core else None)
             except tm.StepTooLong as exc:
                 raise StepError(str(exc)) from None
             self.disc[key] = hit
@@ -389,7 +692,10 @@ class Stepper:
         linear = type(d) is LinearStep
         if linear:
             # [x+; y+] = S [u, v, f, x]: the step and the outputs at its end in one product
-            d.S.dot(d.w, out=d.buf)
+            if d.ordered:
+                d.buf[:] = dot_rows(d.S, d.w)
+            else:
+                d.S.dot(d.w, out=d.buf)
             vals = d.buf.tolist()
             y = vals[d.n:]
         else:
@@ -439,9 +745,11 @@ class Stepper:
             # outputs at the end of the step: y = Cw w + Cx x+ with x+ = M z, so y = (Cw [I 0] + Cx M) z
             C = output_matrix(m, h)
             Cw = np.hstack((C[:, :N_IN], np.zeros((C.shape[0], n))))
-            S = np.vstack((M, Cw + C[:, N_IN:] @ M))
+            ordered = stiff_step(m, h)          # the native core's order (stiff_step)
+            CM = matmul_rows(C[:, N_IN:], M) if ordered else C[:, N_IN:] @ M
+            S = np.vstack((M, Cw + CM))
             buf = np.empty(S.shape[0])
-            return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n])
+            return LinearStep(h=h, n=n, x_slot=xs, S=S, w=self.z[:na], buf=buf, x_new=buf[:n], ordered=ordered)
         # RK4 on X = [u, v, f, x], X' = Aa X + Ga F(P X); the stages as maps of Y (module doc)
         nsub = tm.rk4_substeps(m, h, self.max_substep)
         hs = h / nsub
@@ -459,59 +767,73 @@ class Stepper:
             e[:, na + 2 * i:na + 2 * i + 2] = np.eye(2)
             return e
 
-        K1 = Aa @ X + Ga @ F(0)
+        ordered = stiff_step(m, h)
+        mm = matmul_rows if ordered else np.matmul
+        K1 = mm(Aa, X) + Ga @ F(0)
         X2 = X + 0.5 * hs * K1
-        K2 = Aa @ X2 + Ga @ F(1)
+        K2 = mm(Aa, X2) + Ga @ F(1)
         X3 = X + 0.5 * hs * K2
-        K3 = Aa @ X3 + Ga @ F(2)
+        K3 = mm(Aa, X3) + Ga @ F(2)
         X4 = X + hs * K3
-        K4 = Aa @ X4 + Ga @ F(3)
+        K4 = mm(Aa, X4) + Ga @ F(3)
         Xn = X + hs / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
         Y = np.zeros(ny)
-        stages = [((P @ X2)[:, :na + 2].copy(), Y[:na + 2]), ((P @ X3)[:, :na + 4].copy(), Y[:na + 4]),
-                  ((P @ X4)[:, :na + 6].copy(), Y[:na + 6])]
+        stages = [(mm(P, X2)[:, :na + 2].copy(), Y[:na + 2]), (mm(P, X3)[:, :na + 4].copy(), Y[:na + 4]),
+                  (mm(P, X4)[:, :na + 6].copy(), Y[:na + 6])]
         C = np.hstack((output_matrix(m, h), m.Hy))    # outputs after the step, over [u, v, f, x, F(x)]
         return RK4Step(h=h, n=n, x_slot=xs, n_sub=nsub, na=na, Y=Y, X_end=np.empty(na), E1=P.copy(),
                        stages=stages, Xn=Xn, law=mount_law(m.params), C=C, zv=self.z[:na + 2],
-                       x_new=np.empty(n))
+                       x_new=np.empty(n), ordered=ordered)
 
     def _rk4(self, d: RK4Step) -> Tuple[float, float]:
         """d.n_sub RK4 substeps from z into d.x_new; returns the mount forces (F5, F6) there."""
         na, w, tmp, E1, Xn = d.na, d.Y, d.X_end, d.E1, d.Xn
         kq5, kq6, kc5, kc6, cn5, cn6 = d.law
-        stages = d.stages
+        stages, ordered = d.stages, d.ordered
+        dot = dot_rows if ordered else np.dot
         w[:na] = self.z[:na]
         f1 = self.f_at_x                            # the forces at the current x, from the last step
         for _ in range(d.n_sub):
             if f1 is None:
-                y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-                f1 = (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                      y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+                y5, y6, d5, d6 = dot(E1, w[:na]).tolist()
+                f1 = (kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5),
+                      kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6))
             w[na], w[na + 1] = f1
             f1 = None
             i = na + 2
             for E, wv in stages:                    # stage deflections/rates -> stage forces
-                y5, y6, d5, d6 = E.dot(wv).tolist()
-                w[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-                w[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+                y5, y6, d5, d6 = dot(E, wv).tolist()
+                w[i] = kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5)
+                w[i + 1] = kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6)
                 i += 2
-            Xn.dot(w, out=tmp)
+            if ordered:
+                tmp[:] = dot_rows(Xn, w)
+            else:
+                Xn.dot(w, out=tmp)
             w[:na] = tmp
         d.x_new[:] = w[N_IN:na]
         y5, y6, d5, d6 = E1.dot(w[:na]).tolist()
-        return (y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5),
-                y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6))
+        return (kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5),
+                kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6))
 
     # -- the generic step ---------------------------------------------------------
     def delays(self) -> np.ndarray:
-        """Road delay of each axle behind the front one, s (4,)."""
-        return tm.axle_delays(self.model.params)
+        """Road delay of each axle behind the front one, s (4,): stepping_delays, per model."""
+        return self._model_facts()[1]
+
+    def _model_facts(self):
+        """(model, stepping_delays, stiff_model) for the current model, computed once per model."""
+        m = self.model
+        if self._delays is None or self._delays[0] is not m:
+            self._delays = (m, stepping_delays(m.params), stiff_step(m, STIFF_MODEL_STEP))
+        return self._delays
 
     def step(self, t: float, h: float) -> None:
         """The step from t to t + h, piece by piece (road_front_only) by the exact step or
         tm.rk4_step.  The owner has checked t and the inputs; raises StepError (nothing
         changed) for a non-finite state."""
         m = self.model
+        stiff = self._model_facts()[2]
         if self.road_front_only:
             self.history.record(self.t, self.u[0], self.v[0])
             parts = pieces(self.t, h, self.delays(), self.history)
@@ -522,8 +844,13 @@ class Stepper:
             if m.nonlinear:
                 x = tm.rk4_step(m, x, u0, v0, self.f, length, tm.rk4_substeps(m, length, self.max_substep))
             else:
-                phi, gamma = self.step_matrices(length)
-                x = phi @ x + gamma @ np.concatenate((u0, v0, self.f))
+                w = np.concatenate((u0, v0, self.f))
+                if self.road_front_only:            # the native core's bits (grid_length, expm_like_core)
+                    phi, gamma = self.step_matrices(grid_length(length), like_core=stiff)
+                else:
+                    phi, gamma = self.step_matrices(length)
+                # a stiff model: summed in the native core's order (sum_rows), x+ = (Phi x) + (Gamma w)
+                x = dot_rows(phi, x) + dot_rows(gamma, w) if stiff else phi @ x + gamma @ w
         check_finite(t, x, None)
         old = self.x.copy(), self.t, self.s_out
         self.put_state(x)
@@ -556,8 +883,8 @@ class Stepper:
             kq5, kq6, kc5, kc6, cn5, cn6 = law
             i = o.na
             y5, y6, d5, d6 = o.P.dot(o.w[:i]).tolist()
-            self.z[i] = y5 * (kq5 * abs(y5) + kc5 * y5 * y5) + cn5 * d5 * abs(d5)
-            self.z[i + 1] = y6 * (kq6 * abs(y6) + kc6 * y6 * y6) + cn6 * d6 * abs(d6)
+            self.z[i] = kq5 * y5 * abs(y5) + kc5 * (y5 * y5 * y5) + cn5 * d5 * abs(d5)
+            self.z[i + 1] = kq6 * y6 * abs(y6) + kc6 * (y6 * y6 * y6) + cn6 * d6 * abs(d6)
         return o.C.dot(o.w).tolist()
 
     def _build_outputs(self, s_out: float) -> OutputMap:
@@ -588,4 +915,12 @@ class Stepper:
         if self.x is None:
             return [math.nan] * len(tm.OUTPUTS)
         z, v = self.road_now()
-        return self.model.outputs(self.x, z, v, self.f).tolist()
+        m = self.model
+        if not self._model_facts()[2]:
+            return m.outputs(self.x, z, v, self.f).tolist()
+        # a stiff model: tm.TruckModel.outputs summed in the native core's order (tc_model.c's
+        # model_outputs): a mount force is a difference of large terms, BLAS's order moved it by 1e-9
+        y = dot_rows(m.Cy, self.x) + dot_rows(m.Dz, z) + dot_rows(m.Dv, v) + dot_rows(m.Df, self.f)
+        if m.nonlinear:
+            y = y + m.Hy @ m.nonlinear_force(self.x)
+        return y.tolist()

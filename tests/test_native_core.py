@@ -39,8 +39,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is need
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
     exe = tmp_path_factory.mktemp("native") / "native_core_driver"
-    # -O1: the generated model code is long and runs once per parameter set
-    subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
+    # -O1: the generated model code is long and runs once per parameter set; -ffp-contract=off as
+    # the FMU's build: no fused multiply-add, every product rounded as in Python
+    subprocess.run(["gcc", "-std=c99", "-O1", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-I{NATIVE}",
                     str(DRIVER), *map(str, SOURCES), "-lm", "-o", str(exe)], check=True)
     return exe
 
@@ -160,22 +161,14 @@ def road(rng, n, h_list, kind, amp):
     return w
 
 
-def augmented(model):
-    """(n + 10, n + 10) Aa of tm.step_matrices: x' = A x + Bz u + Bv v + Bf f, u' = v."""
-    n = model.n_states
-    Aa = np.zeros((n + 10, n + 10))
-    Aa[:n, :n], Aa[:n, n:n + 4], Aa[:n, n + 4:n + 8], Aa[:n, n + 8:] = model.A, model.Bz, model.Bv, model.Bf
-    Aa[n:n + 4, n + 4:n + 8] = np.eye(4)
-    return Aa
-
-
 def python_run(sus, fore_aft, front_only, p, max_substep, w0, hs, ws, perturb_a=None):
     """The Stepper as TruckCab.fmu's facade drives it: outputs after initialization, then per
     step: inputs set, the step (fast path, else the generic one), the outputs.  perturb_a: a seed;
     every non-zero entry of A is then moved by one rounding (relative 2^-53, random signs): how far
     the problem itself moves the outputs when its matrix is rounded otherwise (the native core's
-    A, built by the generated C, differs from build_model's by a few ulps)."""
-    m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+    A, built by the generated C, differs from build_model's by a few ulps).  The model is the
+    facade's: ts.stepping_model, the native core's matrices bit for bit."""
+    m = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
     if perturb_a is not None:
         flip = np.random.default_rng(perturb_a).choice([-1.0, 1.0], size=m.A.shape)
         m.A = m.A * (1.0 + flip * 2.0 ** -53)
@@ -275,29 +268,20 @@ def drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps=None):
 
 
 def equality_runs(core, n_sets, seed, steps, substep_budget, distinct_steps=None):
+    """Every set's every output within TOL of its peak (asserted); the worst set and the counts."""
     worst = (0.0, "", None)
-    worst_ill = (0.0, "", 0.0, None)
-    kinds = {"sets": 0, "nonlinear": 0, "front_only": 0, "ill_conditioned": 0}
+    kinds = {"sets": 0, "nonlinear": 0, "front_only": 0}
     for k, args, nonlinear in drawn_runs(n_sets, seed, steps, substep_budget, distinct_steps):
         sus, fore_aft, front_only, variable = args[0], args[1], args[2], k % 5 == 4
-        py = python_run(*args)
-        err, name = compare(py, native_run(core, *args))
+        err, name = compare(python_run(*args), native_run(core, *args))
         kinds["sets"] += 1
         kinds["nonlinear"] += nonlinear
         kinds["front_only"] += front_only
         case = (k, sus, fore_aft, front_only, nonlinear, variable, name, err)
-        if err > TOL:
-            # An ill-conditioned set: one rounding of A moves its outputs by ~1e-9 or more, and the
-            # two engines' A differ by a few ulps (the generated C's expressions against numpy's
-            # products; the exponentials are the same double-double one on stiff steps and agree
-            # bit for bit on the same matrix).  Held to 10x that sensitivity, and counted.
-            sens = compare(py, python_run(*args, perturb_a=k))[0]
-            assert sens > TOL / 5 and err <= 10 * sens, (case, sens)
-            kinds["ill_conditioned"] += 1
-            worst_ill = max(worst_ill, (err, name, sens, case))
-        elif err > worst[0]:
-            worst = (err, name, case)
-    kinds["worst_ill_conditioned"] = worst_ill
+        # no escape for ill-conditioned sets: both engines step the same matrices (truckcab_gen.py)
+        # and sum the products of stiff steps and road_front_only pieces in one order (sum_rows)
+        assert err <= TOL, case
+        worst = max(worst, (err, name, case))
     return worst, kinds
 
 
@@ -317,12 +301,13 @@ def test_equal_to_the_python_stepper_long_runs(core):
 def exact_run(args, digits=60):
     """The run of python_run(*args) without road_front_only in mpmath at `digits` digits: expm of
     the augmented matrix (mpmath's own Taylor scaling and squaring) and every step and output
-    product, over the same double matrices (tm.build_model's).  An independent reference."""
+    product, over the same double matrices (the ones both engines step, ts.stepping_model's).  An
+    independent reference."""
     mpmath = pytest.importorskip("mpmath")
     sus, fore_aft, front_only, p, _, w0, hs, ws = args
     assert not front_only
-    m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
-    n, Aa = m.n_states, augmented(m)
+    m = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
+    n, Aa = m.n_states, tm.augmented_matrix(m)
     with mpmath.workdps(digits):
         Cy, Dz, Dv, Df = (mpmath.matrix(a.tolist()) for a in (m.Cy, m.Dz, m.Dv, m.Df))
         expm = {}
@@ -347,7 +332,7 @@ def test_stiff_sets_against_an_exact_reference(core):
     engines were 5e-10 .. 3e-8 off it (eps ||Aa h||_1 carried through the squarings); with the
     double-double exponential of stiff steps (tm.expm_double_double, tc_expm_dd) sets 85 and 113
     are within 1e-10.  Set 41 is ill-conditioned: one rounding of A moves its outputs by ~1e-8, so
-    both engines are held to 10x that there (and to each other by the equality test's escape)."""
+    both engines are held to 10x that there (and to each other within 1e-9 by the equality test)."""
     pytest.importorskip("mpmath")
     picked = {k: args for k, args, _ in drawn_runs(114, 27, 6, 150) if k in (41, 85, 113)}
     for k, args in picked.items():
@@ -371,17 +356,17 @@ def test_generated_code_follows_the_python_sources():
     the model (a parameter, a mount type, an output, an equation) fails here until
     `python fmu_src/native/gen_native.py` is run again."""
     digest = gen_native.source_digest()
-    for name in ("truckcab_gen.c", "truckcab_gen.h"):
-        assert f"sources sha256 {digest}" in (NATIVE / name).read_text(), (
-            f"{name} is stale: run `{gen_native.COMMAND}` and commit the result")
+    for path in (NATIVE / "truckcab_gen.c", NATIVE / "truckcab_gen.h", ROOT / "fmu_src" / "truckcab_gen.py"):
+        assert f"sources sha256 {digest}" in path.read_text(), (
+            f"{path.name} is stale: run `{gen_native.COMMAND}` and commit the result")
 
 
 @pytest.mark.slow
 def test_generated_code_is_up_to_date(tmp_path):
-    """Regenerating gives the committed files byte for byte (~20 s of sympy)."""
+    """Regenerating gives the committed files byte for byte (~20 s of sympy), the Python twin too."""
     gen_native.main(["--out", str(tmp_path)])
-    for name in ("truckcab_gen.c", "truckcab_gen.h"):
-        assert (tmp_path / name).read_text() == (NATIVE / name).read_text(), f"{name} differs"
+    for name, there in (("truckcab_gen.c", NATIVE), ("truckcab_gen.h", NATIVE), ("truckcab_gen.py", ROOT / "fmu_src")):
+        assert (tmp_path / name).read_text() == (there / name).read_text(), f"{name} differs"
 
 
 def test_tables_are_the_facade_variables():
@@ -398,6 +383,7 @@ def test_tables_are_the_facade_variables():
 
 def test_matrices_equal_build_model(core):
     rng = np.random.default_rng(5)
+    differ = 0
     for k in range(12):
         sus, fore_aft, _, p = draw_case(rng, k)
         assert core.one("reset") == "ok"
@@ -407,12 +393,18 @@ def test_matrices_equal_build_model(core):
         ans = core.ask("mats", 12)
         got = {a.split()[0]: np.array([float(x) for x in a.split()[1:]]) for a in ans[1:]}
         m = tm.build_model({**p, "cab_fore_aft": fore_aft}, sus)
+        twin = ts.stepping_model({**p, "cab_fore_aft": fore_aft}, sus)
         assert int(ans[0].split()[1]) == m.n_states
         for name, stride in (("A", 20), ("Bz", 4), ("Bv", 4), ("Bf", 2), ("G", 2), ("Cy", 20), ("Dz", 4),
                              ("Dv", 4), ("Df", 2), ("Hy", 2), ("mount_rows", 9)):
             ref = getattr(m, name)
             c = got[name].reshape(-1, stride)[:ref.shape[0], :ref.shape[1]]
+            # the generated C is build_model's equations: equal to rounding
             assert np.abs(c - ref).max() <= 1e-14 * np.abs(ref).max(), (k, name)
+            # the Python engine steps the generated statements (truckcab_gen.py): the same bits
+            assert np.array_equal(c, getattr(twin, name)), (k, name, np.abs(c - getattr(twin, name)).max())
+            differ += int(np.sum(c != ref))
+    assert differ > 0                        # build_model's numpy products round otherwise: why the twin
 
 
 # ---------------------------------------------------------------------------------------------
@@ -428,6 +420,10 @@ def test_expm_and_spectral_radius(core):
         e = np.array([float(x) for x in core.one(f"expm {n} {text}").split()[1:]]).reshape(n, n)
         ref = scipy.linalg.expm(a)
         assert np.abs(e - ref).max() <= 1e-12 * np.abs(ref).max(), (n, scale)
+        # the Python engine's twin of tc_expm (road_front_only pieces): the same bits, where scipy's
+        # BLAS/LAPACK round otherwise
+        assert np.array_equal(ts.expm_like_core(a), e), (n, scale)
+        assert n < 5 or not np.array_equal(ref, e)
         if n <= 20:
             r = float(core.one(f"radius {n} {text}").split()[1])
             assert r == pytest.approx(np.abs(np.linalg.eigvals(a)).max(), rel=1e-12)
