@@ -263,12 +263,20 @@ def linear_law(law: str, p: Mapping[str, float], model: Optional["tm.TruckModel"
 # ---------------------------------------------------------------------------
 
 
+# Deflection rates below this (m/s) are no motion: the semi-active damper stays at c_min.  From
+# rest the rate and the skyhook force are rounding (1e-19 .. 1e-12); c = -f_sky/rate then took
+# c_min or c_max by their signs, and the valve's lag kept that choice for tens of ms, so two hosts
+# whose measurements differed by an ulp gave runs 5e-5 apart.  A real valve cannot act on 1e-9 m/s.
+RATE_RESOLUTION = 1e-9
+
+
 def semi_active_coefficient(f_sky: np.ndarray, rate: np.ndarray, c_min: float, c_max: float) -> np.ndarray:
-    """Damping coefficient (N.s/m) that best gives the skyhook force f_sky with a
-    damper force -c * rate, c in [c_min, c_max]; shapes (2,)."""
+    """Damping coefficient (N.s/m) that best gives the skyhook force f_sky (N) with a
+    damper force -c * rate (rate in m/s), c in [c_min, c_max]; shapes (2,).  |rate| <=
+    RATE_RESOLUTION: c_min."""
     num = -f_sky * rate                       # > 0: skyhook asks for a dissipative force
     den = rate * rate
-    c = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+    c = np.divide(num, den, out=np.zeros_like(num), where=np.abs(rate) > RATE_RESOLUTION)
     return np.clip(c, c_min, c_max)
 
 

@@ -112,6 +112,11 @@ def test_semi_active_coefficient_clips_to_the_damper():
     assert c.tolist() == [500.0, 50.0]         # 1000 N.s/m asked -> c_max; energy asked -> c_min
     c = cc.semi_active_coefficient(np.array([-20.0, 5.0]), np.array([0.1, 0.0]), 50.0, 500.0)
     assert c == pytest.approx([200.0, 50.0], rel=1e-12)
+    # rounding-level rates (a start from rest) are no motion: c_min whatever their signs, not
+    # c_max by the sign of a 1e-19 m/s rate; just above the resolution the law acts
+    for f_sky, rate in ((-1e-16, 1e-19), (1e-16, -1e-19), (-3e-9, 1e-9), (-1.0, 0.0)):
+        assert cc.semi_active_coefficient(np.array([f_sky]), np.array([rate]), 50.0, 500.0).tolist() == [50.0]
+    assert cc.semi_active_coefficient(np.array([-3e-7]), np.array([1.5e-9]), 50.0, 500.0) == pytest.approx([200.0])
 
 
 def test_lqr_design_is_stable_and_better_than_passive():
